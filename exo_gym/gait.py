@@ -1,0 +1,300 @@
+"""The nominal gait: the fixed point of the step-to-step (Poincaré) map and its stability.
+
+The Poincaré section is the state right after heel strike (and leg relabelling). Its free coordinates
+are the 12 values ``(phi, theta_a..theta_sa, and their rates)`` (:func:`state_to_reduced`); the heel
+constraint fixes the others. ``P`` maps one post-impact state to the next; the gait is a fixed point
+``x* = P(x*)`` found by Newton's method from a few converging steps, and it is locally exponentially
+stable when every eigenvalue of ``dP/dx`` at ``x*`` lies inside the unit circle (paper §IV-A). The
+Jacobian is taken by finite differences of whole steps (central by default: 24 steps).
+
+Results are cached in memory and on disk (``$EXO_GYM_CACHE`` or ``~/.cache/exo_gym``), keyed by the
+model, the gains, the options and the package's model version, so a new process does not redo them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .dynamics import points
+from .model import BipedParams, HumanGains
+from .simulation import (
+    ExoTorque,
+    SimOptions,
+    StepResult,
+    reduced_to_state,
+    simulate_step,
+    state_to_reduced,
+)
+
+__all__ = [
+    "NominalGait",
+    "GaitNotFoundError",
+    "REFERENCE_POST_IMPACT",
+    "poincare_map",
+    "poincare_jacobian",
+    "find_fixed_point",
+    "nominal_gait",
+    "step_length",
+    "MODEL_VERSION",
+]
+
+#: Bumped whenever a change alters simulated trajectories (invalidates the disk cache).
+MODEL_VERSION = "1"
+
+#: The reference limit cycle's post-impact state (MODEL.md), the Newton start for the default task.
+REFERENCE_POST_IMPACT = np.array(
+    [0, 0, -0.2377, 0.2496, -0.1616, 0.4708, -0.0321, -0.1897, 0, 0, -11.2512, 14.2761, -2.4606, 0.5191, -0.3481, -0.4007]
+)
+
+#: Integrator settings of the fixed-point solve (tight, so that ||P(x*) - x*|| < 1e-8 is meaningful).
+PRECISE = SimOptions(rtol=1e-10, atol=1e-11, record=False)
+
+
+class GaitNotFoundError(RuntimeError):
+    """No periodic gait was found for these parameters (the biped fell, or Newton did not converge)."""
+
+
+def step_length(result: StepResult, params: BipedParams) -> float:
+    """Distance along the ground between the step's two heel contacts [m]."""
+    s = params.slope
+    heel_strike = result.state_pre  # toe-phase coordinates: the origin is the stance toe
+    sw = points(heel_strike[:8], params.pack())[6]
+    # the toe sits at -lf (cos s, sin s) from the step's first heel contact
+    d = sw - params.lf * np.array([np.cos(s), np.sin(s)])
+    return float(np.hypot(d[0], d[1]))
+
+
+def poincare_map(
+    state: NDArray[np.float64],
+    params: BipedParams | None = None,
+    gains: HumanGains | None = None,
+    exo: ExoTorque | None = None,
+    options: SimOptions = PRECISE,
+) -> NDArray[np.float64]:
+    """P(x): the next post-impact state (16,), or NaNs when the step fails."""
+    return simulate_step(state, params, gains, exo, options).state_post
+
+
+def _reduced_map(r, params, gains, exo, options):
+    x = poincare_map(reduced_to_state(r), params, gains, exo, options)
+    return np.concatenate([x[2:8], x[10:16]])  # NaNs pass through (state_to_reduced rejects them)
+
+
+def poincare_jacobian(
+    state: NDArray[np.float64],
+    params: BipedParams | None = None,
+    gains: HumanGains | None = None,
+    exo: ExoTorque | None = None,
+    options: SimOptions = PRECISE,
+    eps: float = 1e-5,
+    central: bool = True,
+    image: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
+    """dP/dx (12, 12) in the free coordinates by finite differences (NaN where a perturbed step fell).
+
+    :param eps: perturbation, relative to max(1, |x_i|)
+    :param central: central differences (24 steps) or one-sided (12 steps, reusing ``image``)
+    :param image: P(state) in reduced coordinates, if known (one-sided differences only)
+    """
+    r0 = state_to_reduced(state)
+    J = np.empty((12, 12))
+    if not central and image is None:
+        image = _reduced_map(r0, params, gains, exo, options)
+    for i in range(12):
+        h = eps * max(1.0, abs(r0[i]))
+        e = np.zeros(12)
+        e[i] = h
+        fp = _reduced_map(r0 + e, params, gains, exo, options)
+        if central:
+            fm = _reduced_map(r0 - e, params, gains, exo, options)
+            J[:, i] = (fp - fm) / (2 * h)
+        else:
+            J[:, i] = (fp - image) / h
+    return J
+
+
+def find_fixed_point(
+    guess: NDArray[np.float64],
+    params: BipedParams | None = None,
+    gains: HumanGains | None = None,
+    exo: ExoTorque | None = None,
+    options: SimOptions = PRECISE,
+    tol: float = 1e-10,
+    max_iter: int = 12,
+    settle_steps: int = 12,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+    """Newton's method on P(x) - x = 0 in the 12 free coordinates.
+
+    Walks ``settle_steps`` steps first (a stable gait converges toward x*), then iterates Newton with
+    the central-difference Jacobian. Returns (x* (16,), dP/dx at x* (12, 12), ||P(x*) - x*||_inf).
+    :raises GaitNotFoundError: when a step fails or Newton does not reach ``tol``.
+    """
+    x = np.asarray(guess, dtype=np.float64)
+    for _ in range(settle_steps):
+        res = simulate_step(x, params, gains, exo, options)
+        if not res.ok:
+            break
+        x = res.state_post
+    r = state_to_reduced(x)
+    J = np.full((12, 12), np.nan)
+    resid = np.inf
+    for _ in range(max_iter):
+        f = _reduced_map(r, params, gains, exo, options)
+        if not np.all(np.isfinite(f)):
+            raise GaitNotFoundError("the biped fell during the fixed-point search (no periodic gait near the guess)")
+        F = f - r
+        resid = float(np.max(np.abs(F)))
+        J = poincare_jacobian(reduced_to_state(r), params, gains, exo, options)
+        if resid < tol:
+            break
+        if not np.all(np.isfinite(J)):
+            raise GaitNotFoundError("a perturbed step fell while computing the Poincaré Jacobian")
+        dr = np.linalg.lstsq(J - np.eye(12), -F, rcond=None)[0]
+        # damp large steps (stay inside the basin of the heel-strike event sequence)
+        scale = min(1.0, 0.2 / max(1e-300, float(np.max(np.abs(dr[:6])))))
+        r = r + scale * dr
+    else:
+        raise GaitNotFoundError(f"Newton did not converge: ||P(x) - x|| = {resid:.3e} after {max_iter} iterations")
+    return reduced_to_state(r), J, resid
+
+
+@dataclass(frozen=True)
+class NominalGait:
+    """A periodic gait (the Poincaré fixed point) and its figures.
+
+    :param state: (16,) post-impact state x* = P(x*), px = py = 0
+    :param period: step period T [s]
+    :param speed: mean walking speed along the ground, step_length / T [m/s]
+    :param step_length: distance between successive heel contacts [m]
+    :param eigenvalues: (12,) eigenvalues of dP/dx at x*, sorted by decreasing modulus
+    :param jacobian: (12, 12) dP/dx at x*
+    :param residual: ||P(x*) - x*||_inf
+    :param cost: cost (11) of the step, sum_j integral tau_h_j^2 dt / (T (m g l)^2)
+    :param cost_per_joint: (5,) the same per joint
+    :param phase_durations: (3,) heel, flat and toe durations [s]
+    """
+
+    state: NDArray[np.float64]
+    period: float
+    speed: float
+    step_length: float
+    eigenvalues: NDArray[np.complex128]
+    jacobian: NDArray[np.float64]
+    residual: float
+    cost: float
+    cost_per_joint: NDArray[np.float64]
+    phase_durations: NDArray[np.float64]
+    params: BipedParams
+    gains: HumanGains
+
+    @property
+    def max_abs_eigenvalue(self) -> float:
+        return float(np.max(np.abs(self.eigenvalues)))
+
+    @property
+    def stable(self) -> bool:
+        """Every |eigenvalue| < 1."""
+        return self.max_abs_eigenvalue < 1.0
+
+    def summary(self) -> str:
+        return (
+            f"period {self.period:.5f} s, speed {self.speed:.4f} m/s, step length {self.step_length:.4f} m, "
+            f"cost J {self.cost:.5f}, max |eig| {self.max_abs_eigenvalue:.4f} "
+            f"({'stable' if self.stable else 'UNSTABLE'}), residual {self.residual:.1e}"
+        )
+
+
+def _describe(x, J, resid, params, gains, options) -> NominalGait:
+    res = simulate_step(x, params, gains, None, options)
+    eig = np.linalg.eigvals(J)
+    eig = eig[np.argsort(-np.abs(eig))]
+    T = res.duration
+    L = step_length(res, params)
+    per_joint = res.tau_h_sq / (T * params.mgl**2)
+    return NominalGait(
+        state=x,
+        period=T,
+        speed=L / T,
+        step_length=L,
+        eigenvalues=eig,
+        jacobian=J,
+        residual=resid,
+        cost=float(per_joint.sum()),
+        cost_per_joint=per_joint,
+        phase_durations=np.diff(res.phase_times),
+        params=params,
+        gains=gains,
+    )
+
+
+_MEMORY: dict[str, NominalGait] = {}
+
+
+def cache_dir() -> Path:
+    """Where fixed points are cached: ``$EXO_GYM_CACHE`` or ``~/.cache/exo_gym``."""
+    env = os.environ.get("EXO_GYM_CACHE")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "exo_gym"
+
+
+def _key(params: BipedParams, gains: HumanGains, guess: NDArray[np.float64]) -> str:
+    blob = json.dumps(
+        {
+            "v": MODEL_VERSION,
+            "params": [float(getattr(params, f)) for f in params.__dataclass_fields__],
+            "gains": gains.key(),
+            "guess": np.round(guess, 12).tolist(),
+            "opts": [PRECISE.rtol, PRECISE.atol, PRECISE.h_max],
+        }
+    )
+    return hashlib.sha256(blob.encode()).hexdigest()[:20]
+
+
+def nominal_gait(
+    params: BipedParams | None = None,
+    gains: HumanGains | None = None,
+    guess: NDArray[np.float64] | None = None,
+    cache: bool = True,
+) -> NominalGait:
+    """The passive gait (no exoskeleton torque) of the biped under the human PD, found and cached.
+
+    :param guess: start of the search (16,), default the reference cycle's post-impact state
+    :param cache: use the memory and disk caches
+    :raises GaitNotFoundError: when there is no stable walking near the guess
+    """
+    params = params or BipedParams()
+    gains = gains or HumanGains()
+    guess = REFERENCE_POST_IMPACT if guess is None else np.asarray(guess, dtype=np.float64)
+    key = _key(params, gains, guess)
+    if cache and key in _MEMORY:
+        return _MEMORY[key]
+    path = cache_dir() / f"gait-{key}.npz"
+    if cache and path.is_file():
+        try:
+            with np.load(path) as d:
+                gait = _describe(d["state"], d["jacobian"], float(d["residual"]), params, gains, PRECISE)
+            _MEMORY[key] = gait
+            return gait
+        except (OSError, KeyError, ValueError):
+            pass  # unreadable cache entry: recompute and overwrite
+    x, J, resid = find_fixed_point(guess, params, gains)
+    gait = _describe(x, J, resid, params, gains, PRECISE)
+    if cache:
+        _MEMORY[key] = gait
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
+            np.savez(tmp, state=x, jacobian=J, residual=resid)
+            os.replace(tmp, path)
+        except OSError:
+            pass  # a read-only home is not an error; the memory cache still holds it
+    return gait

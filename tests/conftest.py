@@ -1,0 +1,48 @@
+"""Shared fixtures. Test data is read from ``../shared/data`` (never copied into the repository)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from exo_gym.biped import Biped
+from exo_gym.gait import nominal_gait
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = Path(os.environ.get("EXO_GYM_SHARED", ROOT.parent / "shared"))
+REFERENCE_CYCLE = SHARED / "data" / "reference-limit-cycle" / "x_8dof.mat"
+
+
+@pytest.fixture(scope="session")
+def biped() -> Biped:
+    return Biped()
+
+
+@pytest.fixture(scope="session")
+def gait():
+    return nominal_gait()
+
+
+@pytest.fixture()
+def rng() -> np.random.Generator:
+    return np.random.default_rng(12345)
+
+
+def random_configuration(rng: np.random.Generator) -> np.ndarray:
+    """A configuration spread over walking-like angles (not only near zero)."""
+    q = np.empty(8)
+    q[:2] = rng.normal(scale=0.3, size=2)
+    q[2:] = rng.uniform(-1.2, 1.2, size=6)
+    return q
+
+
+@pytest.fixture(scope="session")
+def reference_cycle() -> np.ndarray:
+    if not REFERENCE_CYCLE.is_file():
+        pytest.skip(f"reference limit cycle not found at {REFERENCE_CYCLE} (set EXO_GYM_SHARED to the shared folder)")
+    import scipy.io
+
+    return scipy.io.loadmat(str(REFERENCE_CYCLE))["xs"]

@@ -1,0 +1,45 @@
+"""The public API named in the README, as third-party code calls it."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from exo_gym.biped import Biped
+from exo_gym.gait import nominal_gait
+from exo_gym.model import BipedParams
+
+
+def test_biped_api_shapes():
+    b = Biped()
+    q = np.zeros(8)
+    dq = np.ones(8)
+    assert b.mass_matrix(q).shape == (8, 8)
+    assert b.coriolis(q, dq).shape == (8, 8)
+    assert b.gravity(q).shape == (8,)
+    pts = b.points(q)
+    for name in ("heel", "ankle", "knee", "hip", "swing_knee", "swing_ankle", "swing_heel", "toe", "com"):
+        assert pts[name].shape == (2,)
+    # accepts lists
+    assert np.allclose(b.mass_matrix([0.0] * 8), b.mass_matrix(q))
+
+
+def test_biped_with_other_parameters():
+    heavy = Biped(BipedParams(hip_mass=50.0))
+    assert heavy.mass_matrix(np.zeros(8))[0, 0] == pytest.approx(50.0 + 60.75 - 31.73)
+    with pytest.raises(ValueError, match="BipedParams"):
+        Biped({"hip_mass": 3})
+
+
+def test_nominal_gait_api(gait):
+    g = nominal_gait()
+    assert g.state.shape == (16,)
+    assert isinstance(g.period, float) and isinstance(g.speed, float) and isinstance(g.step_length, float)
+    assert g.eigenvalues.shape == (12,)
+
+
+def test_demo_runs():
+    out = subprocess.run([sys.executable, "-m", "exo_gym"], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert "period" in out.stdout and "stable" in out.stdout

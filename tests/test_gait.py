@@ -1,0 +1,85 @@
+"""The nominal gait: a stable fixed point of the Poincaré map, its figures and its cache."""
+
+import time
+
+import numpy as np
+import pytest
+
+from exo_gym import gait as gait_mod
+from exo_gym.gait import PRECISE, nominal_gait, poincare_jacobian, poincare_map
+from exo_gym.model import BipedParams, HumanGains
+
+
+def test_fixed_point(gait):
+    x1 = poincare_map(gait.state)
+    assert np.max(np.abs(x1 - gait.state)) < 1e-8
+    assert gait.residual < 1e-8
+
+
+def test_stable_with_model_card_figures(gait):
+    assert gait.stable
+    assert np.all(np.abs(gait.eigenvalues) < 1)
+    # MODEL.md's check of this gait: period 0.55575 s, J = 0.02296, max |eig| ~ 0.56
+    assert gait.period == pytest.approx(0.55575, abs=2e-4)
+    assert gait.cost == pytest.approx(0.02296, abs=2e-5)
+    assert gait.max_abs_eigenvalue == pytest.approx(0.56, abs=0.02)
+    assert gait.phase_durations.sum() == pytest.approx(gait.period)
+
+
+def test_one_sided_jacobian_agrees_with_central(gait):
+    J1 = poincare_jacobian(gait.state, central=False, eps=1e-6)
+    assert np.allclose(J1, gait.jacobian, atol=1e-3 * np.abs(gait.jacobian).max())
+    eig1 = np.max(np.abs(np.linalg.eigvals(J1)))
+    assert eig1 == pytest.approx(gait.max_abs_eigenvalue, abs=1e-3)
+
+
+def test_jacobian_predicts_perturbed_step(gait):
+    d = np.zeros(12)
+    d[6:] = 1e-4
+    x = gait.state.copy()
+    x[2:8] += d[:6]
+    x[10:16] += d[6:]
+    x1 = poincare_map(x)
+    predicted = gait.jacobian @ d
+    actual = np.concatenate([x1[2:8], x1[10:16]]) - np.concatenate([gait.state[2:8], gait.state[10:16]])
+    # linear to first order: the second-order remainder is < 1 % of the predicted change
+    assert np.linalg.norm(actual - predicted) < 0.01 * np.linalg.norm(predicted)
+
+
+def test_cached_across_calls_and_on_disk(tmp_path, monkeypatch, gait):
+    monkeypatch.setenv("EXO_GYM_CACHE", str(tmp_path))
+    monkeypatch.setattr(gait_mod, "_MEMORY", {})
+    t0 = time.perf_counter()
+    g1 = nominal_gait()
+    files = list(tmp_path.glob("gait-*.npz"))
+    assert len(files) == 1
+    monkeypatch.setattr(gait_mod, "_MEMORY", {})
+    t1 = time.perf_counter()
+    g2 = nominal_gait()
+    t2 = time.perf_counter()
+    assert np.array_equal(g1.state, g2.state)
+    assert (t2 - t1) < (t1 - t0)
+    # a corrupt cache file is recomputed, not trusted
+    files[0].write_bytes(b"not a numpy file")
+    monkeypatch.setattr(gait_mod, "_MEMORY", {})
+    g3 = nominal_gait()
+    assert np.allclose(g3.state, g1.state, atol=1e-9)
+
+
+def test_per_phase_gains_gait(gait):
+    g = nominal_gait(gains=HumanGains.per_phase())
+    assert g.stable
+    # MODEL.md: the per-phase fit converged to a period ~ 0.526 s
+    assert g.period == pytest.approx(0.526, abs=0.01)
+
+
+def test_other_slope_is_a_different_stable_gait():
+    g = nominal_gait(BipedParams(slope=0.08))
+    assert g.stable
+    assert g.period == pytest.approx(0.617, abs=0.01)  # MODEL.md's check
+    assert g.residual < 1e-8
+
+
+def test_no_gait_raises_clear_error():
+    with pytest.raises(gait_mod.GaitNotFoundError):
+        nominal_gait(BipedParams(slope=0.0), cache=False)
