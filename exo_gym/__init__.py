@@ -13,17 +13,17 @@ from .model import JOINTS, PHASES, BipedParams, HumanGains
 from .simulation import SimOptions, StepResult, WalkResult, simulate_step, walk
 
 __all__ = [
-    "__version__",
+    "JOINTS",
+    "PHASES",
     "Biped",
     "BipedParams",
     "HumanGains",
-    "JOINTS",
-    "PHASES",
     "NominalGait",
-    "nominal_gait",
     "SimOptions",
     "StepResult",
     "WalkResult",
+    "__version__",
+    "nominal_gait",
     "simulate_step",
     "walk",
 ]

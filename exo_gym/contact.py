@@ -187,18 +187,18 @@ def ground_height(point, origin, slope):
 
 
 __all__ = [
-    "HEEL",
     "FLAT",
+    "HEEL",
     "TOE",
-    "n_constraints",
-    "embed",
-    "constraint_jacobian",
     "constraint_bias",
+    "constraint_jacobian",
     "constraint_value",
-    "multipliers",
-    "impact_projection",
+    "embed",
     "foot_flat_impact",
-    "heel_strike_impact",
-    "relabel",
     "ground_height",
+    "heel_strike_impact",
+    "impact_projection",
+    "multipliers",
+    "n_constraints",
+    "relabel",
 ]

@@ -21,7 +21,7 @@ import numpy as np
 
 from .model import P_B, P_D, P_G, P_LA, P_LF, P_LS, P_LT, P_M
 
-_JIT = dict(cache=True, error_model="numpy")
+_JIT = {"cache": True, "error_model": "numpy"}
 
 
 @nb.njit(**_JIT)

@@ -34,15 +34,15 @@ from .simulation import (
 )
 
 __all__ = [
-    "NominalGait",
-    "GaitNotFoundError",
+    "MODEL_VERSION",
     "REFERENCE_POST_IMPACT",
-    "poincare_map",
-    "poincare_jacobian",
+    "GaitNotFoundError",
+    "NominalGait",
     "find_fixed_point",
     "nominal_gait",
+    "poincare_jacobian",
+    "poincare_map",
     "step_length",
-    "MODEL_VERSION",
 ]
 
 #: Bumped whenever a change alters simulated trajectories (invalidates the disk cache).

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["BipedParams", "HumanGains", "JOINTS", "PHASES", "HEEL", "FLAT", "TOE"]
+__all__ = ["FLAT", "HEEL", "JOINTS", "PHASES", "TOE", "BipedParams", "HumanGains"]
 
 #: The five actuated joints, in the order of q[3:8].
 JOINTS = ("stance_ankle", "stance_knee", "hip", "swing_knee", "swing_ankle")
@@ -109,11 +109,11 @@ class BipedParams:
         """m g l [N m], the torque scale of the cost (11)."""
         return self.total_mass * self.g * self.leg_length
 
-    def replace(self, **changes: float) -> "BipedParams":
+    def replace(self, **changes: float) -> BipedParams:
         """A copy with some fields changed (validated)."""
         return dataclasses.replace(self, **changes)
 
-    def scaled(self, mass: float = 1.0, length: float = 1.0) -> "BipedParams":
+    def scaled(self, mass: float = 1.0, length: float = 1.0) -> BipedParams:
         """Geometric scaling: masses by ``mass``, lengths by ``length``, inertias by mass*length^2."""
         _positive("mass scale", mass)
         _positive("length scale", length)
@@ -212,7 +212,7 @@ class HumanGains:
             object.__setattr__(self, name, arr)
 
     @classmethod
-    def per_phase(cls) -> "HumanGains":
+    def per_phase(cls) -> HumanGains:
         """The per-phase fit of the reference cycle (MODEL.md, second table)."""
         return cls(
             kp=np.array(

@@ -30,19 +30,19 @@ from numpy.typing import NDArray
 from .contact import embed, foot_flat_impact, ground_height, heel_strike_impact, relabel
 from .dynamics import _JIT, cholesky_solve_into, dynamics_into, points
 from .integrate import N_STAGES, RK_AB, RK_E, dense_coefficients, dense_eval, step_factor
-from .model import FLAT, HEEL, P_LF, P_LS, P_LT, P_SLOPE, PHASES, TOE, BipedParams, HumanGains
+from .model import FLAT, HEEL, P_LF, P_SLOPE, PHASES, TOE, BipedParams, HumanGains
 
 __all__ = [
-    "SimOptions",
-    "StepResult",
-    "WalkResult",
-    "simulate_step",
-    "walk",
-    "state_to_reduced",
-    "reduced_to_state",
     "REASONS",
     "RECORD_COLUMNS",
     "ExoTorque",
+    "SimOptions",
+    "StepResult",
+    "WalkResult",
+    "reduced_to_state",
+    "simulate_step",
+    "state_to_reduced",
+    "walk",
 ]
 
 # ---------------------------------------------------------------------------------------------------
@@ -449,6 +449,9 @@ def step_kernel(z0, dz0, p, gains, exo_mode, exo_par, opts, max_rec):
     ws = make_workspace()
     out = (np.empty(N_Y), np.empty(3), np.empty(5), np.empty(5))
     u_max = opts[O_UMAX]
+    # phases as run-time int64 values: literal constants would compile extra specialisations
+    heel = np.int64(HEEL)
+    flat = np.int64(FLAT)
     y = np.zeros(N_Y)
     y[:NZ] = z0
     y[NZ:N_DYN] = dz0
@@ -456,8 +459,8 @@ def step_kernel(z0, dz0, p, gains, exo_mode, exo_par, opts, max_rec):
     n_rec = 0
     t_phase[0] = 0.0
     if opts[O_RECORD] > 0.0:
-        n_rec = _record_row(rec, n_rec, t, y, HEEL, p, gains, exo_mode, exo_par, u_max, out, ws)
-    code = _check(y, HEEL, p, opts)
+        n_rec = _record_row(rec, n_rec, t, y, heel, p, gains, exo_mode, exo_par, u_max, out, ws)
+    code = _check(y, heel, p, opts)
     if code != OK:
         return code, t, t_phase, quad, x_pre, x_post, impulse, rec[:n_rec].copy(), stats
     for phase in range(3):  # HEEL, FLAT, TOE
@@ -474,7 +477,7 @@ def step_kernel(z0, dz0, p, gains, exo_mode, exo_par, opts, max_rec):
             y[NZ:N_DYN] = dq[2:]
             y[NZ] = 0.0
             if opts[O_RECORD] > 0.0:
-                n_rec = _record_row(rec, n_rec, t, y, FLAT, p, gains, exo_mode, exo_par, u_max, out, ws)
+                n_rec = _record_row(rec, n_rec, t, y, flat, p, gains, exo_mode, exo_par, u_max, out, ws)
         elif phase == TOE:
             x_pre[:8] = q
             x_pre[8:] = dq

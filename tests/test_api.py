@@ -40,6 +40,15 @@ def test_nominal_gait_api(gait):
 
 
 def test_demo_runs():
-    out = subprocess.run([sys.executable, "-m", "exo_gym"], capture_output=True, text=True, timeout=300)
+    out = subprocess.run([sys.executable, "-m", "exo_gym"], capture_output=True, text=True, timeout=300, check=False)
     assert out.returncode == 0, out.stderr
     assert "period" in out.stdout and "stable" in out.stdout
+
+
+def test_examples_run():
+    from pathlib import Path
+
+    for script in sorted((Path(__file__).resolve().parents[1] / "examples").glob("*.py")):
+        out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300, check=False)
+        assert out.returncode == 0, (script.name, out.stderr)
+        assert "cost" in out.stdout

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from exo_gym import gait as gait_mod
-from exo_gym.gait import PRECISE, nominal_gait, poincare_jacobian, poincare_map
+from exo_gym.gait import nominal_gait, poincare_jacobian, poincare_map
 from exo_gym.model import BipedParams, HumanGains
 
 

@@ -143,7 +143,7 @@ def test_zero_exoskeleton_callable_equals_passive(gait):
 
 
 def test_exoskeleton_torque_acts_and_saturates(gait):
-    push = lambda q, dq, phase: np.array([0.0, 0.0, 80.0, 0.0, 0.0])  # noqa: E731
+    push = lambda q, dq, phase: np.array([0.0, 0.0, 80.0, 0.0, 0.0])
     r = simulate_step(gait.state, exo=push, options=SimOptions(u_max=50.0))
     assert r.u_abs_max[2] == pytest.approx(50.0)
     assert r.saturated_time == pytest.approx(r.duration, rel=1e-6)
