@@ -617,9 +617,12 @@ def simulate_step(
     x = _as_state(state)
     if np.any(np.abs(x[[0, 1, 8, 9]]) > 1e-12):
         raise ValueError("a step starts with the stance heel at the origin: state[0, 1, 8, 9] must be 0")
-    params = params or BipedParams()
-    gains = gains or HumanGains()
-    options = options or SimOptions()
+    params = BipedParams() if params is None else params
+    gains = HumanGains() if gains is None else gains
+    options = SimOptions() if options is None else options
+    for name, value, cls in (("params", params, BipedParams), ("gains", gains, HumanGains), ("options", options, SimOptions)):
+        if not isinstance(value, cls):
+            raise ValueError(f"{name} must be a {cls.__name__} or None, got {type(value).__name__}")
     if exo is not None and not callable(exo):
         raise ValueError(f"exo must be a callable u(q, dq, phase) or None, got {type(exo).__name__}")
     mode = EXO_NONE if exo is None else EXO_CALLBACK

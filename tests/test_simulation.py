@@ -204,6 +204,13 @@ def test_bad_state_raises_value_error(state, match):
         simulate_step(state)
 
 
+def test_wrong_argument_types_raise(gait):
+    with pytest.raises(ValueError, match="params must be a BipedParams"):
+        simulate_step(gait.state, params={"slope": 0.1})
+    with pytest.raises(ValueError, match="options must be a SimOptions"):
+        simulate_step(gait.state, options={"rtol": 1e-6})
+
+
 def test_bad_options_raise():
     with pytest.raises(ValueError, match="rtol"):
         SimOptions(rtol=-1)
