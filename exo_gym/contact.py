@@ -106,18 +106,10 @@ def multipliers(M, h, N, tau, A, bias):
 
 
 @nb.njit(**_JIT)
-def impact_projection(M, A, dq):
-    """Plastic impact onto the constraint A dq = 0: dq+ = (I - M^-1 A^T (A M^-1 A^T)^-1 A) dq-."""
-    MiAT = np.linalg.solve(M, A.T.copy())
-    W = np.linalg.inv(A @ MiAT)
-    return dq - MiAT @ (W @ (A @ dq))
-
-
-@nb.njit(**_JIT)
 def foot_flat_impact(q, dq, p):
     """dq+ (8,) after the sole lands (heel -> flat), ``q`` with phi at the slope.
 
-    The projection above with A = [I_3 0] in closed form: the constrained rates (px, py, phi) become 0
+    The projection (I - M^-1 A^T (A M^-1 A^T)^-1 A) dq- with A = [I_3 0] in closed form: the constrained rates (px, py, phi) become 0
     and the joint rates keep the joint rows of the generalised momentum: dq+_j = dq-_j + M_jj^-1 M_jc dq-_c."""
     M = mass_matrix(q, p)
     b = np.zeros(8)
@@ -197,7 +189,6 @@ __all__ = [
     "foot_flat_impact",
     "ground_height",
     "heel_strike_impact",
-    "impact_projection",
     "multipliers",
     "n_constraints",
     "relabel",

@@ -71,26 +71,6 @@ def _abs_to_q_matrix(Ma):
 
 
 @nb.njit(**_JIT)
-def mass_matrix_abs(q, p):
-    """M in (px, py, alpha_0..5) coordinates (8, 8)."""
-    a = segment_angles(q)
-    m = p[P_M]
-    Ma = np.zeros((8, 8))
-    Ma[0, 0] = m
-    Ma[1, 1] = m
-    for k in range(6):
-        bk = p[P_B + k]
-        # u'(a) = (-cos a, -sin a)
-        Ma[0, 2 + k] = -bk * np.cos(a[k])
-        Ma[1, 2 + k] = -bk * np.sin(a[k])
-        Ma[2 + k, 0] = Ma[0, 2 + k]
-        Ma[2 + k, 1] = Ma[1, 2 + k]
-        for j in range(6):
-            Ma[2 + k, 2 + j] = p[P_D + 6 * k + j] * np.cos(a[k] - a[j])
-    return Ma
-
-
-@nb.njit(**_JIT)
 def mass_matrix(q, p):
     """M(q) (8, 8) [kg, kg m, kg m^2]."""
     M = np.empty((8, 8))
