@@ -277,18 +277,26 @@ def rhs_into(y, phase, p, gains, exo_mode, exo_par, u_max, dy, lam, tau_h, u, ws
 
 
 @nb.njit(**_JIT)
-def _event(y, phase, p, gains, exo_mode, exo_par, u_max, out, ws):
+def _event_at(y, phase, p, lam):
     """Event function of the phase (its zero ends the phase) and a side value: for the toe phase the
-    swing heel's x relative to the toe (negative = ahead). ``out`` = (dy, lam, tau_h, u) scratch."""
+    swing heel's x relative to the toe (negative = ahead). ``lam`` must hold the multipliers at ``y``."""
     if phase == HEEL:
         return y[0] - p[P_SLOPE], 0.0
-    dy, lam, tau_h, u = out
     if phase == FLAT:
-        rhs_into(y, phase, p, gains, exo_mode, exo_par, u_max, dy, lam, tau_h, u, ws)
         return lam[2] + p[P_LF] * lam[1], 0.0
     q, _ = embed(y[:NZ], y[NZ:N_DYN], phase, p)
     pts = points(q, p)
     return ground_height(pts[6], pts[7], p[P_SLOPE]), pts[6, 0] - pts[7, 0]
+
+
+@nb.njit(**_JIT)
+def _event(y, phase, p, gains, exo_mode, exo_par, u_max, out, ws):
+    """:func:`_event_at` at a state whose dynamics are not evaluated yet (only the flat phase needs
+    them). ``out`` = (dy, lam, tau_h, u) scratch."""
+    dy, lam, tau_h, u = out
+    if phase == FLAT:
+        rhs_into(y, phase, p, gains, exo_mode, exo_par, u_max, dy, lam, tau_h, u, ws)
+    return _event_at(y, phase, p, lam)
 
 
 @nb.njit(**_JIT)
@@ -315,11 +323,10 @@ def _check(y, phase, p, opts):
 
 
 @nb.njit(**_JIT)
-def _record_row(rec, n, t, y, phase, p, gains, exo_mode, exo_par, u_max, out, ws):
+def _write_row(rec, n, t, y, phase, p, lam, tau_h, u):
+    """Append a record row for ``y`` with its already evaluated lambda, tau_h and u."""
     if n >= rec.shape[0]:
         return n
-    dy, lam, tau_h, u = out
-    rhs_into(y, phase, p, gains, exo_mode, exo_par, u_max, dy, lam, tau_h, u, ws)
     q, dq = embed(y[:NZ], y[NZ:N_DYN], phase, p)
     rec[n, REC_T] = t
     rec[n, REC_PHASE] = phase
@@ -329,6 +336,16 @@ def _record_row(rec, n, t, y, phase, p, gains, exo_mode, exo_par, u_max, out, ws
     rec[n, REC_U : REC_U + 5] = u
     rec[n, REC_LAM : REC_LAM + 3] = lam
     return n + 1
+
+
+@nb.njit(**_JIT)
+def _record_row(rec, n, t, y, phase, p, gains, exo_mode, exo_par, u_max, out, ws):
+    """Evaluate the dynamics at ``y`` and append its record row."""
+    if n >= rec.shape[0]:
+        return n
+    dy, lam, tau_h, u = out
+    rhs_into(y, phase, p, gains, exo_mode, exo_par, u_max, dy, lam, tau_h, u, ws)
+    return _write_row(rec, n, t, y, phase, p, lam, tau_h, u)
 
 
 @nb.njit(**_JIT)
@@ -389,7 +406,8 @@ def _integrate_phase(t0, y0, phase, p, gains, exo_mode, exo_par, opts, rec, n_re
         stats[1] += 1
         for j in range(5):
             stats[3 + j] = max(stats[3 + j], abs(u[j]))
-        g1, side = _event(y_new, phase, p, gains, exo_mode, exo_par, u_max, out, ws)
+        # the last stage was evaluated at y_new: lam, tau_h and u hold its values
+        g1, side = _event_at(y_new, phase, p, lam)
         if phase == TOE and g0 < 0.0 and g1 >= 0.0 and side < 0.0:
             return SWING_BELOW, t + h, y_new.copy(), n_rec
         if _crossed(g0, g1, phase):
@@ -428,8 +446,7 @@ def _integrate_phase(t0, y0, phase, p, gains, exo_mode, exo_par, opts, rec, n_re
         g0 = g1
         code = _check(y, phase, p, opts)
         if record:
-            n_rec = _record_row(rec, n_rec, t, y, phase, p, gains, exo_mode, exo_par, u_max, out, ws)
-            # the record row re-evaluated the dynamics; K[0] is unchanged (it is y's derivative)
+            n_rec = _write_row(rec, n_rec, t, y, phase, p, lam, tau_h, u)
         if code != OK:
             return code, t, y, n_rec
         h *= step_factor(en, rejected)
