@@ -1,40 +1,53 @@
 """``exo-gym report DIR``: DIR/report.md with PNG figures, from DIR's store (nothing is re-run).
 
-Sections: the paper's Fig. 2 (torque reduction per strategy and agent, mean ± 1 sd over seeds),
-Table III (best strategy-6 parameters per agent, by name and contact phase), Fig. 3 (metabolic cost
-reduction against the passive gait), convergence (best-so-far reward against evaluations: the
-fixed-budget view; evaluations needed to reach given reductions: the fixed-target view), a score
-normalised against random search (Bayesmark: 0 = the best found on the strategy, 1 = random search's
-median), Mann-Whitney rank-sum tests between agents per strategy, and simulation vs optimiser time.
+Sections: the paper's Fig. 2 (torque reduction per strategy and agent, mean ± 1 sd over seeds, every seed a
+dot), Table III (best strategy-6 parameters per agent, by name and contact phase, in the paper's column
+order), Fig. 3 (metabolic cost reduction against the passive gait), convergence (best-so-far torque
+reduction against evaluations: the fixed-budget view; evaluations needed to reach given reductions: the
+fixed-target view), a score normalised against random search (Bayesmark: 0 = the best found on the
+strategy, 1 = random search's median), Mann-Whitney rank-sum tests between agents per strategy, and the
+time per feasible and per infeasible trial beside the optimiser's.
 
 A run's result is its best *feasible* evaluation, floored at the passive gait (action 0, no shaping, is
 always available to an optimiser): a run with no feasible trial, or none better than passive, counts
 as 0 % reduction (runs without a feasible trial are marked). The convergence curves use the same
-floor (best-so-far reward at least -1). The normalised score and the rank-sum tests use the best
-reward found, penalties included.
+floor, so their last point is the run's Fig. 2 value. The normalised score and the rank-sum tests use
+the best reward found, penalties included.
+
+``python -m agents.benchmark.report DIR`` writes the report and prints its headline (the design and each
+agent's torque reduction per strategy), the lines the README quotes.
 """
 
 from __future__ import annotations
 
+import argparse
 import itertools
 import math
 import os
+import sys
 import time
 from collections import defaultdict
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .figures import convergence_figure, seed_bars, time_figure
 from .store import Store
 
-__all__ = ["CellResult", "load_results", "write_report"]
+__all__ = [
+    "CellResult", "Design", "SeedStats", "TargetResult", "TimeSplit", "agent_order", "convergence_curves", "design",
+    "evaluations_to_reach", "fixed_target", "headline", "load_results", "main", "per_seed", "table_iii_runs",
+    "time_split", "write_report",
+]
 
 PHASES = ("heel", "flat", "toe")
 TABLE_III_ROWS = ("k3", "k4", "k5", "mu1", "mu2", "mu3", "mu4", "mu5")
 DEFAULT_TARGETS = (0.05, 0.1, 0.2, 0.3)
+#: The paper's column order (Table III: CMA-ES / BO); other agents follow by name, random search last.
+PAPER_AGENT_ORDER = ("cmaes", "bo", "bo-optuna")
 
 
 @dataclass
@@ -47,14 +60,21 @@ class CellResult:
     budget: int
     status: str
     rewards: np.ndarray  # (n,) in evaluation order
+    feasible: np.ndarray  # (n,) bool
     best_so_far: np.ndarray  # (n,) best feasible reward so far, nan before the first
+    best_so_far_reduction: np.ndarray  # (n,) torque reduction of the best feasible trial so far, at least 0
     best: dict[str, Any] | None  # the best feasible row
-    eval_time: float
-    agent_time: float
+    eval_times: np.ndarray  # (n,) s, simulation time of each trial
+    agent_time: float  # s, the optimiser's ask + tell time summed over the trials
 
     @property
     def n(self) -> int:
         return len(self.rewards)
+
+    @property
+    def eval_time(self) -> float:
+        """Simulation time summed over the trials, s."""
+        return float(self.eval_times.sum())
 
     @property
     def reduction(self) -> float:
@@ -91,14 +111,19 @@ def load_results(directory: str | os.PathLike[str]) -> tuple[list[CellResult], S
             continue
         rewards = np.array([r["reward"] for r in rows], dtype=float)
         feas = np.array([r["feasible"] for r in rows], dtype=bool)
+        reductions = np.array([np.nan if r["reduction"] is None else r["reduction"] for r in rows], dtype=float)
         masked = np.where(feas, rewards, -np.inf)
         bsf = np.maximum.accumulate(masked)
+        # index of the best feasible trial so far (the first of equal rewards, as np.argmax picks)
+        is_new = np.r_[True, masked[1:] > bsf[:-1]]
+        best_idx = np.maximum.accumulate(np.where(is_new, np.arange(len(rows)), 0))
+        bsf_red = np.where(np.isfinite(bsf), np.fmax(reductions[best_idx], 0.0), 0.0)
         bsf[~np.isfinite(bsf)] = np.nan
         best = rows[int(np.argmax(masked))] if feas.any() else None
         cells.append(CellResult(
             agent=c["agent"], strategy=c["strategy"], seed=int(c["seed"]), budget=int(c["budget"]), status=c["status"],
-            rewards=rewards, best_so_far=bsf, best=best,
-            eval_time=float(sum(r["eval_time"] or 0.0 for r in rows)),
+            rewards=rewards, feasible=feas, best_so_far=bsf, best_so_far_reduction=bsf_red, best=best,
+            eval_times=np.array([r["eval_time"] or 0.0 for r in rows], dtype=float),
             agent_time=float(sum(r["agent_time"] or 0.0 for r in rows)),
         ))
     return cells, store
@@ -121,32 +146,199 @@ def _pct(m: float, s: float | None = None) -> str:
     return f"{100 * m:.1f}" + ("" if s is None else f" ± {100 * s:.1f}")
 
 
-def _fig(w: float = 7.0, h: float = 4.0, ncols: int = 1, nrows: int = 1):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(w, h), dpi=110)
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(nrows, ncols, squeeze=False)
-    return fig, axes
+Runs = Mapping[tuple[str, str], Sequence[CellResult]]
 
 
-def _bars(path: Path, agents: list[str], strategies: list[str], values: dict, ylabel: str, title: str) -> None:
-    fig, axes = _fig()
-    ax = axes[0, 0]
-    width = 0.8 / max(1, len(agents))
-    x = np.arange(len(strategies))
-    for k, a in enumerate(agents):
-        ms = [values.get((a, s), (math.nan, math.nan)) for s in strategies]
-        ax.bar(x + (k - (len(agents) - 1) / 2) * width, [100 * m for m, _ in ms], width,
-               yerr=[100 * sd for _, sd in ms], capsize=3, label=a)
-    ax.axhline(0.0, color="k", lw=0.8)
-    ax.set_xticks(x, [f"strategy {s}" for s in strategies], fontsize=8)
-    ax.set_ylabel(ylabel)
-    ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path)
+def agent_order(names: Iterable[str]) -> list[str]:
+    """Agents in the paper's column order (CMA-ES, then BO), then the others by name, random search last."""
+    rank = {a: i for i, a in enumerate(PAPER_AGENT_ORDER)}
+    return sorted(set(names), key=lambda a: (rank.get(a, len(rank)), a == "random", a))
+
+
+def group_runs(cells: Iterable[CellResult]) -> dict[tuple[str, str], list[CellResult]]:
+    """The runs of each (agent, strategy), by seed."""
+    by: dict[tuple[str, str], list[CellResult]] = defaultdict(list)
+    for c in sorted(cells, key=lambda c: c.seed):
+        by[(c.agent, c.strategy)].append(c)
+    return dict(by)
+
+
+@dataclass(frozen=True)
+class Design:
+    """What the store holds: agents x strategies x seeds, and how many runs and trials."""
+
+    agents: list[str]
+    strategies: list[str]
+    seeds: list[int]
+    n_runs: int
+    n_trials: int
+
+    @property
+    def full(self) -> bool:
+        """Every (agent, strategy, seed) has a run."""
+        return self.n_runs == len(self.agents) * len(self.strategies) * len(self.seeds)
+
+    def label(self) -> str:
+        """E.g. ``12 runs (3 agents x 2 strategies x 2 seeds)``."""
+        text = (f"{self.n_runs} runs ({len(self.agents)} agents x {len(self.strategies)} strategies x "
+                f"{len(self.seeds)} seeds")
+        return text + (")" if self.full else "; not every combination has a run)")
+
+
+def design(cells: Sequence[CellResult]) -> Design:
+    return Design(agents=agent_order(c.agent for c in cells),
+                  strategies=sorted({c.strategy for c in cells}, key=_strategy_key),
+                  seeds=sorted({c.seed for c in cells}), n_runs=len(cells), n_trials=sum(c.n for c in cells))
+
+
+@dataclass(frozen=True)
+class SeedStats:
+    """One value per seed (run) of an (agent, strategy) and their mean ± 1 sd (ddof 1; nan values left out)."""
+
+    seeds: tuple[int, ...]
+    values: np.ndarray  # (n,) fractions, in seed order
+
+    @property
+    def n(self) -> int:
+        return len(self.values)
+
+    @property
+    def mean_sd(self) -> tuple[float, float]:
+        return _mean_sd(self.values)
+
+
+def per_seed(by: Runs, metric: Callable[[CellResult], float]) -> dict[tuple[str, str], SeedStats]:
+    """``metric`` of every run, grouped by (agent, strategy)."""
+    return {k: SeedStats(tuple(c.seed for c in v), np.array([metric(c) for c in v], dtype=float))
+            for k, v in by.items()}
+
+
+def table_iii_runs(by: Runs, agents: Sequence[str]) -> dict[str, CellResult]:
+    """Each agent's run with the best feasible strategy-6 trial, in the paper's column order (agents without one
+    are left out)."""
+    best = {}
+    for a in agent_order(agents):
+        runs = [c for c in by.get((a, "6"), []) if c.best is not None]
+        if runs:
+            best[a] = max(runs, key=lambda c: c.best["reward"])
+    return best
+
+
+def convergence_curves(by: Runs) -> dict[tuple[str, str], np.ndarray]:
+    """(n_seeds, n_evaluations) best-so-far torque reduction (fractions, at least 0) per (agent, strategy); a run
+    shorter than the longest is continued at its last value."""
+    curves = {}
+    for k, runs in by.items():
+        n = max(c.n for c in runs)
+        curves[k] = np.array([np.r_[c.best_so_far_reduction, np.full(n - c.n, c.best_so_far_reduction[-1])]
+                              for c in runs])
+    return curves
+
+
+def evaluations_to_reach(cell: CellResult, target: float) -> float:
+    """1-based index of the first evaluation whose best-so-far torque reduction is at least ``target``; inf if
+    the run never reached it."""
+    hit = np.nonzero(cell.best_so_far_reduction >= target)[0]
+    return float(hit[0] + 1) if hit.size else math.inf
+
+
+@dataclass(frozen=True)
+class TargetResult:
+    """Fixed-target view of one (agent, strategy) and target: evaluations each seed needed (inf = not reached).
+
+    The median is over all seeds, unreached ones counting as inf: it is inf when half or more did not reach
+    the target. A seed reaches a higher target no earlier than a lower one, so the median never decreases
+    with the target.
+    """
+
+    target: float
+    evaluations: np.ndarray  # (n_seeds,)
+
+    @property
+    def median(self) -> float:
+        return float(np.median(self.evaluations))
+
+    @property
+    def reached(self) -> int:
+        return int(np.isfinite(self.evaluations).sum())
+
+    @property
+    def n(self) -> int:
+        return len(self.evaluations)
+
+
+def fixed_target(by: Runs, targets: Sequence[float]) -> dict[tuple[str, str], list[TargetResult]]:
+    """:class:`TargetResult` per (agent, strategy) and target.
+
+    :raises ValueError: a target is not a torque reduction in (0, 1]
+    """
+    bad = [t for t in targets if not (isinstance(t, (int, float)) and 0.0 < t <= 1.0)]
+    if bad or not targets:
+        raise ValueError(f"targets must be torque reductions in (0, 1] (0.1 = 10 %), got {list(targets)!r}")
+    return {k: [TargetResult(float(t), np.array([evaluations_to_reach(c, t) for c in runs])) for t in targets]
+            for k, runs in by.items()}
+
+
+@dataclass(frozen=True)
+class TimeSplit:
+    """One agent's time over its stored trials: simulation of feasible and of infeasible trials, optimiser."""
+
+    n_feasible: int
+    n_infeasible: int
+    sim_feasible: float  # s, summed
+    sim_infeasible: float  # s, summed
+    optimiser: float  # s, ask + tell summed
+
+    @property
+    def n(self) -> int:
+        return self.n_feasible + self.n_infeasible
+
+    @property
+    def per_feasible_ms(self) -> float:
+        return 1e3 * self.sim_feasible / self.n_feasible if self.n_feasible else math.nan
+
+    @property
+    def per_infeasible_ms(self) -> float:
+        return 1e3 * self.sim_infeasible / self.n_infeasible if self.n_infeasible else math.nan
+
+    @property
+    def optimiser_ms(self) -> float:
+        return 1e3 * self.optimiser / self.n if self.n else math.nan
+
+
+def time_split(cells: Iterable[CellResult]) -> dict[str, TimeSplit]:
+    """:class:`TimeSplit` per agent, in :func:`agent_order`."""
+    cells = list(cells)
+    out = {}
+    for a in agent_order(c.agent for c in cells):
+        mine = [c for c in cells if c.agent == a]
+        out[a] = TimeSplit(
+            n_feasible=int(sum(c.feasible.sum() for c in mine)),
+            n_infeasible=int(sum((~c.feasible).sum() for c in mine)),
+            sim_feasible=float(sum(c.eval_times[c.feasible].sum() for c in mine)),
+            sim_infeasible=float(sum(c.eval_times[~c.feasible].sum() for c in mine)),
+            optimiser=float(sum(c.agent_time for c in mine)),
+        )
+    return out
+
+
+def headline(cells: Sequence[CellResult]) -> list[str]:
+    """The report's headline: the design, then per strategy each agent's torque reduction (mean ± 1 sd over its
+    n seeds, %), the best mean first."""
+    d = design(cells)
+    red = per_seed(group_runs(cells), lambda c: c.reduction)
+    lines = [f"{d.label()}, seeds {_seed_list(d.seeds)}, {d.n_trials} walking trials; torque reduction of each "
+             "run's best feasible trial, mean ± 1 sd over seeds:"]
+    for s in d.strategies:
+        here = sorted(((a, red[(a, s)]) for a in d.agents if (a, s) in red), key=lambda x: -x[1].mean_sd[0])
+        lines.append(f"strategy {s}: " + ", ".join(f"{a} {_pct(*st.mean_sd)} % (n={st.n})" for a, st in here))
+    return lines
+
+
+def _seed_list(seeds: Sequence[int]) -> str:
+    if seeds and list(seeds) == list(range(seeds[0], seeds[-1] + 1)) and len(seeds) > 2:
+        return f"{seeds[0]}–{seeds[-1]}"
+    return ", ".join(map(str, seeds))
 
 
 def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] = DEFAULT_TARGETS) -> Path:
@@ -154,7 +346,7 @@ def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] 
 
     :raises FileNotFoundError: no store in the folder
     :raises StoreError: the store is foreign or corrupt
-    :raises ValueError: the store holds no evaluation yet
+    :raises ValueError: the store holds no evaluation yet, or a target is not in (0, 1]
     """
     directory = Path(directory)
     cells, store = load_results(directory)
@@ -164,20 +356,19 @@ def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] 
         store.close()
     if not cells:
         raise ValueError(f"{directory} holds no evaluations yet: run exo-gym bench --out {directory} first")
-    agents = list(dict.fromkeys(sorted({c.agent for c in cells}, key=lambda a: (a == "random", a))))
-    strategies = sorted({c.strategy for c in cells}, key=_strategy_key)
-    by: dict[tuple[str, str], list[CellResult]] = defaultdict(list)
-    for c in cells:
-        by[(c.agent, c.strategy)].append(c)
+    d = design(cells)
+    agents, strategies = d.agents, d.strategies
+    by = group_runs(cells)
+    reach = fixed_target(by, targets)
     md: list[str] = []
     add = md.append
 
     # -- header -------------------------------------------------------------------------------------
     last = runs[-1] if runs else {}
-    n_eval = sum(c.n for c in cells)
     add("# exo_gym benchmark report\n")
-    add(f"Written {time.strftime('%Y-%m-%d %H:%M:%S')} from `{directory / 'results.sqlite'}`: {len(cells)} runs "
-        f"({len(agents)} agents x {len(strategies)} strategies x seeds), {n_eval} walking trials. Each run's result "
+    add(f"Written {time.strftime('%Y-%m-%d %H:%M:%S')} from `{directory / 'results.sqlite'}`: {d.label()}, "
+        f"agents {', '.join(agents)}, strategies {', '.join(strategies)}, seeds {_seed_list(d.seeds)}; "
+        f"{d.n_trials} walking trials. Each run's result "
         "is its best feasible trial, floored at the passive gait (0 %: action 0, no shaping, is always available); runs "
         "without any feasible trial are marked `*`.\n")
     status_counts = defaultdict(int)
@@ -195,14 +386,20 @@ def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] 
         add(f"- failed: {c['agent']} s{c['strategy']} seed {c['seed']}: {c['error']}")
     if failed:
         add("")
+    add("## Summary\n")
+    add("Printed by `python -m agents.benchmark.report DIR`:\n")
+    add("```\n" + "\n".join(headline(cells)) + "\n```\n")
 
     # -- Fig. 2 -------------------------------------------------------------------------------------
-    red = {k: _mean_sd([c.reduction for c in v]) for k, v in by.items()}
-    _bars(directory / "fig2_torque_reduction.png", agents, strategies, red, "human torque reduction [%]",
-          "Fig. 2: torque reduction (11) vs passive gait, mean ± 1 sd over seeds")
+    red_seeds = per_seed(by, lambda c: c.reduction)
+    red = {k: v.mean_sd for k, v in red_seeds.items()}
+    seed_bars(directory / "fig2_torque_reduction.png", agents, strategies,
+              {k: v.values for k, v in red_seeds.items()}, red, "human torque reduction [%]",
+              "Fig. 2: torque reduction (11) vs passive gait, mean ± 1 sd over seeds")
     add("## Fig. 2: human torque reduction per strategy\n")
     add("![Fig. 2](fig2_torque_reduction.png)\n")
-    add("Reduction 1 − J/J_passive of the best feasible trial, % (mean ± 1 sd over seeds; n = seeds).\n")
+    add("Reduction 1 − J/J_passive of the best feasible trial, % (bars: mean ± 1 sd over seeds; dots: the seeds; "
+        "n = seeds).\n")
     add("| strategy | " + " | ".join(agents) + " |")
     add("|---|" + "---|" * len(agents))
     for s in strategies:
@@ -219,14 +416,13 @@ def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] 
 
     # -- Table III ----------------------------------------------------------------------------------
     add("## Table III: best strategy-6 parameters per agent\n")
-    s6 = {a: max((c for c in by.get((a, "6"), []) if c.best is not None), key=lambda c: c.best["reward"], default=None)
-          for a in agents}
-    have = [a for a in agents if s6.get(a) is not None]
+    s6 = table_iii_runs(by, agents)
+    have = list(s6)
     if not have:
         add("No feasible strategy-6 trial in the store (strategy 6 not run, or nothing feasible).\n")
     else:
         add("The best feasible strategy-6 trial of each agent over its seeds; each cell lists the agents in the order "
-            f"**{' / '.join(have)}** (the paper's cells are CMA-ES / BO). Reductions: "
+            f"**{' / '.join(have)}** (the paper's order, CMA-ES / BO, then the others). Reductions: "
             + ", ".join(f"{a} {_pct(s6[a].reduction)} % (seed {s6[a].seed})" for a in have) + ".\n")
         add("| parameter | " + " | ".join(f"{p} contact" if p != "flat" else "flat foot" for p in PHASES) + " |")
         add("|---|---|---|---|")
@@ -253,74 +449,46 @@ def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] 
             pass
 
     # -- Fig. 3 -------------------------------------------------------------------------------------
-    met = {k: _mean_sd([c.metabolic_reduction for c in v]) for k, v in by.items()}
+    met_seeds = per_seed(by, lambda c: c.metabolic_reduction)
+    met = {k: v.mean_sd for k, v in met_seeds.items()}
     passive = [c.best.get("passive_metabolic_cost") for c in cells if c.best is not None]
     passive = [p for p in passive if p is not None]
-    _bars(directory / "fig3_metabolic_reduction.png", agents, strategies, met, "metabolic cost reduction [%]",
-          "Fig. 3: metabolic cost E_walking vs passive gait (0 = passive), mean ± 1 sd")
+    seed_bars(directory / "fig3_metabolic_reduction.png", agents, strategies,
+              {k: v.values for k, v in met_seeds.items()}, met, "metabolic cost reduction [%]",
+              "Fig. 3: metabolic cost E_walking vs passive gait (0 = passive), mean ± 1 sd over seeds")
     add("## Fig. 3: metabolic cost reduction per strategy\n")
     add("![Fig. 3](fig3_metabolic_reduction.png)\n")
-    add("1 − E/E_passive of each run's best trial (by torque reward), % (mean ± 1 sd over seeds)"
+    add("1 − E/E_passive of each run's best trial (by torque reward), % (bars: mean ± 1 sd over seeds; dots: the "
+        "seeds; n = seeds)"
         + (f"; passive E_walking = {np.median(passive):.4g} J/kg/m" if passive else "") + ".\n")
     add("| strategy | " + " | ".join(agents) + " |")
     add("|---|" + "---|" * len(agents))
     for s in strategies:
-        add(f"| {s} | " + " | ".join(_pct(*met[(a, s)]) if (a, s) in met else "" for a in agents) + " |")
+        add(f"| {s} | " + " | ".join(f"{_pct(*met[(a, s)])} (n={met_seeds[(a, s)].n})" if (a, s) in met else ""
+                                     for a in agents) + " |")
     add("")
 
     # -- convergence --------------------------------------------------------------------------------
-    fig, axes = _fig(3.2 * min(4, len(strategies)), 3.0 * math.ceil(len(strategies) / 4),
-                     ncols=min(4, len(strategies)), nrows=math.ceil(len(strategies) / 4))
-    for i, s in enumerate(strategies):
-        ax = axes[i // 4, i % 4]
-        for a in agents:
-            runs_ = by.get((a, s), [])
-            if not runs_:
-                continue
-            n = max(c.n for c in runs_)
-            curves = np.full((len(runs_), n), np.nan)
-            for j, c in enumerate(runs_):
-                floored = np.fmax(c.best_so_far, -1.0)  # the passive gait (-1) is always available
-                curves[j, : c.n] = floored
-                curves[j, c.n:] = floored[-1] if c.n else np.nan
-            with np.errstate(all="ignore"), _quiet():
-                m = np.nanmean(curves, axis=0)
-                sd = np.nanstd(curves, axis=0)
-            x = np.arange(1, n + 1)
-            (line,) = ax.plot(x, m, label=a, lw=1.5)
-            ax.fill_between(x, m - sd, m + sd, color=line.get_color(), alpha=0.2, lw=0)
-        ax.axhline(-1.0, color="k", lw=0.6, ls=":")
-        ax.set_title(f"strategy {s}", fontsize=9)
-        ax.set_xlabel("evaluations", fontsize=8)
-        ax.set_ylabel("best-so-far reward", fontsize=8)
-        ax.tick_params(labelsize=7)
-    for j in range(len(strategies), axes.size):
-        axes.flat[j].set_visible(False)
-    axes.flat[0].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(directory / "convergence.png")
+    convergence_figure(directory / "convergence.png", agents, strategies, convergence_curves(by))
     add("## Convergence\n")
-    add("Fixed budget: best feasible reward so far (−J/J_passive; −1 = passive, dotted, also the floor before the "
-        "first feasible trial) against evaluations, mean (line) ± 1 sd (band) over seeds.\n")
+    add("Fixed budget: torque reduction 1 − J/J_passive of the best feasible trial so far, % (the unit of Fig. 2; "
+        "0 = passive, dotted, also the floor before the first feasible trial) against evaluations, mean (line) "
+        "± 1 sd (band) over seeds; the last point is the Fig. 2 value.\n")
     add("![convergence](convergence.png)\n")
-    add("Fixed target: evaluations needed to reach each torque reduction: median over the seeds that reached it "
-        "(reached / seeds).\n")
+    add("Fixed target: for each seed, the first evaluation (1-based) at which its best feasible torque reduction "
+        "so far reaches the target, a seed that never reaches it counting as not reached within its budget; "
+        "the cell is the median over all seeds (`> budget` when half or more did not reach it), with (seeds that "
+        "reached it / seeds). A seed reaches a higher target no earlier than a lower one, so each row never "
+        "decreases from left to right.\n")
     add("| agent | strategy | " + " | ".join(f"{100 * t:g} %" for t in targets) + " |")
     add("|---|---|" + "---|" * len(targets))
     for a in agents:
         for s in strategies:
-            runs_ = by.get((a, s), [])
-            if not runs_:
+            if (a, s) not in reach:
                 continue
-            cols = []
-            for t in targets:
-                need = []
-                for c in runs_:
-                    hit = np.nonzero(np.nan_to_num(c.best_so_far, nan=-np.inf) >= -(1.0 - t))[0]
-                    if hit.size:
-                        need.append(int(hit[0]) + 1)
-                cols.append(f"{int(np.median(need)) if need else '—'} ({len(need)}/{len(runs_)})")
-            add(f"| {a} | {s} | " + " | ".join(cols) + " |")
+            budget = max(c.budget for c in by[(a, s)])
+            cols = [f"{r.median:g}" if math.isfinite(r.median) else f"> {budget}" for r in reach[(a, s)]]
+            add(f"| {a} | {s} | " + " | ".join(f"{m} ({r.reached}/{r.n})" for m, r in zip(cols, reach[(a, s)])) + " |")
     add("")
 
     # -- normalised score ---------------------------------------------------------------------------
@@ -383,30 +551,30 @@ def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] 
 
     # -- time ---------------------------------------------------------------------------------------
     add("## Time: simulation vs optimiser\n")
-    tsim = {a: sum(c.eval_time for c in cells if c.agent == a) for a in agents}
-    tagt = {a: sum(c.agent_time for c in cells if c.agent == a) for a in agents}
-    nev = {a: sum(c.n for c in cells if c.agent == a) for a in agents}
-    fig, axes = _fig(6.0, 3.5)
-    ax = axes[0, 0]
-    x = np.arange(len(agents))
-    sim_each = [1e3 * tsim[a] / max(1, nev[a]) for a in agents]
-    agt_each = [1e3 * tagt[a] / max(1, nev[a]) for a in agents]
-    ax.bar(x, sim_each, 0.6, label="simulation (trial)")
-    ax.bar(x, agt_each, 0.6, bottom=sim_each, label="optimiser (ask + tell)")
-    ax.set_xticks(x, agents, fontsize=8)
-    ax.set_ylabel("time per evaluation [ms]")
-    ax.set_title("simulation vs optimiser time per evaluation", fontsize=10)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(directory / "time.png")
+    split = time_split(cells)
+    time_figure(directory / "time.png", agents, [split[a].per_feasible_ms for a in agents],
+                [split[a].per_infeasible_ms for a in agents], [split[a].optimiser_ms for a in agents],
+                [split[a].n_feasible / split[a].n for a in agents])
     add("![time](time.png)\n")
-    add("Summed over the stored trials (a resumed run's replayed trials keep their first timing).\n")
-    add("| agent | trials | simulation [s] | optimiser [s] | per trial: simulation [ms] | optimiser [ms] | optimiser share |")
-    add("|---|---|---|---|---|---|---|")
-    for a, se, ae in zip(agents, sim_each, agt_each):
-        tot = tsim[a] + tagt[a]
-        add(f"| {a} | {nev[a]} | {tsim[a]:.1f} | {tagt[a]:.1f} | {se:.0f} | {ae:.0f} | "
-            f"{100 * tagt[a] / tot if tot else 0:.0f} % |")
+    add("Simulation time per feasible and per infeasible trial, and the optimiser's own time (ask + tell) per trial, "
+        "summed over the stored trials (a resumed run's replayed trials keep their first timing). An infeasible "
+        "trial that falls stops at the fall, before the remaining steps and the stability check, so it is shorter: "
+        "an agent's mean simulation time per trial mostly says how often its trials are feasible, and its overhead "
+        "is the optimiser column only.\n")
+    add("| agent | trials | feasible | simulation [s] | optimiser [s] | per feasible trial [ms] | "
+        "per infeasible trial [ms] | per trial: simulation [ms] | optimiser [ms] | optimiser share |")
+    add("|---|---|---|---|---|---|---|---|---|---|")
+
+    def ms(v: float) -> str:
+        return f"{v:.0f}" if math.isfinite(v) else "—"
+
+    for a in agents:
+        t = split[a]
+        sim = t.sim_feasible + t.sim_infeasible
+        tot = sim + t.optimiser
+        add(f"| {a} | {t.n} | {t.n_feasible} ({100 * t.n_feasible / t.n:.0f} %) | {sim:.1f} | {t.optimiser:.1f} | "
+            f"{ms(t.per_feasible_ms)} | {ms(t.per_infeasible_ms)} | {ms(1e3 * sim / t.n)} | {ms(t.optimiser_ms)} | "
+            f"{100 * t.optimiser / tot if tot else 0:.0f} % |")
     add("")
 
     # -- provenance ---------------------------------------------------------------------------------
@@ -429,16 +597,32 @@ def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] 
     return path
 
 
-class _quiet:
-    """Silence numpy's 'mean of empty slice' warnings for all-nan columns."""
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m agents.benchmark.report DIR``: write DIR/report.md and print its headline; returns the exit
+    status (2 on a missing or unreadable store, or bad targets)."""
+    from .store import StoreError
 
-    def __enter__(self):
-        import warnings
+    parser = argparse.ArgumentParser(prog="python -m agents.benchmark.report", description=main.__doc__)
+    parser.add_argument("dir", help="a results folder written by exo-gym bench")
+    parser.add_argument("--targets", default=",".join(f"{t:g}" for t in DEFAULT_TARGETS),
+                        help="torque reductions of the fixed-target table (fractions, comma-separated)")
+    args = parser.parse_args(argv)
+    try:
+        targets = tuple(float(t) for t in args.targets.split(","))
+    except ValueError:
+        print(f"{parser.prog}: --targets must be comma-separated numbers, got {args.targets!r}", file=sys.stderr)
+        return 2
+    try:
+        path = write_report(args.dir, targets=targets)
+        cells, store = load_results(args.dir)
+        store.close()
+    except (StoreError, FileNotFoundError, ValueError) as exc:
+        print(f"{parser.prog}: {exc}", file=sys.stderr)
+        return 2
+    print(f"report: {path}")
+    print("\n".join(headline(cells)))
+    return 0
 
-        self._w = warnings.catch_warnings()
-        self._w.__enter__()
-        warnings.simplefilter("ignore", RuntimeWarning)
-        return self
 
-    def __exit__(self, *exc):
-        self._w.__exit__(*exc)
+if __name__ == "__main__":
+    sys.exit(main())
