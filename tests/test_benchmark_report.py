@@ -168,7 +168,7 @@ def test_fixed_target_is_monotone_over_targets(store_dir, tmp_path):
                 assert r.evaluations[j] == first
     assert any(math.isfinite(r.median) for row in table.values() for r in row)
     assert any(0 < r.reached < r.n for row in table.values() for r in row)
-    for bad in ((0.0, 0.1), (0.1, 1.5), (), (math.nan,)):
+    for bad in ((0.0, 0.1), (0.1, 1.5), (), (math.nan,), (True,), ("0.1",)):
         with pytest.raises(ValueError, match="targets"):
             fixed_target(group_runs(cells), bad)
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import math
+import numbers
 import os
 import sys
 import time
@@ -272,7 +273,7 @@ def fixed_target(by: Runs, targets: Sequence[float]) -> dict[tuple[str, str], li
 
     :raises ValueError: a target is not a torque reduction in (0, 1]
     """
-    bad = [t for t in targets if not (isinstance(t, (int, float)) and 0.0 < t <= 1.0)]
+    bad = [t for t in targets if isinstance(t, bool) or not (isinstance(t, numbers.Real) and 0.0 < t <= 1.0)]
     if bad or not targets:
         raise ValueError(f"targets must be torque reductions in (0, 1] (0.1 = 10 %), got {list(targets)!r}")
     return {k: [TargetResult(float(t), np.array([evaluations_to_reach(c, t) for c in runs])) for t in targets]
