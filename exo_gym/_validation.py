@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["boolean", "integer", "one_of", "real", "real_array", "real_pair"]
+__all__ = ["boolean", "integer", "one_of", "real", "real_array", "real_pair", "show"]
 
 _KINDS = {
     "b": "booleans",
@@ -37,7 +37,7 @@ _KINDS = {
 _MAX_NDIM = 32
 
 
-def _show(value: Any) -> str:
+def show(value: Any) -> str:
     """A short repr of a user's value (never fails, never long)."""
     try:
         return reprlib.repr(value)
@@ -64,12 +64,12 @@ def _scalar(name: str, value: Any) -> float:
         value = value[()]
     if not _is_real(value):
         raise TypeError(
-            f"{name} must be a real number (int or float of any numpy kind), got {type(value).__name__} {_show(value)}"
+            f"{name} must be a real number (int or float of any numpy kind), got {type(value).__name__} {show(value)}"
         )
     try:
         return float(value)
     except OverflowError:
-        raise ValueError(f"{name} is too large to be a float: {_show(value)}") from None
+        raise ValueError(f"{name} is too large to be a float: {show(value)}") from None
 
 
 def real(
@@ -97,17 +97,18 @@ def integer(name: str, value: Any, *, low: int | None = None, high: int | None =
     if isinstance(value, np.ndarray) and value.ndim == 0:
         value = value[()]
     if not isinstance(value, (int, np.integer)) or isinstance(value, (bool, np.bool_, np.timedelta64)):
-        raise TypeError(f"{name} must be an integer, got {type(value).__name__} {_show(value)}")
+        raise TypeError(f"{name} must be an integer, got {type(value).__name__} {show(value)}")
     out = int(value)
     if (low is not None and out < low) or (high is not None and out > high):
-        raise ValueError(f"{name} must be an integer in [{low}, {high}], got {_show(out)}")
+        where = f"in [{low}, {high}]" if low is not None and high is not None else f">= {low}" if high is None else f"<= {high}"
+        raise ValueError(f"{name} must be an integer {where}, got {show(out)}")
     return out
 
 
 def boolean(name: str, value: Any) -> bool:
     """A bool (Python or ``numpy.bool_``) as ``bool``; strings, ints and None are refused."""
     if not isinstance(value, (bool, np.bool_)):
-        raise TypeError(f"{name} must be True or False, got {type(value).__name__} {_show(value)}")
+        raise TypeError(f"{name} must be True or False, got {type(value).__name__} {show(value)}")
     return bool(value)
 
 
@@ -116,7 +117,7 @@ def one_of(name: str, value: Any, choices: Sequence[Any]) -> Any:
     for choice in choices:
         if isinstance(value, type(choice)) and isinstance(choice, bool) == isinstance(value, bool) and value == choice:
             return choice
-    raise ValueError(f"{name} must be one of {list(choices)}, got {_show(value)}")
+    raise ValueError(f"{name} must be one of {list(choices)}, got {show(value)}")
 
 
 def real_pair(name: str, value: Any, low: float, high: float) -> tuple[float, float]:
@@ -126,9 +127,9 @@ def real_pair(name: str, value: Any, low: float, high: float) -> tuple[float, fl
     elif isinstance(value, (tuple, list)):
         items = list(value) if len(value) == 2 else None
     else:
-        raise TypeError(f"{name} must be a (low, high) pair of numbers, got {type(value).__name__} {_show(value)}")
+        raise TypeError(f"{name} must be a (low, high) pair of numbers, got {type(value).__name__} {show(value)}")
     if items is None:
-        raise ValueError(f"{name} must be a (low, high) pair of two numbers, got {_show(value)}")
+        raise ValueError(f"{name} must be a (low, high) pair of two numbers, got {show(value)}")
     a = real(f"{name}[0]", items[0], low=low, high=high)
     b = real(f"{name}[1]", items[1], low=low, high=high)
     if a > b:
@@ -150,13 +151,13 @@ def _nested(name: str, value: Any, depth: int) -> Any:
 def _array(name: str, value: Any) -> NDArray[np.float64]:
     """A float64 array of any array-like of real numbers (no shape or finiteness check)."""
     if isinstance(value, (str, bytes, bytearray)):
-        raise TypeError(f"{name} must be an array of real numbers, got a {type(value).__name__} {_show(value)}")
+        raise TypeError(f"{name} must be an array of real numbers, got a {type(value).__name__} {show(value)}")
     if isinstance(value, (list, tuple)):
         nested = _nested(name, value, 0)
         try:
             return np.asarray(nested, dtype=np.float64)
         except ValueError:
-            raise ValueError(f"{name} is ragged (its rows differ in length): {_show(value)}") from None
+            raise ValueError(f"{name} is ragged (its rows differ in length): {show(value)}") from None
     if _is_real(value):
         return np.asarray(_scalar(name, value), dtype=np.float64)
     if not isinstance(value, np.ndarray) and not (hasattr(value, "__array__") or hasattr(value, "__array_interface__")):

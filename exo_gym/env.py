@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -11,18 +12,21 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from numpy.typing import NDArray
 
+from ._validation import boolean, integer, one_of, real, real_array, real_pair
 from .dynamics import points
 from .gait import GaitNotFoundError, nominal_gait
 from .model import BipedParams, HumanGains
 from .simulation import SimOptions
 from .strategies import Strategy, get_strategy
-from .trial import SATURATION, TrialResult, evaluate
+from .trial import MAX_STEPS, SATURATION, TrialResult, evaluate
 
-__all__ = ["TASK_RANGES", "EnergyShapingEnv", "Task"]
+__all__ = ["MAX_NOISE", "TASK_RANGES", "EnergyShapingEnv", "Task", "noisy_cost"]
 
 #: The task variables and the range each may be sampled from (``task_distribution``).
 TASK_RANGES = {"slope": (0.08, 0.105), "mass_scale": (0.7, 1.4), "leg_scale": (0.85, 1.15)}
 _DEFAULT_TASK = {"slope": 0.095, "mass_scale": 1.0, "leg_scale": 1.0}
+#: ``noise`` must lie in [0, MAX_NOISE): a relative std of the measured cost of 50 % or more is no measurement.
+MAX_NOISE = 0.5
 
 
 class Task:
@@ -36,7 +40,7 @@ class Task:
     def __init__(self, slope: float = 0.095, mass_scale: float = 1.0, leg_scale: float = 1.0) -> None:
         for name, value in (("slope", slope), ("mass_scale", mass_scale), ("leg_scale", leg_scale)):
             lo, hi = TASK_RANGES[name]
-            if not (isinstance(value, (int, float, np.floating)) and math.isfinite(value) and lo <= value <= hi):
+            if not lo <= real(name, value) <= hi:
                 raise ValueError(f"{name} must be a number in [{lo}, {hi}] (the supported tasks), got {value!r}")
         self.slope, self.mass_scale, self.leg_scale = float(slope), float(mass_scale), float(leg_scale)
         self.params = BipedParams().scaled(self.mass_scale, self.leg_scale).replace(slope=self.slope)
@@ -52,6 +56,14 @@ class Task:
 
     def __repr__(self) -> str:
         return f"Task(slope={self.slope}, mass_scale={self.mass_scale}, leg_scale={self.leg_scale})"
+
+
+def noisy_cost(cost: float, rel_std: float, rng: np.random.Generator) -> float:
+    """One measurement of ``cost`` > 0 with multiplicative log-normal noise of mean ``cost`` and relative
+    standard deviation ``rel_std``: ``cost * exp(s z - s^2 / 2)``, ``s^2 = log(1 + rel_std^2)``, z ~ N(0, 1).
+    A measured cost is never negative, so a noisy reward never rises above 0."""
+    s2 = math.log1p(rel_std * rel_std)
+    return float(cost * math.exp(math.sqrt(s2) * rng.standard_normal() - 0.5 * s2))
 
 
 class EnergyShapingEnv(gym.Env):
@@ -131,19 +143,13 @@ class EnergyShapingEnv(gym.Env):
         self.strategy = get_strategy(strategy)
         if self.strategy.dim == 0:
             raise ValueError(f"strategy {self.strategy.name} has no free parameters: evaluate it with exo_gym.trial.evaluate")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        if not (isinstance(noise, (int, float)) and math.isfinite(noise) and noise >= 0):
-            raise ValueError(f"noise must be a finite relative std >= 0, got {noise!r}")
-        if not isinstance(n_steps, (int, np.integer)) or n_steps < 1:
-            raise ValueError(f"n_steps must be a positive integer, got {n_steps!r}")
-        self.render_mode = render_mode
-        self.n_steps = int(n_steps)
-        self.u_max = float(u_max)
-        self.max_saturation_share = float(max_saturation_share)
-        self.noise = float(noise)
-        self.warm_start = bool(warm_start)
-        self.stability = bool(stability)
+        self.render_mode = one_of("render_mode", render_mode, [*self.metadata["render_modes"], None])
+        self.n_steps = integer("n_steps", n_steps, low=1, high=MAX_STEPS)
+        self.u_max = real("u_max", u_max, low=0.0, low_open=True)
+        self.max_saturation_share = real("max_saturation_share", max_saturation_share, low=0.0, high=1.0)
+        self.noise = real("noise", noise, low=0.0, high=MAX_NOISE, high_open=True)
+        self.warm_start = boolean("warm_start", warm_start)
+        self.stability = boolean("stability", stability)
         self.task_ranges = self._ranges(task_distribution)
         self.task = Task(slope, mass_scale, leg_scale)
         self.options = SimOptions(u_max=self.u_max)
@@ -161,19 +167,17 @@ class EnergyShapingEnv(gym.Env):
     def _ranges(dist: str | dict[str, tuple[float, float]] | None) -> dict[str, tuple[float, float]] | None:
         if dist is None:
             return None
-        if dist == "uniform":
+        if isinstance(dist, str) and dist == "uniform":
             return dict(TASK_RANGES)
-        if not isinstance(dist, dict) or not dist:
+        if not isinstance(dist, (str, Mapping)):
+            raise TypeError(f"task_distribution must be None, 'uniform' or a dict {{name: (low, high)}}, got {type(dist).__name__}")
+        if isinstance(dist, str) or not dist:
             raise ValueError(f"task_distribution must be None, 'uniform' or a dict {{name: (low, high)}}, got {dist!r}")
         out = {}
         for name, rng in dist.items():
-            if name not in TASK_RANGES:
-                raise ValueError(f"unknown task variable {name!r}; known: {sorted(TASK_RANGES)}")
-            lo, hi = (float(v) for v in rng)
-            a, b = TASK_RANGES[name]
-            if not (a <= lo <= hi <= b):
-                raise ValueError(f"task_distribution[{name!r}] must lie within [{a}, {b}], got {(lo, hi)}")
-            out[name] = (lo, hi)
+            if not isinstance(name, str) or name not in TASK_RANGES:
+                raise ValueError(f"unknown task variable {name!r} in task_distribution; known: {sorted(TASK_RANGES)}")
+            out[name] = real_pair(f"task_distribution[{name!r}]", rng, *TASK_RANGES[name])
         return out
 
     def _set_task(self, task: Task) -> None:
@@ -190,7 +194,7 @@ class EnergyShapingEnv(gym.Env):
     # -- Gymnasium API ------------------------------------------------------------------------
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
+        super().reset(seed=None if seed is None else integer("seed", seed, low=0))
         if seed is not None:
             self._start = None
         if self.task_ranges is not None:
@@ -207,11 +211,7 @@ class EnergyShapingEnv(gym.Env):
     def step(self, action):
         if self._needs_reset:
             raise RuntimeError("one trial per episode: call reset() before step()")
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != self.action_space.shape:
-            raise ValueError(f"action must have shape {self.action_space.shape} for strategy {self.strategy.name}, got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action must be finite, got {a.tolist()}")
+        a = real_array("action", action, self.action_space.shape)
         clipped = bool(np.any(np.abs(a) > 1.0))
         x = self.strategy.from_unit(np.clip(a, -1.0, 1.0))
         reward, info = self._run(x)
@@ -223,7 +223,7 @@ class EnergyShapingEnv(gym.Env):
 
     def action_to_params(self, action) -> NDArray[np.float64]:
         """Physical parameters (d,) of an action in [-1, 1]^d."""
-        return self.strategy.from_unit(np.asarray(action, dtype=np.float64))
+        return self.strategy.from_unit(real_array("action", action, self.action_space.shape))
 
     def params_to_action(self, x) -> NDArray[np.float32]:
         """The action in [-1, 1]^d of physical parameters x."""
@@ -244,7 +244,7 @@ class EnergyShapingEnv(gym.Env):
         measured = r.cost
         reward = r.score
         if r.feasible and self.noise > 0:
-            measured = float(r.cost * (1.0 + self.noise * self.np_random.standard_normal()))
+            measured = noisy_cost(r.cost, self.noise, self.np_random)
             reward = -measured / r.passive_cost
         if self.warm_start and r.feasible:
             self._start = r.final_state.copy()

@@ -33,6 +33,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._validation import real_array, show
 from .model import PHASES
 from .shaping import INERTIA_KINDS, ShapingParams
 
@@ -144,8 +145,9 @@ class Strategy:
     # -- conversions ----------------------------------------------------------------------------
 
     def check(self, x: ArrayLike) -> NDArray[np.float64]:
-        """x as a float64 vector, or a ValueError naming what is wrong (shape, NaN, bounds)."""
-        arr = np.asarray(x, dtype=np.float64)
+        """x as a float64 vector, or a ValueError naming what is wrong (shape, NaN, bounds); a TypeError
+        for entries that are not real numbers (strings, bools, complex, ...)."""
+        arr = real_array("x", x, finite=False)
         if arr.ndim != 1 or arr.shape[0] != self.dim:
             raise ValueError(f"strategy {self.name} takes {self.dim} parameters {list(self.names)}, got shape {arr.shape}")
         if not np.all(np.isfinite(arr)):
@@ -222,7 +224,7 @@ class Strategy:
 
     def from_unit(self, a: ArrayLike) -> NDArray[np.float64]:
         """The inverse of :meth:`to_unit` (a in [-1, 1], clipped against round-off at the ends)."""
-        a = np.asarray(a, dtype=np.float64)
+        a = real_array("a", a, finite=False)
         if a.shape != (self.dim,):
             raise ValueError(f"strategy {self.name} takes {self.dim} values in [-1, 1], got shape {a.shape}")
         if not np.all(np.isfinite(a)):
@@ -282,8 +284,10 @@ def get_strategy(strategy: Strategy | str | int) -> Strategy:
     """A Strategy by itself, its name or its number in Table II."""
     if isinstance(strategy, Strategy):
         return strategy
-    if isinstance(strategy, (int, np.integer)) and not isinstance(strategy, bool):
-        strategy = str(int(strategy))
-    if isinstance(strategy, str) and strategy in STRATEGIES:
+    if isinstance(strategy, (int, np.integer)) and not isinstance(strategy, (bool, np.timedelta64)):
+        key = str(int(strategy)) if abs(strategy) < 10**9 else None
+        if key in STRATEGIES:
+            return STRATEGIES[key]
+    elif isinstance(strategy, str) and strategy in STRATEGIES:
         return STRATEGIES[strategy]
-    raise ValueError(f"unknown strategy {strategy!r}; known: {sorted(STRATEGIES)}")
+    raise ValueError(f"unknown strategy {show(strategy)}; known: {sorted(STRATEGIES)}")

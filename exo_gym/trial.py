@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._validation import boolean, integer, real
 from .dynamics import mass_matrix
 from .gait import nominal_gait, poincare_jacobian, step_length
 from .metabolic import MetabolicCost, metabolic_cost
@@ -39,10 +40,12 @@ from .shaping import ShapingParams
 from .simulation import NOT_PD, SimOptions, StepResult, simulate_step, state_to_reduced
 from .strategies import Strategy, get_strategy
 
-__all__ = ["SATURATION", "TrialResult", "evaluate", "passive_trial"]
+__all__ = ["MAX_STEPS", "SATURATION", "TrialResult", "evaluate", "passive_trial"]
 
 #: The paper's exoskeleton torque bound per joint [N m].
 SATURATION = 50.0
+#: The most steps one trial may walk (``n_steps``): 100 steps take about half a second; the paper walks 10.
+MAX_STEPS = 100
 
 @dataclass(frozen=True, eq=False)
 class TrialResult:
@@ -216,7 +219,8 @@ def evaluate(
         |u| < sat: 0); more is infeasible
     :param stability: run the Poincaré stability check (12 extra steps)
     :param options: integrator options (``u_max`` and ``record`` are set here)
-    :raises ValueError: for invalid input (shape, NaN, out of bounds, unknown strategy) only
+    :raises ValueError: for invalid values (shape, NaN, out of bounds, unknown strategy), TypeError for
+        arguments of the wrong kind (a string or bool for a number, ...); never for a bad outcome
     """
     t_start = time.perf_counter()
     strategy = get_strategy(strategy)
@@ -224,12 +228,10 @@ def evaluate(
     shaping = strategy.to_shaping(x)
     params = BipedParams() if params is None else params
     gains = HumanGains() if gains is None else gains
-    if not isinstance(n_steps, (int, np.integer)) or n_steps < 1:
-        raise ValueError(f"n_steps must be a positive integer, got {n_steps!r}")
-    if not (u_max > 0):
-        raise ValueError(f"u_max must be > 0 [N m], got {u_max!r}")
-    if not (0.0 <= max_saturation_share <= 1.0):
-        raise ValueError(f"max_saturation_share must be in [0, 1], got {max_saturation_share!r}")
+    n_steps = integer("n_steps", n_steps, low=1, high=MAX_STEPS)
+    u_max = real("u_max", u_max, low=0.0, low_open=True)
+    max_saturation_share = real("max_saturation_share", max_saturation_share, low=0.0, high=1.0)
+    stability = boolean("stability", stability)
     base = SimOptions() if options is None else options
     fast = dataclasses.replace(base, u_max=float(u_max), record=False)
     recorded = dataclasses.replace(base, u_max=float(u_max), record=True)
