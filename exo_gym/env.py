@@ -76,8 +76,11 @@ class EnergyShapingEnv(gym.Env):
     ## Action space
     ``Box(-1, 1, (d,), float32)``, ``d`` = the strategy's number of free parameters (24 for strategy
     6), mapped affinely to their physical bounds (k in [0.75, 1.25], mu in [0.4, 1.6]);
-    ``action_to_params`` gives the physical values, ``evaluate_params`` takes them directly. Actions
-    outside [-1, 1] are clipped (``info["action_clipped"]``); NaN or a wrong shape raises ValueError.
+    ``action_to_params`` gives the physical values, ``evaluate_params`` takes them directly. An action
+    is an array, list or tuple of real numbers of any numpy kind (a number if ``d`` is 1); finite
+    actions outside [-1, 1] are clipped (``info["action_clipped"]``). Anything else raises before the
+    trial: TypeError for the wrong kind (strings, bools, complex, dicts, generators, object, datetime or
+    structured arrays), ValueError for NaN/inf, ints too large for a float or a wrong shape.
     Strategy 1 has no free parameter and cannot be an environment.
 
     ## Observation space
@@ -87,8 +90,10 @@ class EnergyShapingEnv(gym.Env):
     ## Rewards
     ``-J / J_passive`` for a feasible trial (the passive gait scores -1, a 30 % torque reduction
     -0.7). An infeasible trial (fell, unstable, M~ not positive definite, saturated) gets the graded
-    penalty of :func:`exo_gym.trial.evaluate`, below -1. With ``noise > 0`` the cost is measured with
-    relative Gaussian noise drawn from ``self.np_random`` (a human-in-the-loop experiment).
+    penalty of :func:`exo_gym.trial.evaluate`, below -1. With ``noise > 0`` a feasible trial's cost is
+    measured with log-normal noise of relative std ``noise`` drawn from ``self.np_random`` (a
+    human-in-the-loop experiment, :func:`noisy_cost`): the measured cost stays positive, so the reward
+    stays negative.
 
     ## Episode end
     After one step: ``terminated=True``, ``truncated=False``. Step again only after ``reset``.
@@ -113,7 +118,12 @@ class EnergyShapingEnv(gym.Env):
       ``self.np_random`` and finds (and caches) its nominal gait
     * ``warm_start``: each trial starts from the last feasible trial's converged state
       (Algorithms 1 and 2) instead of the nominal gait; ``reset(seed=...)`` clears it
-    * ``noise``: relative standard deviation of the cost measurement
+    * ``n_steps``: steps walked per trial, an integer in [1, :data:`~exo_gym.trial.MAX_STEPS`] (100)
+    * ``noise``: relative standard deviation of the cost measurement, a real in [0, :data:`MAX_NOISE`)
+    * ``max_saturation_share``: in [0, 1]; ``warm_start``, ``stability``: bools (``numpy.bool_`` too)
+
+    Every argument is checked here, so ``gym.make`` raises (TypeError for the wrong kind, ValueError
+    for the wrong value, naming the argument) instead of the first step. Reals may be of any numpy kind.
 
     ## Version History
     * v0: initial release
@@ -169,10 +179,11 @@ class EnergyShapingEnv(gym.Env):
             return None
         if isinstance(dist, str) and dist == "uniform":
             return dict(TASK_RANGES)
+        expected = "task_distribution must be None, 'uniform' or a dict {name: (low, high)}"
         if not isinstance(dist, (str, Mapping)):
-            raise TypeError(f"task_distribution must be None, 'uniform' or a dict {{name: (low, high)}}, got {type(dist).__name__}")
+            raise TypeError(f"{expected}, got {type(dist).__name__}")
         if isinstance(dist, str) or not dist:
-            raise ValueError(f"task_distribution must be None, 'uniform' or a dict {{name: (low, high)}}, got {dist!r}")
+            raise ValueError(f"{expected}, got {dist!r}")
         out = {}
         for name, rng in dist.items():
             if not isinstance(name, str) or name not in TASK_RANGES:

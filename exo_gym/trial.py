@@ -44,7 +44,7 @@ __all__ = ["MAX_STEPS", "SATURATION", "TrialResult", "evaluate", "passive_trial"
 
 #: The paper's exoskeleton torque bound per joint [N m].
 SATURATION = 50.0
-#: The most steps one trial may walk (``n_steps``): 100 steps take about half a second; the paper walks 10.
+#: The most steps one trial may walk (``n_steps``): ten times the paper's 10 (a trial's time grows with its steps).
 MAX_STEPS = 100
 
 @dataclass(frozen=True, eq=False)
