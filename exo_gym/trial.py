@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validation import boolean, integer, real
+from ._validation import boolean, integer, real, real_array
 from .dynamics import mass_matrix
 from .gait import nominal_gait, poincare_jacobian, step_length
 from .metabolic import MetabolicCost, metabolic_cost
@@ -236,7 +236,7 @@ def evaluate(
     fast = dataclasses.replace(base, u_max=float(u_max), record=False)
     recorded = dataclasses.replace(base, u_max=float(u_max), record=True)
     passive, passive_joint, passive_metabolic = passive_trial(params, gains, n_steps, fast)
-    x0 = nominal_gait(params, gains).state if start is None else np.asarray(start, dtype=np.float64)
+    x0 = nominal_gait(params, gains).state if start is None else real_array("start", start, finite=False)
     state_to_reduced(x0)  # validates the start state (shape, finite)
 
     common = {

@@ -264,3 +264,16 @@ def test_noise_never_gives_a_positive_reward_at_the_largest_allowed_noise(monkey
     np.testing.assert_allclose(rewards_arr, -measured_arr / trial.passive_cost)
     # the old additive model, cost * (1 + noise * z), would have gone negative in about 2 % of these steps
     assert np.std(measured_arr / trial.cost) == pytest.approx(noise, rel=0.1)
+
+
+def test_evaluate_refuses_parameters_and_start_states_that_are_not_real_numbers():
+    with pytest.raises(TypeError, match=r"^x\[1\] must be a real number"):
+        evaluate(2, [1.0, True])
+    with pytest.raises(TypeError, match="^x must hold real numbers"):
+        evaluate(2, np.array([1.0 + 0j, 1.0]))
+    with pytest.raises(TypeError, match="^start must hold real numbers"):
+        evaluate(2, start=np.array(["0"] * 16))
+    with pytest.raises(TypeError, match="^stability must be True or False"):
+        evaluate(2, stability="False")
+    with pytest.raises(ValueError, match=r"^n_steps must be an integer in \[1, 100\]"):
+        evaluate(2, n_steps=MAX_STEPS + 1)
