@@ -1,28 +1,38 @@
 """Walk the nominal gait with a hand-written exoskeleton torque and compare the human's effort.
 
-Run: python examples/walk_with_exo_torque.py   (about 2 s after the first compile)
+Run: python examples/walk_with_exo_torque.py [--steps N] [--stiffness K]   (about 2 s after the first compile)
 """
+
+import argparse
+from functools import partial
 
 import numpy as np
 
 from exo_gym import JOINTS, BipedParams, SimOptions, nominal_gait, walk
 
 
-def knee_assist(q: np.ndarray, dq: np.ndarray, phase: str) -> np.ndarray:
-    """A small virtual spring at the stance knee during flat foot [N m]; nothing elsewhere."""
+def knee_assist(q: np.ndarray, dq: np.ndarray, phase: str, stiffness: float = 60.0) -> np.ndarray:
+    """A small virtual spring [N m/rad] at the stance knee during flat foot [N m]; nothing elsewhere."""
     u = np.zeros(5)
     if phase == "flat":
-        u[1] = -60.0 * (q[4] + 0.06)
+        u[1] = -stiffness * (q[4] + 0.06)
     return u
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=10, help="walking steps per walk (default 10)")
+    parser.add_argument("--stiffness", type=float, default=60.0,
+                        help="the knee spring's stiffness [N m/rad] (default 60)")
+    args = parser.parse_args()
+    if args.steps < 1:
+        parser.error(f"--steps must be >= 1, got {args.steps}")
     params = BipedParams()
     gait = nominal_gait(params)
     print("passive gait:", gait.summary())
     options = SimOptions(u_max=50.0)
-    for name, exo in (("passive", None), ("knee assist", knee_assist)):
-        w = walk(gait.state, 10, params, exo=exo, options=options)
+    for name, exo in (("passive", None), ("knee assist", partial(knee_assist, stiffness=args.stiffness))):
+        w = walk(gait.state, args.steps, params, exo=exo, options=options)
         last = w.steps[-1]
         if not w.ok:
             print(f"{name:12s}: fell after {w.n_completed} steps ({w.reason})")

@@ -101,7 +101,9 @@ def test_presets_and_argument_parsing():
     assert paper == PRESETS["paper"] and len(paper.seeds) == 6 and len(paper.cells()) == 3 * 7 * 6
     mod = config_from_args(parser.parse_args(["bench", "--quick", "--budget", "5", "--agents", "cmaes", "--out", "x"]))
     assert (mod.budget, mod.agents, mod.strategies) == (5, ("cmaes",), ("3", "6"))
-    assert main(["bench", "--agents", "nope", "--strategies", "3", "--out", "x"]) == 2
+    with pytest.raises(SystemExit) as exit_info:  # an argparse error: usage and the message, status 2
+        main(["bench", "--agents", "nope", "--strategies", "3", "--out", "x"])
+    assert exit_info.value.code == 2
 
 
 def test_console_entry_point_lists_the_subcommands():

@@ -69,6 +69,7 @@ def test_cell_settings_cannot_change_silently(tmp_path):
         (cid,) = _cells(store, 1)
         assert store.ensure_cell(agent="a0", strategy="3", seed=0, budget=2 * N_ROWS, agent_kwargs={}, env_kwargs={},
                                  env_id="x", run_id=None) == cid  # a larger budget extends the cell
+        store.add_evaluation(_row(cid, 0))  # a cell with trials keeps its settings (one without may change them)
         with pytest.raises(ValueError, match="other settings"):
             store.ensure_cell(agent="a0", strategy="3", seed=0, budget=N_ROWS, agent_kwargs={"popsize": 4},
                               env_kwargs={}, env_id="x", run_id=None)

@@ -1,11 +1,11 @@
-"""``exo-gym``: the benchmark's command line (``bench``, ``report``, ``normative``).
+"""exo-gym: the benchmark's command line (bench, report, normative).
 
     exo-gym bench --quick --out results && exo-gym report results
     exo-gym bench --agents cmaes,bo,ppo,random --strategies 2-8 --seeds 6 --budget 150 --workers 2 --out DIR
     exo-gym bench --preset paper --scheduler tcp://host:8786 --out DIR      # on a Dask cluster
     exo-gym report DIR                                                     # DIR/report.md and PNG figures
 
-A ``bench`` that was killed resumes where it stopped when run again with the same ``--out``.
+A bench that was killed or interrupted resumes where it stopped when run again with the same --out.
 """
 
 from __future__ import annotations
@@ -13,13 +13,50 @@ from __future__ import annotations
 import argparse
 import json
 import shlex
+import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
-from .config import PRESETS, BenchConfig, parse_list, parse_seeds, parse_strategies
+from .config import PRESETS, BenchConfig, parse_list, parse_seeds, parse_strategies, parse_targets
 from .normative_cmd import add_parser as add_normative_parser
 
 __all__ = ["main"]
+
+
+def _arg_type(parse: Callable[[str], Any], name: str) -> Callable[[str], Any]:
+    """An argparse ``type=``: ``parse``'s ValueError becomes an ArgumentTypeError (argparse names the flag)."""
+
+    def convert(text: str) -> Any:
+        try:
+            return parse(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"{exc} (in {text!r})" if repr(text) not in str(exc) else str(exc)) from None
+
+    convert.__name__ = name
+    return convert
+
+
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise ValueError(f"{text!r} is not an integer") from None
+    if n < 1:
+        raise ValueError(f"{text!r}: must be an integer >= 1")
+    return n
+
+
+def _agent_names(text: str) -> tuple[str, ...]:
+    import agents
+
+    names = parse_list(text)
+    unknown = [a for a in names if a not in agents.available()]
+    if unknown:
+        raise ValueError(f"unknown agents {unknown}; known agents: {', '.join(agents.available())}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"agents repeated in {text!r}")
+    return names
 
 
 def _json_dict(text: str) -> dict:
@@ -42,29 +79,45 @@ def _add_bench_parser(subparsers) -> None:
     p.add_argument("--preset", choices=sorted(PRESETS), default=None,
                    help="quick: the README's few-minute job; paper: the full reproduction (§IV-C)")
     p.add_argument("--quick", action="store_true", help="same as --preset quick")
-    p.add_argument("--agents", default=None, help="comma-separated agent names (agents.available())")
-    p.add_argument("--strategies", default=None, help='Table II strategies, e.g. "2-8" or "3,6"')
-    p.add_argument("--seeds", default=None, help='number of seeds (6 = seeds 0..5) or a list/range "0-5", "3,7"')
-    p.add_argument("--budget", type=int, default=None, help="walking trials per run")
-    p.add_argument("--workers", type=int, default=None, help="local worker processes (default: CPU count)")
+    p.add_argument("--agents", type=_arg_type(_agent_names, "agents"), default=None,
+                   help="comma-separated agent names (agents.available())")
+    p.add_argument("--strategies", type=_arg_type(parse_strategies, "strategies"), default=None,
+                   help='Table II strategies, e.g. "2-8" or "3,6"')
+    p.add_argument("--seeds", type=_arg_type(parse_seeds, "seeds"), default=None,
+                   help='number of seeds (6 = seeds 0..5) or a list/range of seeds >= 0, "0-5", "3,7"')
+    p.add_argument("--budget", type=_arg_type(_positive_int, "budget"), default=None,
+                   help="walking trials per run. A rerun may raise it (the stored runs are extended) but not lower "
+                   "it below the trials a run already holds: that is refused (use another --out)")
+    p.add_argument("--workers", type=_arg_type(_positive_int, "workers"), default=None,
+                   help="local worker processes (default: CPU count)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address tcp://host:port (instead of local workers)")
-    p.add_argument("--out", required=True, help="results folder (created; its store is resumed if it exists)")
+    p.add_argument("--out", required=True,
+                   help="results folder (created; its store is resumed if it exists). One bench at a time per "
+                   "folder: a second one exits saying which process holds it")
     p.add_argument("--env-kwargs", type=_json_dict, default=None,
-                   help='JSON keyword arguments of gym.make, e.g. \'{"n_steps": 6}\'')
+                   help='JSON keyword arguments of gym.make, e.g. \'{"n_steps": 6}\' (checked against the env '
+                   'before anything runs)')
     p.add_argument("--agent-kwargs", type=_json_dict, default=None,
-                   help='JSON {agent: {kwarg: value}}, e.g. \'{"cmaes": {"popsize": 8}}\'')
+                   help='JSON {agent: {kwarg: value}}, e.g. \'{"cmaes": {"popsize": 8}}\' (checked against each '
+                   'agent before anything runs; a run holding no trials may be rerun with other settings)')
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--report", action="store_true", help="write the report into --out afterwards")
+    p.epilog = ("Ctrl-C (SIGINT) or SIGTERM stops the workers at once and marks the invocation 'interrupted'; "
+                "run the same command again to resume.")
     p.set_defaults(func=_bench)
 
 
 def _add_report_parser(subparsers) -> None:
     p = subparsers.add_parser("report", help="write DIR/report.md and PNG figures from DIR's store",
                               description="Markdown report (Fig. 2, Table III, Fig. 3, convergence, normalised "
-                              "score, rank-sum tests, time) with PNG figures, written into DIR.")
+                              "score, rank-sum tests, time) with PNG figures, written into DIR (or --report-out). "
+                              "The store is only read, so it may be on a read-only folder or filesystem.")
     p.add_argument("dir", help="a results folder written by exo-gym bench")
-    p.add_argument("--targets", default="0.05,0.1,0.2,0.3",
-                   help="torque reductions of the fixed-target table (fractions, comma-separated)")
+    p.add_argument("--targets", type=_arg_type(parse_targets, "targets"), default=(0.05, 0.1, 0.2, 0.3),
+                   help="torque reductions of the fixed-target table (fractions in (0, 1], comma-separated; "
+                   "default 0.05,0.1,0.2,0.3)")
+    p.add_argument("--report-out", default=None, metavar="FOLDER",
+                   help="write report.md and the figures into FOLDER instead of DIR (created)")
     p.set_defaults(func=_report)
 
 
@@ -76,11 +129,11 @@ def config_from_args(args: argparse.Namespace) -> BenchConfig:
     base = PRESETS[preset] if preset else PRESETS["paper"].replace(preset=None)
     changes: dict = {}
     if args.agents is not None:
-        changes["agents"] = parse_list(args.agents)
+        changes["agents"] = tuple(args.agents)
     if args.strategies is not None:
-        changes["strategies"] = parse_strategies(args.strategies)
+        changes["strategies"] = tuple(args.strategies)
     if args.seeds is not None:
-        changes["seeds"] = parse_seeds(args.seeds)
+        changes["seeds"] = tuple(args.seeds)
     if args.budget is not None:
         changes["budget"] = args.budget
     if args.env_kwargs is not None:
@@ -94,64 +147,82 @@ def config_from_args(args: argparse.Namespace) -> BenchConfig:
     return base.replace(**changes)
 
 
-def _bench(args: argparse.Namespace) -> int:
-    import agents
+def _raise_interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt(signal.Signals(signum).name)
 
+
+def _bench(args: argparse.Namespace) -> int:
     from .runner import run_benchmark
     from .store import StoreError
 
     try:
         config = config_from_args(args)
-        unknown = [a for a in config.agents if a not in agents.available()]
-        if unknown:
-            raise ValueError(f"unknown agents {unknown}; known agents: {', '.join(agents.available())}")
     except ValueError as exc:
         print(f"exo-gym bench: {exc}", file=sys.stderr)
-        return 2
-    if args.workers is not None and args.workers < 1:
-        print("exo-gym bench: --workers must be >= 1", file=sys.stderr)
         return 2
     n_cells = len(config.agents) * len(config.strategies) * len(config.seeds)
     where = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.workers or 'all CPU'} local workers"
     print(f"exo-gym bench: {n_cells} runs ({', '.join(config.agents)} x strategies {','.join(config.strategies)} x "
           f"{len(config.seeds)} seeds) of {config.budget} trials on {where} -> {args.out}", flush=True)
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)  # SIGTERM stops the bench like Ctrl-C
     try:
         summary = run_benchmark(config, args.out, workers=args.workers, scheduler=args.scheduler,
                                 progress=not args.no_progress, command=shlex.join(["exo-gym", *sys.argv[1:]]))
-    except StoreError as exc:
-        print(f"exo-gym bench: {exc}", file=sys.stderr)
-        return 2
-    except ValueError as exc:
+    except (StoreError, ValueError) as exc:
         print(f"exo-gym bench: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("exo-gym bench: interrupted; run the same command again to resume", file=sys.stderr)
         return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     print(f"{summary.n_done}/{summary.n_cells} runs done ({summary.n_already_done} were already done), "
           f"{summary.n_new_evaluations} new trials, {summary.n_replayed} replayed from the store, "
           f"{summary.wall_time:.1f} s wall time")
     for label, error in summary.failed:
         print(f"  failed: {label}: {error}", file=sys.stderr)
     if args.report:
-        from .report import write_report
-
-        path = write_report(args.out)
-        print(f"report: {path}")
+        status = _write_report(args.out, None, (0.05, 0.1, 0.2, 0.3), "bench")
+        if status:
+            return status
     return 0 if summary.status == "done" else 1
 
 
-def _report(args: argparse.Namespace) -> int:
+def _write_report(directory: str, out: str | None, targets: Sequence[float], command: str) -> int:
+    from pathlib import Path
+
     from .report import write_report
     from .store import StoreError
 
+    folder = Path(out if out is not None else directory)
     try:
-        targets = tuple(float(t) for t in parse_list(args.targets))
-        path = write_report(args.dir, targets=targets)
+        if out is None and not folder.is_dir():  # no results folder: write_report says so
+            raise FileNotFoundError(f"no benchmark store at {folder} (run `exo-gym bench --out {folder}` first)")
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / ".exo-gym-write-test"
+        probe.touch()
+        probe.unlink()
+    except FileNotFoundError as exc:
+        print(f"exo-gym {command}: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        hint = "" if out is not None else "; pass --report-out FOLDER to write it elsewhere"
+        print(f"exo-gym {command}: cannot write report.md into {folder}: {exc.strerror or exc}{hint}", file=sys.stderr)
+        return 2
+    try:
+        path = write_report(directory, targets=targets, out=folder)
     except (StoreError, FileNotFoundError, ValueError) as exc:
-        print(f"exo-gym report: {exc}", file=sys.stderr)
+        print(f"exo-gym {command}: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"exo-gym {command}: cannot write the report into {folder}: {exc.strerror or exc}", file=sys.stderr)
         return 2
     print(f"report: {path}")
     return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    return _write_report(args.dir, args.report_out, args.targets, "report")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -8,7 +8,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["ENV_ID", "PRESETS", "BenchConfig", "CellSpec", "parse_list", "parse_seeds", "parse_strategies"]
+__all__ = ["ENV_ID", "PRESETS", "BenchConfig", "CellSpec", "parse_list", "parse_seeds", "parse_strategies",
+           "parse_targets"]
 
 ENV_ID = "exo_gym/EnergyShaping-v0"
 
@@ -112,36 +113,53 @@ def parse_list(text: str) -> tuple[str, ...]:
     return items
 
 
-def _ranges(text: str) -> list[int]:
+def _int(token: str, what: str) -> int:
+    try:
+        return int(token)
+    except ValueError:
+        raise ValueError(f"{token!r} is not {what}") from None
+
+
+def _ranges(text: str, what: str) -> list[int]:
+    """``"0-2,5"`` -> [0, 1, 2, 5]; every token a non-negative integer or a range ``a-b`` with a <= b."""
     out: list[int] = []
     for part in parse_list(text):
+        if part.startswith("-"):
+            raise ValueError(f"{part!r}: {what}s are integers >= 0")
         if "-" in part:
             lo, _, hi = part.partition("-")
-            a, b = int(lo), int(hi)
+            a, b = _int(lo.strip(), f"a {what} (in range {part!r})"), _int(hi.strip(), f"a {what} (in range {part!r})")
             if b < a:
                 raise ValueError(f"empty range {part!r}")
             out.extend(range(a, b + 1))
         else:
-            out.append(int(part))
+            out.append(_int(part, f"a {what} (an integer >= 0)"))
     return out
 
 
 def parse_strategies(text: str) -> tuple[str, ...]:
-    """``"2-8"``, ``"3,6"`` or ``"2-4,6"`` -> strategy names; each must be registered and have parameters."""
+    """``"2-8"``, ``"3,6"`` or ``"2-4,6"`` -> strategy names; each must be registered and have parameters.
+
+    :raises ValueError: a token is not a registered strategy or has no free parameters (the message names it)
+    """
     from exo_gym.strategies import get_strategy
 
-    try:
-        names = [str(n) for n in _ranges(text)]
-    except ValueError:
-        names = list(parse_list(text))
+    names: list[str] = []
+    for part in parse_list(text):
+        names += [str(n) for n in _ranges(part, "strategy")] if part[0].isdigit() else [part]
     for n in names:
-        if get_strategy(n).dim == 0:
+        if get_strategy(n).dim == 0:  # ValueError for an unknown name, listing the known ones
             raise ValueError(f"strategy {n} has no free parameters (nothing to optimise)")
+    if len(set(names)) != len(names):
+        raise ValueError(f"strategies repeated in {text!r}")
     return tuple(names)
 
 
 def parse_seeds(text: str | int | Sequence[int]) -> tuple[int, ...]:
-    """``6`` -> seeds 0..5; ``"0-5"`` or ``"3,7"`` -> those seeds."""
+    """``6`` -> seeds 0..5; ``"0-5"`` or ``"3,7"`` -> those seeds.
+
+    :raises ValueError: a token is not an integer >= 0 or a range of them (the message names it)
+    """
     if isinstance(text, int):
         n = text
     elif not isinstance(text, str):
@@ -149,10 +167,27 @@ def parse_seeds(text: str | int | Sequence[int]) -> tuple[int, ...]:
     elif text.strip().isdigit():
         n = int(text)
     else:
-        seeds = tuple(_ranges(text))
-        if any(s < 0 for s in seeds):
-            raise ValueError(f"seeds must be >= 0, got {text!r}")
+        seeds = tuple(_ranges(text, "seed"))
+        if len(set(seeds)) != len(seeds):
+            raise ValueError(f"seeds repeated in {text!r}")
         return seeds
     if n < 1:
         raise ValueError(f"--seeds N needs N >= 1, got {n}")
     return tuple(range(n))
+
+
+def parse_targets(text: str) -> tuple[float, ...]:
+    """``"0.05,0.1"`` -> (0.05, 0.1): torque reductions as fractions in (0, 1].
+
+    :raises ValueError: a token is not a number in (0, 1] (the message names it)
+    """
+    out = []
+    for part in parse_list(text):
+        try:
+            v = float(part)
+        except ValueError:
+            raise ValueError(f"{part!r} is not a number") from None
+        if not 0.0 < v <= 1.0:
+            raise ValueError(f"{part!r} is not a fraction in (0, 1] (5 % is 0.05)")
+        out.append(v)
+    return tuple(out)

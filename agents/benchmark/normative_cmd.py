@@ -1,9 +1,9 @@
-"""``exo-gym normative``: exoskeleton torques (10) along measured human gait (paper §IV-C3, Fig. 4).
+"""exo-gym normative: exoskeleton torques (10) along measured human gait (paper §IV-C3, Fig. 4).
 
 Reads Fukuchi et al. 2018 or Embry et al. 2018 data (:mod:`exo_gym.normative`), maps each stride into
 the model scaled to the subject, applies the shaping law with the given strategy-6 parameters (the
-paper's Table III by default), and writes ``fig4.png`` (ankle and knee torque over the gait cycle,
-exoskeleton vs human, mean ± sd over the strides of each condition) and ``normative.csv``.
+paper's Table III by default), and writes fig4.png (ankle and knee torque over the gait cycle,
+exoskeleton vs human, mean ± sd over the strides of each condition) and normative.csv.
 """
 
 from __future__ import annotations

@@ -80,7 +80,7 @@ class CellResult:
 
 
 def load_results(directory: str | os.PathLike[str]) -> tuple[list[CellResult], Store]:
-    store = Store(directory, create=False)
+    store = Store(directory, create=False, read_only=True)
     rows_by_cell: dict[int, list[dict[str, Any]]] = defaultdict(list)
     for r in store.evaluations(with_info=False):
         rows_by_cell[r["cell_id"]].append(r)
@@ -149,15 +149,17 @@ def _bars(path: Path, agents: list[str], strategies: list[str], values: dict, yl
     fig.savefig(path)
 
 
-def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] = DEFAULT_TARGETS) -> Path:
-    """Write ``report.md`` and its figures into ``directory``; returns the Markdown file's path.
+def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] = DEFAULT_TARGETS,
+                 out: str | os.PathLike[str] | None = None) -> Path:
+    """Write ``report.md`` and its figures into ``out`` (default ``directory``, whose store is only read);
+    returns the Markdown file's path.
 
     :raises FileNotFoundError: no store in the folder
     :raises StoreError: the store is foreign or corrupt
     :raises ValueError: the store holds no evaluation yet
     """
-    directory = Path(directory)
     cells, store = load_results(directory)
+    directory = Path(directory if out is None else out)
     try:
         runs, all_cells = store.runs(), store.cells()
     finally:
@@ -176,7 +178,7 @@ def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] 
     last = runs[-1] if runs else {}
     n_eval = sum(c.n for c in cells)
     add("# exo_gym benchmark report\n")
-    add(f"Written {time.strftime('%Y-%m-%d %H:%M:%S')} from `{directory / 'results.sqlite'}`: {len(cells)} runs "
+    add(f"Written {time.strftime('%Y-%m-%d %H:%M:%S')} from `{store.path}`: {len(cells)} runs "
         f"({len(agents)} agents x {len(strategies)} strategies x seeds), {n_eval} walking trials. Each run's result "
         "is its best feasible trial, floored at the passive gait (0 %: action 0, no shaping, is always available); runs "
         "without any feasible trial are marked `*`.\n")

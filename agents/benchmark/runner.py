@@ -45,7 +45,9 @@ import gymnasium as gym
 import numpy as np
 
 from .config import BenchConfig, CellSpec
-from .store import Store, finite_or_none
+from .lock import bench_lock
+from .settings import check_settings, registered_spec
+from .store import Store, StoreError, StoreWriteError, finite_or_none, store_file
 
 __all__ = ["BenchSummary", "ReplayEnv", "ReplayMismatchError", "run_benchmark", "run_cell"]
 
@@ -304,22 +306,32 @@ def run_benchmark(
     :param on_outcome: called with each finished cell's outcome dict
     """
     t_start = time.perf_counter()
-    store = Store(out)
+    check_settings(config)  # a typo in agent_kwargs / env_kwargs stops here, before anything is stored
+    path = store_file(out, create=True)
+    with bench_lock(path.parent):
+        store = Store(path)
+        try:
+            return _run_locked(config, store, out, workers, scheduler, progress, command, on_outcome, t_start)
+        finally:
+            store.close()
+
+
+def _run_locked(config: BenchConfig, store: Store, out, workers, scheduler, progress: bool, command: str,
+                on_outcome, t_start: float) -> BenchSummary:
+    store.mark_stale_runs()  # we hold the folder's lock: a 'running' invocation is a dead one
+    specs = config.cells()
+    cell_ids = store.ensure_cells(  # refuses changed settings or a shrunk budget before the run is recorded
+        [dict(agent=s.agent, strategy=s.strategy, seed=s.seed, budget=s.budget, agent_kwargs=s.agent_kwargs,
+              env_kwargs=s.env_kwargs, env_id=s.env_id) for s in specs], None)
     run_id = store.start_run(
         command=command, preset=config.preset, config=config.as_dict(), versions=package_versions(),
         env_spec=env_spec(config.env_id), git_commit=git_commit(), host=socket.gethostname(),
         python=platform.python_version(),
     )
     todo: list[tuple[CellSpec, int, list[dict[str, Any]]]] = []
-    cell_ids: list[int] = []
     already = 0
-    for spec in config.cells():
-        cid = store.ensure_cell(agent=spec.agent, strategy=spec.strategy, seed=spec.seed, budget=spec.budget,
-                                agent_kwargs=spec.agent_kwargs, env_kwargs=spec.env_kwargs, env_id=spec.env_id,
-                                run_id=run_id)
-        cell_ids.append(cid)
     cells_now = {c["cell_id"]: c for c in store.cells()}
-    for spec, cid in zip(config.cells(), cell_ids):
+    for spec, cid in zip(specs, cell_ids):
         prior = store.evaluations(cid)
         if cells_now[cid]["status"] == "done" and len(prior) >= spec.budget:
             already += 1
@@ -329,7 +341,7 @@ def run_benchmark(
             already += 1
             continue
         todo.append((spec, cid, prior))
-    total = sum(s.budget for s in config.cells())
+    total = sum(s.budget for s in specs)
     bar = _bar(total, store.progress(cell_ids)[0], progress)
     outcomes: list[dict[str, Any]] = []
     status = "done"
@@ -342,14 +354,25 @@ def run_benchmark(
     except KeyboardInterrupt:
         status = "interrupted"
         raise
+    except StoreError:
+        status = "failed"
+        raise
     finally:
         bar.close()
         failed = [(o["label"], o["error"]) for o in outcomes if o["status"] == "failed"]
         n_done = sum(o["status"] == "done" for o in outcomes)
         if status == "done" and (failed or n_done < len(todo)):
             status = "incomplete"
-        store.finish_run(run_id, status)
-        store.close()
+        try:  # best effort: after a write error (disk full) these may fail too, and the first error counts
+            if status == "interrupted":
+                finished = {o["cell_id"] for o in outcomes}
+                for _, cid, _ in todo:
+                    if cid not in finished:
+                        store.set_cell(cid, status="interrupted", error="interrupted (SIGINT/SIGTERM)")
+            store.finish_run(run_id, status)
+        except StoreError:
+            if status not in ("failed", "interrupted"):
+                raise
     return BenchSummary(
         out=Path(out), run_id=run_id, n_cells=len(cell_ids), n_done=n_done + already, n_failed=len(failed),
         n_already_done=already, n_new_evaluations=sum(o.get("n_live", 0) for o in outcomes),
@@ -375,6 +398,7 @@ def _run_local(todo, store: Store, run_id: int, workers: int | None, cell_ids, b
     n_workers = max(1, min(workers or os.cpu_count() or 1, len(todo)))
     ctx = multiprocessing.get_context("spawn")
     outcomes = []
+    before = set(multiprocessing.active_children())
     pool = cf.ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=warm_worker)
     try:
         futures = {
@@ -388,13 +412,22 @@ def _run_local(todo, store: Store, run_id: int, workers: int | None, cell_ids, b
                 spec, cid = futures[fut]
                 try:
                     outcome = fut.result()
+                except StoreWriteError:  # the store cannot take more rows (disk full, ...): stop everything
+                    raise
                 except Exception as exc:  # noqa: BLE001  (a crash outside agents.run: bad settings, dead worker)
                     outcome = _crashed(spec, cid, exc)
                 outcomes.append(outcome)
                 _finish(store, run_id, outcome, on_outcome)
             _update_bar(bar, *store.progress(cell_ids), len(outcomes), len(todo))
     except BaseException:
+        # SIGINT/SIGTERM or a write error: cancel what has not started and stop the running cells now (a
+        # worker killed mid-transaction leaves no partial row: SQLite rolls it back)
         pool.shutdown(wait=False, cancel_futures=True)
+        workers_now = [p for p in multiprocessing.active_children() if p not in before]
+        for proc in workers_now:
+            proc.terminate()
+        for proc in workers_now:
+            proc.join(5)
         raise
     pool.shutdown(wait=True)
     return outcomes
@@ -484,9 +517,7 @@ def package_versions() -> dict[str, str | None]:
 
 
 def env_spec(env_id: str) -> dict[str, Any]:
-    import exo_gym  # noqa: F401
-
-    spec = gym.spec(env_id)
+    spec = registered_spec(env_id)
     return {"id": spec.id, "entry_point": str(spec.entry_point), "kwargs": dict(spec.kwargs),
             "max_episode_steps": spec.max_episode_steps, "version": spec.version}
 

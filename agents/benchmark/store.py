@@ -5,11 +5,13 @@ Tables (``SCHEMA_VERSION`` 1):
 ``meta(key, value)``
     ``schema = "exo_gym.benchmark"``, ``schema_version``, ``created``: the marker that tells this store
     from any other SQLite file (a file without it is refused, never overwritten).
-``runs(run_id, started, finished, status, command, preset, config, versions, env_spec, git_commit, host, python)``
+``runs(run_id, started, finished, status, command, preset, config, versions, env_spec, git_commit, host, python, pid)``
     one row per ``bench`` invocation: JSON config (the cells' settings), package versions, the env's
-    registered spec, the git commit of the checkout (if any).
+    registered spec, the git commit of the checkout (if any), the owner process. ``status`` is ``running``,
+    ``done``, ``incomplete`` or ``interrupted`` (SIGINT/SIGTERM; a ``running`` row whose process is gone
+    reads as ``interrupted`` and is marked so by the next bench). Stores without ``pid`` get the column.
 ``cells(cell_id, agent, strategy, seed, budget, agent_kwargs, env_kwargs, env_id, status, error, provenance, wall_time, run_id)``
-    one row per (agent, strategy, seed); ``status`` is ``pending``, ``done`` or ``failed``.
+    one row per (agent, strategy, seed); ``status`` is ``pending``, ``done``, ``failed`` or ``interrupted``.
 ``evaluations(cell_id, idx, agent, agent_version, strategy, seed, batch, action, params, reward, best_reward,
 cost, reduction, feasible, reason, metabolic_cost, passive_metabolic_cost, eval_time, agent_time, wall_clock, run_id, info)``
     one row per walking trial, committed as soon as the trial ends; primary key ``(cell_id, idx)``, so an
@@ -18,7 +20,10 @@ cost, reduction, feasible, reason, metabolic_cost, passive_metabolic_cost, eval_
     cost that was not measured (``info["metabolic_cost"] == -1.0``) are NULL.
 
 Every process opens its own :class:`Store`; writes are short ``BEGIN IMMEDIATE`` transactions and a
-writer waits up to ``timeout`` seconds for another one's lock, so concurrent workers lose nothing.
+writer waits up to ``timeout`` seconds for another one's lock, so concurrent workers lose nothing. A
+write that SQLite refuses (disk full, read-only file) raises :class:`StoreWriteError` naming the file and
+the cause; ``Store(..., read_only=True)`` reads a store without writing anything, also on a read-only
+folder or filesystem.
 """
 
 from __future__ import annotations
@@ -26,13 +31,14 @@ from __future__ import annotations
 import json
 import math
 import os
+import socket
 import sqlite3
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["DB_NAME", "SCHEMA", "SCHEMA_VERSION", "Store", "StoreError"]
+__all__ = ["DB_NAME", "SCHEMA", "SCHEMA_VERSION", "Store", "StoreError", "StoreWriteError", "store_file"]
 
 SCHEMA = "exo_gym.benchmark"
 SCHEMA_VERSION = 1
@@ -46,7 +52,8 @@ CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS runs (
     run_id INTEGER PRIMARY KEY AUTOINCREMENT,
     started REAL NOT NULL, finished REAL, status TEXT NOT NULL,
-    command TEXT, preset TEXT, config TEXT, versions TEXT, env_spec TEXT, git_commit TEXT, host TEXT, python TEXT
+    command TEXT, preset TEXT, config TEXT, versions TEXT, env_spec TEXT, git_commit TEXT, host TEXT, python TEXT,
+    pid INTEGER
 );
 CREATE TABLE IF NOT EXISTS cells (
     cell_id INTEGER PRIMARY KEY AUTOINCREMENT,
@@ -79,6 +86,34 @@ class StoreError(RuntimeError):
     """The file is not a readable exo_gym benchmark store (foreign, corrupt, or of another schema version).
 
     The file is left exactly as it was."""
+
+
+class StoreWriteError(StoreError):
+    """SQLite refused a write (disk full, read-only file or folder, locked too long); the message names the file
+    and the cause. The transaction was rolled back, so the store stays consistent."""
+
+
+def store_file(path: str | os.PathLike[str], *, create: bool = False) -> Path:
+    """The store file of a results folder (``path/results.sqlite``) or an explicit ``.sqlite`` path.
+
+    :param create: create the folder (and its parents) if missing
+    :raises StoreError: the path is unusable (the store file is a folder, the results folder is a file, or
+        the folder cannot be created); the message names the path and the cause
+    """
+    p = Path(path)
+    if p.is_dir() or p.suffix not in _FILE_SUFFIXES:
+        p = p / DB_NAME  # a results folder
+    if p.is_dir():
+        raise StoreError(f"{p} is a folder, not a benchmark store file: move it away or choose another --out folder")
+    folder = p.parent
+    if folder.exists() and not folder.is_dir():
+        raise StoreError(f"{folder} is a file, not a results folder: choose another --out folder")
+    if create and not folder.exists():
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise StoreError(f"cannot create the results folder {folder}: {exc.strerror or exc}") from None
+    return p
 
 
 def dumps(obj: Any, *, sort_keys: bool = False) -> str:
@@ -123,40 +158,63 @@ class Store:
         of something else; nothing is written to it
     """
 
-    def __init__(self, path: str | os.PathLike[str], *, create: bool = True, timeout: float = 120.0) -> None:
-        p = Path(path)
-        if p.is_dir() or p.suffix not in _FILE_SUFFIXES:
-            p = p / DB_NAME  # a results folder
+    def __init__(self, path: str | os.PathLike[str], *, create: bool = True, read_only: bool = False,
+                 timeout: float = 120.0) -> None:
+        create = create and not read_only
+        p = store_file(path)
         self.path = p
+        self.read_only = read_only
         exists = p.exists() and p.stat().st_size > 0
         if exists:
             _check_header(p)
         elif not create:
             raise FileNotFoundError(f"no benchmark store at {p} (run `exo-gym bench --out {p.parent}` first)")
         else:
-            p.parent.mkdir(parents=True, exist_ok=True)
+            store_file(path, create=True)
         # Existing files are opened read-write but never created or truncated; nothing is written before
         # the marker has been checked.
-        mode = "rw" if exists else "rwc"
         try:
-            self.conn = sqlite3.connect(
-                f"{p.resolve().as_uri()}?mode={mode}", uri=True, timeout=timeout, isolation_level=None
-            )
+            self.conn = self._connect("ro" if read_only else "rw" if exists else "rwc", timeout)
         except sqlite3.Error as exc:
-            raise StoreError(f"cannot open {p} as an SQLite database: {exc}") from exc
+            raise _open_error(p, exc) from None
         try:
             if exists:
                 self._check_marker()
-            self._init_schema()
+            if not read_only:
+                self._init_schema()
         except StoreError:
             self.conn.close()
             raise
+        except sqlite3.OperationalError as exc:  # locked, read-only, full: a write failed, the file is fine
+            self.conn.close()
+            raise _open_error(p, exc) from None
         except sqlite3.DatabaseError as exc:
             self.conn.close()
             raise StoreError(
                 f"{p} is not a readable exo_gym benchmark store (corrupt SQLite file?): {exc}. "
                 "The file was left untouched; move it away or choose another --out folder."
             ) from exc
+
+    def _connect(self, mode: str, timeout: float) -> sqlite3.Connection:
+        uri = f"{self.path.resolve().as_uri()}?mode={mode}"
+        try:
+            conn = sqlite3.connect(uri, uri=True, timeout=timeout, isolation_level=None)
+            if mode == "ro":
+                conn.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()  # WAL: needs the -shm file
+            return conn
+        except sqlite3.OperationalError:
+            if mode != "ro" or os.access(self.path.parent, os.W_OK):
+                raise
+        # A read-only folder without the WAL's -shm index: SQLite can read the file only as immutable, which
+        # is right when no WAL content is pending (a bench that ended closes its WAL into the file).
+        wal = self.path.with_name(self.path.name + "-wal")
+        if wal.exists() and wal.stat().st_size > 0:
+            raise StoreError(
+                f"{self.path}: its last trials are still in {wal.name} (the bench was killed), which SQLite cannot "
+                f"read in the read-only folder {self.path.parent}: copy the folder somewhere writable and read that"
+            )
+        return sqlite3.connect(f"{self.path.resolve().as_uri()}?mode=ro&immutable=1", uri=True, timeout=timeout,
+                               isolation_level=None)
 
     # -- opening ------------------------------------------------------------------------------------
     def _check_marker(self) -> None:
@@ -195,10 +253,17 @@ class Store:
             self.conn.execute("INSERT OR IGNORE INTO meta VALUES ('schema', ?)", (SCHEMA,))
             self.conn.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
             self.conn.execute("INSERT OR IGNORE INTO meta VALUES ('created', ?)", (repr(time.time()),))
+            if "pid" not in {r[1] for r in self.conn.execute("PRAGMA table_info(runs)")}:
+                self.conn.execute("ALTER TABLE runs ADD COLUMN pid INTEGER")  # stores written before the column
 
     def transaction(self) -> _Transaction:
-        """``with store.transaction():`` one ``BEGIN IMMEDIATE`` ... ``COMMIT`` (ROLLBACK on error)."""
-        return _Transaction(self.conn)
+        """``with store.transaction():`` one ``BEGIN IMMEDIATE`` ... ``COMMIT`` (ROLLBACK on error).
+
+        :raises StoreWriteError: SQLite refused the write (disk full, read-only, locked)
+        """
+        if self.read_only:
+            raise StoreWriteError(f"{self.path} was opened read-only")
+        return _Transaction(self.conn, self.path)
 
     def close(self) -> None:
         self.conn.close()
@@ -215,9 +280,9 @@ class Store:
         with self.transaction():
             cur = self.conn.execute(
                 "INSERT INTO runs (started, status, command, preset, config, versions, env_spec, git_commit, host, "
-                "python) VALUES (?, 'running', ?, ?, ?, ?, ?, ?, ?, ?)",
+                "python, pid) VALUES (?, 'running', ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (time.time(), command, preset, dumps(config), dumps(versions), dumps(env_spec), git_commit, host,
-                 python),
+                 python, os.getpid()),
             )
             return int(cur.lastrowid)
 
@@ -225,44 +290,80 @@ class Store:
         with self.transaction():
             self.conn.execute("UPDATE runs SET finished = ?, status = ? WHERE run_id = ?", (time.time(), status, run_id))
 
+    def mark_stale_runs(self) -> int:
+        """Mark every ``running`` invocation ``interrupted`` (call it holding the folder's bench lock, when no
+        other bench can be running); returns how many were marked."""
+        with self.transaction():
+            return self.conn.execute("UPDATE runs SET status = 'interrupted' WHERE status = 'running'").rowcount
+
     def runs(self) -> list[dict[str, Any]]:
+        """The invocations; a ``running`` one whose process is gone (this host) reads as ``interrupted``."""
         rows = self._dicts("SELECT * FROM runs ORDER BY run_id")
+        here = socket.gethostname()
         for r in rows:
             for k in ("config", "versions", "env_spec"):
                 r[k] = json.loads(r[k]) if r[k] else None
+            if r["status"] == "running" and r.get("pid") and r["host"] == here and not _alive(int(r["pid"])):
+                r["status"] = "interrupted"
         return rows
 
     # -- cells ----------------------------------------------------------------------------------------
     def ensure_cell(self, *, agent: str, strategy: str, seed: int, budget: int, agent_kwargs: Mapping[str, Any],
                     env_kwargs: Mapping[str, Any], env_id: str, run_id: int | None) -> int:
-        """The cell's id, creating it if new. An existing cell must have the same agent and env settings
-        (its evaluations are replayed on resume); its budget may change.
+        """The cell's id, creating it if new (see :meth:`ensure_cells`)."""
+        return self.ensure_cells([dict(agent=agent, strategy=strategy, seed=seed, budget=budget,
+                                       agent_kwargs=agent_kwargs, env_kwargs=env_kwargs, env_id=env_id)], run_id)[0]
 
-        :raises ValueError: the cell exists with other settings
+    def ensure_cells(self, cells: Sequence[Mapping[str, Any]], run_id: int | None) -> list[int]:
+        """The cells' ids, creating new ones, all in one transaction (a refusal changes nothing).
+
+        :param cells: dicts of ``agent, strategy, seed, budget, agent_kwargs, env_kwargs, env_id``
+        An existing cell must have the same agent and env settings (its evaluations are replayed on
+        resume), unless it holds no evaluation: then it takes the new settings. Its budget may grow, or
+        shrink down to the evaluations it holds.
+
+        :raises ValueError: a cell exists with other settings and holds evaluations, or holds more
+            evaluations than the new budget
         """
-        ak, ek = dumps(dict(agent_kwargs), sort_keys=True), dumps(dict(env_kwargs), sort_keys=True)
         with self.transaction():
-            row = self.conn.execute(
-                "SELECT cell_id, agent_kwargs, env_kwargs, env_id, budget FROM cells WHERE agent = ? AND strategy = ? "
-                "AND seed = ?", (agent, strategy, int(seed)),
-            ).fetchone()
-            if row is None:
-                cur = self.conn.execute(
-                    "INSERT INTO cells (agent, strategy, seed, budget, agent_kwargs, env_kwargs, env_id, status, run_id) "
-                    "VALUES (?, ?, ?, ?, ?, ?, ?, 'pending', ?)",
-                    (agent, strategy, int(seed), int(budget), ak, ek, env_id, run_id),
-                )
-                return int(cur.lastrowid)
-            cell_id, old_ak, old_ek, old_env, old_budget = row
-            if (old_ak, old_ek, old_env) != (ak, ek, env_id):
+            return [self._ensure_cell(run_id=run_id, **c) for c in cells]
+
+    def _ensure_cell(self, *, agent: str, strategy: str, seed: int, budget: int, agent_kwargs: Mapping[str, Any],
+                     env_kwargs: Mapping[str, Any], env_id: str, run_id: int | None) -> int:
+        ak, ek = dumps(dict(agent_kwargs), sort_keys=True), dumps(dict(env_kwargs), sort_keys=True)
+        row = self.conn.execute(
+            "SELECT cell_id, agent_kwargs, env_kwargs, env_id, budget FROM cells WHERE agent = ? AND strategy = ? "
+            "AND seed = ?", (agent, strategy, int(seed)),
+        ).fetchone()
+        if row is None:
+            cur = self.conn.execute(
+                "INSERT INTO cells (agent, strategy, seed, budget, agent_kwargs, env_kwargs, env_id, status, run_id) "
+                "VALUES (?, ?, ?, ?, ?, ?, ?, 'pending', ?)",
+                (agent, strategy, int(seed), int(budget), ak, ek, env_id, run_id),
+            )
+            return int(cur.lastrowid)
+        cell_id, old_ak, old_ek, old_env, old_budget = row
+        n = self.conn.execute("SELECT COUNT(*) FROM evaluations WHERE cell_id = ?", (cell_id,)).fetchone()[0]
+        if (old_ak, old_ek, old_env) != (ak, ek, env_id):
+            if n:
                 raise ValueError(
-                    f"{self.path} already holds agent {agent!r} strategy {strategy} seed {seed} with other settings "
-                    f"(agent {old_ak}, env {old_env} {old_ek}; now agent {ak}, env {env_id} {ek}): "
+                    f"{self.path} already holds {n} trials of agent {agent!r} strategy {strategy} seed {seed} with other "
+                    f"settings (agent {old_ak}, env {old_env} {old_ek}; now agent {ak}, env {env_id} {ek}): "
                     "use another --out folder to compare settings"
                 )
-            if int(old_budget) != int(budget):
-                self.conn.execute("UPDATE cells SET budget = ? WHERE cell_id = ?", (int(budget), cell_id))
-            return int(cell_id)
+            self.conn.execute(  # no trial to replay: the run is replaced
+                "UPDATE cells SET agent_kwargs = ?, env_kwargs = ?, env_id = ?, status = 'pending', error = NULL "
+                "WHERE cell_id = ?", (ak, ek, env_id, cell_id),
+            )
+        if n > int(budget):
+            raise ValueError(
+                f"{self.path} already holds {n} trials of agent {agent!r} strategy {strategy} seed {seed}, more than "
+                f"--budget {budget}: a smaller budget than the stored trials is refused (use --budget {n} or more, "
+                "or another --out folder)"
+            )
+        if int(old_budget) != int(budget):
+            self.conn.execute("UPDATE cells SET budget = ? WHERE cell_id = ?", (int(budget), cell_id))
+        return int(cell_id)
 
     def set_cell(self, cell_id: int, *, status: str, error: str | None = None, provenance: Mapping[str, Any] | None = None,
                  wall_time: float | None = None, run_id: int | None = None) -> None:
@@ -335,15 +436,46 @@ class Store:
 
 
 class _Transaction:
-    def __init__(self, conn: sqlite3.Connection) -> None:
+    def __init__(self, conn: sqlite3.Connection, path: Path) -> None:
         self.conn = conn
+        self.path = path
 
     def __enter__(self) -> sqlite3.Connection:
-        self.conn.execute("BEGIN IMMEDIATE")
+        try:
+            self.conn.execute("BEGIN IMMEDIATE")
+        except sqlite3.OperationalError as exc:
+            raise StoreWriteError(f"cannot write {self.path}: {exc}") from None
         return self.conn
 
-    def __exit__(self, exc_type: object, *exc: object) -> None:
-        self.conn.execute("ROLLBACK" if exc_type is not None else "COMMIT")
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
+        if exc_type is None:
+            try:
+                self.conn.execute("COMMIT")
+                return
+            except sqlite3.OperationalError as commit_exc:
+                exc_type, exc = type(commit_exc), commit_exc
+        if self.conn.in_transaction:
+            self.conn.execute("ROLLBACK")
+        if isinstance(exc, sqlite3.OperationalError):
+            raise StoreWriteError(f"cannot write {self.path}: {exc}") from None
+
+
+def _open_error(path: Path, exc: sqlite3.Error) -> StoreError:
+    folder = path.parent
+    cause = str(exc)
+    if not os.access(folder, os.W_OK):
+        cause += f" (the folder {folder} is not writable)"
+    return StoreWriteError(f"cannot open {path} for writing: {cause}")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _check_header(path: Path) -> None:

@@ -17,7 +17,7 @@ from typing import Any
 
 from .base import Agent
 
-__all__ = ["ENTRY_POINT_GROUP", "UnknownAgentError", "available", "make", "register"]
+__all__ = ["ENTRY_POINT_GROUP", "UnknownAgentError", "available", "factory", "make", "register"]
 
 ENTRY_POINT_GROUP = "exo_gym.agents"
 Factory = Callable[..., Agent] | str
@@ -92,17 +92,25 @@ def make(name: str, **kwargs: Any) -> Agent:
     :raises UnknownAgentError: no agent of that name (the message lists the known ones)
     :raises MissingDependencyError: the agent's library is not installed (the message says what to install)
     """
-    _load_entry_points()
-    if name not in _REGISTRY:
-        raise UnknownAgentError(_unknown(name))
-    factory = _REGISTRY[name]
-    if isinstance(factory, str):
-        module, _, attr = factory.partition(":")
-        factory = getattr(importlib.import_module(module), attr)
-    agent = factory(**kwargs)
+    agent = factory(name)(**kwargs)
     if not isinstance(agent, Agent):
         raise TypeError(f"agent factory {name!r} returned {type(agent).__name__}, not an agents.Agent")
     return agent
+
+
+def factory(name: str) -> Callable[..., Agent]:
+    """The factory registered as ``name`` (a "module:attribute" one is imported), e.g. to inspect its signature.
+
+    :raises UnknownAgentError: no agent of that name
+    """
+    _load_entry_points()
+    if name not in _REGISTRY:
+        raise UnknownAgentError(_unknown(name))
+    found = _REGISTRY[name]
+    if isinstance(found, str):
+        module, _, attr = found.partition(":")
+        found = getattr(importlib.import_module(module), attr)
+    return found
 
 
 def _unknown(name: object) -> str:
