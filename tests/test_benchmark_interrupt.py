@@ -1,0 +1,103 @@
+"""One bench per folder (a lock naming the holder), SIGINT/SIGTERM stop the workers at once and mark the
+invocation 'interrupted', and an invocation whose process died reads as interrupted, also in the report."""
+
+from __future__ import annotations
+
+import json
+import signal
+import socket
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+
+from agents.benchmark.cli import main
+from agents.benchmark.store import DB_NAME, Store, StoreError
+
+ROOT = Path(__file__).resolve().parents[1]
+CLI = [sys.executable, "-m", "agents.benchmark.cli"]
+
+
+def test_a_second_bench_on_the_same_folder_says_who_holds_it(tmp_path, capsys):
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import sys, time\nfrom agents.benchmark.lock import bench_lock\n"
+         "with bench_lock(sys.argv[1]):\n    print('locked', flush=True)\n    time.sleep(120)\n", str(tmp_path)],
+        cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        argv = ["bench", "--agents", "random", "--strategies", "3", "--seeds", "1", "--budget", "2", "--workers", "1",
+                "--out", str(tmp_path), "--no-progress"]
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert f"exo-gym bench: another exo-gym bench is using {tmp_path} (pid {holder.pid})" in err
+        assert not (tmp_path / DB_NAME).exists()  # the second bench touched nothing
+    finally:
+        holder.kill()
+        holder.wait(10)
+        holder.stdout.close()
+
+
+def _rows(out: Path) -> int:
+    try:
+        with Store(out, create=False, read_only=True) as s:
+            return len(s.evaluations(with_info=False))
+    except (FileNotFoundError, StoreError, sqlite3.Error):
+        return 0
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_stops_the_workers_at_once_and_marks_the_run_interrupted(tmp_path, sig):
+    out = tmp_path / "out"
+    # one cell of 2000 trials of 6 steps (about a minute of work), so a worker left running is caught
+    cmd = [*CLI, "bench", "--agents", "random", "--strategies", "3", "--seeds", "1", "--budget", "2000", "--workers",
+           "1", "--env-kwargs", json.dumps({"n_steps": 6, "stability": False}), "--out", str(out), "--no-progress"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 180
+        while _rows(out) < 3:
+            assert proc.poll() is None, proc.stderr.read()
+            assert time.monotonic() < deadline, "the bench wrote too few rows"
+            time.sleep(0.1)
+        workers = psutil.Process(proc.pid).children(recursive=True)
+        assert workers
+        t0 = time.monotonic()
+        proc.send_signal(sig)  # the main process only, as `kill -INT pid` does
+        assert proc.wait(20) == 130
+        _, alive = psutil.wait_procs(workers, timeout=max(0.1, 5 - (time.monotonic() - t0)))
+        assert not alive, f"workers still running 5 s after {sig.name}: {alive}"
+        err = proc.stderr.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.stderr.close()
+    assert "Traceback" not in err and "interrupted; run the same command again to resume" in err, err
+    with Store(out, create=False, read_only=True) as s:
+        runs, cells, rows = s.runs(), s.cells(), s.evaluations(with_info=False)
+    raw = sqlite3.connect(out / DB_NAME).execute("SELECT status FROM runs").fetchall()
+    assert [r["status"] for r in runs] == ["interrupted"] and raw == [("interrupted",)]
+    assert [c["status"] for c in cells] == ["interrupted"]
+    assert [r["idx"] for r in rows] == list(range(len(rows))) and 3 <= len(rows) < 2000  # a gap-free prefix
+    assert main(["report", str(out)]) == 0
+    md = (out / "report.md").read_text()
+    assert "| interrupted |" in md and "Runs by status: interrupted 1" in md
+
+
+def test_a_run_whose_process_died_reads_as_interrupted_and_the_next_bench_marks_it(tmp_path):
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait(30)
+    with Store(tmp_path) as store:
+        live = store.start_run(command="alive", preset=None, config={}, versions={}, env_spec={}, git_commit=None,
+                               host=socket.gethostname(), python="3")
+        gone = store.start_run(command="killed", preset=None, config={}, versions={}, env_spec={}, git_commit=None,
+                               host=socket.gethostname(), python="3")
+        with store.transaction() as conn:
+            conn.execute("UPDATE runs SET pid = ? WHERE run_id = ?", (dead.pid, gone))
+        assert {r["run_id"]: r["status"] for r in store.runs()} == {live: "running", gone: "interrupted"}
+        # a bench holds the folder's lock, so every 'running' invocation it finds is a dead one
+        assert store.mark_stale_runs() == 2
+        raw = dict(store.conn.execute("SELECT run_id, status FROM runs"))
+    assert raw == {live: "interrupted", gone: "interrupted"}
