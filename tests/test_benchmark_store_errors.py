@@ -111,7 +111,8 @@ def test_report_reads_a_store_on_a_read_only_filesystem(finished_store, tmp_path
     elsewhere = tmp_path / "elsewhere"
     before = sorted(p.name for p in out.iterdir())
     r = _in_namespace(f"mount --bind {out} {out} && mount -o remount,ro,bind {out} && "
-                      f"{_cli('report', out)}; echo rc=$?; {_cli('report', out, '--report-out', elsewhere)}; echo rc=$?; "
+                      f"{_cli('report', out)}; echo rc=$?; "
+                      f"{_cli('report', out, '--report-out', elsewhere)}; echo rc=$?; "
                       f"{_cli('bench', *FAST, '--budget', '3', '--out', out)}; echo rc=$?")
     assert "Traceback" not in r.stderr, r.stderr
     assert r.stdout.count("rc=") == 3 and r.stdout.count("rc=2") == 2 and "rc=0" in r.stdout, r.stdout + r.stderr

@@ -7,6 +7,8 @@ module             what
 =================  ====================================================================================
 ``config``         :class:`BenchConfig` (agents x strategies x seeds, budget), the ``quick``/``paper`` presets
 ``store``          :class:`Store`: the SQLite store of a results folder (one row per walking trial)
+``settings``       :func:`check_settings`: agent and env keyword arguments against their signatures
+``lock``           :func:`bench_lock`: one bench per results folder (``fcntl.flock``, the holder's pid)
 ``runner``         :func:`run_benchmark`: cells in local processes or on Dask; resume by replay
 ``report``         :func:`write_report`: Markdown and PNG figures (Fig. 2, Table III, Fig. 3, ...)
 ``cli``            the ``exo-gym`` console script (``bench``, ``report``, ``normative``)

@@ -31,7 +31,8 @@ def _arg_type(parse: Callable[[str], Any], name: str) -> Callable[[str], Any]:
         try:
             return parse(text)
         except ValueError as exc:
-            raise argparse.ArgumentTypeError(f"{exc} (in {text!r})" if repr(text) not in str(exc) else str(exc)) from None
+            message = str(exc) if repr(text) in str(exc) else f"{exc} (in {text!r})"
+            raise argparse.ArgumentTypeError(message) from None
 
     convert.__name__ = name
     return convert

@@ -304,6 +304,12 @@ def run_benchmark(
     :param progress: tqdm bar of evaluations done, best reduction so far, time left
     :param command: the command line, for the run's metadata
     :param on_outcome: called with each finished cell's outcome dict
+    :raises ValueError: an agent or env keyword no signature takes, or cells whose stored trials conflict
+        with the settings (other settings, a budget below the stored trials); nothing is run
+    :raises StoreError: the store is unusable or refuses a write (disk full: the run stops, the rows stay
+        consistent); :class:`~.lock.BenchLockedError` when another bench holds the folder
+    :raises KeyboardInterrupt: SIGINT (or SIGTERM via the CLI): the workers are terminated, the run and its
+        unfinished cells are marked ``interrupted``
     """
     t_start = time.perf_counter()
     check_settings(config)  # a typo in agent_kwargs / env_kwargs stops here, before anything is stored
@@ -441,6 +447,7 @@ def _run_dask(todo, store: Store, run_id: int, scheduler: Any, cell_ids, bar, on
     own = not isinstance(scheduler, Client)
     client = Client(scheduler) if own else scheduler
     outcomes = []
+    futures: dict = {}
     try:
         queue = Queue(f"exo-gym-{run_id}-{uuid.uuid4().hex}", client=client)
         client.run(warm_worker)
@@ -477,6 +484,10 @@ def _run_dask(todo, store: Store, run_id: int, scheduler: Any, cell_ids, bar, on
             _update_bar(bar, *store.progress(cell_ids), len(outcomes), len(todo))
             if not n and not finished:
                 time.sleep(0.2)
+    except BaseException:
+        if futures:  # SIGINT/SIGTERM or a write error: the cluster stops the cells too
+            client.cancel(list(futures))
+        raise
     finally:
         if own:
             client.close()

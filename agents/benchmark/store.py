@@ -347,8 +347,8 @@ class Store:
         if (old_ak, old_ek, old_env) != (ak, ek, env_id):
             if n:
                 raise ValueError(
-                    f"{self.path} already holds {n} trials of agent {agent!r} strategy {strategy} seed {seed} with other "
-                    f"settings (agent {old_ak}, env {old_env} {old_ek}; now agent {ak}, env {env_id} {ek}): "
+                    f"{self.path} already holds {n} trials of agent {agent!r} strategy {strategy} seed {seed} with "
+                    f"other settings (agent {old_ak}, env {old_env} {old_ek}; now agent {ak}, env {env_id} {ek}): "
                     "use another --out folder to compare settings"
                 )
             self.conn.execute(  # no trial to replay: the run is replaced
