@@ -10,6 +10,7 @@ import pytest
 from matplotlib.collections import PathCollection
 
 from agents.benchmark.figures import seed_bars
+from agents.benchmark.cli import main as cli_main
 from agents.benchmark.report import (
     agent_order,
     convergence_curves,
@@ -19,7 +20,6 @@ from agents.benchmark.report import (
     group_runs,
     headline,
     load_results,
-    main,
     per_seed,
     table_iii_runs,
     time_split,
@@ -197,11 +197,13 @@ def test_headline_lines_are_the_fig2_values_best_first(store_dir, capsys):
         order = sorted(AGENTS, key=lambda a: -np.mean(stats[a]))
         assert line == f"strategy {s}: " + ", ".join(
             f"{a} {100 * np.mean(stats[a]):.1f} ± {100 * np.std(stats[a], ddof=1):.1f} % (n=3)" for a in order)
-    # python -m agents.benchmark.report DIR prints them after writing the report
-    assert main([str(out)]) == 0
+    # exo-gym report DIR prints them after writing the report
+    assert cli_main(["report", str(out)]) == 0
     printed = capsys.readouterr().out.splitlines()
     assert printed[0] == f"report: {out / 'report.md'}" and printed[1:] == lines
-    assert main([str(out), "--targets", "0.05,abc"]) == 2
+    with pytest.raises(SystemExit) as exc:
+        cli_main(["report", str(out), "--targets", "0.05,abc"])
+    assert exc.value.code == 2
     assert "--targets" in capsys.readouterr().err
 
 

@@ -20,12 +20,10 @@ agent's torque reduction per strategy), the lines the README quotes.
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import math
 import numbers
 import os
-import sys
 import time
 from collections import defaultdict
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -101,7 +99,7 @@ class CellResult:
 
 
 def load_results(directory: str | os.PathLike[str]) -> tuple[list[CellResult], Store]:
-    store = Store(directory, create=False)
+    store = Store(directory, create=False, read_only=True)
     rows_by_cell: dict[int, list[dict[str, Any]]] = defaultdict(list)
     for r in store.evaluations(with_info=False):
         rows_by_cell[r["cell_id"]].append(r)
@@ -342,21 +340,25 @@ def _seed_list(seeds: Sequence[int]) -> str:
     return ", ".join(map(str, seeds))
 
 
-def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] = DEFAULT_TARGETS) -> Path:
-    """Write ``report.md`` and its figures into ``directory``; returns the Markdown file's path.
+def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] = DEFAULT_TARGETS,
+                 out: str | os.PathLike[str] | None = None) -> Path:
+    """Write ``report.md`` and its figures into ``out`` (default ``directory``, whose store is only read);
+    returns the Markdown file's path.
 
     :raises FileNotFoundError: no store in the folder
     :raises StoreError: the store is foreign or corrupt
     :raises ValueError: the store holds no evaluation yet, or a target is not in (0, 1]
     """
-    directory = Path(directory)
-    cells, store = load_results(directory)
+    source = Path(directory)
+    cells, store = load_results(source)
+    store_path = store.path
+    directory = source if out is None else Path(out)
     try:
         runs, all_cells = store.runs(), store.cells()
     finally:
         store.close()
     if not cells:
-        raise ValueError(f"{directory} holds no evaluations yet: run exo-gym bench --out {directory} first")
+        raise ValueError(f"{source} holds no evaluations yet: run exo-gym bench --out {source} first")
     d = design(cells)
     agents, strategies = d.agents, d.strategies
     by = group_runs(cells)
@@ -367,7 +369,7 @@ def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] 
     # -- header -------------------------------------------------------------------------------------
     last = runs[-1] if runs else {}
     add("# exo_gym benchmark report\n")
-    add(f"Written {time.strftime('%Y-%m-%d %H:%M:%S')} from `{directory / 'results.sqlite'}`: {d.label()}, "
+    add(f"Written {time.strftime('%Y-%m-%d %H:%M:%S')} from `{store_path}`: {d.label()}, "
         f"agents {', '.join(agents)}, strategies {', '.join(strategies)}, seeds {_seed_list(d.seeds)}; "
         f"{d.n_trials} walking trials. Each run's result "
         "is its best feasible trial, floored at the passive gait (0 %: action 0, no shaping, is always available); runs "
@@ -596,34 +598,3 @@ def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] 
     path = directory / "report.md"
     path.write_text("\n".join(md) + "\n", encoding="utf-8")
     return path
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m agents.benchmark.report DIR``: write DIR/report.md and print its headline; returns the exit
-    status (2 on a missing or unreadable store, or bad targets)."""
-    from .store import StoreError
-
-    parser = argparse.ArgumentParser(prog="python -m agents.benchmark.report", description=main.__doc__)
-    parser.add_argument("dir", help="a results folder written by exo-gym bench")
-    parser.add_argument("--targets", default=",".join(f"{t:g}" for t in DEFAULT_TARGETS),
-                        help="torque reductions of the fixed-target table (fractions, comma-separated)")
-    args = parser.parse_args(argv)
-    try:
-        targets = tuple(float(t) for t in args.targets.split(","))
-    except ValueError:
-        print(f"{parser.prog}: --targets must be comma-separated numbers, got {args.targets!r}", file=sys.stderr)
-        return 2
-    try:
-        path = write_report(args.dir, targets=targets)
-        cells, store = load_results(args.dir)
-        store.close()
-    except (StoreError, FileNotFoundError, ValueError) as exc:
-        print(f"{parser.prog}: {exc}", file=sys.stderr)
-        return 2
-    print(f"report: {path}")
-    print("\n".join(headline(cells)))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
