@@ -12,6 +12,7 @@ from gymnasium.vector import AutoresetMode
 from numpy.typing import NDArray
 
 from .dynamics import points
+from .experiment import Experiment
 from .gait import GaitNotFoundError, nominal_gait
 from .model import BipedParams, HumanGains
 from .simulation import SimOptions
@@ -86,7 +87,10 @@ class EnergyShapingEnv(gym.Env):
     ``max_abs_eigenvalue``, ``period``, ``speed``, ``step_length``, ``max_abs_u``,
     ``saturation_share``, ``matching_residual``, ``metabolic_cost`` [J/kg/m] and ``metabolic_energy``
     [J] of the scored step, ``passive_metabolic_cost``, ``steps_completed``, ``params`` (physical values by
-    name), ``measured_cost``, ``action_clipped``, ``task``; all plain Python types, deterministic, no
+    name), ``measured_cost``, ``action_clipped``, ``task``, the experiment's ``measurement``,
+    ``evaluation_time``, ``experiment_time`` [s] (with no measurement: the trial's simulated walking time),
+    ``true_reward``, ``true_reduction``, ``measured_level``, ``measurement_std``, ``participant_level``,
+    ``participant_exposure`` [s]; all plain Python types, deterministic, no
     NaN: a cost not measured (the trial fell) is ``inf`` and its reduction ``-inf``, other
     quantities not measured are ``-1.0`` (see ``outcome``).
 
@@ -102,6 +106,13 @@ class EnergyShapingEnv(gym.Env):
     * ``warm_start``: each trial starts from the last feasible trial's converged state
       (Algorithms 1 and 2) instead of the nominal gait; ``reset(seed=...)`` clears it
     * ``noise``: relative standard deviation of the cost measurement
+    * ``measurement``: None (off), ``"metabolic"`` (respirometry) or ``"torque"``: a human-in-the-loop
+      measurement (:mod:`exo_gym.experiment`); the reward is then the measured normalised cost,
+      ``info["true_reward"]`` / ``info["true_reduction"]`` the noise-free ones
+    * ``evaluation_time``: seconds of walking per trial with a measurement; one trial can be given
+      another by ``reset(options={"evaluation_time": s})`` or ``set_evaluation_time(s)`` (that trial only)
+    * ``measurement_options``: fields of :class:`exo_gym.measurement.MeasurementModel` (noise, estimator,
+      adaptation, ...)
 
     ## Version History
     * v0: initial release
@@ -127,6 +138,9 @@ class EnergyShapingEnv(gym.Env):
         warm_start: bool = False,
         stability: bool = True,
         render_mode: str | None = None,
+        measurement: str | None = None,
+        evaluation_time: float | None = None,
+        measurement_options: dict[str, Any] | None = None,
     ) -> None:
         self.strategy = get_strategy(strategy)
         if self.strategy.dim == 0:
@@ -156,6 +170,10 @@ class EnergyShapingEnv(gym.Env):
         self._start: NDArray[np.float64] | None = None
         self._last: TrialResult | None = None
         self._needs_reset = True
+        # -- human-in-the-loop measurement (exo_gym.experiment) --
+        if measurement is not None and self.noise > 0:
+            raise ValueError("noise and measurement are two models of the same measurement: give one")
+        self.experiment = Experiment(measurement, evaluation_time, measurement_options)
 
     @staticmethod
     def _ranges(dist: str | dict[str, tuple[float, float]] | None) -> dict[str, tuple[float, float]] | None:
@@ -193,6 +211,9 @@ class EnergyShapingEnv(gym.Env):
         super().reset(seed=seed)
         if seed is not None:
             self._start = None
+            self.experiment.new_participant()
+        if options and "evaluation_time" in options:
+            self.experiment.set_evaluation_time(options["evaluation_time"])
         if self.task_ranges is not None:
             values = dict(_DEFAULT_TASK)
             for name, (lo, hi) in self.task_ranges.items():
@@ -250,7 +271,19 @@ class EnergyShapingEnv(gym.Env):
             self._start = r.final_state.copy()
         info["measured_cost"] = float(measured) if math.isfinite(measured) else math.inf
         info["task"] = self.task.as_dict()
+        measured_reward, experiment_info = self.experiment.observe(r, 2 * self.nominal.period, self.np_random)
+        info.update(experiment_info)
+        if self.experiment.kind is not None:
+            reward = measured_reward
         return float(reward), info
+
+    def set_evaluation_time(self, seconds: float) -> None:
+        """Evaluate the next trial only for ``seconds`` s of walking (adaptive sampling)."""
+        self.experiment.set_evaluation_time(seconds)
+
+    def restore_experiment(self, info: dict[str, Any]) -> None:
+        """Put the participant in the state after a stored trial (``info``), as when resuming by replay."""
+        self.experiment.restore(info)
 
     def commit_warm_start(self) -> None:
         """Make the last trial's converged state the start of the following trials, if that trial was
