@@ -6,15 +6,17 @@ search). Built on :mod:`exo_gym`'s environment; ``exo_gym`` never imports this p
     result = agents.run(agents.make("cmaes", popsize=8), env, budget=80, seed=0)
     result.best.reward, result.recommendation
 
-=========== ============================================ =============================
-name        what                                         library
-=========== ============================================ =============================
-random      uniform random search (the baseline)         numpy
-cmaes       CMA-ES, optional Algorithm 1 of the paper    pycma (``cma``)
-bo          GP Bayesian optimisation, optional Alg. 2    scikit-optimize
-bo-optuna   GP Bayesian optimisation (logEI)             Optuna ``GPSampler`` (torch)
-ppo/sac/td3 RL baselines, one episode = one evaluation   stable-baselines3 (torch)
-=========== ============================================ =============================
+============== ============================================ =============================
+name           what                                         library
+============== ============================================ =============================
+random         uniform random search (the baseline)         numpy
+cmaes          CMA-ES, optional Algorithm 1 of the paper    pycma (``cma``)
+adaptive-cmaes CMA-ES choosing each candidate's evaluation  pycma (``cma``)
+               time (human-in-the-loop adaptive sampling)
+bo             GP Bayesian optimisation, optional Alg. 2    scikit-optimize
+bo-optuna      GP Bayesian optimisation (logEI)             Optuna ``GPSampler`` (torch)
+ppo/sac/td3    RL baselines, one episode = one evaluation   stable-baselines3 (torch)
+============== ============================================ =============================
 
 The libraries are imported when an agent is made, so a missing optional one raises
 :class:`MissingDependencyError` naming the pip line.

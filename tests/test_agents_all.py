@@ -16,6 +16,7 @@ from tests.toy_env import TOY_ID
 FAST = {
     "random": ({}, 30),
     "cmaes": ({"popsize": 6}, 36),
+    "adaptive-cmaes": ({"popsize": 6}, 36),
     "bo": ({"n_initial_points": 5, "acq_func": "EI", "acq_optimizer": "sampling",
             "options": {"acq_optimizer_kwargs": {"n_points": 300}},
             "reward_floor": None}, 14),  # the toy's feasible rewards reach -5: no floor

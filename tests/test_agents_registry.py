@@ -10,7 +10,7 @@ import pytest
 import agents
 from agents.common import registry
 
-BUILTINS = {"random", "cmaes", "bo", "bo-optuna", "ppo", "sac", "td3"}
+BUILTINS = {"random", "cmaes", "adaptive-cmaes", "bo", "bo-optuna", "ppo", "sac", "td3"}
 
 
 class _Const(agents.Agent):

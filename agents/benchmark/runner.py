@@ -94,6 +94,9 @@ class ReplayEnv(gym.Wrapper):
                     "another --out folder"
                 )
             self.n_replayed += 1
+            restore = getattr(self.env.unwrapped, "restore_experiment", None)
+            if restore is not None and "participant_level" in row["info"]:
+                restore(row["info"])  # the participant's state after the stored trial (human-in-the-loop)
             return self._obs, float(row["reward"]), True, False, dict(row["info"])
         self.n_live += 1
         return self.env.step(action)

@@ -26,6 +26,7 @@ Factory = Callable[..., Agent] | str
 _BUILTIN: dict[str, str] = {
     "random": "agents.random_search:RandomSearch",
     "cmaes": "agents.cmaes:CMAES",
+    "adaptive-cmaes": "agents.adaptive:AdaptiveCMAES",
     "bo": "agents.bo_skopt:SkoptBO",
     "bo-optuna": "agents.bo_optuna:OptunaBO",
     "ppo": "agents.rl:PPOAgent",

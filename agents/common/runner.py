@@ -345,6 +345,11 @@ def run(
                 else:
                     for a in evaluated:
                         t0 = time.perf_counter()
+                        # adaptive sampling: the agent's evaluation time of this trial, if the env measures time
+                        seconds = getattr(agent, "next_evaluation_time", None)
+                        set_time = getattr(env.unwrapped, "set_evaluation_time", None)
+                        if seconds is not None and set_time is not None:
+                            _guard("env", "set_evaluation_time", len(history), set_time, seconds)
                         _, reward, term, trunc, info = _guard("env", "step", len(history), env.step, a)
                         if not (term or trunc):
                             raise _one_step_error(len(history))
