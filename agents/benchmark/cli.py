@@ -17,6 +17,7 @@ import sys
 from collections.abc import Sequence
 
 from .config import PRESETS, BenchConfig, parse_list, parse_seeds, parse_strategies
+from .hil import add_hil_arguments, hil_config_from_args, wants_hil
 from .normative_cmd import add_parser as add_normative_parser
 
 __all__ = ["main"]
@@ -55,6 +56,7 @@ def _add_bench_parser(subparsers) -> None:
                    help='JSON {agent: {kwarg: value}}, e.g. \'{"cmaes": {"popsize": 8}}\'')
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--report", action="store_true", help="write the report into --out afterwards")
+    add_hil_arguments(p)
     p.set_defaults(func=_bench)
 
 
@@ -70,6 +72,8 @@ def _add_report_parser(subparsers) -> None:
 
 def config_from_args(args: argparse.Namespace) -> BenchConfig:
     """The preset (if any) with the explicitly given flags applied."""
+    if wants_hil(args):
+        return hil_config_from_args(args)
     preset = "quick" if args.quick else args.preset
     if args.quick and args.preset not in (None, "quick"):
         raise SystemExit("--quick and --preset paper contradict each other")

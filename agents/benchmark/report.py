@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from .hil import hil_section
 from .store import Store
 
 __all__ = ["CellResult", "load_results", "write_report"]
@@ -408,6 +409,8 @@ def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] 
         add(f"| {a} | {nev[a]} | {tsim[a]:.1f} | {tagt[a]:.1f} | {se:.0f} | {ae:.0f} | "
             f"{100 * tagt[a] / tot if tot else 0:.0f} % |")
     add("")
+
+    md.extend(hil_section(directory))  # human-in-the-loop runs, if the store has any
 
     # -- provenance ---------------------------------------------------------------------------------
     add("## Provenance\n")

@@ -162,7 +162,7 @@ def run_cell(
     if n_prior and spec.env_kwargs.get("warm_start"):
         raise RuntimeError(f"{spec.label}: an env with warm_start=True cannot be resumed mid-way (start state not stored)")
     env = ReplayEnv(gym.make(spec.env_id, strategy=spec.strategy, **dict(spec.env_kwargs)), prior)
-    agent = agents.make(spec.agent, **dict(spec.agent_kwargs))
+    agent = agents.make(spec.agent.partition("@")[0], **dict(spec.agent_kwargs))  # "cmaes@60s": a labelled cmaes
     n_told = 0
     tell = agent.tell
 
