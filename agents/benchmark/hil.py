@@ -119,6 +119,8 @@ def add_hil_arguments(p) -> None:
     p.add_argument("--measurement", choices=("metabolic", "torque"), default=None, help="hil: what is measured")
     p.add_argument("--evaluation-times", default=None, help='hil: fixed evaluation times [s], e.g. "60,120"')
     p.add_argument("--minutes", type=float, default=None, help="hil: experiment time per run [min]")
+    p.add_argument("--reference-budget", type=int, default=None,
+                   help="hil: trials of the noise-free reference CMA-ES per strategy (0: none)")
 
 
 def wants_hil(args) -> bool:
@@ -126,7 +128,8 @@ def wants_hil(args) -> bool:
     if args.track == "hil":
         return True
     given = [f for f, v in (("--measurement", args.measurement), ("--evaluation-times", args.evaluation_times),
-                            ("--minutes", args.minutes)) if v is not None]
+                            ("--minutes", args.minutes), ("--reference-budget", args.reference_budget))
+             if v is not None]
     if given:
         raise ValueError(f"{', '.join(given)} need --track hil")
     return False
@@ -155,6 +158,8 @@ def hil_config_from_args(args) -> HilConfig:
         changes["evaluation_times"] = tuple(float(t) for t in parse_list(args.evaluation_times))
     if args.minutes is not None:
         changes["minutes"] = args.minutes
+    if args.reference_budget is not None:
+        changes["reference_budget"] = args.reference_budget
     if args.budget is not None:
         raise ValueError("--track hil budgets experiment time: use --minutes instead of --budget")
     if changes:

@@ -1,0 +1,127 @@
+"""``exo-gym bench --track hil``: cells and budgets in minutes, the noise-free reference, the report's
+minutes-to-target table read back against the stored rows, resume, replay of the participant's state."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import exo_gym  # noqa: F401
+from agents.benchmark.cli import main
+from agents.benchmark.hil import HilConfig, HilRun, hil_section, load_hil_runs, time_to_target
+from agents.benchmark.runner import ReplayEnv
+from agents.benchmark.store import Store
+
+FAST_ENV = {"n_steps": 2, "stability": False}
+
+
+def test_cells_per_agent_and_evaluation_time():
+    cfg = HilConfig(agents=("cmaes", "adaptive-cmaes"), strategies=("3",), seeds=(0, 1), budget=1,
+                    measurement="torque", evaluation_times=(20.0, 45.0), minutes=3.0, reference_budget=7,
+                    agent_kwargs={"cmaes": {"popsize": 4}})
+    cells = cfg.cells()
+    labels = sorted({c.agent for c in cells})
+    assert labels == ["adaptive-cmaes@20s", "adaptive-cmaes@45s", "cmaes@20s", "cmaes@45s", "cmaes@reference"]
+    for c in cells:
+        assert c.env_kwargs["measurement"] == "torque"
+        if c.agent == "cmaes@reference":
+            assert c.budget == 7 and c.env_kwargs["measurement_options"]["stride_noise"] == 0.0
+            continue
+        t = c.env_kwargs["evaluation_time"]
+        assert c.budget == math.ceil(180 / t) and c.agent.endswith(f"@{t:g}s")
+        if c.agent.startswith("adaptive"):
+            assert c.agent_kwargs == {"base_time": t, "extend_time": 2 * t}
+        else:
+            assert c.agent_kwargs == {"popsize": 4}
+    assert len(cells) == 1 + 2 * 2 * 2
+
+
+def test_time_to_target_is_the_first_crossing_in_minutes():
+    run = HilRun("x", "3", 0, np.array([1.0, 2.0, 3.0, 4.0]), np.array([np.nan, 0.1, 0.3, 0.2]),
+                 np.array([np.nan, 0.2, 0.35, 0.4]))
+    assert time_to_target(run, 0.25) == 3.0 and time_to_target(run, 0.05) == 2.0
+    assert time_to_target(run, 0.31) == math.inf
+
+
+@pytest.mark.parametrize(("argv", "match"), [
+    (["--measurement", "torque"], "need --track hil"),
+    (["--track", "hil", "--budget", "5"], "use --minutes"),
+])
+def test_bad_hil_flags(tmp_path, capsys, argv, match):
+    assert main(["bench", "--out", str(tmp_path / "o"), "--no-progress", *argv]) == 2
+    assert match in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def hil_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("hil")
+    argv = ["bench", "--track", "hil", "--agents", "cmaes", "--strategies", "3", "--seeds", "2", "--minutes", "2",
+            "--evaluation-times", "30,60", "--measurement", "torque", "--reference-budget", "6", "--env-kwargs", json.dumps(FAST_ENV),
+            "--agent-kwargs", json.dumps({"cmaes": {"popsize": 4}}), "--workers", "2", "--out", str(out),
+            "--no-progress"]
+    assert main(argv) == 0
+    return out, argv
+
+
+def test_hil_bench_stores_experiment_time_and_true_reduction(hil_dir):
+    out, _ = hil_dir
+    with Store(out, create=False) as store:
+        cells = {c["cell_id"]: c for c in store.cells()}
+        rows = store.evaluations()
+    counts = {}
+    for r in rows:
+        c = cells[r["cell_id"]]
+        counts[c["agent"]] = counts.get(c["agent"], 0) + 1
+        if c["agent"] != "cmaes@reference":
+            assert r["info"]["experiment_time"] == c["env_kwargs"]["evaluation_time"]
+            assert r["info"]["measurement"] == "torque" and "true_reduction" in r["info"]
+    assert counts == {"cmaes@30s": 2 * 4, "cmaes@60s": 2 * 2, "cmaes@reference": 6}
+
+
+def test_report_reads_the_recommendation_back_from_the_rows(hil_dir):
+    out, _ = hil_dir
+    runs, optimum = load_hil_runs(out)
+    with Store(out, create=False) as store:
+        cells = {c["cell_id"]: c for c in store.cells()}
+        rows = store.evaluations()
+    assert optimum["3"] == max(r["info"]["true_reduction"] for r in rows if r["feasible"])
+    for run in runs:
+        mine = [r for r in rows if cells[r["cell_id"]]["agent"] == run.label and cells[r["cell_id"]]["seed"] == run.seed]
+        np.testing.assert_allclose(run.minutes, np.cumsum([r["info"]["experiment_time"] for r in mine]) / 60)
+        best = max((r for r in mine if r["feasible"]), key=lambda r: r["reward"])  # the last recommendation
+        assert run.recommended[-1] == best["info"]["true_reduction"]
+    md = "\n".join(hil_section(out))
+    assert "| 3 | cmaes@30s |" in md and "| 3 | cmaes@60s |" in md and (out / "hil_convergence.png").exists()
+    assert main(["report", str(out)]) == 0
+    assert "Human-in-the-loop" in (out / "report.md").read_text()
+
+
+def test_hil_bench_resumes_without_repeating(hil_dir, capsys):
+    out, argv = hil_dir
+    assert main(argv) == 0
+    assert "0 new trials" in capsys.readouterr().out
+
+
+def test_replay_restores_the_participant():
+    def make():
+        return gym.make("exo_gym/EnergyShaping-S3-v0", measurement="metabolic", evaluation_time=30.0, **FAST_ENV)
+
+    env = make()
+    env.reset(seed=0)
+    actions = [np.full(4, 0.2, np.float32), np.full(4, -0.1, np.float32)]
+    prior = []
+    for a in actions:
+        _, reward, _, _, info = env.step(a)
+        env.reset()
+        prior.append({"action": a.tolist(), "reward": reward, "info": info})
+    replay = ReplayEnv(make(), prior)
+    replay.reset(seed=0)
+    for a in actions:
+        replay.step(a)
+        replay.reset()
+    assert replay.n_replayed == 2
+    assert replay.env.unwrapped.experiment.state == env.unwrapped.experiment.state
