@@ -36,7 +36,7 @@ from .config import _COST_RANK, BenchConfig, CellSpec, parse_list
 __all__ = ["HIL_PRESETS", "HilConfig", "add_hil_arguments", "hil_config_from_args", "hil_section", "wants_hil"]
 
 REFERENCE = "reference"
-TARGETS = (0.10, 0.05)
+TARGETS = (0.5, 0.25, 0.10, 0.05)  # within 50, 25, 10 and 5 % of r*
 _NOISE_FREE = {"breath_noise": 0.0, "stride_noise": 0.0, "tau": 1e-6, "settle_time": 0.0, "estimator": "last"}
 
 
