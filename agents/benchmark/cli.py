@@ -115,7 +115,7 @@ def _bench(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         print("exo-gym bench: --workers must be >= 1", file=sys.stderr)
         return 2
-    n_cells = len(config.agents) * len(config.strategies) * len(config.seeds)
+    n_cells = len(config.cells())
     where = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.workers or 'all CPU'} local workers"
     print(f"exo-gym bench: {n_cells} runs ({', '.join(config.agents)} x strategies {','.join(config.strategies)} x "
           f"{len(config.seeds)} seeds) of {config.budget} trials on {where} -> {args.out}", flush=True)
