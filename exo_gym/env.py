@@ -97,7 +97,8 @@ class EnergyShapingEnv(gym.Env):
     ## Arguments
     ``gym.make("exo_gym/EnergyShaping-v0", strategy=6, slope=0.095, mass_scale=1.0, leg_scale=1.0,
     task_distribution=None, n_steps=10, u_max=50.0, max_saturation_share=0.0, noise=0.0,
-    warm_start=False, stability=True, render_mode=None)``
+    warm_start=False, stability=True, render_mode=None, measurement=None, evaluation_time=None,
+    measurement_options=None)``
 
     * ``strategy``: a Table II number or a registered name (or a :class:`Strategy`)
     * ``task_distribution``: None (the task of the kwargs), ``"uniform"`` (every variable of
