@@ -171,6 +171,9 @@ BAD_KWARGS: dict[str, list[Any]] = {
     "warm_start": ["no", "False", "True", 0, 1, None, np.int64(1), [True]],
     "stability": ["False", "no", 0, 1.0, None, np.array([True, False])],
     "render_mode": ["video", "rgb", "", 1, True, ["human"], "HUMAN"],
+    "measurement": ["metabolics", "", 1, True, ["torque"], {"torque": 1}, "TORQUE"],
+    "evaluation_time": [60, 60.0, -1, math.nan, "60", True],  # without a measurement, any value is refused
+    "measurement_options": [{"tau": 40}, "tau=40", [("tau", 40)], 1],
 }
 
 

@@ -15,27 +15,14 @@ import json
 import shlex
 import signal
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
-from .config import PRESETS, BenchConfig, parse_list, parse_seeds, parse_strategies, parse_targets
+from .config import PRESETS, BenchConfig, arg_type, parse_list, parse_seeds, parse_strategies, parse_targets
+from .hil import add_hil_arguments, hil_config_from_args, wants_hil
 from .normative_cmd import add_parser as add_normative_parser
 
 __all__ = ["main"]
-
-
-def _arg_type(parse: Callable[[str], Any], name: str) -> Callable[[str], Any]:
-    """An argparse ``type=``: ``parse``'s ValueError becomes an ArgumentTypeError (argparse names the flag)."""
-
-    def convert(text: str) -> Any:
-        try:
-            return parse(text)
-        except ValueError as exc:
-            message = str(exc) if repr(text) in str(exc) else f"{exc} (in {text!r})"
-            raise argparse.ArgumentTypeError(message) from None
-
-    convert.__name__ = name
-    return convert
 
 
 def _positive_int(text: str) -> int:
@@ -80,16 +67,16 @@ def _add_bench_parser(subparsers) -> None:
     p.add_argument("--preset", choices=sorted(PRESETS), default=None,
                    help="quick: the README's few-minute job; paper: the full reproduction (§IV-C)")
     p.add_argument("--quick", action="store_true", help="same as --preset quick")
-    p.add_argument("--agents", type=_arg_type(_agent_names, "agents"), default=None,
+    p.add_argument("--agents", type=arg_type(_agent_names, "agents"), default=None,
                    help="comma-separated agent names (agents.available())")
-    p.add_argument("--strategies", type=_arg_type(parse_strategies, "strategies"), default=None,
+    p.add_argument("--strategies", type=arg_type(parse_strategies, "strategies"), default=None,
                    help='Table II strategies, e.g. "2-8" or "3,6"')
-    p.add_argument("--seeds", type=_arg_type(parse_seeds, "seeds"), default=None,
+    p.add_argument("--seeds", type=arg_type(parse_seeds, "seeds"), default=None,
                    help='number of seeds (6 = seeds 0..5) or a list/range of seeds >= 0, "0-5", "3,7"')
-    p.add_argument("--budget", type=_arg_type(_positive_int, "budget"), default=None,
+    p.add_argument("--budget", type=arg_type(_positive_int, "budget"), default=None,
                    help="walking trials per run. A rerun may raise it (the stored runs are extended) but not lower "
                    "it below the trials a run already holds: that is refused (use another --out)")
-    p.add_argument("--workers", type=_arg_type(_positive_int, "workers"), default=None,
+    p.add_argument("--workers", type=arg_type(_positive_int, "workers"), default=None,
                    help="local worker processes (default: CPU count)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address tcp://host:port (instead of local workers)")
     p.add_argument("--out", required=True,
@@ -105,6 +92,7 @@ def _add_bench_parser(subparsers) -> None:
     p.add_argument("--report", action="store_true", help="write the report into --out afterwards")
     p.epilog = ("Ctrl-C (SIGINT) or SIGTERM stops the workers at once and marks the invocation 'interrupted'; "
                 "run the same command again to resume.")
+    add_hil_arguments(p)
     p.set_defaults(func=_bench)
 
 
@@ -114,7 +102,7 @@ def _add_report_parser(subparsers) -> None:
                               "score, rank-sum tests, time) with PNG figures, written into DIR (or --report-out). "
                               "The store is only read, so it may be on a read-only folder or filesystem.")
     p.add_argument("dir", help="a results folder written by exo-gym bench")
-    p.add_argument("--targets", type=_arg_type(parse_targets, "targets"), default=(0.05, 0.1, 0.2, 0.3),
+    p.add_argument("--targets", type=arg_type(parse_targets, "targets"), default=(0.05, 0.1, 0.2, 0.3),
                    help="torque reductions of the fixed-target table (fractions in (0, 1], comma-separated; "
                    "default 0.05,0.1,0.2,0.3)")
     p.add_argument("--report-out", default=None, metavar="FOLDER",
@@ -124,6 +112,8 @@ def _add_report_parser(subparsers) -> None:
 
 def config_from_args(args: argparse.Namespace) -> BenchConfig:
     """The preset (if any) with the explicitly given flags applied."""
+    if wants_hil(args):
+        return hil_config_from_args(args)
     preset = "quick" if args.quick else args.preset
     if args.quick and args.preset not in (None, "quick"):
         raise SystemExit("--quick and --preset paper contradict each other")
@@ -161,7 +151,7 @@ def _bench(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"exo-gym bench: {exc}", file=sys.stderr)
         return 2
-    n_cells = len(config.agents) * len(config.strategies) * len(config.seeds)
+    n_cells = len(config.cells())
     where = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.workers or 'all CPU'} local workers"
     print(f"exo-gym bench: {n_cells} runs ({', '.join(config.agents)} x strategies {','.join(config.strategies)} x "
           f"{len(config.seeds)} seeds) of {config.budget} trials on {where} -> {args.out}", flush=True)

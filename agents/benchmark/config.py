@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import argparse
+
 import dataclasses
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -191,3 +193,17 @@ def parse_targets(text: str) -> tuple[float, ...]:
             raise ValueError(f"{part!r} is not a fraction in (0, 1] (5 % is 0.05)")
         out.append(v)
     return tuple(out)
+
+
+def arg_type(parse: Callable[[str], Any], name: str) -> Callable[[str], Any]:
+    """An argparse ``type=``: ``parse``'s ValueError becomes an ArgumentTypeError (argparse names the flag)."""
+
+    def convert(text: str) -> Any:
+        try:
+            return parse(text)
+        except ValueError as exc:
+            message = str(exc) if repr(text) in str(exc) else f"{exc} (in {text!r})"
+            raise argparse.ArgumentTypeError(message) from None
+
+    convert.__name__ = name
+    return convert

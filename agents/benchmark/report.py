@@ -34,11 +34,12 @@ from typing import Any
 import numpy as np
 
 from .figures import convergence_figure, seed_bars, time_figure
+from .hil import hil_section
 from .store import Store
 
 __all__ = [
     "CellResult", "Design", "SeedStats", "TargetResult", "TimeSplit", "agent_order", "convergence_curves", "design",
-    "evaluations_to_reach", "fixed_target", "headline", "load_results", "main", "per_seed", "table_iii_runs",
+    "evaluations_to_reach", "fixed_target", "headline", "load_results", "per_seed", "table_iii_runs",
     "time_split", "write_report",
 ]
 
@@ -579,6 +580,8 @@ def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] 
             f"{ms(t.per_feasible_ms)} | {ms(t.per_infeasible_ms)} | {ms(1e3 * sim / t.n)} | {ms(t.optimiser_ms)} | "
             f"{100 * t.optimiser / tot if tot else 0:.0f} % |")
     add("")
+
+    md.extend(hil_section(directory))  # human-in-the-loop runs, if the store has any
 
     # -- provenance ---------------------------------------------------------------------------------
     add("## Provenance\n")

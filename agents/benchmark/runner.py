@@ -96,6 +96,9 @@ class ReplayEnv(gym.Wrapper):
                     "another --out folder"
                 )
             self.n_replayed += 1
+            restore = getattr(self.env.unwrapped, "restore_experiment", None)
+            if restore is not None and "participant_level" in row["info"]:
+                restore(row["info"])  # the participant's state after the stored trial (human-in-the-loop)
             return self._obs, float(row["reward"]), True, False, dict(row["info"])
         self.n_live += 1
         return self.env.step(action)
@@ -161,7 +164,7 @@ def run_cell(
     if n_prior and spec.env_kwargs.get("warm_start"):
         raise RuntimeError(f"{spec.label}: an env with warm_start=True cannot be resumed mid-way (start state not stored)")
     env = ReplayEnv(gym.make(spec.env_id, strategy=spec.strategy, **dict(spec.env_kwargs)), prior)
-    agent = agents.make(spec.agent, **dict(spec.agent_kwargs))
+    agent = agents.make(spec.agent.partition("@")[0], **dict(spec.agent_kwargs))  # "cmaes@60s": a labelled cmaes
     n_told = 0
     tell = agent.tell
 
