@@ -16,6 +16,8 @@ from .gait import GaitNotFoundError, nominal_gait
 from .model import BipedParams, HumanGains
 from .simulation import SimOptions
 from .strategies import Strategy, get_strategy
+from .tasks import FEATURE_BOUNDS, FEATURES, SPLITS, get_task, observable_features, suite
+from .tasks import Task as WalkingTask
 from .trial import SATURATION, TrialResult, evaluate
 
 __all__ = ["TASK_RANGES", "EnergyShapingEnv", "Task"]
@@ -50,6 +52,10 @@ class Task:
     def as_dict(self) -> dict[str, float]:
         return {"slope": self.slope, "mass_scale": self.mass_scale, "leg_scale": self.leg_scale}
 
+    @property
+    def name(self) -> str:
+        return f"scaled(slope={self.slope}, mass_scale={self.mass_scale}, leg_scale={self.leg_scale})"
+
     def __repr__(self) -> str:
         return f"Task(slope={self.slope}, mass_scale={self.mass_scale}, leg_scale={self.leg_scale})"
 
@@ -69,8 +75,24 @@ class EnergyShapingEnv(gym.Env):
     Strategy 1 has no free parameter and cannot be an environment.
 
     ## Observation space
-    ``Box(float32, (5,))``, constant for a task: ``(slope / 0.1 rad, mass_scale, leg_scale,
-    nominal speed [m/s], nominal step period [s])`` of the task and its passive nominal gait.
+    ``Box(float32, (12,))``, constant for a task: its observable features
+    (:func:`exo_gym.tasks.observable_features`), the same shape for every task; the bounds hold for
+    every shipped task and every scaled task of :data:`TASK_RANGES`.
+
+    | index | feature | min | max | unit | meaning |
+    |---|---|---|---|---|---|
+    | 0 | ``slope`` | -0.2 | 0.3 | rad | ground slope, positive downhill |
+    | 1 | ``speed`` | 0.0 | 3.0 | m/s | walking speed of the passive nominal gait |
+    | 2 | ``period`` | 0.0 | 2.0 | s | step period of the passive nominal gait |
+    | 3 | ``height`` | 1.0 | 2.5 | m | stature (the de Leva male stature of the leg length when unknown) |
+    | 4 | ``mass`` | 20.0 | 200.0 | kg | body mass |
+    | 5 | ``leg_length`` | 0.4 | 1.4 | m | hip to ankle, ls + lt |
+    | 6 | ``thigh_shank_ratio`` | 0.5 | 1.5 | - | lt / ls |
+    | 7 | ``leg_mass_fraction`` | 0.1 | 0.7 | - | mass of both legs (feet included) / body mass |
+    | 8 | ``weak_ankle`` | 0.0 | 1.0 | - | 1 if an ankle's gains are weakened |
+    | 9 | ``weak_knee`` | 0.0 | 1.0 | - | 1 if a knee's gains are weakened |
+    | 10 | ``weak_hip`` | 0.0 | 1.0 | - | 1 if the hip's gains are weakened |
+    | 11 | ``strength`` | 0.0 | 1.0 | - | the weak joint's gain factor (1 = not weak) |
 
     ## Rewards
     ``-J / J_passive`` for a feasible trial (the passive gait scores -1, a 30 % torque reduction
@@ -92,13 +114,17 @@ class EnergyShapingEnv(gym.Env):
 
     ## Arguments
     ``gym.make("exo_gym/EnergyShaping-v0", strategy=6, slope=0.095, mass_scale=1.0, leg_scale=1.0,
-    task_distribution=None, n_steps=10, u_max=50.0, max_saturation_share=0.0, noise=0.0,
+    task=None, task_distribution=None, n_steps=10, u_max=50.0, max_saturation_share=0.0, noise=0.0,
     warm_start=False, stability=True, render_mode=None)``
 
     * ``strategy``: a Table II number or a registered name (or a :class:`Strategy`)
+    * ``task``: a :class:`exo_gym.tasks.Task` or a shipped task's name (``exo_gym.tasks.suite``);
+      default None: the scaled task of ``slope``, ``mass_scale``, ``leg_scale`` (dimensionally similar
+      copies of MODEL.md's biped, so nearly the same task; see the README)
     * ``task_distribution``: None (the task of the kwargs), ``"uniform"`` (every variable of
-      :data:`TASK_RANGES`) or a dict ``{name: (low, high)}``; ``reset`` then samples a task from
-      ``self.np_random`` and finds (and caches) its nominal gait
+      :data:`TASK_RANGES`), a dict ``{name: (low, high)}``, a suite name (``"slopes"``, ``"all"``, ...)
+      or ``(suite, split)`` with split ``"train"`` or ``"held-out"``; ``reset`` then samples a task
+      (uniformly from the suite) from ``self.np_random`` and finds (and caches) its nominal gait
     * ``warm_start``: each trial starts from the last feasible trial's converged state
       (Algorithms 1 and 2) instead of the nominal gait; ``reset(seed=...)`` clears it
     * ``noise``: relative standard deviation of the cost measurement
@@ -119,7 +145,8 @@ class EnergyShapingEnv(gym.Env):
         slope: float = 0.095,
         mass_scale: float = 1.0,
         leg_scale: float = 1.0,
-        task_distribution: str | dict[str, tuple[float, float]] | None = None,
+        task: WalkingTask | str | None = None,
+        task_distribution: str | tuple[str, str] | dict[str, tuple[float, float]] | None = None,
         n_steps: int = 10,
         u_max: float = SATURATION,
         max_saturation_share: float = 0.0,
@@ -144,18 +171,46 @@ class EnergyShapingEnv(gym.Env):
         self.noise = float(noise)
         self.warm_start = bool(warm_start)
         self.stability = bool(stability)
-        self.task_ranges = self._ranges(task_distribution)
-        self.task = Task(slope, mass_scale, leg_scale)
+        self.task_pool = self._pool(task_distribution)
+        self.task_ranges = None if self.task_pool is not None else self._ranges(task_distribution)
+        if task is not None:
+            if (slope, mass_scale, leg_scale) != (0.095, 1.0, 1.0):
+                raise ValueError("pass either task= or slope/mass_scale/leg_scale, not both")
+            if not isinstance(task, (WalkingTask, str)):
+                raise TypeError(f"task must be an exo_gym.tasks.Task or a task name, got {type(task).__name__}")
+            self.task = get_task(task)
+        elif self.task_pool is not None:
+            self.task = self.task_pool[0]
+        else:
+            self.task = Task(slope, mass_scale, leg_scale)
         self.options = SimOptions(u_max=self.u_max)
         d = self.strategy.dim
         self.action_space = spaces.Box(-1.0, 1.0, (d,), np.float32)
         self.observation_space = spaces.Box(
-            np.array([-5.0, 0.0, 0.0, 0.0, 0.0], np.float32), np.array([5.0, 5.0, 5.0, 5.0, 5.0], np.float32), dtype=np.float32
+            np.array([FEATURE_BOUNDS[k][0] for k in FEATURES], np.float32),
+            np.array([FEATURE_BOUNDS[k][1] for k in FEATURES], np.float32),
+            dtype=np.float32,
         )
         self._set_task(self.task)
         self._start: NDArray[np.float64] | None = None
         self._last: TrialResult | None = None
         self._needs_reset = True
+
+    @staticmethod
+    def _pool(dist: object) -> list[WalkingTask] | None:
+        """The tasks of a suite (``"name"`` or ``(name, split)``), or None for the other distributions."""
+        if isinstance(dist, tuple) and len(dist) == 2 and all(isinstance(d, str) for d in dist):
+            name, split = dist
+            if split not in SPLITS:
+                raise ValueError(f"task_distribution split must be one of {SPLITS}, got {split!r}")
+        elif isinstance(dist, str) and dist != "uniform":
+            name, split = dist, None
+        else:
+            return None
+        tasks = suite(name, split)
+        if not tasks:
+            raise ValueError(f"task_distribution {dist!r} has no tasks")
+        return tasks
 
     @staticmethod
     def _ranges(dist: str | dict[str, tuple[float, float]] | None) -> dict[str, tuple[float, float]] | None:
@@ -164,7 +219,7 @@ class EnergyShapingEnv(gym.Env):
         if dist == "uniform":
             return dict(TASK_RANGES)
         if not isinstance(dist, dict) or not dist:
-            raise ValueError(f"task_distribution must be None, 'uniform' or a dict {{name: (low, high)}}, got {dist!r}")
+            raise ValueError(f"task_distribution must be None, 'uniform', a dict {{name: (low, high)}}, a suite name or (suite, split), got {dist!r}")
         out = {}
         for name, rng in dist.items():
             if name not in TASK_RANGES:
@@ -176,16 +231,17 @@ class EnergyShapingEnv(gym.Env):
             out[name] = (lo, hi)
         return out
 
-    def _set_task(self, task: Task) -> None:
+    def _set_task(self, task: Task | WalkingTask) -> None:
+        shipped = isinstance(task, WalkingTask)
         try:
-            gait = nominal_gait(task.params, task.gains)
+            gait = task.gait() if shipped else nominal_gait(task.params, task.gains)
         except GaitNotFoundError as exc:
             raise ValueError(f"no passive walking gait for {task}: {exc}") from exc
         self.task = task
         self.nominal = gait
-        self._obs = np.array(
-            [task.slope / 0.1, task.mass_scale, task.leg_scale, gait.speed, gait.period], dtype=np.float32
-        )
+        self._guess = task.state if shipped else None
+        features = task.features() if shipped else observable_features(task.params, gait.speed, gait.period)
+        self._obs = np.array([features[k] for k in FEATURES], dtype=np.float32)
 
     # -- Gymnasium API ------------------------------------------------------------------------
 
@@ -193,16 +249,21 @@ class EnergyShapingEnv(gym.Env):
         super().reset(seed=seed)
         if seed is not None:
             self._start = None
-        if self.task_ranges is not None:
+        if self.task_pool is not None:
+            task = self.task_pool[int(self.np_random.integers(len(self.task_pool)))]
+            if task.name != self.task.name:
+                self._set_task(task)
+                self._start = None
+        elif self.task_ranges is not None:
             values = dict(_DEFAULT_TASK)
             for name, (lo, hi) in self.task_ranges.items():
                 values[name] = float(self.np_random.uniform(lo, hi))
             task = Task(**values)
-            if task.as_dict() != self.task.as_dict():
+            if task.name != self.task.name:
                 self._set_task(task)
                 self._start = None
         self._needs_reset = False
-        return self._obs.copy(), {"task": self.task.as_dict()}
+        return self._obs.copy(), {"task": self.task.name}
 
     def step(self, action):
         if self._needs_reset:
@@ -237,7 +298,7 @@ class EnergyShapingEnv(gym.Env):
         r = evaluate(
             self.strategy, x, params=self.task.params, gains=self.task.gains, start=self._start,
             n_steps=self.n_steps, u_max=self.u_max, max_saturation_share=self.max_saturation_share,
-            stability=self.stability, options=self.options,
+            stability=self.stability, options=self.options, guess=self._guess,
         )
         self._last = r
         info = r.as_info()
@@ -249,7 +310,7 @@ class EnergyShapingEnv(gym.Env):
         if self.warm_start and r.feasible:
             self._start = r.final_state.copy()
         info["measured_cost"] = float(measured) if math.isfinite(measured) else math.inf
-        info["task"] = self.task.as_dict()
+        info["task"] = self.task.name
         return float(reward), info
 
     def commit_warm_start(self) -> None:

@@ -169,15 +169,16 @@ def passive_trial(
     gains: HumanGains | None = None,
     n_steps: int = 10,
     options: SimOptions | None = None,
+    guess: ArrayLike | None = None,
 ) -> tuple[float, NDArray[np.float64], MetabolicCost]:
     """(J, J per joint (5,), metabolic cost) of the passive gait's last step, walked like a trial
-    (from the nominal gait, same options), cached per task."""
+    (from the nominal gait, searched from ``guess``, same options), cached per task."""
     params = BipedParams() if params is None else params
     gains = HumanGains() if gains is None else gains
     options = SimOptions(u_max=SATURATION) if options is None else options
     key = (params, gains.key(), n_steps, options)
     if key not in _PASSIVE:
-        x = nominal_gait(params, gains).state
+        x = nominal_gait(params, gains, guess=guess).state
         last = None
         for i in range(n_steps):
             opts = dataclasses.replace(options, record=True) if i == n_steps - 1 else options
@@ -203,6 +204,7 @@ def evaluate(
     max_saturation_share: float = 0.0,
     stability: bool = True,
     options: SimOptions | None = None,
+    guess: ArrayLike | None = None,
 ) -> TrialResult:
     """Run one trial of ``strategy`` at parameters ``x`` (physical units, :attr:`Strategy.names`).
 
@@ -216,6 +218,8 @@ def evaluate(
         |u| < sat: 0); more is infeasible
     :param stability: run the Poincaré stability check (12 extra steps)
     :param options: integrator options (``u_max`` and ``record`` are set here)
+    :param guess: where the search for the task's nominal gait starts (16,) (a shipped task's state;
+        default the reference cycle's post-impact state)
     :raises ValueError: for invalid input (shape, NaN, out of bounds, unknown strategy) only
     """
     t_start = time.perf_counter()
@@ -233,8 +237,8 @@ def evaluate(
     base = SimOptions() if options is None else options
     fast = dataclasses.replace(base, u_max=float(u_max), record=False)
     recorded = dataclasses.replace(base, u_max=float(u_max), record=True)
-    passive, passive_joint, passive_metabolic = passive_trial(params, gains, n_steps, fast)
-    x0 = nominal_gait(params, gains).state if start is None else np.asarray(start, dtype=np.float64)
+    passive, passive_joint, passive_metabolic = passive_trial(params, gains, n_steps, fast, guess)
+    x0 = nominal_gait(params, gains, guess=guess).state if start is None else np.asarray(start, dtype=np.float64)
     state_to_reduced(x0)  # validates the start state (shape, finite)
 
     common = {

@@ -1,6 +1,7 @@
 """The Gymnasium environment: registration, the env checkers, determinism, pickling, vector envs."""
 
 import pickle
+import re
 import subprocess
 import sys
 import warnings
@@ -13,6 +14,7 @@ from gymnasium.vector import AutoresetMode
 
 import exo_gym
 from exo_gym.env import EnergyShapingEnv
+from exo_gym.tasks import FEATURES
 
 
 @pytest.mark.parametrize("env_id", exo_gym.ENV_IDS)
@@ -37,7 +39,7 @@ def test_sb3_check_env():
 def test_one_step_episode_contract():
     env = gym.make("exo_gym/EnergyShaping-v0", strategy=3)
     obs, info = env.reset(seed=0)
-    assert obs.dtype == np.float32 and obs.shape == (5,) and env.observation_space.contains(obs)
+    assert obs.dtype == np.float32 and obs.shape == (len(FEATURES),) and env.observation_space.contains(obs)
     assert env.action_space.dtype == np.float32 and env.action_space.shape == (4,)
     a = env.unwrapped.params_to_action([1.0, 1.0, 1.0, 1.0])  # no shaping
     obs2, reward, terminated, truncated, info = env.step(a)
@@ -102,7 +104,9 @@ def test_task_distribution_samples_from_np_random():
     o3, i3 = env.reset(seed=8)
     np.testing.assert_array_equal(o1, o2)
     assert i1["task"] == i2["task"] != i3["task"]
-    assert 0.8 <= i3["task"]["mass_scale"] <= 1.2 and o3[1] == pytest.approx(i3["task"]["mass_scale"])
+    mass = o3[FEATURES.index("mass")]
+    scale = float(re.search(r"mass_scale=([0-9.]+)", i3["task"]).group(1))
+    assert 0.8 <= scale <= 1.2 and mass == pytest.approx(scale * 60.75, rel=1e-6)
     _, reward, _, _, info = env.step(env.unwrapped.params_to_action([1.0, 1.0, 1.0, 1.0]))
     assert info["feasible"] and reward == pytest.approx(-1.0, abs=1e-6)
 
@@ -154,7 +158,7 @@ def test_make_vec_same_step(mode, context):
                         vector_kwargs=vector_kwargs, n_steps=2, stability=False)
     try:
         obs, _ = envs.reset(seed=0)
-        assert obs.shape == (2, 5)
+        assert obs.shape == (2, len(FEATURES))
         actions = np.array([[0, 0, 0, 0], [-0.2, -0.4, 0, -0.2]], dtype=np.float32)
         for _ in range(2):  # every step is a full batch of trials (autoreset in the same step)
             obs, rewards, term, trunc, _infos = envs.step(actions)

@@ -1,0 +1,93 @@
+"""``python -m exo_gym.tasks``: the table of every suite, and ``--spread``: one shaping point across subjects."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from .gait import PRECISE, state_to_reduced
+from .simulation import simulate_step
+from .strategies import TABLE_III, get_strategy
+from .tasks import KINDS, Task, failed_tasks, suite
+from .trial import evaluate
+
+__all__ = ["main", "spread", "table"]
+
+
+def _passive_step(task: Task) -> tuple[float, float]:
+    """(cost (11), ||P(x) - x||_inf in the 12 free coordinates) of one step from the shipped state."""
+    res = simulate_step(task.state, task.params, task.gains, None, PRECISE)
+    if not res.ok:
+        return float("nan"), float("inf")
+    cost = float(res.tau_h_sq.sum() / (res.duration * task.params.mgl**2))
+    resid = float(np.max(np.abs(state_to_reduced(res.state_post) - state_to_reduced(task.state))))
+    return cost, resid
+
+
+def table() -> str:
+    """The table of every suite (from the shipped data plus one step per task)."""
+    head = (f"{'task':<28}{'split':<10}{'subject':<9}{'slope':>8}{'speed':>8}{'period':>8}{'step':>8}"
+            f"{'|eig|':>7}{'J pass':>9}{'|P(x)-x|':>10}")
+    units = f"{'':<28}{'':<10}{'':<9}{'rad':>8}{'m/s':>8}{'s':>8}{'m':>8}{'':>7}{'':>9}{'':>10}"
+    lines = []
+    for kind in KINDS:
+        tasks, held = suite(kind), {t.name for t in suite(kind, "held-out")}
+        lines += ["", f"suite {kind!r}: {len(tasks)} tasks ({len(held)} held out)", head, units]
+        for t in tasks:
+            cost, resid = _passive_step(t)
+            lines.append(
+                f"{t.name:<28}{'held-out' if t.name in held else 'train':<10}{t.subject:<9}{t.slope:+8.3f}"
+                f"{t.speed:8.3f}{t.period:8.3f}{t.step_length:8.3f}{t.max_abs_eig:7.3f}{cost:9.5f}{resid:10.1e}"
+            )
+    every = suite("all")
+    slopes = [t.slope for t in every]
+    lines += [
+        "",
+        f"suite 'all': {len(every)} tasks ({len(suite('all', 'held-out'))} held out), "
+        f"{len({t.subject for t in every})} subjects, slopes {min(slopes):+.3f} to {max(slopes):+.3f} rad, "
+        f"speeds {min(t.speed for t in every):.3f} to {max(t.speed for t in every):.3f} m/s, "
+        f"max |eig| <= {max(t.max_abs_eig for t in every):.3f}",
+    ]
+    failed = failed_tasks()
+    lines.append(f"failed to synthesise: {len(failed)}")
+    lines += [f"  {r.get('name')} ({r.get('kind')}): {r.get('reason')}" for r in failed]
+    return "\n".join(lines[1:])
+
+
+def spread(suite_name: str = "subjects", strategy: int = 6, point: str = "cmaes") -> str:
+    """Torque reduction of one fixed shaping point (Table III's ``point`` for strategy 6) on every
+    task of a suite, and its spread."""
+    s = get_strategy(strategy)
+    x = TABLE_III[point]
+    lines = [f"strategy {s.name}, Table III {point} point, on suite {suite_name!r}:",
+             f"{'task':<28}{'subject':<9}{'feasible':<10}{'reduction':>10}"]
+    red = []
+    t0 = time.perf_counter()
+    for t in suite(suite_name):
+        r = evaluate(s, x, params=t.params, gains=t.gains, guess=t.state)
+        row = f"{t.name:<28}{t.subject:<9}{str(r.feasible):<10}"
+        if r.feasible:
+            red.append(100 * r.reduction)
+            lines.append(f"{row}{100 * r.reduction:9.1f} %")
+        else:
+            lines.append(f"{row}{'-':>10}    {r.reason}")
+    n = len(suite(suite_name))
+    if red:
+        a = np.array(red)
+        lines.append(f"feasible on {len(a)}/{n}; reduction min {a.min():.1f} %, max {a.max():.1f} %, "
+                     f"mean {a.mean():.1f} %, sd {a.std(ddof=1) if len(a) > 1 else 0.0:.1f} points "
+                     f"({time.perf_counter() - t0:.0f} s)")
+    else:
+        lines.append(f"feasible on 0/{n}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m exo_gym.tasks", description=__doc__)
+    ap.add_argument("--spread", action="store_true", help="evaluate Table III's strategy-6 point on every subject")
+    ap.add_argument("--suite", default="subjects", help="the suite for --spread (default subjects)")
+    args = ap.parse_args(argv)
+    print(spread(args.suite) if args.spread else table())
+    return 0
