@@ -16,7 +16,7 @@ from .gait import GaitNotFoundError, nominal_gait
 from .model import BipedParams, HumanGains
 from .simulation import SimOptions
 from .strategies import Strategy, get_strategy
-from .tasks import FEATURE_BOUNDS, FEATURES, SPLITS, get_task, observable_features, suite
+from .tasks import FEATURES, SPLITS, feature_vector, get_task, observable_features, suite
 from .tasks import Task as WalkingTask
 from .trial import SATURATION, TrialResult, evaluate
 
@@ -75,8 +75,9 @@ class EnergyShapingEnv(gym.Env):
     Strategy 1 has no free parameter and cannot be an environment.
 
     ## Observation space
-    ``Box(float32, (12,))``, constant for a task: its observable features
-    (:func:`exo_gym.tasks.observable_features`), the same shape for every task; the bounds hold for
+    ``Box(-1, 1, (12,), float32)``, constant for a task: its observable features
+    (:func:`exo_gym.tasks.observable_features`; ``env.unwrapped.features`` in physical units) mapped
+    affinely from [min, max] below to [-1, 1], the same shape for every task. The bounds hold for
     every shipped task and every scaled task of :data:`TASK_RANGES`.
 
     | index | feature | min | max | unit | meaning |
@@ -187,9 +188,7 @@ class EnergyShapingEnv(gym.Env):
         d = self.strategy.dim
         self.action_space = spaces.Box(-1.0, 1.0, (d,), np.float32)
         self.observation_space = spaces.Box(
-            np.array([FEATURE_BOUNDS[k][0] for k in FEATURES], np.float32),
-            np.array([FEATURE_BOUNDS[k][1] for k in FEATURES], np.float32),
-            dtype=np.float32,
+            -np.ones(len(FEATURES), np.float32), np.ones(len(FEATURES), np.float32), dtype=np.float32
         )
         self._set_task(self.task)
         self._start: NDArray[np.float64] | None = None
@@ -241,7 +240,8 @@ class EnergyShapingEnv(gym.Env):
         self.nominal = gait
         self._guess = task.state if shipped else None
         features = task.features() if shipped else observable_features(task.params, gait.speed, gait.period)
-        self._obs = np.array([features[k] for k in FEATURES], dtype=np.float32)
+        self.features = features
+        self._obs = feature_vector(features)
 
     # -- Gymnasium API ------------------------------------------------------------------------
 

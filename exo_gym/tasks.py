@@ -43,6 +43,7 @@ __all__ = [
     "Task",
     "at_slope",
     "failed_tasks",
+    "feature_vector",
     "get_task",
     "observable_features",
     "register_suite",
@@ -104,6 +105,16 @@ def observable_features(params: BipedParams, speed: float, period: float, meta: 
         "weak_hip": float(weak == "hip"),
         "strength": float(meta.get("weak_factor", 1.0) if weak else 1.0),
     }
+
+
+_LOW = np.array([FEATURE_BOUNDS[k][0] for k in FEATURES])
+_HIGH = np.array([FEATURE_BOUNDS[k][1] for k in FEATURES])
+
+
+def feature_vector(features: Mapping[str, float]) -> NDArray[np.float32]:
+    """The features (:data:`FEATURES`, physical units) mapped from their bounds to [-1, 1] (12,)."""
+    v = np.array([features[k] for k in FEATURES], dtype=np.float64)
+    return (2.0 * (v - _LOW) / (_HIGH - _LOW) - 1.0).astype(np.float32)
 
 
 def _finite(name: str, value: object) -> float:

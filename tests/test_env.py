@@ -104,7 +104,7 @@ def test_task_distribution_samples_from_np_random():
     o3, i3 = env.reset(seed=8)
     np.testing.assert_array_equal(o1, o2)
     assert i1["task"] == i2["task"] != i3["task"]
-    mass = o3[FEATURES.index("mass")]
+    mass = env.unwrapped.features["mass"]
     scale = float(re.search(r"mass_scale=([0-9.]+)", i3["task"]).group(1))
     assert 0.8 <= scale <= 1.2 and mass == pytest.approx(scale * 60.75, rel=1e-6)
     _, reward, _, _, info = env.step(env.unwrapped.params_to_action([1.0, 1.0, 1.0, 1.0]))

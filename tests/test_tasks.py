@@ -17,7 +17,17 @@ from exo_gym import tasks
 from exo_gym.env import EnergyShapingEnv
 from exo_gym.model import BipedParams, HumanGains
 from exo_gym.strategies import TABLE_III, get_strategy
-from exo_gym.tasks import FEATURE_BOUNDS, FEATURES, KINDS, Task, at_slope, get_task, register_suite, suite
+from exo_gym.tasks import (
+    FEATURE_BOUNDS,
+    FEATURES,
+    KINDS,
+    Task,
+    at_slope,
+    feature_vector,
+    get_task,
+    register_suite,
+    suite,
+)
 from exo_gym.trial import evaluate
 
 ALL = suite("all")
@@ -107,14 +117,18 @@ def test_a_body_with_negative_mass_is_refused_naming_the_field() -> None:
 def test_every_shipped_task_observes_inside_the_bounds() -> None:
     space = gym.make("exo_gym/EnergyShaping-v0", strategy=3, task="paper").observation_space
     assert space.shape == (len(FEATURES),)
-    np.testing.assert_array_equal(space.low, np.array([FEATURE_BOUNDS[k][0] for k in FEATURES], np.float32))
+    low = np.array([FEATURE_BOUNDS[k][0] for k in FEATURES])
+    high = np.array([FEATURE_BOUNDS[k][1] for k in FEATURES])
     for t in ALL:
         f = t.features()
         assert tuple(f) == FEATURES
-        v = np.array([f[k] for k in FEATURES], np.float32)
-        assert np.all(np.isfinite(v)) and space.contains(v), (t.name, f)
+        v = np.array([f[k] for k in FEATURES])
+        assert np.all(np.isfinite(v)) and np.all((low <= v) & (v <= high)), (t.name, f)
+        assert space.contains(feature_vector(f)), t.name
         assert f["slope"] == t.slope and f["mass"] == pytest.approx(t.params.total_mass)
         assert f["strength"] == (t.meta.get("weak_factor", 1.0) if t.meta.get("weak_joint") else 1.0)
+    np.testing.assert_allclose(feature_vector(dict(zip(FEATURES, low))), -1.0)
+    np.testing.assert_allclose(feature_vector(dict(zip(FEATURES, high))), 1.0)
 
 
 def test_features_differ_between_tasks_of_different_kinds() -> None:
@@ -128,7 +142,8 @@ def test_env_with_a_task_name_and_a_task() -> None:
         env = gym.make("exo_gym/EnergyShaping-v0", strategy=3, task=arg)
         obs, info = env.reset(seed=0)
         assert info["task"] == t.name
-        np.testing.assert_allclose(obs, np.array([t.features()[k] for k in FEATURES], np.float32))
+        np.testing.assert_array_equal(obs, feature_vector(t.features()))
+        assert env.unwrapped.features == t.features()
         assert env.observation_space.contains(obs)
         _, reward, *_, info = env.step(env.unwrapped.params_to_action([1.0, 1.0, 1.0, 1.0]))
         assert info["task"] == t.name and info["feasible"] and reward == pytest.approx(-1.0, abs=1e-6)
