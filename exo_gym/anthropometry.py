@@ -21,8 +21,8 @@ Mapping onto the planar 7-body biped (:class:`~exo_gym.model.BipedParams`):
   inertia *about the model's COM point* of the real segment, by the parallel-axis theorem,
   ``I = m (r_g L)^2 + m d^2`` with ``d`` the distance between de Leva's COM and the model's point
   (for the foot: the COM lies ``c L_foot`` ahead of the heel along the sole, so ``d = c L_foot``).
-  So the second moment about that point is the real one; the first moment (gravity torque) differs
-  by ``m d`` -- a few % of the segment's, see ``python -m exo_gym.anthropometry``.
+  So the second moment about that point is the real one; the COM itself (and so the segment's
+  gravity torque) is off by ``d``, 5-14 % of the shank / thigh length (``python -m exo_gym.anthropometry``).
 - The radius of gyration is de Leva's "sagittal" column (the "transverse" one differs by <= 6 % for
   the leg segments).
 
@@ -302,12 +302,10 @@ def _model_comparison() -> str:
         a, b = getattr(model, name), getattr(ours, name)
         ratio = f"{b / a:8.3f}" if a else f"{'-':>8}"
         lines.append(f"{name:<14}{a:10.4f}{b:10.4f}{ratio}")
-    lines.append("first moment lost by moving the COM to the model's point (m d / (m L/2)):")
+    lines.append("COM moved to the segment middle, by d / L:")
     for sex in SEXES:
         t = DE_LEVA[sex]
-        lines.append(
-            f"  {sex:<7} thigh {abs(0.5 - t['thigh'].com) / 0.5:.1%}  shank {abs(0.5 - t['shank'].com) / 0.5:.1%}"
-        )
+        lines.append(f"  {sex:<7} thigh {abs(0.5 - t['thigh'].com):.1%}  shank {abs(0.5 - t['shank'].com):.1%}")
     return "\n".join(lines)
 
 

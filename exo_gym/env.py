@@ -109,7 +109,7 @@ class EnergyShapingEnv(gym.Env):
     ``max_abs_eigenvalue``, ``period``, ``speed``, ``step_length``, ``max_abs_u``,
     ``saturation_share``, ``matching_residual``, ``metabolic_cost`` [J/kg/m] and ``metabolic_energy``
     [J] of the scored step, ``passive_metabolic_cost``, ``steps_completed``, ``params`` (physical values by
-    name), ``measured_cost``, ``action_clipped``, ``task``; all plain Python types, deterministic, no
+    name), ``measured_cost``, ``action_clipped``, ``task`` (the task's name); all plain Python types, deterministic, no
     NaN: a cost not measured (the trial fell) is ``inf`` and its reduction ``-inf``, other
     quantities not measured are ``-1.0`` (see ``outcome``).
 

@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 
+from .env import Task as ScaledTask
 from .gait import PRECISE, state_to_reduced
 from .simulation import simulate_step
 from .strategies import TABLE_III, get_strategy
@@ -81,6 +82,12 @@ def spread(suite_name: str = "subjects", strategy: int = 6, point: str = "cmaes"
                      f"({time.perf_counter() - t0:.0f} s)")
     else:
         lines.append(f"feasible on 0/{n}")
+    lines.append("the same point on scaled copies of the model (env.Task(slope, mass_scale, leg_scale)):")
+    for mass, leg in ((0.7, 1.0), (1.0, 1.0), (1.4, 1.0), (1.0, 0.85), (1.0, 1.15)):
+        t = ScaledTask(0.095, mass, leg)
+        r = evaluate(s, x, params=t.params, gains=t.gains)
+        what = f"{100 * r.reduction:.3f} %" if r.feasible else f"infeasible ({r.reason})"
+        lines.append(f"  mass_scale {mass:<5} leg_scale {leg:<5} {what}")
     return "\n".join(lines)
 
 
