@@ -139,7 +139,7 @@ def _check_proportions(proportions: Mapping[str, float] | None) -> dict[str, flo
     if proportions is None:
         return {k: 1.0 for k in PROPORTION_KEYS}
     if not isinstance(proportions, Mapping):
-        raise TypeError(f"proportions must be a mapping of {PROPORTION_KEYS} to floats, got {type(proportions).__name__}")
+        raise TypeError(f"proportions must be a mapping of {PROPORTION_KEYS} to floats, got {proportions!r}")
     unknown = set(proportions) - set(PROPORTION_KEYS)
     if unknown:
         raise ValueError(f"proportions: unknown keys {sorted(unknown)}; known: {PROPORTION_KEYS}")

@@ -218,7 +218,10 @@ class EnergyShapingEnv(gym.Env):
         if dist == "uniform":
             return dict(TASK_RANGES)
         if not isinstance(dist, dict) or not dist:
-            raise ValueError(f"task_distribution must be None, 'uniform', a dict {{name: (low, high)}}, a suite name or (suite, split), got {dist!r}")
+            raise ValueError(
+                "task_distribution must be None, 'uniform', a dict {name: (low, high)}, a suite name or "
+                f"(suite, split), got {dist!r}"
+            )
         out = {}
         for name, rng in dist.items():
             if name not in TASK_RANGES:

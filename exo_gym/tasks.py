@@ -84,7 +84,9 @@ _WEAK = {"ankle": "ankle", "stance_ankle": "ankle", "swing_ankle": "ankle", "kne
 _MALE_LEG = DE_LEVA["male"]["thigh"].length + DE_LEVA["male"]["shank"].length  # leg / stature
 
 
-def observable_features(params: BipedParams, speed: float, period: float, meta: Mapping[str, Any] | None = None) -> dict[str, float]:
+def observable_features(
+    params: BipedParams, speed: float, period: float, meta: Mapping[str, Any] | None = None
+) -> dict[str, float]:
     """The features of :data:`FEATURES` from a task's bodies, its nominal gait's speed [m/s] and period
     [s], and its ``meta`` (``height`` [m], ``weak_joint``, ``weak_factor``; missing = not weak)."""
     meta = meta or {}
@@ -118,7 +120,8 @@ def feature_vector(features: Mapping[str, float]) -> NDArray[np.float32]:
 
 
 def _finite(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) or not math.isfinite(value):
+    number = isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool)
+    if not number or not math.isfinite(value):
         raise ValueError(f"{name} must be a finite number, got {value!r}")
     return float(value)
 
@@ -289,7 +292,7 @@ def get_task(name: str) -> Task:
         if r.get("name") == name:
             raise ValueError(f"task {name!r} has no walking gait (the synthesis failed: {r.get('reason')})")
     close = difflib.get_close_matches(name, list(tasks), n=3)
-    hint = f"; did you mean {', '.join(map(repr, close))}?" if close else f"; {len(tasks)} tasks, e.g. {next(iter(tasks))!r}"
+    hint = f"; did you mean {', '.join(map(repr, close))}?" if close else f"; e.g. {next(iter(tasks))!r}"
     raise ValueError(f"unknown task {name!r}{hint}")
 
 

@@ -26,7 +26,8 @@ from .conftest import SHARED
 @pytest.mark.parametrize("sex", SEXES)
 def test_mass_fractions_sum_to_one(sex: str) -> None:
     t = DE_LEVA[sex]
-    total = t["head"].mass + t["trunk"].mass + 2 * sum(t[k].mass for k in ("upper_arm", "forearm", "hand", "thigh", "shank", "foot"))
+    sides = ("upper_arm", "forearm", "hand", "thigh", "shank", "foot")
+    total = t["head"].mass + t["trunk"].mass + 2 * sum(t[k].mass for k in sides)
     assert total == pytest.approx(1.0, abs=2e-4)
 
 
@@ -50,7 +51,8 @@ def test_inertia_is_the_parallel_axis_value_about_the_model_com(sex: str) -> Non
     t = DE_LEVA[sex]
     h, m_body = 1.80, 80.0
     p = subject_params(h, m_body, sex)
-    for name, length, mass, inertia in (("thigh", p.lt, p.thigh_mass, p.thigh_inertia), ("shank", p.ls, p.shank_mass, p.shank_inertia)):
+    segments = (("thigh", p.lt, p.thigh_mass, p.thigh_inertia), ("shank", p.ls, p.shank_mass, p.shank_inertia))
+    for name, length, mass, inertia in segments:
         row = t[name]
         com = row.com * length  # from the proximal end
         r = row.gyration * length
