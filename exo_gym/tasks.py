@@ -194,7 +194,9 @@ class Task:
 
     @classmethod
     def from_record(cls, record: Mapping[str, Any]) -> Task:
-        """A task from one entry of ``tasks.json`` (see the module docstring of ``exo_gym.tasks_build``).
+        """A task from one entry of ``tasks.json``: ``name``, ``kind``, ``subject``, ``slope``, ``body`` (the
+        :class:`BipedParams` fields but the slope), ``gains`` (``kp``, ``kd``, ``setpoint``, (3, 5) or
+        (5,)), ``state`` (16), ``speed``, ``period``, ``step_length``, ``max_abs_eig``, ``meta``.
 
         :raises ValueError: naming the task and the field that is missing or invalid
         """

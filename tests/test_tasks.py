@@ -6,10 +6,12 @@ import os
 import subprocess
 import sys
 import time
+import warnings
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.utils.env_checker import check_env
 
 import exo_gym  # noqa: F401  (registers the env ids)
 from exo_gym import gait as gait_module
@@ -40,7 +42,9 @@ def _sample(kind: str, n: int = 2) -> list[Task]:
 
 
 def test_suite_api_contract() -> None:
-    assert set(KINDS) | {"all"} <= set(tasks.SUITES)
+    from exo_gym.tasks import SUITES
+
+    assert set(KINDS) | {"all"} <= set(SUITES) == set(tasks.SUITES)
     names = [t.name for t in ALL]
     assert len(names) == len(set(names)), "task names must be unique"
     assert {t.name for k in KINDS for t in suite(k)} == set(names)
@@ -149,6 +153,13 @@ def test_env_with_a_task_name_and_a_task() -> None:
         assert info["task"] == t.name and info["feasible"] and reward == pytest.approx(-1.0, abs=1e-6)
         g = env.unwrapped.nominal
         assert g.period == pytest.approx(t.period, rel=1e-6) and g.speed == pytest.approx(t.speed, rel=1e-6)
+
+
+def test_env_checker_passes_on_a_shipped_subject() -> None:
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(gym.make("exo_gym/EnergyShaping-v0", strategy=3, task="subject-WBDS01", n_steps=2).unwrapped)
+    assert not [str(w.message) for w in caught if "gymnasium" in (w.filename or "")]
 
 
 @pytest.mark.parametrize("kind", KINDS)
