@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -11,6 +12,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from numpy.typing import NDArray
 
+from ._validation import boolean, integer, one_of, real, real_array, real_pair
 from .dynamics import points
 from .gait import GaitNotFoundError, nominal_gait
 from .model import BipedParams, HumanGains
@@ -18,13 +20,15 @@ from .simulation import SimOptions
 from .strategies import Strategy, get_strategy
 from .tasks import FEATURES, SPLITS, feature_vector, get_task, observable_features, suite
 from .tasks import Task as WalkingTask
-from .trial import SATURATION, TrialResult, evaluate
+from .trial import MAX_STEPS, SATURATION, TrialResult, evaluate
 
-__all__ = ["TASK_RANGES", "EnergyShapingEnv", "Task"]
+__all__ = ["MAX_NOISE", "TASK_RANGES", "EnergyShapingEnv", "Task", "noisy_cost"]
 
 #: The task variables and the range each may be sampled from (``task_distribution``).
 TASK_RANGES = {"slope": (0.08, 0.105), "mass_scale": (0.7, 1.4), "leg_scale": (0.85, 1.15)}
 _DEFAULT_TASK = {"slope": 0.095, "mass_scale": 1.0, "leg_scale": 1.0}
+#: ``noise`` must lie in [0, MAX_NOISE): a relative std of the measured cost of 50 % or more is no measurement.
+MAX_NOISE = 0.5
 
 
 class Task:
@@ -38,7 +42,7 @@ class Task:
     def __init__(self, slope: float = 0.095, mass_scale: float = 1.0, leg_scale: float = 1.0) -> None:
         for name, value in (("slope", slope), ("mass_scale", mass_scale), ("leg_scale", leg_scale)):
             lo, hi = TASK_RANGES[name]
-            if not (isinstance(value, (int, float, np.floating)) and math.isfinite(value) and lo <= value <= hi):
+            if not lo <= real(name, value) <= hi:
                 raise ValueError(f"{name} must be a number in [{lo}, {hi}] (the supported tasks), got {value!r}")
         self.slope, self.mass_scale, self.leg_scale = float(slope), float(mass_scale), float(leg_scale)
         self.params = BipedParams().scaled(self.mass_scale, self.leg_scale).replace(slope=self.slope)
@@ -60,6 +64,14 @@ class Task:
         return f"Task(slope={self.slope}, mass_scale={self.mass_scale}, leg_scale={self.leg_scale})"
 
 
+def noisy_cost(cost: float, rel_std: float, rng: np.random.Generator) -> float:
+    """One measurement of ``cost`` > 0 with multiplicative log-normal noise of mean ``cost`` and relative
+    standard deviation ``rel_std``: ``cost * exp(s z - s^2 / 2)``, ``s^2 = log(1 + rel_std^2)``, z ~ N(0, 1).
+    A measured cost is never negative, so a noisy reward never rises above 0."""
+    s2 = math.log1p(rel_std * rel_std)
+    return float(cost * math.exp(math.sqrt(s2) * rng.standard_normal() - 0.5 * s2))
+
+
 class EnergyShapingEnv(gym.Env):
     """Tune the exoskeleton's energy-shaping parameters to reduce the human's joint torques.
 
@@ -70,8 +82,11 @@ class EnergyShapingEnv(gym.Env):
     ## Action space
     ``Box(-1, 1, (d,), float32)``, ``d`` = the strategy's number of free parameters (24 for strategy
     6), mapped affinely to their physical bounds (k in [0.75, 1.25], mu in [0.4, 1.6]);
-    ``action_to_params`` gives the physical values, ``evaluate_params`` takes them directly. Actions
-    outside [-1, 1] are clipped (``info["action_clipped"]``); NaN or a wrong shape raises ValueError.
+    ``action_to_params`` gives the physical values, ``evaluate_params`` takes them directly. An action
+    is an array, list or tuple of real numbers of any numpy kind (a number if ``d`` is 1); finite
+    actions outside [-1, 1] are clipped (``info["action_clipped"]``). Anything else raises before the
+    trial: TypeError for the wrong kind (strings, bools, complex, dicts, generators, object, datetime or
+    structured arrays), ValueError for NaN/inf, ints too large for a float or a wrong shape.
     Strategy 1 has no free parameter and cannot be an environment.
 
     ## Observation space
@@ -98,8 +113,10 @@ class EnergyShapingEnv(gym.Env):
     ## Rewards
     ``-J / J_passive`` for a feasible trial (the passive gait scores -1, a 30 % torque reduction
     -0.7). An infeasible trial (fell, unstable, M~ not positive definite, saturated) gets the graded
-    penalty of :func:`exo_gym.trial.evaluate`, below -1. With ``noise > 0`` the cost is measured with
-    relative Gaussian noise drawn from ``self.np_random`` (a human-in-the-loop experiment).
+    penalty of :func:`exo_gym.trial.evaluate`, below -1. With ``noise > 0`` a feasible trial's cost is
+    measured with log-normal noise of relative std ``noise`` drawn from ``self.np_random`` (a
+    human-in-the-loop experiment, :func:`noisy_cost`): the measured cost stays positive, so the reward
+    stays negative.
 
     ## Episode end
     After one step: ``terminated=True``, ``truncated=False``. Step again only after ``reset``.
@@ -128,7 +145,12 @@ class EnergyShapingEnv(gym.Env):
       (uniformly from the suite) from ``self.np_random`` and finds (and caches) its nominal gait
     * ``warm_start``: each trial starts from the last feasible trial's converged state
       (Algorithms 1 and 2) instead of the nominal gait; ``reset(seed=...)`` clears it
-    * ``noise``: relative standard deviation of the cost measurement
+    * ``n_steps``: steps walked per trial, an integer in [1, :data:`~exo_gym.trial.MAX_STEPS`] (100)
+    * ``noise``: relative standard deviation of the cost measurement, a real in [0, :data:`MAX_NOISE`)
+    * ``max_saturation_share``: in [0, 1]; ``warm_start``, ``stability``: bools (``numpy.bool_`` too)
+
+    Every argument is checked here, so ``gym.make`` raises (TypeError for the wrong kind, ValueError
+    for the wrong value, naming the argument) instead of the first step. Reals may be of any numpy kind.
 
     ## Version History
     * v0: initial release
@@ -159,31 +181,24 @@ class EnergyShapingEnv(gym.Env):
         self.strategy = get_strategy(strategy)
         if self.strategy.dim == 0:
             raise ValueError(f"strategy {self.strategy.name} has no free parameters: evaluate it with exo_gym.trial.evaluate")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        if not (isinstance(noise, (int, float)) and math.isfinite(noise) and noise >= 0):
-            raise ValueError(f"noise must be a finite relative std >= 0, got {noise!r}")
-        if not isinstance(n_steps, (int, np.integer)) or n_steps < 1:
-            raise ValueError(f"n_steps must be a positive integer, got {n_steps!r}")
-        self.render_mode = render_mode
-        self.n_steps = int(n_steps)
-        self.u_max = float(u_max)
-        self.max_saturation_share = float(max_saturation_share)
-        self.noise = float(noise)
-        self.warm_start = bool(warm_start)
-        self.stability = bool(stability)
+        self.render_mode = one_of("render_mode", render_mode, [*self.metadata["render_modes"], None])
+        self.n_steps = integer("n_steps", n_steps, low=1, high=MAX_STEPS)
+        self.u_max = real("u_max", u_max, low=0.0, low_open=True)
+        self.max_saturation_share = real("max_saturation_share", max_saturation_share, low=0.0, high=1.0)
+        self.noise = real("noise", noise, low=0.0, high=MAX_NOISE, high_open=True)
+        self.warm_start = boolean("warm_start", warm_start)
+        self.stability = boolean("stability", stability)
         self.task_pool = self._pool(task_distribution)
         self.task_ranges = None if self.task_pool is not None else self._ranges(task_distribution)
+        scaled = Task(slope, mass_scale, leg_scale)  # validates the old task arguments in any case
         if task is not None:
-            if (slope, mass_scale, leg_scale) != (0.095, 1.0, 1.0):
+            if scaled.as_dict() != _DEFAULT_TASK:
                 raise ValueError("pass either task= or slope/mass_scale/leg_scale, not both")
             if not isinstance(task, (WalkingTask, str)):
                 raise TypeError(f"task must be an exo_gym.tasks.Task or a task name, got {type(task).__name__}")
             self.task = get_task(task)
-        elif self.task_pool is not None:
-            self.task = self.task_pool[0]
         else:
-            self.task = Task(slope, mass_scale, leg_scale)
+            self.task = self.task_pool[0] if self.task_pool is not None else scaled
         self.options = SimOptions(u_max=self.u_max)
         d = self.strategy.dim
         self.action_space = spaces.Box(-1.0, 1.0, (d,), np.float32)
@@ -206,7 +221,10 @@ class EnergyShapingEnv(gym.Env):
             name, split = dist, None
         else:
             return None
-        tasks = suite(name, split)
+        try:
+            tasks = suite(name, split)
+        except ValueError as exc:
+            raise ValueError(f"task_distribution: {exc}") from None
         if not tasks:
             raise ValueError(f"task_distribution {dist!r} has no tasks")
         return tasks
@@ -215,22 +233,18 @@ class EnergyShapingEnv(gym.Env):
     def _ranges(dist: str | dict[str, tuple[float, float]] | None) -> dict[str, tuple[float, float]] | None:
         if dist is None:
             return None
-        if dist == "uniform":
+        if isinstance(dist, str) and dist == "uniform":
             return dict(TASK_RANGES)
-        if not isinstance(dist, dict) or not dist:
-            raise ValueError(
-                "task_distribution must be None, 'uniform', a dict {name: (low, high)}, a suite name or "
-                f"(suite, split), got {dist!r}"
-            )
+        expected = "task_distribution must be None, 'uniform', a suite name, (suite, split) or a dict {name: (low, high)}"
+        if not isinstance(dist, (str, Mapping)):
+            raise TypeError(f"{expected}, got {type(dist).__name__}")
+        if isinstance(dist, str) or not dist:
+            raise ValueError(f"{expected}, got {dist!r}")
         out = {}
         for name, rng in dist.items():
-            if name not in TASK_RANGES:
-                raise ValueError(f"unknown task variable {name!r}; known: {sorted(TASK_RANGES)}")
-            lo, hi = (float(v) for v in rng)
-            a, b = TASK_RANGES[name]
-            if not (a <= lo <= hi <= b):
-                raise ValueError(f"task_distribution[{name!r}] must lie within [{a}, {b}], got {(lo, hi)}")
-            out[name] = (lo, hi)
+            if not isinstance(name, str) or name not in TASK_RANGES:
+                raise ValueError(f"unknown task variable {name!r} in task_distribution; known: {sorted(TASK_RANGES)}")
+            out[name] = real_pair(f"task_distribution[{name!r}]", rng, *TASK_RANGES[name])
         return out
 
     def _set_task(self, task: Task | WalkingTask) -> None:
@@ -249,7 +263,7 @@ class EnergyShapingEnv(gym.Env):
     # -- Gymnasium API ------------------------------------------------------------------------
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
+        super().reset(seed=None if seed is None else integer("seed", seed, low=0))
         if seed is not None:
             self._start = None
         if self.task_pool is not None:
@@ -271,11 +285,7 @@ class EnergyShapingEnv(gym.Env):
     def step(self, action):
         if self._needs_reset:
             raise RuntimeError("one trial per episode: call reset() before step()")
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != self.action_space.shape:
-            raise ValueError(f"action must have shape {self.action_space.shape} for strategy {self.strategy.name}, got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action must be finite, got {a.tolist()}")
+        a = real_array("action", action, self.action_space.shape)
         clipped = bool(np.any(np.abs(a) > 1.0))
         x = self.strategy.from_unit(np.clip(a, -1.0, 1.0))
         reward, info = self._run(x)
@@ -287,7 +297,7 @@ class EnergyShapingEnv(gym.Env):
 
     def action_to_params(self, action) -> NDArray[np.float64]:
         """Physical parameters (d,) of an action in [-1, 1]^d."""
-        return self.strategy.from_unit(np.asarray(action, dtype=np.float64))
+        return self.strategy.from_unit(real_array("action", action, self.action_space.shape))
 
     def params_to_action(self, x) -> NDArray[np.float32]:
         """The action in [-1, 1]^d of physical parameters x."""
@@ -308,7 +318,7 @@ class EnergyShapingEnv(gym.Env):
         measured = r.cost
         reward = r.score
         if r.feasible and self.noise > 0:
-            measured = float(r.cost * (1.0 + self.noise * self.np_random.standard_normal()))
+            measured = noisy_cost(r.cost, self.noise, self.np_random)
             reward = -measured / r.passive_cost
         if self.warm_start and r.feasible:
             self._start = r.final_state.copy()
