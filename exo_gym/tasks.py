@@ -18,7 +18,6 @@ from __future__ import annotations
 import difflib
 import functools
 import json
-import math
 import warnings
 import zlib
 from collections.abc import Iterable, Mapping, Sequence
@@ -30,6 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._validation import real
 from .anthropometry import DE_LEVA
 from .gait import MODEL_VERSION, GaitNotFoundError, NominalGait, nominal_gait
 from .model import BipedParams, HumanGains
@@ -119,13 +119,6 @@ def feature_vector(features: Mapping[str, float]) -> NDArray[np.float32]:
     return (2.0 * (v - _LOW) / (_HIGH - _LOW) - 1.0).astype(np.float32)
 
 
-def _finite(name: str, value: object) -> float:
-    number = isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool)
-    if not number or not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
-    return float(value)
-
-
 @dataclass(frozen=True, eq=False)
 class Task:
     """One walking task (SI units; compare tasks by ``name``).
@@ -168,7 +161,7 @@ class Task:
         state.setflags(write=False)
         object.__setattr__(self, "state", state)
         for name in ("speed", "period", "step_length", "max_abs_eig"):
-            object.__setattr__(self, name, _finite(f"task {self.name!r}: {name}", getattr(self, name)))
+            object.__setattr__(self, name, real(f"task {self.name!r}: {name}", getattr(self, name)))
         if self.period <= 0:
             raise ValueError(f"task {self.name!r}: period must be > 0 s, got {self.period}")
         object.__setattr__(self, "meta", MappingProxyType(dict(self.meta)))
@@ -204,7 +197,7 @@ class Task:
         try:
             body = dict(record["body"])
             body.pop("slope", None)
-            params = BipedParams(**body, slope=_finite("slope", record["slope"]))
+            params = BipedParams(**body, slope=real("slope", record["slope"]))
             g = record["gains"]
             gains = HumanGains(kp=g["kp"], kd=g["kd"], setpoint=g["setpoint"])
             return cls(
@@ -304,7 +297,7 @@ def at_slope(slope: float, *, subject: str = "model", tol: float = 5e-4) -> Task
 
     :raises ValueError: when no shipped gait exists within ``tol`` of the slope (with the range there is)
     """
-    slope = _finite("slope", slope)
+    slope = real("slope", slope)
     tasks = [t for t in _shipped()[0].values()
              if t.subject == subject and t.kind in ("paper", "slopes", "subjects")]
     if not tasks:
