@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import time
-
 import numpy as np
 
 from .env import Task as ScaledTask
@@ -65,7 +63,6 @@ def spread(suite_name: str = "subjects", strategy: int = 6, point: str = "cmaes"
     lines = [f"strategy {s.name}, Table III {point} point, on suite {suite_name!r}:",
              f"{'task':<28}{'subject':<9}{'feasible':<10}{'reduction':>10}"]
     red = []
-    t0 = time.perf_counter()
     for t in suite(suite_name):
         r = evaluate(s, x, params=t.params, gains=t.gains, guess=t.state)
         row = f"{t.name:<28}{t.subject:<9}{str(r.feasible):<10}"
@@ -78,8 +75,7 @@ def spread(suite_name: str = "subjects", strategy: int = 6, point: str = "cmaes"
     if red:
         a = np.array(red)
         lines.append(f"feasible on {len(a)}/{n}; reduction min {a.min():.1f} %, max {a.max():.1f} %, "
-                     f"mean {a.mean():.1f} %, sd {a.std(ddof=1) if len(a) > 1 else 0.0:.1f} points "
-                     f"({time.perf_counter() - t0:.0f} s)")
+                     f"mean {a.mean():.1f} %, sd {a.std(ddof=1) if len(a) > 1 else 0.0:.1f} points")
     else:
         lines.append(f"feasible on 0/{n}")
     lines.append("the same point on scaled copies of the model (env.Task(slope, mass_scale, leg_scale)):")
