@@ -235,7 +235,9 @@ class EnergyShapingEnv(gym.Env):
             return None
         if isinstance(dist, str) and dist == "uniform":
             return dict(TASK_RANGES)
-        expected = "task_distribution must be None, 'uniform', a suite name, (suite, split) or a dict {name: (low, high)}"
+        expected = (
+            "task_distribution must be None, 'uniform', a suite name, (suite, split) or a dict {name: (low, high)}"
+        )
         if not isinstance(dist, (str, Mapping)):
             raise TypeError(f"{expected}, got {type(dist).__name__}")
         if isinstance(dist, str) or not dist:
