@@ -23,6 +23,8 @@ class TimedToy(ToyEnv):
         self.times: list[float] = []
         self._next = 10.0
 
+    measurement = "torque"  # a measuring env: agents.run passes the agent's evaluation times only to those
+
     def set_evaluation_time(self, seconds: float) -> None:
         self._next = float(seconds)
 

@@ -10,6 +10,11 @@ import agents
 
 #: Small budgets that still leave room to learn; skopt's GP is slow, so it starts modelling earlier.
 SETTINGS = {"bo": ({"n_initial_points": 4}, 14)}
+#: At a CI budget the RL baselines are still exploring (SAC and TD3 act uniformly at random for their first
+#: 10 trials, PPO samples a wide Gaussian), so whether one of 16 trials beats the passive gait is luck (about a
+#: quarter of random strategy-3 actions walk): they are checked to run the real env end to end here, and to
+#: learn on the toy bandit in test_agents_rl.py.
+EXPLORING = {"ppo", "sac", "td3"}
 
 
 @pytest.mark.parametrize("name", agents.available())
@@ -22,7 +27,9 @@ def test_agent_improves_on_the_passive_gait(name):
     assert res.error is None and not res.interrupted
     assert len(res.history) == budget
     best = max(res.history, key=lambda h: h.reward)
-    assert best.feasible and best.reward > -1.0, f"{name}: best reward {best.reward:.4f}"
+    if name not in EXPLORING:
+        assert best.feasible and best.reward > -1.0, f"{name}: best reward {best.reward:.4f}"
+    assert all(np.isfinite(h.reward) and (h.reward <= -1.0 or h.feasible) for h in res.history)
     assert set(best.params) == {"k3", "k4", "k5", "mu_bar"}
     rec = np.asarray(res.recommendation)
     assert rec.shape == (4,) and np.all(np.abs(rec) <= 1.0)

@@ -158,6 +158,7 @@ BAD_KWARGS: dict[str, list[Any]] = {
     "slope": ["0.095", True, None, math.nan, math.inf, 0.3, -0.095, 10**400, 1j, [0.095]],
     "mass_scale": ["1", np.bool_(True), None, math.nan, 0.0, 2.0, 10**400, np.complex64(1)],
     "leg_scale": ["1.0", True, math.inf, 0.5, 10**400, np.datetime64(1, "s")],
+    "task": ["no-such-task", "", 3, True, ["paper"], {"name": "paper"}],
     "task_distribution": [
         "normal", "", 0.1, [("slope", (0.08, 0.1))], {}, {"gravity": (9, 10)}, {1: (0.08, 0.1)},
         {"slope": 0.09}, {"slope": (0.08,)}, {"slope": (0.08, 0.09, 0.1)}, {"slope": (0.1, 0.09)},
