@@ -19,9 +19,11 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from .caching import configure_numba_cache
 from .model import P_B, P_D, P_G, P_LA, P_LF, P_LS, P_LT, P_M
 
-_JIT = {"cache": True, "error_model": "numpy"}
+#: Options of every compiled kernel; cached in exo_gym's cache folder, never in the package (:mod:`.caching`).
+_JIT = {"cache": configure_numba_cache(), "error_model": "numpy"}
 
 
 @nb.njit(**_JIT)
