@@ -7,21 +7,27 @@ constraint fixes the others. ``P`` maps one post-impact state to the next; the g
 stable when every eigenvalue of ``dP/dx`` at ``x*`` lies inside the unit circle (paper §IV-A). The
 Jacobian is taken by finite differences of whole steps (central by default: 24 steps).
 
-Results are cached in memory and on disk (``$EXO_GYM_CACHE`` or ``~/.cache/exo_gym``), keyed by the
+Results are cached in memory and on disk (:func:`~exo_gym.caching.user_cache_dir`), keyed by the
 model, the gains, the options and the package's model version, so a new process does not redo them.
+A disk entry is used only when its checksum (over content and key) matches and one precise step
+returns its state; anything else is recomputed and overwritten. An unusable folder means memory only.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
+import tempfile
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
+from .caching import CacheWarning, user_cache_dir, writable_dir
 from .dynamics import points
 from .model import BipedParams, HumanGains
 from .simulation import (
@@ -211,8 +217,7 @@ class NominalGait:
         )
 
 
-def _describe(x, J, resid, params, gains, options) -> NominalGait:
-    res = simulate_step(x, params, gains, None, options)
+def _describe(x, J, resid, res: StepResult, params, gains) -> NominalGait:
     eig = np.linalg.eigvals(J)
     eig = eig[np.argsort(-np.abs(eig))]
     T = res.duration
@@ -235,15 +240,65 @@ def _describe(x, J, resid, params, gains, options) -> NominalGait:
 
 
 _MEMORY: dict[str, NominalGait] = {}
+_WARNED: set[str] = set()
+
+#: A cached fixed point is used only when one precise step returns it to within this (reduced coordinates).
+CACHE_RETURN_TOL = 1e-6
 
 
-def cache_dir() -> Path:
-    """Where fixed points are cached: ``$EXO_GYM_CACHE`` or ``~/.cache/exo_gym``."""
-    env = os.environ.get("EXO_GYM_CACHE")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "exo_gym"
+def _warn_once(folder: Path | None, why: str) -> None:
+    if str(folder) not in _WARNED:
+        _WARNED.add(str(folder))
+        msg = f"exo_gym: gait cache {folder}: {why}; gaits are cached in memory only"
+        warnings.warn(msg, CacheWarning, stacklevel=3)
+
+
+def _checksum(key: str, state: NDArray[np.float64], jacobian: NDArray[np.float64], residual: float) -> str:
+    h = hashlib.sha256(key.encode())
+    for a in (state, jacobian, np.float64(residual)):
+        h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    return h.hexdigest()
+
+
+def _load_entry(path: Path, key: str) -> tuple[NDArray[np.float64], NDArray[np.float64], float] | None:
+    """(state, jacobian, residual) of a cache entry, or None when it is missing, unreadable or not this key's."""
+    try:
+        with np.load(path, allow_pickle=False) as d:
+            x, J, resid, digest = d["state"], d["jacobian"], d["residual"], str(d["checksum"])
+    except Exception:  # truncated, empty or foreign files raise EOFError, BadZipFile, KeyError, ValueError...
+        return None
+    shapes_ok = x.shape == (16,) and J.shape == (12, 12) and resid.shape == ()
+    if not shapes_ok or any(a.dtype != np.float64 for a in (x, J, resid)) or not np.all(np.isfinite(x)):
+        return None
+    if digest != _checksum(key, x, J, float(resid)):
+        return None
+    return x, J, float(resid)
+
+
+def _returning_step(x: NDArray[np.float64], params: BipedParams, gains: HumanGains) -> StepResult | None:
+    """The precise step from ``x`` if it returns to ``x`` (a stale or doctored entry does not), else None."""
+    try:
+        res = simulate_step(x, params, gains, None, PRECISE)
+    except ValueError:  # not a valid post-impact state at all
+        return None
+    if not res.ok or np.max(np.abs(state_to_reduced(res.state_post) - state_to_reduced(x))) >= CACHE_RETURN_TOL:
+        return None
+    return res
+
+
+def _save_entry(path: Path, key: str, x: NDArray[np.float64], J: NDArray[np.float64], resid: float) -> None:
+    """Write atomically: a temporary file in the same folder, fsync, rename; no temporary left on failure."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}-", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, state=x, jacobian=J, residual=np.float64(resid), checksum=_checksum(key, x, J, resid))
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
 
 
 def _key(params: BipedParams, gains: HumanGains, guess: NDArray[np.float64]) -> str:
@@ -277,24 +332,26 @@ def nominal_gait(
     key = _key(params, gains, guess)
     if cache and key in _MEMORY:
         return _MEMORY[key]
-    path = cache_dir() / f"gait-{key}.npz"
-    if cache and path.is_file():
-        try:
-            with np.load(path) as d:
-                gait = _describe(d["state"], d["jacobian"], float(d["residual"]), params, gains, PRECISE)
-            _MEMORY[key] = gait
-            return gait
-        except (OSError, KeyError, ValueError):
-            pass  # unreadable cache entry: recompute and overwrite
-    x, J, resid = find_fixed_point(guess, params, gains)
-    gait = _describe(x, J, resid, params, gains, PRECISE)
+    folder = user_cache_dir() if cache else None
+    if cache and not writable_dir(folder):
+        _warn_once(folder, "not a writable folder")
+        folder = None
+    path = None if folder is None else folder / f"gait-{key}.npz"
+    entry = None if path is None else _load_entry(path, key)
+    gait = None
+    if entry is not None:
+        x, J, resid = entry
+        res = _returning_step(x, params, gains)
+        if res is not None:
+            gait = _describe(x, J, resid, res, params, gains)
+    if gait is None:
+        x, J, resid = find_fixed_point(guess, params, gains)
+        gait = _describe(x, J, resid, simulate_step(x, params, gains, None, PRECISE), params, gains)
+        if path is not None:
+            try:
+                _save_entry(path, key, x, J, resid)
+            except OSError as e:
+                _warn_once(folder, f"cannot write ({e})")
     if cache:
         _MEMORY[key] = gait
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
-            np.savez(tmp, state=x, jacobian=J, residual=resid)
-            os.replace(tmp, path)
-        except OSError:
-            pass  # a read-only home is not an error; the memory cache still holds it
     return gait
