@@ -10,8 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import exo_gym
 from agents.benchmark.cli import build_parser, config_from_args, main
 from agents.benchmark.config import PRESETS, parse_seeds, parse_strategies
+from agents.benchmark.runner import UNKNOWN_COMMIT
 from agents.benchmark.store import Store
 from exo_gym.strategies import get_strategy
 
@@ -46,7 +48,8 @@ def test_bench_stores_one_row_per_evaluation_with_metadata(bench_dir):
     run = runs[0]
     assert run["status"] == "done" and run["versions"]["numpy"] == np.__version__
     assert run["env_spec"]["id"] == "exo_gym/EnergyShaping-v0" and run["config"]["env_kwargs"] == FAST_ENV
-    assert run["git_commit"] is None or len(run["git_commit"].split("+")[0]) == 40
+    assert run["git_commit"] == UNKNOWN_COMMIT or len(run["git_commit"].split("+")[0]) == 40
+    assert run["versions"]["exo_gym"] == exo_gym.__version__
 
 
 def test_bench_again_runs_nothing(bench_dir, capsys):

@@ -478,8 +478,10 @@ def package_versions() -> dict[str, str | None]:
         except PackageNotFoundError:
             out[dist] = None
     import agents
+    import exo_gym
 
     out["agents"] = agents.__version__
+    out["exo_gym"] = exo_gym.__version__  # the code that ran, installed or not
     return out
 
 
@@ -491,16 +493,24 @@ def env_spec(env_id: str) -> dict[str, Any]:
             "max_episode_steps": spec.max_episode_steps, "version": spec.version}
 
 
-def git_commit() -> str | None:
-    """The checkout's commit (``+dirty`` with local changes), or None outside a git checkout."""
-    root = Path(__file__).resolve().parents[2]
+#: The stored commit of a run from a folder that is not a git checkout (e.g. a non-editable install).
+UNKNOWN_COMMIT = "unknown (not a git checkout)"
+
+
+def git_commit(root: Path | None = None) -> str:
+    """The checkout's commit (``+dirty`` with local changes), or ``unknown (...)`` saying why not.
+
+    :param root: the source folder, default the one this package runs from (a non-editable install has no
+        checkout: its version is in :func:`package_versions`)
+    """
+    root = Path(__file__).resolve().parents[2] if root is None else root
     if not (root / ".git").exists():
-        return None
+        return UNKNOWN_COMMIT
     try:
         head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
                               timeout=10, check=True).stdout.strip()
         dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
                                capture_output=True, text=True, timeout=10, check=False).stdout.strip()
     except (OSError, subprocess.SubprocessError):
-        return None
+        return "unknown (git failed)"
     return head + ("+dirty" if dirty else "")
