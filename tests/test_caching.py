@@ -1,0 +1,95 @@
+"""numba's kernel cache: in exo_gym's user cache folder, never in the package; no writable folder, no crash."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from exo_gym.caching import numba_cache_dir, user_cache_dir, writable_dir
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "exo_gym"
+
+# imports exo_gym, compiles one cached kernel, prints the CacheWarnings and numba's cache folder
+CHILD = """
+import json, warnings
+with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    import numpy as np, exo_gym, numba
+    exo_gym.Biped().mass_matrix(np.zeros(8))
+print(json.dumps({"warnings": [str(w.message) for w in caught if w.category.__name__ == "CacheWarning"],
+                  "cache_dir": numba.config.CACHE_DIR}))
+"""
+
+
+def _run_child(env_changes: dict[str, str | None]) -> dict:
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "EXO_GYM_CACHE", "XDG_CACHE_HOME")}
+    env["PYTHONPATH"] = str(ROOT)
+    for k, v in env_changes.items():
+        if v is None:
+            env.pop(k, None)
+        else:
+            env[k] = v
+    out = subprocess.run([sys.executable, "-c", CHILD], env=env, cwd="/", capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _numba_files(folder: Path) -> set[Path]:
+    return {p for p in folder.rglob("*") if p.suffix in (".nbi", ".nbc")}
+
+
+@pytest.mark.parametrize("home", ["unset", "unwritable"])
+def test_import_without_a_writable_cache_warns_once(tmp_path, home):
+    blocker = tmp_path / "a-file"  # nothing can be created under a regular file, not even by root
+    blocker.write_text("")
+    if home == "unset":
+        changes = {"HOME": None, "EXO_GYM_CACHE": str(blocker / "cache")}
+    else:
+        changes = {"HOME": str(blocker / "home")}
+    before = _numba_files(PACKAGE)
+    child = _run_child(changes)
+    assert len(child["warnings"]) == 1
+    assert "not writable" in child["warnings"][0]
+    assert child["cache_dir"] == ""  # numba's default: no folder of its own
+    assert _numba_files(PACKAGE) == before  # numba did not fall back to the package folder
+
+
+@pytest.mark.parametrize("variable", ["EXO_GYM_CACHE", "NUMBA_CACHE_DIR", "XDG_CACHE_HOME"])
+def test_kernels_are_cached_in_our_folder_not_the_package(tmp_path, variable):
+    before = _numba_files(PACKAGE)
+    child = _run_child({variable: str(tmp_path)})
+    expected = {"EXO_GYM_CACHE": tmp_path / "numba", "NUMBA_CACHE_DIR": tmp_path}.get(
+        variable, tmp_path / "exo_gym" / "numba"
+    )
+    assert child["warnings"] == []
+    assert Path(child["cache_dir"]) == expected
+    assert any(p.name.startswith("dynamics.mass_matrix") for p in _numba_files(expected))
+    assert _numba_files(PACKAGE) == before
+
+
+def test_cache_folder_precedence(monkeypatch, tmp_path):
+    for k in ("EXO_GYM_CACHE", "XDG_CACHE_HOME", "NUMBA_CACHE_DIR"):
+        monkeypatch.delenv(k, raising=False)
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert user_cache_dir() == tmp_path / "home" / ".cache" / "exo_gym"
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert user_cache_dir() == tmp_path / "xdg" / "exo_gym"
+    monkeypatch.setenv("EXO_GYM_CACHE", str(tmp_path / "ours"))
+    assert user_cache_dir() == tmp_path / "ours"
+    assert numba_cache_dir() == tmp_path / "ours" / "numba"
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "numba-own"))
+    assert numba_cache_dir() == tmp_path / "numba-own"
+
+
+def test_writable_dir(tmp_path):
+    assert writable_dir(tmp_path / "new" / "folder")
+    (tmp_path / "f").write_text("")
+    assert not writable_dir(tmp_path / "f" / "sub")
+    assert not writable_dir(tmp_path / ("x" * 300))
+    assert not writable_dir(None)
