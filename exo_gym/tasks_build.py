@@ -1,0 +1,305 @@
+"""Regenerate the shipped task data ``exo_gym/data/tasks.json``: ``python -m exo_gym.tasks_build``.
+
+Every task's human controller is synthesised by continuation (:mod:`exo_gym.synthesis`) from today's
+task (slope 0.095 rad, ``HumanGains()``) and its fixed point polished and checked at the precise
+options by :func:`exo_gym.gait.nominal_gait` (the figures shipped are that function's). Kinds:
+
+* ``paper``: today's task.
+* ``slopes``: -0.06 .. 0.155 rad in 0.005 rad continuation steps, shipped every 0.01 rad.
+* ``speeds``: -20, -10, +10, +20 % of the nominal speed at a few slopes (2.5 % steps, speed residual).
+* ``subjects``: the Fukuchi subjects and a seeded population (:mod:`exo_gym.anthropometry`): dynamically
+  similar gains first, then continuation in the body parameters from the model to the subject.
+* ``impaired``: an ankle or knee (both, or the stance or swing role) at 60, 50 and 40 % of its gains;
+  set-points re-synthesised, and other gains scaled to restore stability where that is not enough.
+
+A task the synthesis cannot make walk goes into ``"failed"`` with the reason.
+``--only KIND`` rebuilds one kind and keeps the other kinds of an existing ``--out`` file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+
+from .gait import MODEL_VERSION, GaitNotFoundError, nominal_gait
+from .model import JOINTS, BipedParams, HumanGains
+from .synthesis import (
+    Free,
+    Homotopy,
+    Solution,
+    SynthesisError,
+    continuation,
+    gain_indices,
+    per_phase_pack,
+    stabilise,
+    start_solution,
+)
+
+__all__ = ["DEFAULT_OUT", "KINDS", "build", "main"]
+
+DEFAULT_OUT = Path(__file__).parent / "data" / "tasks.json"
+KINDS = ("paper", "slopes", "speeds", "subjects", "impaired")
+COMMAND = "python -m exo_gym.tasks_build"
+
+PAPER_SLOPE = 0.095
+SLOPE_RANGE = (-0.06, 0.155)
+SLOPE_STEP = 0.005
+SPEED_SLOPES = (-0.05, 0.0, 0.05, 0.095, 0.15)
+SPEED_FACTORS = (-0.2, -0.1, 0.1, 0.2)
+WEAK_JOINTS = {"ankle": (0, 4), "knee": (1, 3), "stance_ankle": (0,), "swing_ankle": (4,), "stance_knee": (1,), "swing_knee": (3,)}
+WEAK_FACTORS = (0.6, 0.5, 0.4)
+N_POPULATION = 20
+POPULATION_SEED = 2026
+
+_NOMINAL_SETPOINT = per_phase_pack(HumanGains())[:, 10:]
+
+
+def _slope_name(slope: float) -> str:
+    return f"slope{slope:+.3f}"
+
+
+def _record(name: str, kind: str, sol: Solution, subject: str = "model", **meta: object) -> dict:
+    """Polish ``sol`` at the precise options and describe it as a tasks.json entry."""
+    g = nominal_gait(sol.params, sol.gains, guess=sol.state, cache=False)
+    if not g.stable:
+        raise SynthesisError(f"unstable at the precise options: max |eig| {g.max_abs_eigenvalue:.3f}")
+    body = {f.name: float(getattr(sol.params, f.name)) for f in fields(BipedParams) if f.name != "slope"}
+    gains = sol.gains
+    m = {"sex": None, "height": None, "mass": sol.params.total_mass, "weak_joint": None, "weak_factor": 1.0, "speed_factor": 1.0}
+    m.update(meta)
+    m["setpoint_change"] = float(np.max(np.abs(np.asarray(gains.setpoint) - _NOMINAL_SETPOINT)))
+    return {
+        "name": name,
+        "kind": kind,
+        "subject": subject,
+        "slope": float(sol.params.slope),
+        "body": body,
+        "gains": {n: np.broadcast_to(np.asarray(getattr(gains, n), float), (3, 5)).tolist() for n in ("kp", "kd", "setpoint")},
+        "state": [float(v) for v in g.state],
+        "speed": g.speed,
+        "period": g.period,
+        "step_length": g.step_length,
+        "max_abs_eig": g.max_abs_eigenvalue,
+        "meta": m,
+    }
+
+
+def _fail(name: str, kind: str, err: Exception) -> dict:
+    return {"name": name, "kind": kind, "reason": str(err)}
+
+
+def _slope_path(sol: Solution, slope: float) -> Homotopy:
+    base, s0 = per_phase_pack(sol.gains), sol.params.slope
+    return Homotopy(lambda lam: (sol.params.replace(slope=s0 + lam * (slope - s0)), base, None))
+
+
+def _slope_chain(targets: tuple[float, ...]) -> tuple[list[dict], list[dict], dict[float, Solution]]:
+    """Continue from the paper task through ``targets`` (sorted away from it) in SLOPE_STEP steps."""
+    tasks, failed, sols = [], [], {}
+    sol = start_solution()
+    for i, slope in enumerate(targets):
+        try:
+            n = max(1, round(abs(slope - sol.params.slope) / SLOPE_STEP))
+            sol = continuation(sol, _slope_path(sol, slope), step=1.0 / n, min_step=0.05 / n)
+            sols[slope] = sol
+            tasks.append(_record(_slope_name(slope), "slopes", sol))
+        except (SynthesisError, GaitNotFoundError) as err:
+            failed += [_fail(_slope_name(s), "slopes", err) for s in targets[i:]]
+            break
+    return tasks, failed, sols
+
+
+def _shipped_slopes() -> tuple[tuple[float, ...], tuple[float, ...]]:
+    grid = np.round(np.arange(SLOPE_RANGE[0], SLOPE_RANGE[1] + 1e-9, 0.01), 3).tolist()
+    grid = sorted(set(grid) | {SLOPE_RANGE[1], *SPEED_SLOPES} - {PAPER_SLOPE})
+    down = tuple(s for s in reversed(grid) if s < PAPER_SLOPE)
+    up = tuple(s for s in grid if s > PAPER_SLOPE)
+    return down, up
+
+
+def _speeds_job(sol: Solution) -> tuple[list[dict], list[dict]]:
+    """The speed variants of one slope's solution."""
+    tasks, failed = [], []
+    v0, slope = sol.speed, sol.params.slope
+    free = Free()
+    for sign in (-1, 1):
+        cur = sol
+        for f in sorted((f for f in SPEED_FACTORS if np.sign(f) == sign), key=abs):
+            name = f"{_slope_name(slope)}-speed{f * 100:+.0f}%"
+            try:
+                s_start, base = cur.speed, per_phase_pack(cur.gains)
+                target = v0 * (1 + f)
+                n = max(1, round(abs(target - s_start) / (0.025 * v0)))
+                path = Homotopy(lambda lam, s_start=s_start, target=target, base=base: (sol.params, base, s_start + lam * (target - s_start)), free)
+                cur = continuation(cur, path, step=1.0 / n, min_step=0.05 / n)
+                tasks.append(_record(name, "speeds", cur, speed_factor=1 + f))
+            except (SynthesisError, GaitNotFoundError) as err:
+                failed.append(_fail(name, "speeds", err))
+                break
+    return tasks, failed
+
+
+def _stability_groups(weak: tuple[int, ...]) -> list[tuple[int, ...]]:
+    """Kp and Kd of every joint that is not weak, one factor per joint and kind (all phases)."""
+    return [gain_indices((j,), kind) for j in range(5) if j not in weak for kind in ("kp", "kd")]
+
+
+def _impaired_job(joint: str) -> tuple[list[dict], list[dict]]:
+    weak = WEAK_JOINTS[joint]
+    tasks, failed = [], []
+    cur, f_cur = start_solution(), 1.0
+    idx = [i for kind in ("kp", "kd") for i in gain_indices(weak, kind)]
+    for f in WEAK_FACTORS:
+        name = f"impaired-{joint}{round(f * 100)}"
+        try:
+            base, ratio = per_phase_pack(cur.gains).ravel(), f / f_cur
+
+            def at(lam, base=base, ratio=ratio, params=cur.params):
+                pack = base.copy()
+                pack[idx] *= 1 + lam * (ratio - 1)
+                return params, pack, None
+
+            n = max(1, round((f_cur - f) / 0.05))
+            cur = continuation(cur, Homotopy(at), step=1.0 / n, min_step=0.05 / n)
+            if not cur.stable or cur.max_abs_eig > 0.95:
+                cur = stabilise(cur, _stability_groups(weak))
+            f_cur = f
+            tasks.append(_record(name, "impaired", cur, weak_joint=joint, weak_factor=f))
+        except (SynthesisError, GaitNotFoundError) as err:
+            failed += [_fail(f"impaired-{joint}{round(g * 100)}", "impaired", err) for g in WEAK_FACTORS if g <= f]
+            break
+    return tasks, failed
+
+
+def _subject_job(subject: object) -> tuple[list[dict], list[dict]]:
+    """Continue from the model to one subject's body with dynamically similar gains."""
+    from .anthropometry import subject_params
+
+    name = f"subject-{subject.name}"
+    try:
+        target = subject_params(subject.height, subject.mass, subject.sex, subject.proportions).replace(slope=PAPER_SLOPE)
+        start = start_solution()
+        p0, g0 = start.params, per_phase_pack(start.gains)
+        names = [f.name for f in fields(BipedParams) if f.name not in ("slope", "g")]
+
+        def at(lam: float):
+            params = p0.replace(**{k: (1 - lam) * getattr(p0, k) + lam * getattr(target, k) for k in names})
+            m = params.total_mass / p0.total_mass
+            length = params.leg_length / p0.leg_length
+            pack = g0.copy()
+            pack[:, :5] *= m * length
+            pack[:, 5:10] *= m * length**1.5
+            return params, pack, None
+
+        sol = continuation(start, Homotopy(at), step=0.1, min_step=0.005, max_step=0.25)
+        rec = _record(name, "subjects", sol, subject=subject.name, sex=subject.sex, height=subject.height, mass=subject.mass)
+        return [rec], []
+    except (SynthesisError, GaitNotFoundError, ValueError) as err:
+        return [], [_fail(name, "subjects", err)]
+
+
+def _subjects() -> list[object]:
+    from .anthropometry import FUKUCHI_SUBJECTS, population
+
+    return list(FUKUCHI_SUBJECTS) + list(population(N_POPULATION, POPULATION_SEED))
+
+
+def build(kinds: tuple[str, ...] = KINDS, jobs: int = 2, progress: bool = True) -> dict:
+    """Synthesise every task of ``kinds``; returns the tasks.json document (see the module docstring)."""
+    from tqdm.auto import tqdm
+
+    unknown = set(kinds) - set(KINDS)
+    if unknown:
+        raise ValueError(f"kinds must be among {KINDS}, got {sorted(unknown)}")
+    t0 = time.perf_counter()
+    tasks: list[dict] = []
+    failed: list[dict] = []
+    timing: dict[str, float] = {}
+    down, up = _shipped_slopes()
+    with ProcessPoolExecutor(max_workers=jobs) as pool, tqdm(desc="tasks", unit="job", disable=not progress) as bar:
+
+        def run(kind: str, fn: Callable, args: list) -> list:
+            futs = {pool.submit(fn, a): kind for a in args}
+            bar.total = (bar.total or 0) + len(futs)
+            bar.refresh()
+            out = []
+            for fut in as_completed(futs):
+                out.append(fut.result())
+                bar.update()
+            return out
+
+        if "paper" in kinds:
+            t = time.perf_counter()
+            tasks.append(_record("paper", "paper", start_solution()))
+            timing["paper"] = time.perf_counter() - t
+        t = time.perf_counter()
+        sols: dict[float, Solution] = {}
+        if "slopes" in kinds or "speeds" in kinds:
+            for tk, fl, ss in run("slopes", _slope_chain, [down, up]):
+                sols.update(ss)
+                if "slopes" in kinds:
+                    tasks += tk
+                    failed += fl
+            timing["slopes"] = time.perf_counter() - t
+        if "speeds" in kinds:
+            t = time.perf_counter()
+            sols[PAPER_SLOPE] = start_solution()
+            for tk, fl in run("speeds", _speeds_job, [sols[s] for s in SPEED_SLOPES if s in sols]):
+                tasks += tk
+                failed += fl
+            failed += [_fail(f"{_slope_name(s)}-speed{f * 100:+.0f}%", "speeds", SynthesisError("no gait at this slope")) for s in SPEED_SLOPES if s not in sols for f in SPEED_FACTORS]
+            timing["speeds"] = time.perf_counter() - t
+        if "impaired" in kinds:
+            t = time.perf_counter()
+            for tk, fl in run("impaired", _impaired_job, list(WEAK_JOINTS)):
+                tasks += tk
+                failed += fl
+            timing["impaired"] = time.perf_counter() - t
+        if "subjects" in kinds:
+            t = time.perf_counter()
+            for tk, fl in run("subjects", _subject_job, _subjects()):
+                tasks += tk
+                failed += fl
+            timing["subjects"] = time.perf_counter() - t
+    timing["total"] = time.perf_counter() - t0
+    return {"version": 1, "model_version": MODEL_VERSION, "command": COMMAND, "tasks": tasks, "failed": failed, "build_seconds": {k: round(v, 1) for k, v in timing.items()}}
+
+
+def _sort(doc: dict) -> dict:
+    order = {k: i for i, k in enumerate(KINDS)}
+    doc["tasks"].sort(key=lambda d: (order[d["kind"]], d["slope"], d["name"]))
+    doc["failed"].sort(key=lambda d: (order[d["kind"]], d["name"]))
+    return doc
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m exo_gym.tasks_build", description=__doc__.splitlines()[0])
+    ap.add_argument("--only", choices=KINDS, help="rebuild one kind, keeping the others of an existing --out")
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"output file (default {DEFAULT_OUT})")
+    ap.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    args = ap.parse_args(argv)
+    if args.jobs < 1:
+        ap.error("--jobs must be >= 1")
+    kinds = (args.only,) if args.only else KINDS
+    doc = build(kinds, args.jobs)
+    if args.only and args.out.is_file():
+        old = json.loads(args.out.read_text())
+        doc["tasks"] = [t for t in old.get("tasks", []) if t["kind"] != args.only] + doc["tasks"]
+        doc["failed"] = [t for t in old.get("failed", []) if t["kind"] != args.only] + doc["failed"]
+        doc["build_seconds"] = {**old.get("build_seconds", {}), **doc["build_seconds"]}
+        doc["build_seconds"]["total"] = round(sum(v for k, v in doc["build_seconds"].items() if k != "total"), 1)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(_sort(doc), indent=1) + "\n")
+    counts = {k: sum(t["kind"] == k for t in doc["tasks"]) for k in KINDS}
+    print(f"wrote {args.out}: {len(doc['tasks'])} tasks {counts}, {len(doc['failed'])} failed; build seconds {doc['build_seconds']}")
+
+
+if __name__ == "__main__":
+    main()
