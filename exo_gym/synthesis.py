@@ -127,8 +127,13 @@ def per_phase_pack(gains: HumanGains) -> NDArray[np.float64]:
     return np.hstack([np.broadcast_to(np.asarray(getattr(gains, n), float), (3, 5)) for n in ("kp", "kd", "setpoint")])
 
 
-def evaluate(r: NDArray[np.float64], params: BipedParams, pack: NDArray[np.float64], options: SimOptions = CONTINUATION) -> tuple[NDArray[np.float64], float, float, float]:
-    """One step from reduced state ``r`` (12,) with gain pack (3, 15): (P(r) (12,) or NaN, period, speed, step length)."""
+def evaluate(
+    r: NDArray[np.float64], params: BipedParams, pack: NDArray[np.float64], options: SimOptions = CONTINUATION
+) -> tuple[NDArray[np.float64], float, float, float]:
+    """One step from reduced state ``r`` (12,) with gain pack (3, 15).
+
+    :returns: (P(r) (12,), NaN when the step fails; period [s]; speed [m/s]; step length [m])
+    """
     gains = _gains_from_pack(pack)
     res = simulate_step(reduced_to_state(r), params, gains, None, options)
     if not res.ok:
@@ -190,10 +195,8 @@ def solve(
     if not np.all(np.isfinite(F)):
         raise SynthesisError("the biped falls from the start guess")
     norm = float(np.max(np.abs(F)))
-    fresh = False
-    for _ in range(max_iter):
-        if norm < tol:
-            break
+    fresh, it = False, 0
+    while norm >= tol and it < max_iter:
         if J is None or J.shape != (F.size, w.size):
             J, fresh = _jacobian(w, F, params, pack0, free, scales, target_speed, options), True
             if not np.all(np.isfinite(J)):
@@ -202,12 +205,12 @@ def solve(
         dw *= min(1.0, 0.1 / max(1e-300, float(np.max(np.abs(dw)))))  # stay inside the step's event sequence
         Fn, _ = _residual(w + dw, params, pack0, free, scales, target_speed, options)
         normn = float(np.max(np.abs(Fn))) if np.all(np.isfinite(Fn)) else np.inf
-        if normn > 0.5 * norm and not fresh:  # chord iteration stalls: refresh the Jacobian and retry
+        if normn > 0.2 * norm and not fresh:  # chord iteration slows: refresh the Jacobian and retry
             J = None
             continue
         if not np.isfinite(normn):
             raise SynthesisError("the biped fell during the Newton iteration")
-        w, F, norm, fresh = w + dw, Fn, normn, False
+        w, F, norm, fresh, it = w + dw, Fn, normn, False, it + 1
     if norm >= tol:
         raise SynthesisError(f"Newton did not converge: residual {norm:.2e} after {max_iter} iterations")
     pack = pack0.ravel().copy()

@@ -53,7 +53,15 @@ SLOPE_RANGE = (-0.06, 0.155)
 SLOPE_STEP = 0.005
 SPEED_SLOPES = (-0.05, 0.0, 0.05, 0.095, 0.15)
 SPEED_FACTORS = (-0.2, -0.1, 0.1, 0.2)
-WEAK_JOINTS = {"ankle": (0, 4), "knee": (1, 3), "stance_ankle": (0,), "swing_ankle": (4,), "stance_knee": (1,), "swing_knee": (3,)}
+#: weak joint name -> joint indices (JOINTS order) whose Kp and Kd are scaled
+WEAK_JOINTS = {
+    "ankle": (0, 4),
+    "knee": (1, 3),
+    "stance_ankle": (0,),
+    "swing_ankle": (4,),
+    "stance_knee": (1,),
+    "swing_knee": (3,),
+}
 WEAK_FACTORS = (0.6, 0.5, 0.4)
 N_POPULATION = 20
 POPULATION_SEED = 2026
@@ -65,6 +73,10 @@ def _slope_name(slope: float) -> str:
     return f"slope{slope:+.3f}"
 
 
+def _speed_name(slope: float, factor: float) -> str:
+    return f"{_slope_name(slope)}-speed{factor * 100:+.0f}%"
+
+
 def _record(name: str, kind: str, sol: Solution, subject: str = "model", **meta: object) -> dict:
     """Polish ``sol`` at the precise options and describe it as a tasks.json entry."""
     g = nominal_gait(sol.params, sol.gains, guess=sol.state, cache=False)
@@ -72,7 +84,8 @@ def _record(name: str, kind: str, sol: Solution, subject: str = "model", **meta:
         raise SynthesisError(f"unstable at the precise options: max |eig| {g.max_abs_eigenvalue:.3f}")
     body = {f.name: float(getattr(sol.params, f.name)) for f in fields(BipedParams) if f.name != "slope"}
     gains = sol.gains
-    m = {"sex": None, "height": None, "mass": sol.params.total_mass, "weak_joint": None, "weak_factor": 1.0, "speed_factor": 1.0}
+    m = {"sex": None, "height": None, "mass": sol.params.total_mass}
+    m.update(weak_joint=None, weak_factor=1.0, speed_factor=1.0)
     m.update(meta)
     m["setpoint_change"] = float(np.max(np.abs(np.asarray(gains.setpoint) - _NOMINAL_SETPOINT)))
     return {
@@ -81,7 +94,7 @@ def _record(name: str, kind: str, sol: Solution, subject: str = "model", **meta:
         "subject": subject,
         "slope": float(sol.params.slope),
         "body": body,
-        "gains": {n: np.broadcast_to(np.asarray(getattr(gains, n), float), (3, 5)).tolist() for n in ("kp", "kd", "setpoint")},
+        "gains": {n: np.broadcast_to(getattr(gains, n), (3, 5)).tolist() for n in ("kp", "kd", "setpoint")},
         "state": [float(v) for v in g.state],
         "speed": g.speed,
         "period": g.period,
@@ -132,12 +145,19 @@ def _speeds_job(sol: Solution) -> tuple[list[dict], list[dict]]:
     for sign in (-1, 1):
         cur = sol
         for f in sorted((f for f in SPEED_FACTORS if np.sign(f) == sign), key=abs):
-            name = f"{_slope_name(slope)}-speed{f * 100:+.0f}%"
+            name = _speed_name(slope, f)
             try:
                 s_start, base = cur.speed, per_phase_pack(cur.gains)
                 target = v0 * (1 + f)
                 n = max(1, round(abs(target - s_start) / (0.025 * v0)))
-                path = Homotopy(lambda lam, s_start=s_start, target=target, base=base: (sol.params, base, s_start + lam * (target - s_start)), free)
+                path = Homotopy(
+                    lambda lam, s_start=s_start, target=target, base=base: (
+                        sol.params,
+                        base,
+                        s_start + lam * (target - s_start),
+                    ),
+                    free,
+                )
                 cur = continuation(cur, path, step=1.0 / n, min_step=0.05 / n)
                 tasks.append(_record(name, "speeds", cur, speed_factor=1 + f))
             except (SynthesisError, GaitNotFoundError) as err:
@@ -184,7 +204,8 @@ def _subject_job(subject: object) -> tuple[list[dict], list[dict]]:
 
     name = f"subject-{subject.name}"
     try:
-        target = subject_params(subject.height, subject.mass, subject.sex, subject.proportions).replace(slope=PAPER_SLOPE)
+        target = subject_params(subject.height, subject.mass, subject.sex, subject.proportions)
+        target = target.replace(slope=PAPER_SLOPE)
         start = start_solution()
         p0, g0 = start.params, per_phase_pack(start.gains)
         names = [f.name for f in fields(BipedParams) if f.name not in ("slope", "g")]
@@ -199,7 +220,8 @@ def _subject_job(subject: object) -> tuple[list[dict], list[dict]]:
             return params, pack, None
 
         sol = continuation(start, Homotopy(at), step=0.1, min_step=0.005, max_step=0.25)
-        rec = _record(name, "subjects", sol, subject=subject.name, sex=subject.sex, height=subject.height, mass=subject.mass)
+        meta = {"sex": subject.sex, "height": subject.height, "mass": subject.mass}
+        rec = _record(name, "subjects", sol, subject=subject.name, **meta)
         return [rec], []
     except (SynthesisError, GaitNotFoundError, ValueError) as err:
         return [], [_fail(name, "subjects", err)]
@@ -211,8 +233,23 @@ def _subjects() -> list[object]:
     return list(FUKUCHI_SUBJECTS) + list(population(N_POPULATION, POPULATION_SEED))
 
 
+def _timed(fn: Callable, arg: object) -> tuple[tuple, float]:
+    t = time.perf_counter()
+    return fn(arg), time.perf_counter() - t
+
+
+def _paper_job(_: None) -> tuple[list[dict], list[dict]]:
+    try:
+        return [_record("paper", "paper", start_solution())], []
+    except (SynthesisError, GaitNotFoundError) as err:
+        return [], [_fail("paper", "paper", err)]
+
+
 def build(kinds: tuple[str, ...] = KINDS, jobs: int = 2, progress: bool = True) -> dict:
-    """Synthesise every task of ``kinds``; returns the tasks.json document (see the module docstring)."""
+    """Synthesise every task of ``kinds`` in ``jobs`` processes; returns the tasks.json document.
+
+    ``build_seconds`` holds the summed job time per kind (worker wall-clock) and the total wall-clock.
+    """
     from tqdm.auto import tqdm
 
     unknown = set(kinds) - set(KINDS)
@@ -224,52 +261,52 @@ def build(kinds: tuple[str, ...] = KINDS, jobs: int = 2, progress: bool = True) 
     timing: dict[str, float] = {}
     down, up = _shipped_slopes()
     with ProcessPoolExecutor(max_workers=jobs) as pool, tqdm(desc="tasks", unit="job", disable=not progress) as bar:
+        pending: dict = {}
 
-        def run(kind: str, fn: Callable, args: list) -> list:
-            futs = {pool.submit(fn, a): kind for a in args}
-            bar.total = (bar.total or 0) + len(futs)
+        def submit(kind: str, fn: Callable, arg: object) -> None:
+            pending[pool.submit(_timed, fn, arg)] = kind
+            bar.total = (bar.total or 0) + 1
             bar.refresh()
-            out = []
-            for fut in as_completed(futs):
-                out.append(fut.result())
-                bar.update()
-            return out
 
         if "paper" in kinds:
-            t = time.perf_counter()
-            tasks.append(_record("paper", "paper", start_solution()))
-            timing["paper"] = time.perf_counter() - t
-        t = time.perf_counter()
-        sols: dict[float, Solution] = {}
+            submit("paper", _paper_job, None)
         if "slopes" in kinds or "speeds" in kinds:
-            for tk, fl, ss in run("slopes", _slope_chain, [down, up]):
-                sols.update(ss)
-                if "slopes" in kinds:
-                    tasks += tk
-                    failed += fl
-            timing["slopes"] = time.perf_counter() - t
+            for chain in (down, up):
+                submit("slopes", _slope_chain, chain)
         if "speeds" in kinds:
-            t = time.perf_counter()
-            sols[PAPER_SLOPE] = start_solution()
-            for tk, fl in run("speeds", _speeds_job, [sols[s] for s in SPEED_SLOPES if s in sols]):
+            submit("speeds", _speeds_job, start_solution())
+        for joint in WEAK_JOINTS if "impaired" in kinds else ():
+            submit("impaired", _impaired_job, joint)
+        for subject in _subjects() if "subjects" in kinds else ():
+            submit("subjects", _subject_job, subject)
+        sols: dict[float, Solution] = {}
+        while pending:
+            fut = next(as_completed(pending))
+            kind = pending.pop(fut)
+            (tk, fl, *extra), seconds = fut.result()
+            bar.update()
+            timing[kind] = timing.get(kind, 0.0) + seconds
+            if kind != "slopes" or "slopes" in kinds:
                 tasks += tk
                 failed += fl
-            failed += [_fail(f"{_slope_name(s)}-speed{f * 100:+.0f}%", "speeds", SynthesisError("no gait at this slope")) for s in SPEED_SLOPES if s not in sols for f in SPEED_FACTORS]
-            timing["speeds"] = time.perf_counter() - t
-        if "impaired" in kinds:
-            t = time.perf_counter()
-            for tk, fl in run("impaired", _impaired_job, list(WEAK_JOINTS)):
-                tasks += tk
-                failed += fl
-            timing["impaired"] = time.perf_counter() - t
-        if "subjects" in kinds:
-            t = time.perf_counter()
-            for tk, fl in run("subjects", _subject_job, _subjects()):
-                tasks += tk
-                failed += fl
-            timing["subjects"] = time.perf_counter() - t
+            if kind == "slopes" and "speeds" in kinds:  # a chain is done: its speed variants can start
+                sols.update(extra[0])
+                for slope in SPEED_SLOPES:
+                    if slope in extra[0]:
+                        submit("speeds", _speeds_job, extra[0][slope])
+        if "speeds" in kinds:
+            no_gait = SynthesisError("no gait at this slope")
+            missing = [s for s in SPEED_SLOPES if s not in sols and s != PAPER_SLOPE]
+            failed += [_fail(_speed_name(s, f), "speeds", no_gait) for s in missing for f in SPEED_FACTORS]
     timing["total"] = time.perf_counter() - t0
-    return {"version": 1, "model_version": MODEL_VERSION, "command": COMMAND, "tasks": tasks, "failed": failed, "build_seconds": {k: round(v, 1) for k, v in timing.items()}}
+    return {
+        "version": 1,
+        "model_version": MODEL_VERSION,
+        "command": COMMAND,
+        "tasks": tasks,
+        "failed": failed,
+        "build_seconds": {k: round(v, 1) for k, v in timing.items()},
+    }
 
 
 def _sort(doc: dict) -> dict:
@@ -298,7 +335,8 @@ def main(argv: list[str] | None = None) -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(_sort(doc), indent=1) + "\n")
     counts = {k: sum(t["kind"] == k for t in doc["tasks"]) for k in KINDS}
-    print(f"wrote {args.out}: {len(doc['tasks'])} tasks {counts}, {len(doc['failed'])} failed; build seconds {doc['build_seconds']}")
+    print(f"wrote {args.out}: {len(doc['tasks'])} tasks {counts}, {len(doc['failed'])} failed")
+    print(f"build seconds per kind: {doc['build_seconds']}")
 
 
 if __name__ == "__main__":
