@@ -143,26 +143,33 @@ def _speeds_job(sol: Solution) -> tuple[list[dict], list[dict]]:
     v0, slope = sol.speed, sol.params.slope
     free = Free()
     for sign in (-1, 1):
-        cur = sol
+        cur, stopped = sol, None
         for f in sorted((f for f in SPEED_FACTORS if np.sign(f) == sign), key=abs):
             name = _speed_name(slope, f)
+            if stopped is not None:
+                failed.append(_fail(name, "speeds", SynthesisError(f"not reached: {stopped}")))
+                continue
+            s_start, base = cur.speed, per_phase_pack(cur.gains)
+            target = v0 * (1 + f)
+            n = max(1, round(abs(target - s_start) / (0.025 * v0)))
+            path = Homotopy(
+                lambda lam, s_start=s_start, target=target, base=base: (
+                    sol.params,
+                    base,
+                    s_start + lam * (target - s_start),
+                ),
+                free,
+            )
             try:
-                s_start, base = cur.speed, per_phase_pack(cur.gains)
-                target = v0 * (1 + f)
-                n = max(1, round(abs(target - s_start) / (0.025 * v0)))
-                path = Homotopy(
-                    lambda lam, s_start=s_start, target=target, base=base: (
-                        sol.params,
-                        base,
-                        s_start + lam * (target - s_start),
-                    ),
-                    free,
-                )
                 cur = continuation(cur, path, step=1.0 / n, min_step=0.05 / n)
+            except SynthesisError as err:
+                stopped = err
+                failed.append(_fail(name, "speeds", err))
+                continue
+            try:  # an unstable point is a failed task, but the faster/slower ones may be stable again
                 tasks.append(_record(name, "speeds", cur, speed_factor=1 + f))
             except (SynthesisError, GaitNotFoundError) as err:
                 failed.append(_fail(name, "speeds", err))
-                break
     return tasks, failed
 
 
