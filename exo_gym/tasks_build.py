@@ -205,13 +205,14 @@ def _impaired_job(joint: str) -> tuple[list[dict], list[dict]]:
     return tasks, failed
 
 
-def _subject_job(subject: object) -> tuple[list[dict], list[dict]]:
-    """Continue from the model to one subject's body with dynamically similar gains."""
+def _subject_job(subject: tuple[str, str, float, float, dict[str, float]]) -> tuple[list[dict], list[dict]]:
+    """Continue from the model to one subject (name, sex, height [m], mass [kg], proportions)."""
     from .anthropometry import subject_params
 
-    name = f"subject-{subject.name}"
+    who, sex, height, mass, proportions = subject
+    name = f"subject-{who}"
     try:
-        target = subject_params(subject.height, subject.mass, subject.sex, subject.proportions)
+        target = subject_params(height, mass, sex, proportions)
         target = target.replace(slope=PAPER_SLOPE)
         start = start_solution()
         p0, g0 = start.params, per_phase_pack(start.gains)
@@ -227,17 +228,18 @@ def _subject_job(subject: object) -> tuple[list[dict], list[dict]]:
             return params, pack, None
 
         sol = continuation(start, Homotopy(at), step=0.1, min_step=0.005, max_step=0.25)
-        meta = {"sex": subject.sex, "height": subject.height, "mass": subject.mass}
-        rec = _record(name, "subjects", sol, subject=subject.name, **meta)
+        rec = _record(name, "subjects", sol, subject=who, sex=sex, height=height, mass=mass)
         return [rec], []
     except (SynthesisError, GaitNotFoundError, ValueError) as err:
         return [], [_fail(name, "subjects", err)]
 
 
-def _subjects() -> list[object]:
+def _subjects() -> list[tuple[str, str, float, float, dict[str, float]]]:
+    """The Fukuchi subjects and the seeded population, as picklable tuples for the workers."""
     from .anthropometry import FUKUCHI_SUBJECTS, population
 
-    return list(FUKUCHI_SUBJECTS) + list(population(N_POPULATION, POPULATION_SEED))
+    people = list(FUKUCHI_SUBJECTS) + list(population(N_POPULATION, POPULATION_SEED))
+    return [(p.name, p.sex, p.height, p.mass, dict(p.proportions)) for p in people]
 
 
 def _timed(fn: Callable, arg: object) -> tuple[tuple, float]:

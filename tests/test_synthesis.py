@@ -184,3 +184,22 @@ def test_shipped_targets(shipped):
         if t["kind"] == "speeds":
             base = next(s for s in tasks if s["slope"] == t["slope"] and s["kind"] in ("slopes", "paper"))
             assert t["speed"] == pytest.approx(base["speed"] * t["meta"]["speed_factor"], rel=1e-6)
+
+
+def test_shipped_counts(shipped):
+    """At least 60 walking tasks and 20 subjects, every kind present; failures are listed, not dropped."""
+    kinds = [t["kind"] for t in shipped["tasks"]]
+    assert len(kinds) >= 60
+    assert kinds.count("subjects") >= 20
+    assert set(kinds) == set(KINDS)
+
+
+def test_build_rejects_bad_arguments():
+    from exo_gym.tasks_build import build, main
+
+    with pytest.raises(ValueError, match="kinds"):
+        build(("hills",), progress=False)
+    with pytest.raises(SystemExit):
+        main(["--jobs", "0"])
+    with pytest.raises(SystemExit):
+        main(["--only", "hills"])
