@@ -325,6 +325,17 @@ def _sort(doc: dict) -> dict:
     return doc
 
 
+def merge(old: dict, new: dict, kind: str) -> dict:
+    """``old`` with its tasks, failures and build time of ``kind`` replaced by those of ``new``."""
+    doc = dict(new)
+    for key in ("tasks", "failed"):
+        doc[key] = [t for t in old.get(key, []) if t["kind"] != kind] + [t for t in new[key] if t["kind"] == kind]
+    seconds = {k: v for k, v in old.get("build_seconds", {}).items() if k != "total"}
+    seconds[kind] = new["build_seconds"].get(kind, 0.0)
+    doc["build_seconds"] = {**seconds, "total": round(sum(seconds.values()), 1)}
+    return _sort(doc)
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m exo_gym.tasks_build", description=__doc__.splitlines()[0])
     ap.add_argument("--only", choices=KINDS, help="rebuild one kind, keeping the others of an existing --out")
@@ -336,11 +347,7 @@ def main(argv: list[str] | None = None) -> None:
     kinds = (args.only,) if args.only else KINDS
     doc = build(kinds, args.jobs)
     if args.only and args.out.is_file():
-        old = json.loads(args.out.read_text())
-        doc["tasks"] = [t for t in old.get("tasks", []) if t["kind"] != args.only] + doc["tasks"]
-        doc["failed"] = [t for t in old.get("failed", []) if t["kind"] != args.only] + doc["failed"]
-        doc["build_seconds"] = {**old.get("build_seconds", {}), **doc["build_seconds"]}
-        doc["build_seconds"]["total"] = round(sum(v for k, v in doc["build_seconds"].items() if k != "total"), 1)
+        doc = merge(json.loads(args.out.read_text()), doc, args.only)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(_sort(doc), indent=1) + "\n")
     counts = {k: sum(t["kind"] == k for t in doc["tasks"]) for k in KINDS}
