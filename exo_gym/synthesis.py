@@ -4,8 +4,11 @@ The unknowns are the 12 free post-impact coordinates ``r`` (:func:`exo_gym.simul
 and a chosen subset of the human controller's per-phase entries (``HumanGains.pack()``, (3, 15) rows of
 Kp, Kd, theta_bar for heel, flat and toe; :class:`Free`). The equations are the periodicity
 ``P(r) - r = 0`` (12) and optionally a speed target ``speed - v* = 0`` (1). The system is
-underdetermined, so each Newton step is the minimum-norm least-squares step: the smallest change of the
-controller (set-points in rad, gains relative to their current value) that closes the residual.
+underdetermined, so each Newton step is the minimum-norm least-squares step: the smallest joint change
+of the free coordinates and the controller (set-points in rad, gains relative to their current value)
+that closes the linearised residual. Where the gait exists with the controller as it is, this mostly
+moves the state; the controller moves where the orbit would otherwise be lost or a speed is asked for.
+The result is path dependent (the solutions form a manifold): a task is defined by its path from today's.
 
 Tasks far from today's are reached by numerical continuation (:func:`continuation`): a homotopy
 ``lam in [0, 1]`` moves the body, slope, fixed gains and speed target from a solved task to the new
