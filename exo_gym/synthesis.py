@@ -308,12 +308,14 @@ def stabilise(
     target: float = 0.9,
     max_iter: int = 8,
     rel_step: float = 0.15,
+    target_speed: float | None = None,
 ) -> Solution:
     """Lower the spectral radius of dP/dx below ``target`` by scaling groups of gains.
 
     Each group (flat indices into the gain pack) is multiplied by one factor; after every change the
     fixed point is re-solved with the ``free`` entries (set-points), so each candidate is a periodic
-    gait. Steepest descent on max |eig| with finite-difference gradients and backtracking.
+    gait (at ``target_speed`` [m/s] when given). Steepest descent on max |eig| with finite-difference
+    gradients and backtracking.
     :raises SynthesisError: when no stable gait is reached
     """
     if not groups:
@@ -323,7 +325,7 @@ def stabilise(
         pack = per_phase_pack(base.gains).ravel().copy()
         for g, f in zip(groups, factors):
             pack[list(g)] *= f
-        return solve(base.state, base.params, _gains_from_pack(pack), free)[0]
+        return solve(base.state, base.params, _gains_from_pack(pack), free, target_speed)[0]
 
     best = sol
     for _ in range(max_iter):

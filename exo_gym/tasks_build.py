@@ -6,7 +6,8 @@ options by :func:`exo_gym.gait.nominal_gait` (the figures shipped are that funct
 
 * ``paper``: today's task.
 * ``slopes``: -0.06 .. 0.155 rad in 0.005 rad continuation steps, shipped every 0.01 rad.
-* ``speeds``: -20, -10, +10, +20 % of the nominal speed at a few slopes (2.5 % steps, speed residual).
+* ``speeds``: -20, -10, +10, +20 % of the nominal speed at a few slopes (2.5 % steps, speed residual);
+  other gains scaled to restore stability where set-points are not enough.
 * ``subjects``: the Fukuchi subjects and a seeded population (:mod:`exo_gym.anthropometry`): dynamically
   similar gains first, then continuation in the body parameters from the model to the subject.
 * ``impaired``: an ankle or knee (both, or the stance or swing role) at 60, 50 and 40 % of its gains;
@@ -162,6 +163,8 @@ def _speeds_job(sol: Solution) -> tuple[list[dict], list[dict]]:
             )
             try:
                 cur = continuation(cur, path, step=1.0 / n, min_step=0.05 / n)
+                if cur.max_abs_eig > 0.95:  # near or past the stability edge: use the freedom in the gains
+                    cur = stabilise(cur, _stability_groups(()), target_speed=target)
             except SynthesisError as err:
                 stopped = err
                 failed.append(_fail(name, "speeds", err))
@@ -257,7 +260,8 @@ def _paper_job(_: None) -> tuple[list[dict], list[dict]]:
 def build(kinds: tuple[str, ...] = KINDS, jobs: int = 2, progress: bool = True) -> dict:
     """Synthesise every task of ``kinds`` in ``jobs`` processes; returns the tasks.json document.
 
-    ``build_seconds`` holds the summed job time per kind (worker wall-clock) and the total wall-clock.
+    ``build_seconds`` holds the summed job time per kind (worker wall-clock) and the total wall-clock;
+    after an ``--only`` merge the total is the sum of the kinds' job times.
     """
     from tqdm.auto import tqdm
 
