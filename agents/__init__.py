@@ -13,6 +13,7 @@ random      uniform random search (the baseline)         numpy
 cmaes       CMA-ES, optional Algorithm 1 of the paper    pycma (``cma``)
 bo          GP Bayesian optimisation, optional Alg. 2    scikit-optimize
 bo-optuna   GP Bayesian optimisation (logEI)             Optuna ``GPSampler`` (torch)
+cbo         contextual GP-UCB over action x task         BoTorch (torch)
 ppo/sac/td3 RL baselines, one episode = one evaluation   stable-baselines3 (torch)
 =========== ============================================ =============================
 

@@ -8,7 +8,7 @@ TD3's deterministic actor plus Gaussian action noise, and uniform actions during
 when the rollout is full; SAC/TD3: every ``train_freq`` evaluations after ``learning_starts``). So
 :func:`agents.run` stays the driver, each evaluation is one episode, the history has the same shape as
 every other agent's, and interrupting or failing leaves no thread behind. ``recommend()`` is the
-policy's deterministic action for the task's observation.
+policy's deterministic action for the task's observation; ``recommend(obs)`` for another task's.
 
 One-step episodes make RL a contextual bandit: every transition is terminal, so the return is the
 reward. Hence ``gamma=0`` (the target is the reward, no bootstrapping from the next state), small
@@ -50,6 +50,7 @@ class _SB3Agent(Agent):
     """
 
     library = "stable_baselines3"
+    contextual = True
     algo: ClassVar[str] = ""
     DEFAULTS: ClassVar[dict[str, Any]] = {}
 
@@ -96,7 +97,11 @@ class _SB3Agent(Agent):
         return np.asarray(obs, dtype=self.observation_space.dtype).reshape(n, *self.observation_space.shape)
 
     def _recommend(self) -> np.ndarray:
-        action, _ = self.model.predict(self._task_obs, deterministic=True)
+        return self._recommend_for(self._task_obs)
+
+    def _recommend_for(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, dtype=self.observation_space.dtype).reshape(self.observation_space.shape)
+        action, _ = self.model.predict(obs, deterministic=True)
         return np.asarray(action, dtype=float)
 
 

@@ -8,6 +8,7 @@ The caller owns the loop (pycma / scikit-optimize / Optuna / Nevergrad style)::
         rewards, infos = evaluate(actions)          # higher is better; -1 is the passive gait
         agent.tell(actions, rewards, infos)
     agent.recommend()                               # (d,) the agent's best guess
+    agent.recommend(obs)                            # a contextual agent's guess for another task (k,)
 
 :func:`agents.run` is that loop with timing, history and error handling. A plugin fills in
 ``_setup``, ``_ask``, ``_tell`` and ``_recommend``; the public methods check the contract.
@@ -55,6 +56,8 @@ class Agent(ABC):
     name: ClassVar[str] = "agent"
     version: ClassVar[str] = "1"
     library: ClassVar[str | None] = None
+    #: True for agents that map the observation to an action (``ask(n, obs)``, ``recommend(obs)``).
+    contextual: ClassVar[bool] = False
     #: BLAS/OpenMP/torch threads inside ``setup``, ``ask``, ``tell`` and ``recommend`` (see
     #: :class:`limit_threads`); None leaves the libraries' defaults. An instance may override it.
     threads: int | None = 1
@@ -189,11 +192,22 @@ class Agent(ABC):
             self._tell(told, rewards, infos)
         self.n_told += len(told)
 
-    def recommend(self) -> np.ndarray:
-        """The agent's best guess of the optimal action, (d,) float64 inside the box."""
+    def recommend(self, obs: np.ndarray | None = None) -> np.ndarray:
+        """The agent's best guess of the optimal action, (d,) float64 inside the box.
+
+        :param obs: (k,) the observation of the task to recommend for (a contextual agent maps it to
+            an action; any other agent's one recommendation serves every task); default the task's
+        """
         self._check_setup()
         with limit_threads(self.threads):
-            a = np.asarray(self._recommend(), dtype=float).reshape(-1)
+            if obs is None:
+                a = self._recommend()
+            else:
+                obs = np.asarray(obs, dtype=float).reshape(-1)
+                if not np.all(np.isfinite(obs)):
+                    raise ValueError(f"recommend: obs must be finite, got {obs.tolist()}")
+                a = self._recommend_for(obs)
+            a = np.asarray(a, dtype=float).reshape(-1)
         return np.clip(a, self.action_space.low, self.action_space.high)
 
     def provenance(self) -> dict[str, Any]:
@@ -232,6 +246,10 @@ class Agent(ABC):
     @abstractmethod
     def _recommend(self) -> np.ndarray:
         """The best guess (d,)."""
+
+    def _recommend_for(self, obs: np.ndarray) -> np.ndarray:
+        """The best guess (d,) for a task observed as ``obs`` (k,); contextual agents override it."""
+        return self._recommend()
 
     def _check_setup(self) -> None:
         if self.action_space is None:

@@ -28,6 +28,7 @@ _BUILTIN: dict[str, str] = {
     "cmaes": "agents.cmaes:CMAES",
     "bo": "agents.bo_skopt:SkoptBO",
     "bo-optuna": "agents.bo_optuna:OptunaBO",
+    "cbo": "agents.bo_contextual:ContextualBO",
     "ppo": "agents.rl:PPOAgent",
     "sac": "agents.rl:SACAgent",
     "td3": "agents.rl:TD3Agent",

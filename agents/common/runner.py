@@ -325,7 +325,8 @@ def run(
             t_setup = time.perf_counter() - t0
             batch = 0
             while len(history) < budget:
-                n = num_envs if vector else max(1, min(agent.batch_size, budget - len(history)))
+                # a contextual agent is asked one trial at a time: each reset may bring another task
+                n = num_envs if vector else 1 if agent.contextual else max(1, min(agent.batch_size, budget - len(history)))
                 obs_batch = np.asarray(obs) if vector else np.repeat(np.asarray(obs)[None], n, axis=0)
                 t0 = time.perf_counter()
                 actions = _guard("agent", "ask", len(history), agent.ask, n, obs_batch)
