@@ -29,6 +29,8 @@ class ToyEnv(gym.Env):
     :param noise: relative std of the cost measurement noise, drawn from ``self.np_random``
     :param interrupt_at: raise KeyboardInterrupt at the step with this 0-based index (runner tests)
     :param sleep: seconds to sleep per step (timing tests)
+    :param task: a task variable (transfer tests): shifts the optimum by ``0.2 task`` in every coordinate
+        and is observed as ``obs[1] = -0.2 + task``
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}
@@ -42,6 +44,7 @@ class ToyEnv(gym.Env):
         noise: float = 0.0,
         interrupt_at: int | None = None,
         sleep: float = 0.0,
+        task: float = 0.0,
     ) -> None:
         if int(dim) < 1:
             raise ValueError(f"dim must be >= 1, got {dim!r}")
@@ -53,14 +56,15 @@ class ToyEnv(gym.Env):
         self.sleep = float(sleep)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (self.dim,), np.float32)
         self.observation_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
-        self.target = 0.3 * np.array([(-1.0) ** i for i in range(self.dim)])
+        self.task = float(task)
+        self.target = 0.3 * np.array([(-1.0) ** i for i in range(self.dim)]) + 0.2 * self.task
         self.n_steps = 0
         self.warm_state: np.ndarray | None = None
         self.commits: list[np.ndarray] = []
         self._last_stable: np.ndarray | None = None
 
     def _obs(self) -> np.ndarray:
-        return np.array([0.1, -0.2, 0.05 * (int(self.strategy) if str(self.strategy).isdigit() else 0)], np.float32)
+        return np.array([0.1, -0.2 + self.task, 0.05 * (int(self.strategy) if str(self.strategy).isdigit() else 0)], np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)

@@ -10,6 +10,7 @@ module             what
 ``runner``         :func:`run_benchmark`: cells in local processes or on Dask; resume by replay
 ``report``         :func:`write_report`: Markdown and PNG figures (Fig. 2, Table III, Fig. 3, ...)
 ``cli``            the ``exo-gym`` console script (``bench``, ``report``, ``normative``)
+``transfer*``      ``--track transfer`` (issue 13): task suites, jobs and store tables, report, CLI hooks
 ``scaling``        ``python -m agents.benchmark.scaling``: paper-preset wall time, 1 -> 2 worker speed-up
 =================  ====================================================================================
 """

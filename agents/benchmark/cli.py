@@ -4,6 +4,7 @@
     exo-gym bench --agents cmaes,bo,ppo,random --strategies 2-8 --seeds 6 --budget 150 --workers 2 --out DIR
     exo-gym bench --preset paper --scheduler tcp://host:8786 --out DIR      # on a Dask cluster
     exo-gym report DIR                                                     # DIR/report.md and PNG figures
+    exo-gym bench --track transfer --quick --out DIR && exo-gym report DIR  # DIR/transfer.md (issue 13)
 
 A ``bench`` that was killed resumes where it stopped when run again with the same ``--out``.
 """
@@ -18,6 +19,7 @@ from collections.abc import Sequence
 
 from .config import PRESETS, BenchConfig, parse_list, parse_seeds, parse_strategies
 from .normative_cmd import add_parser as add_normative_parser
+from .transfer_cli import add_arguments as add_transfer_arguments
 
 __all__ = ["main"]
 
@@ -55,6 +57,7 @@ def _add_bench_parser(subparsers) -> None:
                    help='JSON {agent: {kwarg: value}}, e.g. \'{"cmaes": {"popsize": 8}}\'')
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--report", action="store_true", help="write the report into --out afterwards")
+    add_transfer_arguments(p)
     p.set_defaults(func=_bench)
 
 
@@ -96,6 +99,11 @@ def config_from_args(args: argparse.Namespace) -> BenchConfig:
 
 def _bench(args: argparse.Namespace) -> int:
     import agents
+
+    if args.track == "transfer":
+        from .transfer_cli import bench_transfer
+
+        return bench_transfer(args)
 
     from .runner import run_benchmark
     from .store import StoreError
@@ -145,6 +153,10 @@ def _report(args: argparse.Namespace) -> int:
     from .store import StoreError
 
     try:
+        from .transfer_cli import report_transfer
+
+        if not report_transfer(args.dir)[1]:
+            return 0  # a transfer-only folder
         targets = tuple(float(t) for t in parse_list(args.targets))
         path = write_report(args.dir, targets=targets)
     except (StoreError, FileNotFoundError, ValueError) as exc:

@@ -1,0 +1,104 @@
+"""The transfer track of ``exo-gym bench`` and ``exo-gym report`` (hooked into :mod:`.cli`)."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+
+from .config import parse_list, parse_seeds, parse_strategies
+
+__all__ = ["add_arguments", "bench_transfer", "report_transfer"]
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The transfer track's flags of ``exo-gym bench``."""
+    p.add_argument("--track", choices=("optimisers", "transfer"), default="optimisers",
+                   help="optimisers: agents x strategies (default); transfer: one set vs per-task vs contextual (issue 13)")
+    p.add_argument("--suite", default=None, help="transfer track: task suite with a train/held-out split")
+    p.add_argument("--adapt-budget", type=int, default=None, help="transfer track: trials of each adaptation run")
+
+
+def config_from_args(args: argparse.Namespace):
+    """The transfer preset (``quick`` with --quick, else ``full``) with the given flags applied."""
+    from .transfer import TRANSFER_PRESETS
+
+    if args.preset not in (None, "quick"):
+        raise ValueError("the transfer track's presets are --quick and the default (full)")
+    name = "quick" if args.quick or args.preset == "quick" else "full"
+    base = TRANSFER_PRESETS[name]
+    changes: dict = {}
+    if args.suite is not None:
+        changes["suite"] = args.suite
+    if args.agents is not None:
+        changes["context_agents"] = parse_list(args.agents)
+    if args.strategies is not None:
+        changes["strategies"] = parse_strategies(args.strategies)
+    if args.seeds is not None:
+        changes["seeds"] = parse_seeds(args.seeds)
+    if args.budget is not None:
+        changes["budget"] = args.budget
+    if args.adapt_budget is not None:
+        changes["adapt_budget"] = args.adapt_budget
+    if args.env_kwargs is not None:
+        changes["env_kwargs"] = args.env_kwargs
+    if args.agent_kwargs is not None:
+        changes["agent_kwargs"] = args.agent_kwargs
+    if changes:
+        changes["preset"] = f"{name} (modified)"
+    return base.replace(**changes)
+
+
+def bench_transfer(args: argparse.Namespace) -> int:
+    import agents
+
+    from .store import StoreError
+    from .transfer import run_transfer
+
+    if args.scheduler is not None:
+        print("exo-gym bench: --track transfer runs on local workers only (no --scheduler yet)", file=sys.stderr)
+        return 2
+    try:
+        config = config_from_args(args)
+        unknown = [a for a in config.context_agents if a not in agents.available()]
+        if unknown:
+            raise ValueError(f"unknown agents {unknown}; known agents: {', '.join(agents.available())}")
+        if args.workers is not None and args.workers < 1:
+            raise ValueError("--workers must be >= 1")
+    except ValueError as exc:
+        print(f"exo-gym bench: {exc}", file=sys.stderr)
+        return 2
+    print(f"exo-gym bench --track transfer: suite {config.suite}, strategies {','.join(config.strategies)}, "
+          f"{len(config.seeds)} seeds, budget {config.budget}, adaptation {config.adapt_budget}, contextual "
+          f"{','.join(config.context_agents) or '-'} -> {args.out}", flush=True)
+    try:
+        summary = run_transfer(config, args.out, workers=args.workers, progress=not args.no_progress,
+                               command=shlex.join(["exo-gym", *sys.argv[1:]]))
+    except (StoreError, ValueError) as exc:
+        print(f"exo-gym bench: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("exo-gym bench: interrupted; run the same command again to resume", file=sys.stderr)
+        return 130
+    print(f"{summary['n_jobs_run']} jobs run, {summary['wall_time']:.1f} s wall time")
+    for key, error in summary["failed"]:
+        print(f"  failed: {key}: {error}", file=sys.stderr)
+    if args.report:
+        from .transfer_report import write_transfer_report
+
+        print(f"report: {write_transfer_report(args.out)}")
+    return 0 if summary["status"] == "done" else 1
+
+
+def report_transfer(directory: str) -> tuple[bool, bool]:
+    """Write ``transfer.md`` if the folder holds transfer jobs: (written, folder has optimiser cells)."""
+    from .store import Store
+    from .transfer import has_transfer
+    from .transfer_report import write_transfer_report
+
+    if not has_transfer(directory):
+        return False, True
+    print(f"report: {write_transfer_report(directory)}")
+    with Store(directory, create=False) as s:
+        n_cells = s.conn.execute("SELECT COUNT(*) FROM cells").fetchone()[0]
+    return True, bool(n_cells)

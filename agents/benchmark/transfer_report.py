@@ -1,0 +1,245 @@
+"""The transfer benchmark's numbers and ``DIR/transfer.md`` (heat maps, regret against trials).
+
+Definitions (every number is read back from the store; nothing is re-run):
+
+- A walk's *effective reduction* is its torque reduction if it walked feasibly, else 0: the user
+  switches the exoskeleton off and walks passively.
+- The *per-task optimum* R*(task) is the best feasible reduction of that task's CMA-ES run, floored at 0.
+- A method's *regret* on a held-out task is ``100 (R* - effective reduction)`` points of reduction; its
+  mean and worst are over held-out tasks and seeds. *Trials* counts every walking trial the method took
+  while learning (a one-set candidate walks every training task: one trial per task); the zero-shot
+  walk on the held-out task is not counted.
+- Adaptation: trials until the best feasible reduction so far reaches 90 % of R* (runs that never do are
+  counted at their budget and marked), and the regret of the best so far against trials.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections import defaultdict
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .transfer import TransferStore
+
+__all__ = ["TransferResults", "load_transfer", "write_transfer_report"]
+
+TARGET = 0.9
+
+
+def _eff(row: Mapping[str, Any]) -> float:
+    red = row.get("reduction")
+    return float(red) if row["feasible"] and red is not None else 0.0
+
+
+@dataclass
+class TransferResults:
+    """The transfer numbers of one store, by strategy and seed."""
+
+    train: list[str]
+    held_out: list[str]
+    optimum: dict[tuple[str, int, str], float]  # (strategy, seed, task) -> R*
+    optimum_trials: dict[tuple[str, int, str], int]
+    optimum_self: dict[tuple[str, int, str], float]  # the optimum's own best evaluation: its reduction
+    matrix: dict[tuple[str, int], dict[tuple[str, str], tuple[float, bool]]]  # (from, to) -> (reduction, feasible)
+    methods: dict[tuple[str, str, int], dict[str, Any]]  # (method, strategy, seed) -> per-task walks, trials
+    adapt: dict[tuple[str, str, int, str], np.ndarray]  # (start, strategy, seed, task) -> best-so-far eff. reduction
+
+    @property
+    def strategies(self) -> list[str]:
+        return sorted({k[0] for k in self.optimum}, key=lambda s: (len(s), s))
+
+    def regret(self, method: str, strategy: str) -> dict[str, float]:
+        """Held-out regret [points] (mean, worst), feasible share and trials (mean over seeds)."""
+        regrets, feas, trials = [], [], []
+        for (m, s, seed), v in self.methods.items():
+            if m != method or s != strategy:
+                continue
+            trials.append(v["trials"])
+            for t in self.held_out:
+                if t in v["walks"] and (s, seed, t) in self.optimum:
+                    red, ok = v["walks"][t]
+                    regrets.append(100 * (self.optimum[(s, seed, t)] - (red if ok else 0.0)))
+                    feas.append(ok)
+        if not regrets:
+            return {}
+        return {"mean": float(np.mean(regrets)), "worst": float(np.max(regrets)), "feasible": float(np.mean(feas)),
+                "trials": float(np.mean(trials)), "n": len(regrets)}
+
+    def adapt_summary(self, start: str, strategy: str) -> dict[str, Any]:
+        """Trials to reach 90 % of R* (mean over held-out tasks and seeds; misses count as the budget)."""
+        hits, missed = [], 0
+        for (m, s, seed, t), curve in self.adapt.items():
+            if m != start or s != strategy or (s, seed, t) not in self.optimum:
+                continue
+            target = TARGET * self.optimum[(s, seed, t)]
+            reached = np.flatnonzero(curve >= target - 1e-12)
+            if reached.size:
+                hits.append(int(reached[0]) + 1)
+            else:
+                hits.append(len(curve))
+                missed += 1
+        if not hits:
+            return {}
+        return {"trials": float(np.mean(hits)), "missed": missed, "n": len(hits)}
+
+    def adapt_regret_curve(self, start: str, strategy: str) -> np.ndarray:
+        """(n,) mean regret [points] of the best so far against trials, over held-out tasks and seeds."""
+        curves = [100 * (self.optimum[(s, seed, t)] - c) for (m, s, seed, t), c in self.adapt.items()
+                  if m == start and s == strategy and (s, seed, t) in self.optimum]
+        if not curves:
+            return np.zeros(0)
+        n = min(len(c) for c in curves)
+        return np.mean([c[:n] for c in curves], axis=0)
+
+
+def load_transfer(directory: str | os.PathLike[str]) -> TransferResults:
+    """Read the transfer jobs of a results folder.
+
+    :raises FileNotFoundError: no store; :raises ValueError: no finished transfer job
+    """
+    store = TransferStore(directory, create=False)
+    try:
+        jobs = store.jobs()
+        evals = {j["job_id"]: store.evaluations(j["job_id"]) for j in jobs}
+        config = next((r["config"] for r in reversed(store.store.runs())
+                       if (r["config"] or {}).get("track") == "transfer"), None)
+    finally:
+        store.close()
+    if not any(j["status"] == "done" for j in jobs) or config is None:
+        raise ValueError(f"{directory} holds no finished transfer job: run exo-gym bench --track transfer first")
+    from .transfer_tasks import suite
+
+    train = [t.name for t in suite(config["suite"], "train")]
+    held = [t.name for t in suite(config["suite"], "held-out")]
+    res = TransferResults(train, held, {}, {}, {}, defaultdict(dict), {}, {})
+    for j in jobs:
+        if j["status"] != "done":
+            continue
+        rows, s, seed = evals[j["job_id"]], j["strategy"], int(j["seed"])
+        if j["kind"] == "optimum":
+            res.optimum[(s, seed, j["task"])] = max([0.0] + [_eff(r) for r in rows])
+            res.optimum_trials[(s, seed, j["task"])] = sum(r["trials"] for r in rows)
+        elif j["kind"] in ("oneset", "context"):
+            entry = res.methods.setdefault((j["method"], s, seed), {"walks": {}, "trials": 0})
+            entry["trials"] += sum(r["trials"] for r in rows)
+        elif j["kind"] == "eval" and j["method"] == "matrix":
+            for r in rows:
+                res.matrix[(s, seed)][(j["task"], r["task"])] = (_eff(r), r["feasible"])
+        elif j["kind"] == "eval":
+            entry = res.methods.setdefault((j["method"], s, seed), {"walks": {}, "trials": 0})
+            entry["walks"] = {r["task"]: (_eff(r), r["feasible"]) for r in rows}
+        elif j["kind"] == "adapt":
+            res.adapt[(j["method"], s, seed, j["task"])] = np.maximum.accumulate([0.0] + [_eff(r) for r in rows])[1:]
+    for (s, seed), m in res.matrix.items():
+        for (a, b), (red, _) in m.items():
+            if a == b:
+                res.optimum_self[(s, seed, a)] = red
+    return res
+
+
+def _fmt(x: float, d: int = 1) -> str:
+    return "-" if x is None or not np.isfinite(x) else f"{x:.{d}f}"
+
+
+def write_transfer_report(directory: str | os.PathLike[str]) -> Path:
+    """Write ``transfer.md`` with ``transfer_matrix_s{S}.png`` and ``transfer_adapt.png``; returns its path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    directory = Path(directory)
+    res = load_transfer(directory)
+    tasks = res.train + res.held_out
+    md = ["# Transfer: is one parameter set task-invariant?\n",
+          f"Written {time.strftime('%Y-%m-%d %H:%M:%S')} from `{directory / 'results.sqlite'}`. Train tasks: "
+          f"{', '.join(res.train)}; held-out: {', '.join(res.held_out)}. Regret: points of torque reduction below "
+          "the held-out task's own CMA-ES optimum (an infeasible walk counts as 0 % reduction: exoskeleton off).\n"]
+    md.append("## Held-out tasks, zero-shot\n")
+    md.append("| strategy | method | regret mean [pts] | regret worst [pts] | feasible share | trials |")
+    md.append("|---|---|---|---|---|---|")
+    methods = sorted({k[0] for k in res.methods}, key=lambda m: (not m.startswith("oneset"), m))
+    for s in res.strategies:
+        opt = [res.optimum[(s, seed, t)] for (ss, seed, t) in res.optimum if ss == s and t in res.held_out]
+        trials = [res.optimum_trials[k] for k in res.optimum_trials if k[0] == s and k[2] in res.held_out]
+        md.append(f"| {s} | per-task optimum (oracle): {_fmt(100 * np.mean(opt))} % | 0 | 0 | 1.00 | "
+                  f"{_fmt(np.mean(trials), 0)} per task |")
+        md.append(f"| {s} | passive (exoskeleton off) | {_fmt(100 * np.mean(opt))} | {_fmt(100 * np.max(opt))} | 1.00 | 0 |")
+        for m in methods:
+            r = res.regret(m, s)
+            if r:
+                md.append(f"| {s} | {m} | {_fmt(r['mean'])} | {_fmt(r['worst'])} | {r['feasible']:.2f} | "
+                          f"{_fmt(r['trials'], 0)} |")
+    md.append("")
+    md.append("## Transfer matrix\n")
+    md.append("Reduction [%] of the optimum of the row's task walked on the column's task (mean over seeds); "
+              "`x` marks walks infeasible for some seed.\n")
+    for s in res.strategies:
+        seeds = sorted({seed for (ss, seed) in res.matrix if ss == s})
+        if not seeds:
+            continue
+        R = np.full((len(tasks), len(tasks)), np.nan)
+        bad = np.zeros_like(R, dtype=bool)
+        for i, a in enumerate(tasks):
+            for j, b in enumerate(tasks):
+                vals = [res.matrix[(s, seed)].get((a, b)) for seed in seeds]
+                vals = [v for v in vals if v is not None]
+                if vals:
+                    R[i, j] = 100 * np.mean([v[0] for v in vals])
+                    bad[i, j] = not all(v[1] for v in vals)
+        off = ~np.eye(len(tasks), dtype=bool)
+        n_bad = int(bad[off].sum())
+        loss = np.diag(R)[None, :] - R  # the column task's own optimum minus the transferred reduction
+        md.append(f"Strategy {s}: {n_bad} of {int(off.sum())} cross-walks infeasible for some seed; loss against the "
+                  f"walked task's own optimum: mean {_fmt(np.nanmean(loss[off]))}, worst {_fmt(np.nanmax(loss[off]))} "
+                  "points.\n")
+        fig, ax = plt.subplots(figsize=(1.0 + 0.8 * len(tasks), 0.8 + 0.7 * len(tasks)))
+        im = ax.imshow(R, cmap="viridis")
+        for i in range(len(tasks)):
+            for j in range(len(tasks)):
+                ax.text(j, i, "x" if bad[i, j] else _fmt(R[i, j]), ha="center", va="center",
+                        color="w" if bad[i, j] or not np.isfinite(R[i, j]) or R[i, j] < np.nanmean(R) else "k", fontsize=8)
+        ax.set_xticks(range(len(tasks)), tasks, rotation=60, ha="right", fontsize=7)
+        ax.set_yticks(range(len(tasks)), tasks, fontsize=7)
+        ax.set_xlabel("walked on")
+        ax.set_ylabel("optimised on")
+        ax.set_title(f"strategy {s}: reduction [%]")
+        fig.colorbar(im, ax=ax)
+        fig.tight_layout()
+        png = f"transfer_matrix_s{s}.png"
+        fig.savefig(directory / png, dpi=110)
+        plt.close(fig)
+        md.append(f"![transfer matrix, strategy {s}]({png})\n")
+    starts = sorted({k[0] for k in res.adapt}, key=lambda m: (m != "cold", m))
+    if starts:
+        md.append("## Adaptation on held-out tasks\n")
+        md.append(f"CMA-ES on each held-out task; trials until the best feasible reduction reaches {TARGET:.0%} of "
+                  "the task's optimum (misses counted at the budget).\n")
+        md.append("| strategy | start | trials to 90 % | missed | regret after 1 trial [pts] | regret at the end [pts] |")
+        md.append("|---|---|---|---|---|---|")
+        fig, axes = plt.subplots(1, len(res.strategies), figsize=(4.5 * len(res.strategies), 3.5), squeeze=False)
+        for ax, s in zip(axes[0], res.strategies):
+            for m in starts:
+                a = res.adapt_summary(m, s)
+                c = res.adapt_regret_curve(m, s)
+                if not a:
+                    continue
+                md.append(f"| {s} | {m} | {_fmt(a['trials'])} | {a['missed']}/{a['n']} | {_fmt(c[0])} | {_fmt(c[-1])} |")
+                ax.plot(np.arange(1, len(c) + 1), c, label=m)
+            ax.set_title(f"strategy {s}")
+            ax.set_xlabel("trials on the held-out task")
+            ax.set_ylabel("regret [points]")
+            ax.legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(directory / "transfer_adapt.png", dpi=110)
+        plt.close(fig)
+        md.append("\n![regret against trials](transfer_adapt.png)\n")
+    path = directory / "transfer.md"
+    path.write_text("\n".join(md) + "\n")
+    return path

@@ -1,0 +1,195 @@
+"""Tasks of the transfer benchmark: named suites with a train/held-out split, and the env over a task set.
+
+:func:`suite` is the one place that knows where tasks come from. While ``exo_gym.tasks`` (issue 15)
+does not exist it serves the suites below, built from today's env kwargs (``slope``, ``leg_scale``;
+``mass_scale`` is exactly invariant, so it is not a task); once it exists, a suite name it knows is
+taken from ``exo_gym.tasks.suite(name, split)`` and selected by ``gym.make(..., task=name)``.
+
+:class:`TaskSetEnv` is one env over several tasks: ``mode="all"`` walks one action on every task (one
+"episode" of an optimiser that wants one set for all; its reward is the mean or the worst task's),
+``mode="sample"`` walks one task per episode, drawn uniformly by ``reset`` (the contextual agents'
+env: the observation is the task's).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+
+__all__ = ["LOCAL_SUITES", "SPLITS", "TaskSetEnv", "TaskSpec", "register_suite", "suite", "suite_names"]
+
+SPLITS = ("train", "held-out")
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """One task: a unique name and the ``gym.make`` keyword arguments that select it."""
+
+    name: str
+    env_kwargs: Mapping[str, Any] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "env_kwargs": dict(self.env_kwargs)}
+
+
+def _today(slope: float, leg_scale: float = 1.0) -> TaskSpec:
+    name = f"slope{slope:.3f}" + ("" if leg_scale == 1.0 else f"-leg{leg_scale:.2f}")
+    return TaskSpec(name, {"slope": slope, "leg_scale": leg_scale})
+
+
+#: Suites of today's env (name -> (train, held-out)); held-out tasks lie inside the training range.
+LOCAL_SUITES: dict[str, tuple[tuple[TaskSpec, ...], tuple[TaskSpec, ...]]] = {
+    "today": (
+        (_today(0.08), _today(0.095), _today(0.105), _today(0.095, 0.85)),
+        (_today(0.09), _today(0.1), _today(0.095, 1.15)),
+    ),
+    "today-slopes": ((_today(0.08), _today(0.095), _today(0.105)), (_today(0.09), _today(0.1))),
+}
+
+
+def register_suite(name: str, train: Sequence[TaskSpec], held_out: Sequence[TaskSpec], *, overwrite: bool = False) -> None:
+    """Add a suite (e.g. of a test env). Task names must be unique and both splits non-empty.
+
+    :raises ValueError: bad name, empty split, duplicate task names, or a taken name without ``overwrite``
+    """
+    if not isinstance(name, str) or not name.strip():
+        raise ValueError(f"a suite name must be a non-empty string, got {name!r}")
+    if name in LOCAL_SUITES and not overwrite:
+        raise ValueError(f"suite {name!r} exists; pass overwrite=True")
+    train, held_out = tuple(train), tuple(held_out)
+    if not train or not held_out:
+        raise ValueError(f"suite {name!r} needs at least one train and one held-out task")
+    if not all(isinstance(t, TaskSpec) for t in train + held_out):
+        raise TypeError("suite tasks must be TaskSpec objects")
+    names = [t.name for t in train + held_out]
+    if len(set(names)) != len(names):
+        raise ValueError(f"suite {name!r} has duplicate task names: {names}")
+    LOCAL_SUITES[name] = (train, held_out)
+
+
+def _tasks_module() -> Any:
+    try:
+        import exo_gym.tasks as tasks  # issue 15
+    except ImportError:
+        return None
+    return tasks
+
+
+def suite_names() -> list[str]:
+    """The suites :func:`suite` knows (``exo_gym.tasks.SUITES`` first when it exists)."""
+    tasks = _tasks_module()
+    return list(dict.fromkeys([*(tasks.SUITES if tasks is not None else ()), *LOCAL_SUITES]))
+
+
+def suite(name: str, split: str) -> list[TaskSpec]:
+    """The tasks of suite ``name``'s ``split`` ("train" or "held-out").
+
+    :raises ValueError: unknown suite or split
+    """
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+    tasks = _tasks_module()
+    if tasks is not None and name in tasks.SUITES:
+        return [TaskSpec(t.name, {"task": t.name}) for t in tasks.suite(name, split)]
+    if name not in LOCAL_SUITES:
+        raise ValueError(f"unknown suite {name!r}; known suites: {', '.join(suite_names())}")
+    return list(LOCAL_SUITES[name][SPLITS.index(split)])
+
+
+def aggregate(rewards: Sequence[float], criterion: str) -> float:
+    """The set-for-all objective of per-task rewards: "mean" or "worst" (CVaR at the worst task)."""
+    r = np.asarray(rewards, dtype=float)
+    if criterion == "mean":
+        return float(r.mean())
+    if criterion == "worst":
+        return float(r.min())
+    raise ValueError(f"criterion must be 'mean' or 'worst', got {criterion!r}")
+
+
+class TaskSetEnv(gym.Env):
+    """One one-step env over a set of tasks (each a ``gym.make(env_id, **kwargs, **task.env_kwargs)``).
+
+    :param tasks: the tasks (at least one)
+    :param mode: "all": ``step`` walks the action on every task, reward = ``aggregate(..., criterion)``,
+        ``info["trials"]`` = number of tasks, ``info["per_task"]`` has each task's reward, feasibility,
+        reduction and reason, ``feasible`` is True only if every task walked feasibly, ``reduction`` is the
+        mean reduction (an infeasible task counts 0: the user switches the exoskeleton off);
+        "sample": ``reset`` draws a task uniformly from ``np_random`` and ``step`` walks it
+        (``info["task_name"]`` names it)
+    :param criterion: "mean" or "worst" (mode "all")
+    :param env_id: the env's id; ``env_kwargs`` are passed to every task's env
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "autoreset_mode": gym.vector.AutoresetMode.SAME_STEP}
+
+    def __init__(self, tasks: Sequence[TaskSpec], mode: str, criterion: str = "mean", *, env_id: str,
+                 env_kwargs: Mapping[str, Any] | None = None,
+                 make: Callable[..., gym.Env] = gym.make) -> None:
+        if mode not in ("all", "sample"):
+            raise ValueError(f"mode must be 'all' or 'sample', got {mode!r}")
+        aggregate([0.0], criterion)  # validates the criterion
+        self.tasks = list(tasks)
+        if not self.tasks:
+            raise ValueError("TaskSetEnv needs at least one task")
+        self.mode, self.criterion = mode, criterion
+        self.envs = [make(env_id, **dict(env_kwargs or {}), **dict(t.env_kwargs)) for t in self.tasks]
+        self.action_space = self.envs[0].action_space
+        self.observation_space = self.envs[0].observation_space
+        for t, e in zip(self.tasks, self.envs):
+            if e.action_space != self.action_space or e.observation_space != self.observation_space:
+                raise ValueError(f"task {t.name!r} has other spaces than task {self.tasks[0].name!r}")
+        self.current = 0
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if self.mode == "sample":
+            self.current = int(self.np_random.integers(len(self.envs)))
+        obs = None
+        for i, e in enumerate(self.envs):
+            o, _ = e.reset(seed=None if seed is None else seed + i)
+            if i == self.current:
+                obs = o
+        return obs, {"task_name": self.tasks[self.current].name}
+
+    def step(self, action):
+        if self.mode == "sample":
+            env = self.envs[self.current]
+            obs, reward, term, trunc, info = env.step(action)
+            info = dict(info, task_name=self.tasks[self.current].name, trials=1)
+            return obs, float(reward), term, trunc, info
+        per_task, rewards = {}, []
+        first: dict[str, Any] = {}
+        for t, e in zip(self.tasks, self.envs):
+            e.reset()
+            _, r, _, _, info = e.step(action)
+            first = first or dict(info)
+            red = info.get("reduction", 0.0)
+            feasible = bool(info.get("feasible", True))
+            per_task[t.name] = {"reward": float(r), "feasible": feasible,
+                                "reduction": float(red) if feasible and math.isfinite(red) else 0.0,
+                                "reason": str(info.get("reason", ""))}
+            rewards.append(float(r))
+        reasons = [f"{n}: {p['reason']}" for n, p in per_task.items() if not p["feasible"]]
+        info = {
+            "feasible": not reasons,
+            "reason": "; ".join(reasons),
+            "reduction": float(np.mean([p["reduction"] for p in per_task.values()])),
+            "trials": len(self.tasks),
+            "per_task": per_task,
+            "params": first.get("params", {}),
+        }
+        obs = self.envs[self.current].reset()[0]
+        return obs, aggregate(rewards, self.criterion), True, False, info
+
+    def obs_of(self, i: int) -> np.ndarray:
+        """Task ``i``'s observation (constant for a task)."""
+        return np.asarray(self.envs[i].reset()[0])
+
+    def close(self) -> None:
+        for e in self.envs:
+            e.close()

@@ -1,0 +1,246 @@
+"""The transfer benchmark's bookkeeping on the toy env: split, task-set env, matrix, regret, resume, seeds."""
+
+from __future__ import annotations
+
+import argparse
+import sqlite3
+
+import numpy as np
+import pytest
+
+import agents
+from agents.benchmark.transfer import TransferConfig, TransferStore, run_transfer
+from agents.benchmark.transfer_report import load_transfer, write_transfer_report
+from agents.benchmark.transfer_tasks import TaskSetEnv, TaskSpec, aggregate, register_suite, suite
+from tests.toy_env import ToyEnv
+
+TOY = "tests.toy_env:exo_gym_test/Toy-v0"
+TRAIN = [TaskSpec(f"t{v}", {"task": v}) for v in (-0.5, 0.0, 0.5)]
+HELD = [TaskSpec("t0.25", {"task": 0.25}), TaskSpec("t-0.25", {"task": -0.25})]
+register_suite("toy-test", TRAIN, HELD, overwrite=True)
+
+
+def _config(**kw) -> TransferConfig:
+    base = dict(suite="toy-test", strategies=("3",), seeds=(0,), budget=12, adapt_budget=6, context_agents=("ppo",),
+                env_id=TOY)
+    return TransferConfig(**{**base, **kw})
+
+
+@pytest.fixture(scope="module")
+def quick_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("transfer") / "run"
+    summary = run_transfer(_config(), out, workers=2, progress=False)
+    assert summary["status"] == "done", summary["failed"]
+    return out
+
+
+# -- tasks ----------------------------------------------------------------------------------------------
+
+
+def test_suite_split_is_disjoint_and_named():
+    for name in ("today", "today-slopes", "toy-test"):
+        train, held = suite(name, "train"), suite(name, "held-out")
+        names = [t.name for t in train + held]
+        assert train and held and len(set(names)) == len(names)
+    assert [t.env_kwargs["slope"] for t in suite("today-slopes", "held-out")] == [0.09, 0.1]
+
+
+def test_suite_bad_input():
+    with pytest.raises(ValueError, match="unknown suite 'nope'"):
+        suite("nope", "train")
+    with pytest.raises(ValueError, match="split must be one of"):
+        suite("today", "test")
+    with pytest.raises(ValueError, match="duplicate task names"):
+        register_suite("dup", [TaskSpec("a")], [TaskSpec("a")])
+    with pytest.raises(ValueError, match="exists"):
+        register_suite("today", [TaskSpec("a")], [TaskSpec("b")])
+
+
+def test_aggregate():
+    assert aggregate([-0.5, -1.0, -0.9], "mean") == pytest.approx(-0.8)
+    assert aggregate([-0.5, -1.0, -0.9], "worst") == -1.0
+    with pytest.raises(ValueError, match="criterion"):
+        aggregate([1.0], "median")
+
+
+def test_taskset_all_walks_every_task():
+    env = TaskSetEnv(TRAIN, "all", "worst", env_id=TOY)
+    env.reset(seed=0)
+    a = np.full(4, 0.2, dtype=np.float32)
+    _, reward, term, _, info = env.step(a)
+    singles = [ToyEnv(task=v).evaluate_params(1.0 + 0.25 * a.astype(float))[0] for v in (-0.5, 0.0, 0.5)]
+    assert term and info["trials"] == 3 and reward == pytest.approx(min(singles))
+    assert [p["reward"] for p in info["per_task"].values()] == pytest.approx(singles)
+    bad = np.array([0.9, 0, 0, 0], np.float32)  # a[0] > 0.7: the toy's infeasible region
+    env.reset()
+    _, _, _, _, info = env.step(bad)
+    assert not info["feasible"] and "unstable" in info["reason"] and info["reduction"] == 0.0
+
+
+def test_taskset_sample_observes_the_task():
+    env = TaskSetEnv(TRAIN, "sample", env_id=TOY)
+    seen = set()
+    for k in range(30):
+        obs, info = env.reset(seed=k)
+        task = next(t for t in TRAIN if t.name == info["task_name"])
+        assert obs[1] == pytest.approx(-0.2 + task.env_kwargs["task"])
+        seen.add(task.name)
+    assert seen == {t.name for t in TRAIN}
+    with pytest.raises(ValueError, match="mode"):
+        TaskSetEnv(TRAIN, "some", env_id=TOY)
+
+
+# -- the benchmark's numbers -------------------------------------------------------------------------------
+
+
+def test_matrix_diagonal_is_the_optimum_own_evaluation(quick_dir):
+    store = TransferStore(quick_dir, create=False)
+    jobs = {j["key"]: j for j in store.jobs()}
+    for t in TRAIN + HELD:
+        opt = jobs[f"optimum|s3|seed0|{t.name}"]
+        rows = store.evaluations(opt["job_id"])
+        best = max((r for r in rows if r["feasible"]), key=lambda r: r["reward"])
+        assert np.allclose(opt["result"]["recommendation"], best["action"], atol=1e-6)
+        walks = {r["task"]: r for r in store.evaluations(jobs[f"matrix|s3|seed0|{t.name}"]["job_id"])}
+        assert set(walks) == {u.name for u in TRAIN + HELD}  # every pair
+        assert walks[t.name]["reward"] == best["reward"] and walks[t.name]["reduction"] == best["reduction"]
+    store.close()
+    res = load_transfer(quick_dir)
+    for t in TRAIN + HELD:
+        assert res.optimum_self[("3", 0, t.name)] == res.optimum[("3", 0, t.name)]
+
+
+def test_regret_and_trials(quick_dir):
+    res = load_transfer(quick_dir)
+    for method in ("oneset-mean", "oneset-worst", "ppo"):
+        walks = res.methods[(method, "3", 0)]["walks"]
+        expected = [100 * (res.optimum[("3", 0, t.name)] - (walks[t.name][0] if walks[t.name][1] else 0.0))
+                    for t in HELD]
+        r = res.regret(method, "3")
+        assert r["mean"] == pytest.approx(np.mean(expected)) and r["worst"] == pytest.approx(max(expected))
+        assert r["n"] == len(HELD) and 0.0 <= r["feasible"] <= 1.0
+    assert res.methods[("oneset-mean", "3", 0)]["trials"] == 12 * len(TRAIN)  # each candidate walks every task
+    assert res.methods[("ppo", "3", 0)]["trials"] == 12 * len(TRAIN)
+    # adaptation: every held-out task from a cold start and from each method's prediction
+    starts = {k[0] for k in res.adapt}
+    assert starts == {"cold", "oneset-mean", "oneset-worst", "ppo"}
+    for k, curve in res.adapt.items():
+        assert len(curve) == 6 and np.all(np.diff(curve) >= 0)
+
+
+def test_oneset_objective_is_the_mean_over_training_tasks(quick_dir):
+    store = TransferStore(quick_dir, create=False)
+    job = next(j for j in store.jobs() if j["key"] == "oneset|s3|seed0|mean")
+    for r in store.evaluations(job["job_id"]):
+        per = r["info"]["per_task"]
+        assert set(per) == {t.name for t in TRAIN}
+        assert r["reward"] == pytest.approx(np.mean([p["reward"] for p in per.values()]))
+        assert r["trials"] == len(TRAIN)
+    store.close()
+
+
+def test_report_writes_markdown_and_figures(quick_dir):
+    path = write_transfer_report(quick_dir)
+    text = path.read_text()
+    assert "| 3 | oneset-mean |" in text and "Transfer matrix" in text
+    assert (quick_dir / "transfer_matrix_s3.png").stat().st_size > 0
+    assert (quick_dir / "transfer_adapt.png").stat().st_size > 0
+
+
+def test_seeded_run_reproduces_its_numbers(quick_dir, tmp_path):
+    run_transfer(_config(), tmp_path / "again", workers=2, progress=False)
+    a, b = load_transfer(quick_dir), load_transfer(tmp_path / "again")
+    assert a.optimum == b.optimum and a.matrix == b.matrix
+    for m in ("oneset-mean", "oneset-worst", "ppo"):
+        assert a.regret(m, "3") == b.regret(m, "3")
+    assert all(np.array_equal(a.adapt[k], b.adapt[k]) for k in a.adapt)
+
+
+def test_resume_replays_a_killed_job(quick_dir, tmp_path):
+    import shutil
+
+    out = tmp_path / "resume"
+    shutil.copytree(quick_dir, out)
+    before = load_transfer(out)
+    db = out / "results.sqlite"
+    con = sqlite3.connect(db)
+    (job_id,) = con.execute("SELECT job_id FROM transfer_jobs WHERE key = 'oneset|s3|seed0|mean'").fetchone()
+    rows_before = con.execute("SELECT idx, action, reward FROM transfer_evaluations WHERE job_id = ? ORDER BY idx",
+                              (job_id,)).fetchall()
+    # a kill after 5 trials: the rest of that job and everything of phase 2 that depends on it is gone
+    con.execute("DELETE FROM transfer_evaluations WHERE job_id = ? AND idx >= 5", (job_id,))
+    con.execute("UPDATE transfer_jobs SET status = 'pending', result = NULL WHERE job_id = ?", (job_id,))
+    con.commit()
+    con.close()
+    summary = run_transfer(_config(), out, workers=1, progress=False)
+    assert summary["status"] == "done" and summary["n_jobs_run"] == 1  # only the killed job ran
+    con = sqlite3.connect(db)
+    rows_after = con.execute("SELECT idx, action, reward FROM transfer_evaluations WHERE job_id = ? ORDER BY idx",
+                             (job_id,)).fetchall()
+    con.close()
+    assert rows_after == rows_before
+    after = load_transfer(out)
+    assert after.regret("oneset-mean", "3") == before.regret("oneset-mean", "3")
+
+
+def test_store_refuses_other_settings(quick_dir, tmp_path):
+    import shutil
+
+    out = tmp_path / "other"
+    shutil.copytree(quick_dir, out)
+    with pytest.raises(ValueError, match="other settings"):
+        run_transfer(_config(budget=13), out, workers=1, progress=False)
+
+
+def test_config_bad_input():
+    with pytest.raises(ValueError, match="budget"):
+        _config(budget=1)
+    with pytest.raises(ValueError, match="criteria"):
+        _config(criteria=("median",))
+    with pytest.raises(ValueError, match="unknown suite"):
+        _config(suite="nope")
+
+
+def test_cli_flags_build_the_config():
+    from agents.benchmark.cli import build_parser
+    from agents.benchmark.transfer_cli import config_from_args
+
+    args = build_parser().parse_args(["bench", "--track", "transfer", "--suite", "today", "--strategies", "3,5,6",
+                                      "--agents", "ppo,cbo", "--budget", "30", "--seeds", "2", "--out", "x"])
+    c = config_from_args(args)
+    assert (c.suite, c.strategies, c.context_agents, c.budget, c.seeds) == ("today", ("3", "5", "6"), ("ppo", "cbo"),
+                                                                            30, (0, 1))
+    quick = config_from_args(build_parser().parse_args(["bench", "--track", "transfer", "--quick", "--out", "x"]))
+    assert quick.preset == "quick" and quick.suite == "today-slopes"
+    assert isinstance(args, argparse.Namespace)
+
+
+def test_report_cli_on_a_transfer_folder(quick_dir):
+    from agents.benchmark.cli import main
+
+    assert main(["report", str(quick_dir)]) == 0
+    assert (quick_dir / "transfer.md").exists()
+
+
+# -- contextual agents ---------------------------------------------------------------------------------
+
+
+def test_recommend_obs_is_backwards_compatible():
+    env = ToyEnv()
+    agent = agents.make("random", seed=0)
+    res = agents.run(agent, env, budget=5, seed=0)
+    assert np.array_equal(agent.recommend(np.zeros(3)), res.recommendation)  # one set serves every task
+    with pytest.raises(ValueError, match="finite"):
+        agent.recommend(np.array([np.nan, 0, 0]))
+
+
+def test_contextual_bo_maps_the_task_to_its_optimum():
+    pytest.importorskip("botorch")
+    tasks = [TaskSpec("lo", {"task": -0.8, "dim": 1}), TaskSpec("hi", {"task": 0.8, "dim": 1})]
+    env = TaskSetEnv(tasks, "sample", env_id=TOY)
+    agent = agents.make("cbo", seed=0, n_initial_points=6)
+    agents.run(agent, env, budget=24, seed=0)
+    lo, hi = (agent.recommend(env.obs_of(i))[0] for i in range(2))
+    # the toy's optimum is a = 0.3 + 0.2 task: 0.14 on "lo", 0.46 on "hi"
+    assert hi - lo > 0.15
+    assert abs(lo - 0.14) < 0.15 and abs(hi - 0.46) < 0.15
