@@ -20,7 +20,7 @@ FAST = {
             "options": {"acq_optimizer_kwargs": {"n_points": 300}},
             "reward_floor": None}, 14),  # the toy's feasible rewards reach -5: no floor
     "bo-optuna": ({"n_startup_trials": 6}, 16),
-    "cbo": ({"n_initial_points": 6, "reward_floor": -10.0}, 16),
+    "cbo": ({"n_initial_points": 6, "reward_floor": -10.0, "beta": 0.5}, 20),
     "ppo": ({}, 48),
     "sac": ({}, 40),
     "td3": ({}, 40),
