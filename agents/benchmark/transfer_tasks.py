@@ -73,9 +73,17 @@ def register_suite(name: str, train: Sequence[TaskSpec], held_out: Sequence[Task
 
 
 def _tasks_module() -> Any:
+    """``exo_gym.tasks`` (issue 15) if this checkout of exo_gym has it, else None."""
+    import os
+
+    import exo_gym
+
     try:
-        import exo_gym.tasks as tasks  # issue 15
+        import exo_gym.tasks as tasks
     except ImportError:
+        return None
+    # an editable install may resolve the submodule from another checkout, whose data this one lacks
+    if os.path.dirname(os.path.abspath(tasks.__file__)) != os.path.dirname(os.path.abspath(exo_gym.__file__)):
         return None
     return tasks
 
