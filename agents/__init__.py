@@ -15,6 +15,7 @@ adaptive-cmaes CMA-ES choosing each candidate's evaluation  pycma (``cma``)
                time (human-in-the-loop adaptive sampling)
 bo             GP Bayesian optimisation, optional Alg. 2    scikit-optimize
 bo-optuna      GP Bayesian optimisation (logEI)             Optuna ``GPSampler`` (torch)
+cbo            contextual GP-UCB over action x task         BoTorch (torch)
 ppo/sac/td3    RL baselines, one episode = one evaluation   stable-baselines3 (torch)
 ============== ============================================ =============================
 

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from .gait import MODEL_VERSION, GaitNotFoundError, nominal_gait
-from .model import JOINTS, BipedParams, HumanGains
+from .model import BipedParams, HumanGains
 from .synthesis import (
     Free,
     Homotopy,

@@ -4,6 +4,7 @@
     exo-gym bench --agents cmaes,bo,ppo,random --strategies 2-8 --seeds 6 --budget 150 --workers 2 --out DIR
     exo-gym bench --preset paper --scheduler tcp://host:8786 --out DIR      # on a Dask cluster
     exo-gym report DIR                                                     # DIR/report.md and PNG figures
+    exo-gym bench --track transfer --quick --out DIR && exo-gym report DIR  # DIR/transfer.md (issue 13)
 
 A bench that was killed or interrupted resumes where it stopped when run again with the same --out.
 """
@@ -20,7 +21,11 @@ from typing import Any
 
 from .config import PRESETS, BenchConfig, arg_type, parse_list, parse_seeds, parse_strategies, parse_targets
 from .hil import add_hil_arguments, hil_config_from_args, wants_hil
+
+#: The tracks of exo-gym bench.
+TRACKS = ("optimisers", "hil", "transfer")
 from .normative_cmd import add_parser as add_normative_parser
+from .transfer_cli import add_arguments as add_transfer_arguments
 
 __all__ = ["main"]
 
@@ -93,6 +98,10 @@ def _add_bench_parser(subparsers) -> None:
     p.epilog = ("Ctrl-C (SIGINT) or SIGTERM stops the workers at once and marks the invocation 'interrupted'; "
                 "run the same command again to resume.")
     add_hil_arguments(p)
+    p.add_argument("--track", choices=TRACKS, default="optimisers",
+                   help="optimisers: agents x strategies x seeds (default); hil: against a measured participant, "
+                        "judged in experiment minutes; transfer: one set vs per-task vs contextual on held-out tasks")
+    add_transfer_arguments(p)
     p.set_defaults(func=_bench)
 
 
@@ -143,6 +152,11 @@ def _raise_interrupt(signum: int, frame: Any) -> None:
 
 
 def _bench(args: argparse.Namespace) -> int:
+    if args.track == "transfer":
+        from .transfer_cli import bench_transfer
+
+        return bench_transfer(args)
+
     from .runner import run_benchmark
     from .store import StoreError
 
@@ -201,6 +215,10 @@ def _write_report(directory: str, out: str | None, targets: Sequence[float], com
         print(f"exo-gym {command}: cannot write report.md into {folder}: {exc.strerror or exc}{hint}", file=sys.stderr)
         return 2
     try:
+        from .transfer_cli import report_transfer
+
+        if not report_transfer(directory, folder)[1]:
+            return 0  # a transfer-only folder
         path = write_report(directory, targets=targets, out=folder)
         cells, store = load_results(directory)
         store.close()

@@ -132,8 +132,6 @@ def _times(text: str) -> tuple[float, ...]:
 
 def add_hil_arguments(p) -> None:
     """The ``--track hil`` options of ``exo-gym bench``."""
-    p.add_argument("--track", choices=("paper", "hil"), default="paper",
-                   help="hil: optimisers against a measured participant, judged in experiment minutes")
     p.add_argument("--measurement", choices=("metabolic", "torque"), default=None, help="hil: what is measured")
     p.add_argument("--evaluation-times", type=arg_type(_times, "evaluation times"), default=None,
                    help='hil: fixed evaluation times [s], e.g. "60,120"')
