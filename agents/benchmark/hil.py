@@ -202,7 +202,7 @@ def load_hil_runs(directory: str | os.PathLike[str]) -> tuple[list[HilRun], dict
     """The measured runs of a store and the optimum ``r*`` per strategy (best true reduction found)."""
     from .store import Store
 
-    store = Store(directory, create=False)
+    store = Store(directory, create=False, read_only=True)
     try:
         cells = {c["cell_id"]: c for c in store.cells() if (c["env_kwargs"] or {}).get("measurement")}
         rows_by: dict[int, list[dict[str, Any]]] = defaultdict(list)
@@ -248,14 +248,14 @@ def _at(run: HilRun, minutes: float) -> tuple[float, float]:
     return float(run.recommended[k]), float(run.measured[k])
 
 
-def hil_section(directory: str | os.PathLike[str], *, budget_minutes: float | None = None,
-                targets: Sequence[float] = TARGETS) -> list[str]:
-    """Markdown lines of the report's "Human-in-the-loop" section (empty without measured runs), and its
-    figure ``hil_convergence.png`` in ``directory``."""
+def hil_section(directory: str | os.PathLike[str], *, out: str | os.PathLike[str] | None = None,
+                budget_minutes: float | None = None, targets: Sequence[float] = TARGETS) -> list[str]:
+    """Markdown lines of the report's "Human-in-the-loop" section (empty without measured runs) for the
+    store in ``directory``, and its figure ``hil_convergence.png`` in ``out`` (default ``directory``)."""
     runs, optimum = load_hil_runs(directory)
     if not runs:
         return []
-    directory = Path(directory)
+    directory = Path(directory if out is None else out)
     if budget_minutes is None:  # the common time budget: the shortest run's span, rounded down to a minute
         budget_minutes = max(1.0, math.floor(min(r.minutes[-1] for r in runs) + 1e-6))
     by: dict[tuple[str, str], list[HilRun]] = defaultdict(list)

@@ -581,7 +581,7 @@ def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] 
             f"{100 * t.optimiser / tot if tot else 0:.0f} % |")
     add("")
 
-    md.extend(hil_section(directory))  # human-in-the-loop runs, if the store has any
+    md.extend(hil_section(source, out=directory))  # human-in-the-loop runs, if the store has any
 
     # -- provenance ---------------------------------------------------------------------------------
     add("## Provenance\n")

@@ -134,8 +134,8 @@ class TransferStore:
     :raises StoreError: the store holds transfer tables of another version (left untouched)
     """
 
-    def __init__(self, path: str | os.PathLike[str], *, create: bool = True) -> None:
-        self.store = Store(path, create=create)
+    def __init__(self, path: str | os.PathLike[str], *, create: bool = True, read_only: bool = False) -> None:
+        self.store = Store(path, create=create, read_only=read_only)
         self.conn = self.store.conn
         meta = dict(self.conn.execute("SELECT key, value FROM meta"))
         version = meta.get("transfer_schema_version")
@@ -206,7 +206,7 @@ class TransferStore:
 def has_transfer(path: str | os.PathLike[str]) -> bool:
     """Whether a results folder's store holds transfer jobs."""
     try:
-        s = Store(path, create=False)
+        s = Store(path, create=False, read_only=True)
     except FileNotFoundError:
         return False
     try:

@@ -103,7 +103,7 @@ def load_transfer(directory: str | os.PathLike[str]) -> TransferResults:
 
     :raises FileNotFoundError: no store; :raises ValueError: no finished transfer job
     """
-    store = TransferStore(directory, create=False)
+    store = TransferStore(directory, create=False, read_only=True)
     try:
         jobs = store.jobs()
         evals = {j["job_id"]: store.evaluations(j["job_id"]) for j in jobs}
