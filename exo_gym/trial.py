@@ -296,7 +296,7 @@ def evaluate(
         opts = recorded if i == n_steps - 1 else fast
         step = simulate_step(x_prev, params, gains, shaping, opts)
         if not step.ok:
-            T_ref = last.duration if last is not None else nominal_gait(params, gains).period
+            T_ref = last.duration if last is not None else nominal_gait(params, gains, guess=guess).period
             progress = (i + min(step.duration / T_ref, 0.999)) / n_steps
             outcome = "not_positive_definite" if step.code == NOT_PD else "fell"
             final = last.state_post if last is not None else np.full(16, np.nan)

@@ -187,6 +187,16 @@ def test_first_make_is_fast_with_an_empty_cache(tmp_path, monkeypatch) -> None:
     assert elapsed < 5.0, f"first gym.make of {t.name} took {elapsed:.1f} s"
 
 
+def test_a_trial_that_falls_in_its_first_step_on_a_task_far_from_the_paper_is_a_result() -> None:
+    """The fall's progress is measured against the task's own nominal period (found from its shipped state:
+    from the paper's guess the level-ground gait is not found)."""
+    env = gym.make("exo_gym/EnergyShaping-S3-v0", task="slope+0.000")
+    env.reset(seed=0)
+    _, reward, terminated, _, info = env.step(np.ones(4, dtype=np.float32))
+    assert terminated and not info["feasible"] and info["reason"].startswith("step 1 of 10")
+    assert -4.0 < reward < -3.0  # fell during the walk, graded by how far it got
+
+
 def test_task_distribution_over_a_suite_split() -> None:
     held = {t.name for t in suite("slopes", "held-out")}
     env = gym.make("exo_gym/EnergyShaping-v0", strategy=3, task_distribution=("slopes", "held-out"))
