@@ -1,50 +1,9 @@
-"""``python -m exo_gym``: find the nominal passive gait and print its figures."""
+"""``python -m exo_gym``: deprecated alias of ``exo-gym gait`` (kept for one release)."""
 
-from __future__ import annotations
-
-import argparse
 import sys
-import time
 
-import numpy as np
+from . import gait_cli
+from .command_line import deprecated_entry_point, run_command
 
-from .gait import GaitNotFoundError, nominal_gait
-from .model import JOINTS, PHASES, BipedParams, HumanGains
-from .simulation import walk
-
-
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m exo_gym", description=__doc__)
-    ap.add_argument("--slope", type=float, default=BipedParams().slope, help="ground slope [rad] (default 0.095)")
-    ap.add_argument("--per-phase-gains", action="store_true", help="use the per-phase human PD fit")
-    ap.add_argument("--steps", type=int, default=10, help="steps to walk from the fixed point (default 10)")
-    args = ap.parse_args(argv)
-    try:
-        params = BipedParams(slope=args.slope)
-    except ValueError as e:
-        ap.error(str(e))
-    if args.steps < 1:
-        ap.error("--steps must be >= 1")
-    gains = HumanGains.per_phase() if args.per_phase_gains else HumanGains()
-    t0 = time.perf_counter()
-    try:
-        gait = nominal_gait(params, gains)
-    except GaitNotFoundError as e:
-        print(f"no stable gait at slope {args.slope} rad: {e}", file=sys.stderr)
-        return 1
-    t1 = time.perf_counter()
-    print(f"exo_gym nominal passive gait (slope {params.slope} rad, {'per-phase' if args.per_phase_gains else 'single'} gains)")
-    print(f"  period       {gait.period:.5f} s   ({', '.join(f'{p} {d:.3f}' for p, d in zip(PHASES, gait.phase_durations))} s)")
-    print(f"  speed        {gait.speed:.4f} m/s")
-    print(f"  step length  {gait.step_length:.4f} m")
-    print(f"  cost (11)    {gait.cost:.5f}   per joint: " + ", ".join(f"{j} {c:.2e}" for j, c in zip(JOINTS, gait.cost_per_joint)))
-    print(f"  stability    max |eig| = {gait.max_abs_eigenvalue:.4f} -> {'stable' if gait.stable else 'unstable'}")
-    print(f"  fixed point  ||P(x*) - x*|| = {gait.residual:.1e}   (found in {t1 - t0:.2f} s)")
-    w = walk(gait.state, args.steps, params, gains)
-    drift = np.max(np.abs(w.final_state - gait.state)) if w.ok else float("nan")
-    print(f"  walk         {w.n_completed}/{args.steps} steps, {w.reason}; max drift from x* {drift:.1e}")
-    return 0 if w.ok else 1
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+deprecated_entry_point("python -m exo_gym", "exo-gym gait")
+sys.exit(run_command(gait_cli, "exo-gym gait"))

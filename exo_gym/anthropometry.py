@@ -22,7 +22,7 @@ Mapping onto the planar 7-body biped (:class:`~exo_gym.model.BipedParams`):
   ``I = m (r_g L)^2 + m d^2`` with ``d`` the distance between de Leva's COM and the model's point
   (for the foot: the COM lies ``c L_foot`` ahead of the heel along the sole, so ``d = c L_foot``).
   So the second moment about that point is the real one; the COM itself (and so the segment's
-  gravity torque) is off by ``d``, 5-14 % of the shank / thigh length (``python -m exo_gym.anthropometry``).
+  gravity torque) is off by ``d``, 5-14 % of the shank / thigh length (``exo-gym de-leva``).
 - The radius of gyration is de Leva's "sagittal" column (the "transverse" one differs by <= 6 % for
   the leg segments).
 
@@ -34,6 +34,7 @@ for segment masses).
 
 from __future__ import annotations
 
+import argparse
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -286,6 +287,10 @@ def population(n: int, seed: int) -> list[Subject]:
     return subjects
 
 
+#: The subcommand's one-line help (``exo-gym --help``).
+HELP = "de Leva's biped at the model's leg length, beside the model"
+
+
 def _model_comparison() -> str:
     """de Leva's male biped at the model's leg length and mass beside the model (MODEL.md)."""
     model = BipedParams()
@@ -309,5 +314,21 @@ def _model_comparison() -> str:
     return "\n".join(lines)
 
 
-if __name__ == "__main__":
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    """``exo-gym de-leva`` has no options; sets ``func`` to :func:`run`."""
+    ap.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Print de Leva's male biped beside the model's; returns the exit status."""
     print(_model_comparison())
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    from .command_line import deprecated_entry_point, run_command
+
+    deprecated_entry_point("python -m exo_gym.anthropometry", "exo-gym de-leva")
+    sys.exit(run_command(sys.modules[__name__], "exo-gym de-leva"))

@@ -3,13 +3,13 @@
 A :class:`Task` is one value object: the biped's bodies (:class:`BipedParams`, slope included), the
 human PD (:class:`HumanGains`, per contact phase), the post-impact state of its passive nominal gait
 and that gait's figures, and the features an agent may observe (:meth:`Task.features`). The shipped
-tasks are read from ``exo_gym/data/tasks.json`` (written by ``python -m exo_gym.tasks_build``, which
+tasks are read from ``exo_gym/data/tasks.json`` (written by ``exo-gym tasks build``, which
 synthesises each task's controller); a task's gait is found from its shipped state in one or two
 Newton iterations and cached like every nominal gait.
 
 Suites are named lists of tasks, each with a fixed, seeded train / held-out split: ``"paper"``,
 ``"slopes"``, ``"speeds"``, ``"subjects"``, ``"impaired"`` (the shipped tasks of each kind) and
-``"all"``; :func:`register_suite` adds a user's own. ``python -m exo_gym.tasks`` prints the table of
+``"all"``; :func:`register_suite` adds a user's own. ``exo-gym tasks`` prints the table of
 every suite; ``--spread`` evaluates one fixed shaping point on every subject.
 """
 
@@ -412,6 +412,10 @@ def register_suite(
 
 
 if __name__ == "__main__":
-    from .tasks_report import main
+    import sys
 
-    raise SystemExit(main())
+    from . import tasks_report
+    from .command_line import deprecated_entry_point, run_command
+
+    deprecated_entry_point("python -m exo_gym.tasks", "exo-gym tasks")
+    sys.exit(run_command(tasks_report, "exo-gym tasks"))

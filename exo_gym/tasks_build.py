@@ -1,4 +1,4 @@
-"""Regenerate the shipped task data ``exo_gym/data/tasks.json``: ``python -m exo_gym.tasks_build``.
+"""Regenerate the shipped task data ``exo_gym/data/tasks.json``: ``exo-gym tasks build``.
 
 Every task's human controller is synthesised by continuation (:mod:`exo_gym.synthesis`) from today's
 task (slope 0.095 rad, ``HumanGains()``) and its fixed point polished and checked at the precise
@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -29,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .command_line import deprecated_entry_point, positive_int, run_command
 from .gait import MODEL_VERSION, GaitNotFoundError, nominal_gait
 from .model import BipedParams, HumanGains
 from .synthesis import (
@@ -43,11 +45,13 @@ from .synthesis import (
     start_solution,
 )
 
-__all__ = ["DEFAULT_OUT", "KINDS", "build", "main"]
+__all__ = ["DEFAULT_OUT", "HELP", "KINDS", "add_arguments", "build", "main", "run"]
 
 DEFAULT_OUT = Path(__file__).parent / "data" / "tasks.json"
 KINDS = ("paper", "slopes", "speeds", "subjects", "impaired")
-COMMAND = "python -m exo_gym.tasks_build"
+COMMAND = "exo-gym tasks build"
+#: The subcommand's one-line help (``exo-gym tasks --help``).
+HELP = "regenerate exo_gym/data/tasks.json (synthesise every task)"
 
 PAPER_SLOPE = 0.095
 SLOPE_RANGE = (-0.06, 0.155)
@@ -340,14 +344,16 @@ def merge(old: dict, new: dict, kind: str) -> dict:
     return _sort(doc)
 
 
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m exo_gym.tasks_build", description=__doc__.splitlines()[0])
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    """The options of ``exo-gym tasks build``; sets ``func`` to :func:`run`."""
     ap.add_argument("--only", choices=KINDS, help="rebuild one kind, keeping the others of an existing --out")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"output file (default {DEFAULT_OUT})")
-    ap.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
-    args = ap.parse_args(argv)
-    if args.jobs < 1:
-        ap.error("--jobs must be >= 1")
+    ap.add_argument("--jobs", type=positive_int, default=2, help="worker processes (default 2)")
+    ap.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Build the tasks of ``args.only`` (default every kind) into ``args.out``; returns the exit status."""
     kinds = (args.only,) if args.only else KINDS
     doc = build(kinds, args.jobs)
     if args.only and args.out.is_file():
@@ -357,7 +363,14 @@ def main(argv: list[str] | None = None) -> None:
     counts = {k: sum(t["kind"] == k for t in doc["tasks"]) for k in KINDS}
     print(f"wrote {args.out}: {len(doc['tasks'])} tasks {counts}, {len(doc['failed'])} failed")
     print(f"build seconds per kind: {doc['build_seconds']}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``exo-gym tasks build`` on its own argument list; returns the exit status."""
+    return run_command(sys.modules[__name__], "exo-gym tasks build", argv)
 
 
 if __name__ == "__main__":
-    main()
+    deprecated_entry_point("python -m exo_gym.tasks_build", "exo-gym tasks build")
+    sys.exit(main())

@@ -1,8 +1,10 @@
-"""``python -m exo_gym.tasks``: the table of every suite, and ``--spread``: one shaping point across subjects."""
+"""``exo-gym tasks``: the table of every suite; ``--spread``: one shaping point across subjects;
+``exo-gym tasks build``: regenerate the shipped task data (:mod:`exo_gym.tasks_build`)."""
 
 from __future__ import annotations
 
 import argparse
+
 import numpy as np
 
 from .env import Task as ScaledTask
@@ -12,7 +14,10 @@ from .strategies import TABLE_III, get_strategy
 from .tasks import KINDS, Task, failed_tasks, suite
 from .trial import evaluate
 
-__all__ = ["main", "spread", "table"]
+__all__ = ["HELP", "add_arguments", "run", "spread", "table"]
+
+#: The subcommand's one-line help (``exo-gym --help``).
+HELP = "task suites: table, --spread, build (regenerate the data)"
 
 
 def _passive_step(task: Task) -> tuple[float, float]:
@@ -87,10 +92,19 @@ def spread(suite_name: str = "subjects", strategy: int = 6, point: str = "cmaes"
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m exo_gym.tasks", description=__doc__)
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    """The options of ``exo-gym tasks`` and its ``build`` subcommand; sets ``func`` to :func:`run`."""
+    from . import tasks_build
+    from .command_line import parser_kwargs
+
     ap.add_argument("--spread", action="store_true", help="evaluate Table III's strategy-6 point on every subject")
     ap.add_argument("--suite", default="subjects", help="the suite for --spread (default subjects)")
-    args = ap.parse_args(argv)
+    ap.set_defaults(func=run)
+    build = ap.add_subparsers(title="subcommands", metavar="{build}").add_parser("build", **parser_kwargs(tasks_build))
+    tasks_build.add_arguments(build)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Print the table (or the spread); returns the exit status."""
     print(spread(args.suite) if args.spread else table())
     return 0

@@ -1,4 +1,4 @@
-"""``exo-gym normative``: Fig. 4 and its CSV from normative gait data."""
+"""``exo-gym normative`` (exo_gym.normative_cli): Fig. 4 and its CSV from normative gait data."""
 
 import argparse
 import json
@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from agents.benchmark.normative_cmd import CSV_COLUMNS, add_parser
+from exo_gym.normative_cli import CSV_COLUMNS, add_arguments
 
 from .conftest import SHARED
 
@@ -15,8 +15,8 @@ FUKUCHI = SHARED / "data" / "fukuchi2018"
 
 def _run(argv):
     ap = argparse.ArgumentParser()
-    add_parser(ap.add_subparsers())
-    args = ap.parse_args(["normative", *argv])
+    add_arguments(ap)
+    args = ap.parse_args(argv)
     return args.func(args)
 
 

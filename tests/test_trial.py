@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from exo_gym.bench import one_plus_one
 from exo_gym.strategies import get_strategy
+from exo_gym.strategy_search import one_plus_one
 from exo_gym.trial import evaluate, passive_trial
 
 

@@ -1,5 +1,8 @@
-"""exo-gym: the benchmark's command line (bench, report, normative).
+"""exo-gym: one command line for the simulator, the tasks and the benchmark.
 
+    exo-gym gait                                                           # the nominal passive gait
+    exo-gym speed                                                          # the simulator's speed
+    exo-gym tasks [--spread] | exo-gym tasks build                         # the task suites; regenerate them
     exo-gym bench --quick --out results && exo-gym report results
     exo-gym bench --agents cmaes,bo,ppo,random --strategies 2-8 --seeds 6 --budget 150 --workers 2 --out DIR
     exo-gym bench --preset paper --scheduler tcp://host:8786 --out DIR      # on a Dask cluster
@@ -7,11 +10,13 @@
     exo-gym bench --track transfer --quick --out DIR && exo-gym report DIR  # DIR/transfer.md (issue 13)
 
 A bench that was killed or interrupted resumes where it stopped when run again with the same --out.
+Every command has --help.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import shlex
 import signal
@@ -24,10 +29,21 @@ from .hil import add_hil_arguments, hil_config_from_args, wants_hil
 
 #: The tracks of exo-gym bench.
 TRACKS = ("optimisers", "hil", "transfer")
-from .normative_cmd import add_parser as add_normative_parser
 from .transfer_cli import add_arguments as add_transfer_arguments
 
 __all__ = ["main"]
+
+#: The commands held elsewhere, beside what they drive (name, module), after this module's bench and report.
+#: Each module has HELP, add_arguments(parser) and run(args) (:mod:`exo_gym.command_line`).
+COMMANDS = (
+    ("gait", "exo_gym.gait_cli"),
+    ("speed", "exo_gym.speed"),
+    ("strategies", "exo_gym.strategy_search"),
+    ("tasks", "exo_gym.tasks_report"),
+    ("de-leva", "exo_gym.anthropometry"),
+    ("normative", "exo_gym.normative_cli"),
+    ("scaling", "agents.benchmark.scaling"),
+)
 
 
 def _positive_int(text: str) -> int:
@@ -64,7 +80,7 @@ def _json_dict(text: str) -> dict:
 
 def _add_bench_parser(subparsers) -> None:
     p = subparsers.add_parser(
-        "bench", help="run optimisers on strategies (cells agent x strategy x seed) into DIR's store",
+        "bench", help="run agents x strategies x seeds into DIR's results store",
         description="Run every agent on every strategy for every seed; results go to DIR/results.sqlite, one row "
         "per walking trial. Run again with the same --out to resume a killed or extended benchmark. Flags given "
         "explicitly override the preset's.",
@@ -238,13 +254,17 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="exo-gym", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    subparsers = parser.add_subparsers(dest="command", metavar="{bench,report,normative}")
+    """The whole ``exo-gym`` tree: bench and report (here), then :data:`COMMANDS`, one subparser each."""
+    from exo_gym.command_line import CommandsHelpFormatter, parser_kwargs
+
+    parser = argparse.ArgumentParser(prog="exo-gym", description=__doc__, formatter_class=CommandsHelpFormatter)
+    subparsers = parser.add_subparsers(dest="command", title="commands", metavar="COMMAND")
     subparsers.required = True
     _add_bench_parser(subparsers)
     _add_report_parser(subparsers)
-    add_normative_parser(subparsers)
+    for name, module_name in COMMANDS:
+        module = importlib.import_module(module_name)
+        module.add_arguments(subparsers.add_parser(name, **parser_kwargs(module)))
     return parser
 
 

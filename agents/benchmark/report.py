@@ -14,7 +14,7 @@ as 0 % reduction (runs without a feasible trial are marked). The convergence cur
 floor, so their last point is the run's Fig. 2 value. The normalised score and the rank-sum tests use
 the best reward found, penalties included.
 
-``python -m agents.benchmark.report DIR`` writes the report and prints its headline (the design and each
+``exo-gym report DIR`` writes the report and prints its headline (the design and each
 agent's torque reduction per strategy), the lines the README quotes.
 """
 
@@ -391,7 +391,7 @@ def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] 
     if failed:
         add("")
     add("## Summary\n")
-    add("Printed by `python -m agents.benchmark.report DIR`:\n")
+    add("Printed by `exo-gym report DIR`:\n")
     add("```\n" + "\n".join(headline(cells)) + "\n```\n")
 
     # -- Fig. 2 -------------------------------------------------------------------------------------

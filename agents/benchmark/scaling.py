@@ -1,4 +1,4 @@
-"""The benchmark's own speed: ``python -m agents.benchmark.scaling``.
+"""``exo-gym scaling``: the benchmark's own speed.
 
 1. **Paper preset, extrapolated.** Runs one seed of every paper-preset agent on a subset of strategies at
    a reduced budget (one process, nothing else of ours running), then extrapolates the whole preset:
@@ -17,15 +17,21 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import tempfile
 import time
 from collections import defaultdict
 
 import numpy as np
 
-from .config import PRESETS, BenchConfig
+from exo_gym.command_line import deprecated_entry_point, positive_int, run_command
+
+from .config import PRESETS, BenchConfig, arg_type, parse_strategies
 from .runner import run_benchmark
 from .store import Store
+
+#: The subcommand's one-line help (``exo-gym --help``).
+HELP = "the benchmark's speed: paper-preset time, 1 -> 2 worker gain"
 
 
 def _rows(out: str) -> list[dict]:
@@ -103,15 +109,19 @@ def _hms(seconds: float) -> str:
     return f"{h} h {rem // 60:02d} min" if h else f"{rem // 60} min {rem % 60:02d} s"
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m agents.benchmark.scaling", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--budget", type=int, default=40, help="budget of the measured paper-preset subset")
-    ap.add_argument("--strategies", default="3,6", help="strategies of the measured subset")
-    ap.add_argument("--scaling-budget", type=int, default=40, help="budget of the 1-vs-2-worker cells")
-    ap.add_argument("--skip-extrapolation", action="store_true")
-    ap.add_argument("--skip-scaling", action="store_true")
-    args = ap.parse_args(argv)
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    """The options of ``exo-gym scaling``; sets ``func`` to :func:`run`."""
+    ap.add_argument("--budget", type=positive_int, default=40, help="budget of the measured paper-preset subset")
+    ap.add_argument("--strategies", type=arg_type(parse_strategies, "strategies"), default=("3", "6"),
+                    help='strategies of the measured subset (default "3,6")')
+    ap.add_argument("--scaling-budget", type=positive_int, default=40, help="budget of the 1-vs-2-worker cells")
+    ap.add_argument("--skip-extrapolation", action="store_true", help="only the 1 -> 2 worker speed-up")
+    ap.add_argument("--skip-scaling", action="store_true", help="only the paper-preset extrapolation")
+    ap.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Measure and print the figures; returns the exit status."""
     print(f"load average before: {os.getloadavg()[0]:.2f} ({os.cpu_count()} CPUs)")
     result = {"speedup": None}
     if not args.skip_scaling:
@@ -123,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.skip_extrapolation:
         paper = PRESETS["paper"]
         eff = min(1.0, (result["speedup"] or 1.8) / 2)
-        strategies = tuple(s.strip() for s in args.strategies.split(","))
+        strategies = tuple(args.strategies)
         ex = extrapolate(paper, args.budget, strategies, workers=2, efficiency=eff)
         print(f"measured: {ex['measured_cells']} cells (1 seed of {', '.join(paper.agents)} on strategies "
               f"{', '.join(strategies)}, budget {args.budget}) in {ex['measured_wall']:.1f} s; simulation per trial "
@@ -138,4 +148,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    deprecated_entry_point("python -m agents.benchmark.scaling", "exo-gym scaling")
+    sys.exit(run_command(sys.modules[__name__], "exo-gym scaling"))

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from exo_gym.normative import (
+from .normative import (
     GaitData,
     embry_trials,
     exo_torques,
@@ -25,19 +25,20 @@ from exo_gym.normative import (
     load_fukuchi,
     model_trajectory,
 )
-from exo_gym.strategies import TABLE_III, get_strategy
+from .strategies import TABLE_III, get_strategy
 
-__all__ = ["add_parser", "run"]
+__all__ = ["CSV_COLUMNS", "HELP", "add_arguments", "run"]
+
+#: The subcommand's one-line help (``exo-gym --help``).
+HELP = "exoskeleton torques along normative gait data (Fig. 4)"
 
 CSV_COLUMNS = ("condition", "percent", "n_strides") + tuple(
     f"{who}_{joint}_{stat}" for joint in ("ankle", "knee") for who in ("human", "exo") for stat in ("mean", "sd")
 )
 
 
-def add_parser(subparsers) -> None:
-    """Register the ``normative`` subcommand on an argparse subparsers object."""
-    p = subparsers.add_parser("normative", help="exoskeleton torques along normative human gait data (Fig. 4)",
-                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``exo-gym normative``; sets ``func`` to :func:`run`."""
     p.add_argument("--format", required=True, choices=("fukuchi", "embry"), help="the dataset's format")
     p.add_argument("--path", required=True, nargs="+",
                    help="fukuchi: *ang.txt files or folders of them; embry: InclineExperiment.mat")
