@@ -6,6 +6,7 @@ the (1+1)-ES and the strategies check :mod:`exo_gym.strategy_search` (``exo-gym 
 
 from __future__ import annotations
 
+import importlib
 import sys
 import warnings
 from typing import Any
@@ -17,8 +18,6 @@ _MOVED = {"one_plus_one": "exo_gym.strategy_search", "trial": "exo_gym.speed"}
 
 def __getattr__(name: str) -> Any:
     if name in _MOVED:
-        import importlib
-
         warnings.warn(f"exo_gym.bench.{name} is deprecated; import it from {_MOVED[name]}", DeprecationWarning,
                       stacklevel=2)
         return getattr(importlib.import_module(_MOVED[name]), name)
