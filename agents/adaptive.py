@@ -27,6 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from exo_gym._validation import positive
+
 from .cmaes import CMAES
 from .common.base import feasible_of
 
@@ -46,12 +48,10 @@ class AdaptiveCMAES(CMAES):
     def __init__(self, *, base_time: float = 60.0, extend_time: float = 120.0, **kwargs: Any) -> None:
         if kwargs.get("algorithm1"):
             raise ValueError("adaptive-cmaes does not support algorithm1 (it evaluates candidates more than once)")
-        for name, value in (("base_time", base_time), ("extend_time", extend_time)):
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-                raise ValueError(f"{name} must be a positive number of seconds, got {value!r}")
+        base_time, extend_time = positive("base_time [s]", base_time), positive("extend_time [s]", extend_time)
         super().__init__(**kwargs)
-        self.base_time = float(base_time)
-        self.extend_time = float(extend_time)
+        self.base_time = base_time
+        self.extend_time = extend_time
         self.next_evaluation_time: float | None = None
 
     @property

@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from exo_gym._validation import integer, positive, real
+
 from .common.base import Agent, feasible_of, require
 
 
@@ -51,19 +53,11 @@ class ContextualBO(Agent):
     ) -> None:
         super().__init__(seed=seed, budget=budget)
         require("botorch", self.name, "botorch (after torch==2.13.0)")
-        for key, value in (("n_initial_points", n_initial_points), ("num_restarts", num_restarts),
-                           ("raw_samples", raw_samples)):
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{key} must be an integer >= 1, got {value!r}")
-        if not (np.isfinite(beta) and beta >= 0):
-            raise ValueError(f"beta must be a finite number >= 0, got {beta!r}")
-        if not np.isfinite(reward_floor):
-            raise ValueError(f"reward_floor must be finite, got {reward_floor!r}")
-        self.n_initial_points = n_initial_points
-        self.beta = float(beta)
-        self.reward_floor = float(reward_floor)
-        self.num_restarts = num_restarts
-        self.raw_samples = raw_samples
+        self.n_initial_points = integer("n_initial_points", n_initial_points, low=1)
+        self.beta = positive("beta", beta, zero=True)
+        self.reward_floor = real("reward_floor", reward_floor)
+        self.num_restarts = integer("num_restarts", num_restarts, low=1)
+        self.raw_samples = integer("raw_samples", raw_samples, low=1)
 
     @property
     def options(self) -> dict[str, Any]:

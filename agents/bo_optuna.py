@@ -11,8 +11,10 @@ from typing import Any
 
 import numpy as np
 
-from .bo_skopt import _x0_option, initial_point
+from exo_gym._validation import integer
+
 from .common.base import Agent, feasible_of, require
+from .common.start_point import initial_point, x0_option
 
 
 class OptunaBO(Agent):
@@ -49,15 +51,11 @@ class OptunaBO(Agent):
         super().__init__(seed=seed, budget=budget)
         self._optuna = require("optuna", self.name, "optuna torch==2.13.0")
         require("torch", self.name, "torch==2.13.0")  # GPSampler's GP
-        if isinstance(n_startup_trials, bool) or not isinstance(n_startup_trials, int) or n_startup_trials < 1:
-            raise ValueError(f"n_startup_trials must be an integer >= 1, got {n_startup_trials!r}")
-        if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
-            raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
-        self.n_startup_trials = n_startup_trials
-        self._batch_size = batch_size
+        self.n_startup_trials = integer("n_startup_trials", n_startup_trials, low=1)
+        self._batch_size = integer("batch_size", batch_size, low=1)
         self.deterministic_objective = bool(deterministic_objective)
         self.constraints = bool(constraints)
-        self.x0 = _x0_option(x0)
+        self.x0 = x0_option(x0)
         self.study: Any = None
 
     @property

@@ -16,7 +16,10 @@ from typing import Any
 
 import numpy as np
 
+from exo_gym._validation import integer, real
+
 from .common.base import Agent, feasible_of, require
+from .common.start_point import initial_point, x0_option
 
 ACQ_FUNCS = ("gp_hedge", "EI")
 ACQ_OPTIMIZERS = ("lbfgs", "sampling")
@@ -69,17 +72,13 @@ class SkoptBO(Agent):
     ) -> None:
         super().__init__(seed=seed, budget=budget)
         self._skopt = require("skopt", self.name, "scikit-optimize")
-        if reward_floor is not None and not np.isfinite(reward_floor):
-            raise ValueError(f"reward_floor must be a finite number or None, got {reward_floor!r}")
-        self.reward_floor = None if reward_floor is None else float(reward_floor)
-        if isinstance(n_initial_points, bool) or not isinstance(n_initial_points, int) or n_initial_points < 1:
-            raise ValueError(f"n_initial_points must be an integer >= 1, got {n_initial_points!r}")
+        self.reward_floor = None if reward_floor is None else real("reward_floor", reward_floor)
+        n_initial_points = integer("n_initial_points", n_initial_points, low=1)
         if acq_func not in ACQ_FUNCS:
             raise ValueError(f"acq_func must be one of {ACQ_FUNCS} (the tested ones), got {acq_func!r}")
         if acq_optimizer not in ACQ_OPTIMIZERS:
             raise ValueError(f"acq_optimizer must be one of {ACQ_OPTIMIZERS}, got {acq_optimizer!r}")
-        if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
-            raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
+        batch_size = integer("batch_size", batch_size, low=1)
         if batch_strategy not in BATCH_STRATEGIES:
             raise ValueError(f"batch_strategy must be one of {BATCH_STRATEGIES}, got {batch_strategy!r}")
         if algorithm2 and batch_size != 1:
@@ -94,7 +93,7 @@ class SkoptBO(Agent):
         self.batch_strategy = batch_strategy
         self.algorithm2 = bool(algorithm2)
         self.skopt_options = dict(options or {})
-        self.x0 = _x0_option(x0)
+        self.x0 = x0_option(x0)
         self.optimizer: Any = None
 
     @property
@@ -164,23 +163,3 @@ class SkoptBO(Agent):
         if self._best is None:
             return (self.action_space.low.astype(float) + self.action_space.high.astype(float)) / 2
         return self._best[1]
-
-
-def _x0_option(x0: np.ndarray | bool | None) -> np.ndarray | bool:
-    """``x0`` as given: True for the box centre (None), False for none, or a float array."""
-    if x0 is None or x0 is True:
-        return True
-    if x0 is False:
-        return False
-    return np.asarray(x0, dtype=float)
-
-
-def initial_point(x0: np.ndarray | bool, low: np.ndarray, high: np.ndarray) -> np.ndarray | None:
-    """The first point to evaluate, checked against the box, or None."""
-    if x0 is False:
-        return None
-    if x0 is True:
-        return (low + high) / 2
-    if x0.shape != low.shape or not np.all(np.isfinite(x0)) or np.any(x0 < low) or np.any(x0 > high):
-        raise ValueError(f"x0 must be a finite {low.shape} point inside the action box, got {x0!r}")
-    return x0.copy()

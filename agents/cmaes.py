@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from exo_gym._validation import integer, positive, real_array
+
 from .common.base import Agent, feasible_of, require
 
 
@@ -62,25 +64,17 @@ class CMAES(Agent):
     ) -> None:
         super().__init__(seed=seed, budget=budget)
         self._cma = require("cma", self.name, "cma")
-        if popsize is not None and (isinstance(popsize, bool) or not isinstance(popsize, int) or popsize < 2):
-            raise ValueError(f"popsize must be an integer >= 2, got {popsize!r}")
-        if not (np.isfinite(sigma0) and sigma0 > 0):
-            raise ValueError(f"sigma0 must be a finite positive number, got {sigma0!r}")
-        if max_repeats is not None and (not isinstance(max_repeats, int) or max_repeats < 0):
-            raise ValueError(f"max_repeats must be None or an integer >= 0, got {max_repeats!r}")
-        if not (np.isfinite(infeasible_slope) and infeasible_slope >= 0):
-            raise ValueError(f"infeasible_slope must be a finite number >= 0, got {infeasible_slope!r}")
         if recommend not in ("best", "mean"):
             raise ValueError(f"recommend must be 'best' or 'mean', got {recommend!r}")
         reserved = {"bounds", "popsize", "seed", "randn"} & set(options or {})
         if reserved:
             raise ValueError(f"options {sorted(reserved)} are set by the agent; use its keyword arguments")
-        self._popsize_opt = popsize
-        self.sigma0 = float(sigma0)
-        self.x0 = None if x0 is None else np.asarray(x0, dtype=float)
+        self._popsize_opt = None if popsize is None else integer("popsize", popsize, low=2)
+        self.sigma0 = positive("sigma0", sigma0)
+        self.x0 = None if x0 is None else real_array("x0", x0)
         self.algorithm1 = bool(algorithm1)
-        self.max_repeats = max_repeats
-        self.infeasible_slope = float(infeasible_slope)
+        self.max_repeats = None if max_repeats is None else integer("max_repeats", max_repeats, low=0)
+        self.infeasible_slope = positive("infeasible_slope", infeasible_slope, zero=True)
         self._recommend_mode = recommend
         self.cma_options = dict(options or {})
         self.es: Any = None

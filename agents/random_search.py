@@ -6,6 +6,8 @@ from typing import Any
 
 import numpy as np
 
+from exo_gym._validation import integer
+
 from .common.base import Agent, feasible_of
 
 
@@ -25,9 +27,7 @@ class RandomSearch(Agent):
 
     def __init__(self, *, seed: int | None = None, budget: int | None = None, batch_size: int = 1) -> None:
         super().__init__(seed=seed, budget=budget)
-        if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
-            raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
-        self._batch_size = batch_size
+        self._batch_size = integer("batch_size", batch_size, low=1)
 
     @property
     def batch_size(self) -> int:

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["boolean", "integer", "one_of", "real", "real_array", "real_pair", "show"]
+__all__ = ["boolean", "integer", "one_of", "positive", "real", "real_array", "real_pair", "show"]
 
 _KINDS = {
     "b": "booleans",
@@ -89,6 +89,14 @@ def real(
     above = high is not None and (out >= high if high_open else out > high)
     if below or above:
         raise ValueError(f"{name} must be in {_bounds_text(low, high, low_open, high_open)}, got {out:g}")
+    return out
+
+
+def positive(name: str, value: Any, *, zero: bool = False) -> float:
+    """A finite real number > 0 (>= 0 with ``zero``) as ``float``."""
+    out = _scalar(name, value)
+    if not math.isfinite(out) or out < 0.0 or (out == 0.0 and not zero):
+        raise ValueError(f"{name} must be a finite {'number >= 0' if zero else 'positive number'}, got {show(value)}")
     return out
 
 

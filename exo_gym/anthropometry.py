@@ -34,13 +34,13 @@ for segment masses).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
 import numpy as np
 
+from ._validation import integer, real
 from .model import BipedParams
 
 __all__ = [
@@ -146,18 +146,8 @@ def _check_proportions(proportions: Mapping[str, float] | None) -> dict[str, flo
     out = {k: 1.0 for k in PROPORTION_KEYS}
     lo, hi = PROPORTION_LIMITS
     for k, v in proportions.items():
-        v = float(v)
-        if not (math.isfinite(v) and lo <= v <= hi):
-            raise ValueError(f"proportions[{k!r}] must be in [{lo}, {hi}], got {v!r}")
-        out[k] = v
+        out[k] = real(f"proportions[{k!r}]", v, low=lo, high=hi)
     return out
-
-
-def _check_range(name: str, value: float, lo: float, hi: float, unit: str) -> float:
-    value = float(value)
-    if not (math.isfinite(value) and lo <= value <= hi):
-        raise ValueError(f"{name} must be in [{lo}, {hi}] {unit}, got {value!r}")
-    return value
 
 
 def _check_sex(sex: str) -> str:
@@ -178,8 +168,8 @@ def subject_params(
         :data:`PROPORTION_LIMITS`); the upper body takes up the mass the legs gain or lose
     :returns: the subject's :class:`BipedParams` (model default slope and g)
     """
-    height = _check_range("height", height, *_HEIGHT_RANGE, "m")
-    mass = _check_range("mass", mass, *_MASS_RANGE, "kg")
+    height = real("height [m]", height, low=_HEIGHT_RANGE[0], high=_HEIGHT_RANGE[1])
+    mass = real("mass [kg]", mass, low=_MASS_RANGE[0], high=_MASS_RANGE[1])
     table = DE_LEVA[_check_sex(sex)]
     p = _check_proportions(proportions)
     seg: dict[str, tuple[float, float]] = {}  # (mass [kg], length [m])
@@ -229,8 +219,8 @@ class Subject:
         if not isinstance(self.name, str) or not self.name:
             raise ValueError(f"name must be a non-empty string, got {self.name!r}")
         _check_sex(self.sex)
-        _check_range("height", self.height, *_HEIGHT_RANGE, "m")
-        _check_range("mass", self.mass, *_MASS_RANGE, "kg")
+        real("height [m]", self.height, low=_HEIGHT_RANGE[0], high=_HEIGHT_RANGE[1])
+        real("mass [kg]", self.mass, low=_MASS_RANGE[0], high=_MASS_RANGE[1])
         object.__setattr__(self, "proportions", MappingProxyType(dict(self.proportions)))
         _check_proportions(self.proportions)
 
@@ -270,13 +260,10 @@ def population(n: int, seed: int) -> list[Subject]:
     1.50-1.80 m), BMI normal (23.5 +- 3) clipped to 18.5-30, and each proportion multiplier normal
     around 1 with :data:`PROPORTION_SD`, clipped to +-2 sd. Names are ``M01``, ``F02``, ...
     """
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-        raise ValueError(f"n must be an integer >= 0, got {n!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise TypeError(f"seed must be an integer, got {seed!r}")
-    rng = np.random.default_rng(seed)
+    n = integer("n", n, low=0)
+    rng = np.random.default_rng(integer("seed", seed))
     subjects = []
-    for i in range(int(n)):
+    for i in range(n):
         sex = SEXES[i % 2]
         height = round(_clipped_normal(rng, *_STATURE[sex]), 3)
         bmi = _clipped_normal(rng, *_BMI)

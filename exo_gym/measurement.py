@@ -46,6 +46,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from ._validation import positive, real
+
 __all__ = [
     "ESTIMATORS",
     "KINDS",
@@ -58,13 +60,6 @@ __all__ = [
 
 KINDS = ("metabolic", "torque")
 ESTIMATORS = ("first_order", "last")
-
-
-def _positive(name: str, value: object, *, zero: bool = False) -> float:
-    ok = isinstance(value, (int, float, np.floating)) and not isinstance(value, bool) and math.isfinite(value)
-    if not ok or value < 0 or (value == 0 and not zero):
-        raise ValueError(f"{name} must be a finite number {'>=' if zero else '>'} 0, got {value!r}")
-    return float(value)
 
 
 @dataclass(frozen=True)
@@ -102,11 +97,11 @@ class MeasurementModel:
         if self.estimator not in ESTIMATORS:
             raise ValueError(f"estimator must be one of {ESTIMATORS}, got {self.estimator!r}")
         if self.window is not None:
-            _positive("window", self.window)
+            positive("window", self.window)
         for name in ("tau", "breath_period", "stride_time", "adaptation_time"):
-            _positive(name, getattr(self, name))
+            positive(name, getattr(self, name))
         for name in ("breath_noise", "stride_noise", "settle_time", "adaptation"):
-            _positive(name, getattr(self, name), zero=True)
+            positive(name, getattr(self, name), zero=True)
 
     def replace(self, **changes: object) -> MeasurementModel:
         return replace(self, **changes)
@@ -156,9 +151,8 @@ def _check(model: MeasurementModel, level: float, state: MeasurementState, durat
         raise TypeError(f"model must be a MeasurementModel, got {type(model).__name__}")
     if not isinstance(state, MeasurementState):
         raise TypeError(f"state must be a MeasurementState, got {type(state).__name__}")
-    if not (isinstance(level, (int, float, np.floating)) and math.isfinite(level)):
-        raise ValueError(f"true_level must be a finite number, got {level!r}")
-    duration = _positive("duration", duration)
+    real("true_level", level)
+    duration = positive("duration", duration)
     if duration < model.min_duration:
         raise ValueError(f"duration must be at least {model.min_duration:g} s for a {model.kind} estimate, got {duration!r}")
     return duration

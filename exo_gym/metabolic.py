@@ -43,6 +43,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._validation import positive, real
 from .gait import step_length
 from .model import TOE, BipedParams
 from .simulation import REC_DQ, REC_PHASE, REC_Q, REC_T, StepResult
@@ -80,13 +81,6 @@ def _array(x: ArrayLike, name: str, ndim: int = 1) -> NDArray[np.float64]:
     return arr
 
 
-def _positive(name: str, value: float) -> float:
-    value = float(value)
-    if not math.isfinite(value) or value <= 0.0:
-        raise ValueError(f"{name} must be a finite positive number, got {value!r}")
-    return value
-
-
 # -- the four terms as pure functions ----------------------------------------------------------------
 
 
@@ -107,17 +101,15 @@ def positive_increments(energy: ArrayLike) -> float:
 
 def swing_body_cost(swing_energy: ArrayLike, body_energy: ArrayLike, eta: float = ETA) -> float:
     """E_3LP [J]: positive increments of the swing and body mechanical energies (n,) each, over eta."""
-    eta = _positive("eta", eta)
+    eta = positive("eta", eta)
     return (positive_increments(swing_energy) + positive_increments(body_energy)) / eta
 
 
 def collision_cost(mass: float, speed: float, d: float, h: float, eta: float = ETA) -> float:
     """E_CR = 1/2 m (v d / h)^2 / eta [J]: mass [kg], horizontal COM speed [m/s], horizontal
     hip-to-stance-foot distance d [m] and hip height h [m]."""
-    mass, h, eta = _positive("mass", mass), _positive("hip height h", h), _positive("eta", eta)
-    for name, value in (("speed", speed), ("d", d)):
-        if not math.isfinite(value):
-            raise ValueError(f"{name} must be finite, got {value!r}")
+    mass, h, eta = positive("mass", mass), positive("hip height h", h), positive("eta", eta)
+    speed, d = real("speed", speed), real("d", d)
     return 0.5 * mass * (speed * d / h) ** 2 / eta
 
 
@@ -126,10 +118,9 @@ def ground_clearance_cost(
 ) -> float:
     """E_GC = m_leg g (h_legCOM / h) 2 dh / eta [J]: leg mass [kg], g [m/s^2], leg COM height and hip
     height of the straight leg [m], swing foot peak lift dh >= 0 [m]."""
-    leg_mass, g = _positive("leg_mass", leg_mass), _positive("g", g)
-    leg_com, hip_height, eta = _positive("leg_com", leg_com), _positive("hip_height", hip_height), _positive("eta", eta)
-    if not math.isfinite(lift) or lift < 0.0:
-        raise ValueError(f"lift must be a finite number >= 0 [m], got {lift!r}")
+    leg_mass, g = positive("leg_mass", leg_mass), positive("g", g)
+    leg_com, hip_height, eta = positive("leg_com", leg_com), positive("hip_height", hip_height), positive("eta", eta)
+    lift = positive("lift [m]", lift, zero=True)
     return leg_mass * g * (leg_com / hip_height) * 2.0 * lift / eta
 
 
@@ -161,7 +152,7 @@ def weight_support_cost(
     if np.any(np.diff(t) < 0):
         raise ValueError("t must be non-decreasing")
     lt, mass, g, omega_max = (
-        _positive(n, v) for n, v in (("thigh_length", thigh_length), ("mass", mass), ("g", g), ("omega_max", omega_max))
+        positive(n, v) for n, v in (("thigh_length", thigh_length), ("mass", mass), ("g", g), ("omega_max", omega_max))
     )
     power = lt * mass * g * np.cos(beta) * np.sin(np.clip(theta, 0.0, None) / 2.0)
     power = power * alexander_minetti(np.abs(rate) / omega_max) * omega_max
@@ -274,7 +265,7 @@ def metabolic_cost(
     rec = step.record
     if rec.ndim != 2 or rec.shape[0] < 2:
         raise ValueError("metabolic cost needs the step's record: simulate with SimOptions(record=True)")
-    eta, omega_max = _positive("eta", eta), _positive("omega_max", omega_max)
+    eta, omega_max = positive("eta", eta), positive("omega_max", omega_max)
     t = rec[:, REC_T]
     phases = rec[:, REC_PHASE].astype(np.int64)
     q, dq = rec[:, REC_Q : REC_Q + 8], rec[:, REC_DQ : REC_DQ + 8]

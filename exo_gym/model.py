@@ -21,11 +21,12 @@ Every body's centre of mass is ``heel + sum_k c_k u(alpha_k)`` with constant coe
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
+
+from ._validation import positive, real
 
 __all__ = ["FLAT", "HEEL", "JOINTS", "PHASES", "TOE", "BipedParams", "HumanGains"]
 
@@ -40,20 +41,6 @@ P_G, P_SLOPE, P_LA, P_LS, P_LT, P_LF, P_M = range(7)
 P_B = 7  # 6 entries
 P_D = 13  # 36 entries, row-major
 P_SIZE = 49
-
-
-def _positive(name: str, value: float) -> float:
-    value = float(value)
-    if not math.isfinite(value) or value <= 0.0:
-        raise ValueError(f"{name} must be a finite positive number, got {value!r}")
-    return value
-
-
-def _nonnegative(name: str, value: float) -> float:
-    value = float(value)
-    if not math.isfinite(value) or value < 0.0:
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-    return value
 
 
 @dataclass(frozen=True)
@@ -88,11 +75,10 @@ class BipedParams:
 
     def __post_init__(self) -> None:
         for name in ("foot_mass", "shank_mass", "thigh_mass", "la", "lf", "ls", "lt", "g"):
-            _positive(name, getattr(self, name))
+            positive(name, getattr(self, name))
         for name in ("hip_mass", "foot_inertia", "shank_inertia", "thigh_inertia"):
-            _nonnegative(name, getattr(self, name))
-        if not math.isfinite(self.slope) or abs(self.slope) >= 0.5:
-            raise ValueError(f"slope must be a finite angle with |slope| < 0.5 rad, got {self.slope!r}")
+            positive(name, getattr(self, name), zero=True)
+        real("slope [rad]", self.slope, low=-0.5, high=0.5, low_open=True, high_open=True)
 
     @property
     def total_mass(self) -> float:
@@ -115,8 +101,8 @@ class BipedParams:
 
     def scaled(self, mass: float = 1.0, length: float = 1.0) -> BipedParams:
         """Geometric scaling: masses by ``mass``, lengths by ``length``, inertias by mass*length^2."""
-        _positive("mass scale", mass)
-        _positive("length scale", length)
+        positive("mass scale", mass)
+        positive("length scale", length)
         inertia = mass * length**2
         return self.replace(
             foot_mass=self.foot_mass * mass,

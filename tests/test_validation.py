@@ -6,7 +6,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from exo_gym._validation import boolean, integer, one_of, real, real_array, real_pair
+from exo_gym._validation import boolean, integer, one_of, positive, real, real_array, real_pair
 
 REALS = [3, 2.5, np.float16(0.5), np.float32(0.1), np.float64(0.2), np.int8(-3), np.uint64(7), np.array(0.25),
          Fraction(1, 4)]
@@ -47,6 +47,28 @@ def test_real_bounds_closed_and_open():
         real("u_max", 0, low=0.0, low_open=True)
     with pytest.raises(ValueError, match=r"must be in \[0, 1\], got -0.1"):
         real("share", -0.1, low=0.0, high=1.0)
+
+
+@pytest.mark.parametrize("value", REALS, ids=repr)
+def test_positive_accepts_every_numpy_kind(value):
+    out = positive("x", abs(value) if not isinstance(value, np.ndarray) else value)
+    assert type(out) is float and out > 0
+
+
+@pytest.mark.parametrize("value", NOT_REALS, ids=repr)
+def test_positive_refuses_non_numbers_with_a_type_error(value):
+    with pytest.raises(TypeError, match=r"^eta must be a real number"):
+        positive("eta", value)
+
+
+def test_positive_zero_and_negative():
+    assert positive("g", 1e-300) == 1e-300 and positive("inertia", 0, zero=True) == 0.0
+    for bad in (0, 0.0, -1e-12, -np.float32(2), math.nan, math.inf):
+        with pytest.raises(ValueError, match=r"^g must be a finite positive number, got"):
+            positive("g", bad)
+    for bad in (-1e-12, -3, math.nan, -math.inf):
+        with pytest.raises(ValueError, match=r"^inertia must be a finite number >= 0, got"):
+            positive("inertia", bad, zero=True)
 
 
 def test_integer():

@@ -37,6 +37,8 @@ from typing import Any
 
 import numpy as np
 
+from exo_gym._validation import integer
+
 from .config import ENV_ID
 from .store import Store, StoreError, dumps
 from .transfer_tasks import TaskSetEnv, TaskSpec, suite
@@ -94,9 +96,7 @@ class TransferConfig:
         if not self.strategies or not self.seeds:
             raise ValueError("the transfer benchmark needs at least one strategy and one seed")
         for name in ("budget", "adapt_budget"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 2:
-                raise ValueError(f"{name} must be an integer >= 2, got {v!r}")
+            integer(name, getattr(self, name), low=2)
         bad = [c for c in self.criteria if c not in ("mean", "worst")]
         if bad:
             raise ValueError(f"criteria must be 'mean' or 'worst', got {bad}")

@@ -17,13 +17,21 @@ The caller owns the loop (pycma / scikit-optimize / Optuna / Nevergrad style)::
 from __future__ import annotations
 
 import math
+import sys
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-from typing_extensions import Self
+from threadpoolctl import threadpool_limits
+
+from exo_gym._validation import integer
+
+if sys.version_info >= (3, 11):
+    from typing import Self
+else:  # pragma: no cover - Python 3.10
+    from typing_extensions import Self
 
 __all__ = ["Agent", "MissingDependencyError"]
 
@@ -63,8 +71,8 @@ class Agent(ABC):
     threads: int | None = 1
 
     def __init__(self, *, seed: int | None = None, budget: int | None = None) -> None:
-        self.seed = None if seed is None else _check_int("seed", seed, minimum=0)
-        self.budget = None if budget is None else _check_int("budget", budget, minimum=1)
+        self.seed = None if seed is None else integer("seed", seed, low=0)
+        self.budget = None if budget is None else integer("budget", budget, low=1)
         self.action_space: gym.spaces.Box | None = None
         self.observation_space: gym.spaces.Space | None = None
         self.observation: np.ndarray | None = None
@@ -115,11 +123,11 @@ class Agent(ABC):
         if not (np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))):
             raise ValueError(f"agent {self.name!r} needs finite action bounds, got {action_space!r}")
         if seed is not None:
-            self.seed = _check_int("seed", seed, minimum=0)
+            self.seed = integer("seed", seed, low=0)
         if budget is not None:
-            self.budget = _check_int("budget", budget, minimum=1)
+            self.budget = integer("budget", budget, low=1)
         if batch_size is not None:
-            batch_size = _check_int("batch_size", batch_size, minimum=1)
+            batch_size = integer("batch_size", batch_size, low=1)
         self.action_space = action_space
         self.observation_space = observation_space
         self.observation = None if observation is None else np.asarray(observation)
@@ -138,7 +146,7 @@ class Agent(ABC):
         :return: n float64 arrays (d,) inside the action box
         """
         self._check_setup()
-        n = self.batch_size if n is None else _check_int("n", n, minimum=1)
+        n = self.batch_size if n is None else integer("n", n, low=1)
         if obs is not None:
             obs = np.asarray(obs)
             if obs.shape[0] != n:
@@ -264,12 +272,6 @@ class Agent(ABC):
         return f"{type(self).__name__}(seed={self.seed!r}, budget={self.budget!r}{', ' if opts else ''}{opts})"
 
 
-def _check_int(name: str, value: Any, *, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or int(value) < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
 def feasible_of(info: Mapping[str, Any]) -> bool:
     """The env's ``info["feasible"]`` (True when absent)."""
     return bool(info.get("feasible", True))
@@ -291,14 +293,7 @@ class limit_threads:
     def __enter__(self) -> Self:
         if self.n is None:
             return self
-        try:
-            from threadpoolctl import threadpool_limits
-
-            self._ctx = threadpool_limits(limits=self.n)
-        except ImportError:
-            self._ctx = None
-        import sys
-
+        self._ctx = threadpool_limits(limits=self.n)
         torch = sys.modules.get("torch")
         if torch is not None:
             self._torch_threads = torch.get_num_threads()
@@ -309,6 +304,4 @@ class limit_threads:
         if self._ctx is not None:
             self._ctx.restore_original_limits()
         if self._torch_threads is not None:
-            import sys
-
             sys.modules["torch"].set_num_threads(self._torch_threads)

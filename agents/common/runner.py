@@ -19,6 +19,8 @@ from typing import Any, Literal
 import gymnasium as gym
 import numpy as np
 
+from exo_gym._validation import integer
+
 from .base import Agent, feasible_of
 
 __all__ = ["AgentRunWarning", "Evaluation", "RunError", "RunResult", "run"]
@@ -218,9 +220,7 @@ def run(
     budget = agent.budget if budget is None else budget
     if budget is None:
         raise ValueError("run needs a budget (number of evaluations): pass budget= or give the agent one")
-    if isinstance(budget, bool) or not isinstance(budget, (int, np.integer)) or budget < 1:
-        raise ValueError(f"budget must be an integer >= 1, got {budget!r}")
-    budget = int(budget)
+    budget = integer("budget", budget, low=1)
     seed = agent.seed if seed is None else seed
     vector = isinstance(env, gym.vector.VectorEnv)
     num_envs = int(env.num_envs) if vector else 1
