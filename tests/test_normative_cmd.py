@@ -1,7 +1,9 @@
 """``exo-gym normative``: Fig. 4 and its CSV from normative gait data."""
 
 import argparse
+import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -80,3 +82,21 @@ def test_embry_file_figure_and_csv(tmp_path, gait, capsys):
     assert "s1i10 (3 strides)" in capsys.readouterr().out
     with pytest.raises(SystemExit, match="--subject 'AB99' not in"):
         _run(["--format", "embry", "--path", str(mat), "--subject", "AB99", "--out", str(out)])
+
+
+
+def test_csv_quotes_a_condition_with_a_comma_and_a_quote(tmp_path, two_trials):
+    """A condition named from a file name with a comma and a quote is one quoted CSV field."""
+    src = Path(two_trials[0])
+    (tmp_path / 'WBDS01walk, "T05"ang.txt').write_bytes(src.read_bytes())  # a renamed copy in tmp_path
+    (tmp_path / 'WBDS01walk, "T05"knt.txt').write_bytes(src.with_name(src.name.replace("ang", "knt")).read_bytes())
+    out = tmp_path / "fig"
+    assert _run(["--format", "fukuchi", "--path", str(tmp_path), "--stride-time", "1.1", "--mass", "74.3",
+                 "--out", str(out)]) == 0
+    text = (out / "normative.csv").read_text(encoding="utf-8")
+    assert '\n"walk, ""T05""",' in text  # RFC 4180: the field quoted, its quotes doubled
+    with open(out / "normative.csv", newline="", encoding="utf-8") as fh:
+        header, *rows = list(csv.reader(fh))
+    assert header == list(CSV_COLUMNS) and len(rows) == 100
+    assert all(len(r) == len(CSV_COLUMNS) and r[0] == 'walk, "T05"' and r[2] == "1" for r in rows)
+    assert min(float(r[3]) for r in rows) < -50  # the human ankle moment of push-off, in its column

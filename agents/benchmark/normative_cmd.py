@@ -9,6 +9,7 @@ exoskeleton vs human, mean ± sd over the strides of each condition) and normati
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import re
 import warnings
@@ -156,10 +157,10 @@ def run(args: argparse.Namespace) -> int:
                     ok = col[np.isfinite(col)]
                     row += [float(ok.mean()) if ok.size else "", float(ok.std()) if ok.size > 1 else ""]
             rows.append(row)
-    with open(out / "normative.csv", "w") as fh:
-        fh.write(",".join(CSV_COLUMNS) + "\n")
-        for row in rows:
-            fh.write(",".join(str(v) for v in row) + "\n")
+    with open(out / "normative.csv", "w", newline="", encoding="utf-8") as fh:
+        writer = csv.writer(fh, lineterminator="\n")
+        writer.writerow(CSV_COLUMNS)
+        writer.writerows(rows)
     _figure(curves, out / "fig4.png", args.params)
     print(f"strategy {strategy.name} at {args.params}; {len(groups)} conditions -> {out / 'fig4.png'}, {out / 'normative.csv'}")
     for cond, (pc, H, E) in curves.items():
