@@ -23,6 +23,8 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
+from exo_gym._validation import positive
+
 from .common.base import Agent, require
 
 
@@ -254,12 +256,11 @@ class TD3Agent(_OffPolicyAgent):
         hyperparams: dict[str, Any] | None = None,
         action_noise_sigma: float = 0.2,
     ) -> None:
-        if not (np.isfinite(action_noise_sigma) and action_noise_sigma >= 0):
-            raise ValueError(f"action_noise_sigma must be a finite number >= 0, got {action_noise_sigma!r}")
+        action_noise_sigma = positive("action_noise_sigma", action_noise_sigma, zero=True)
         if "action_noise" in (hyperparams or {}):
             raise ValueError("set TD3's exploration noise with action_noise_sigma")
         super().__init__(seed=seed, budget=budget, hyperparams=hyperparams)
-        self.action_noise_sigma = float(action_noise_sigma)
+        self.action_noise_sigma = action_noise_sigma
 
     @property
     def options(self) -> dict[str, Any]:

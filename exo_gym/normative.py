@@ -60,6 +60,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.interpolate import CubicSpline
 
+from ._validation import positive, real
 from .model import FLAT, HEEL, PHASES, TOE, BipedParams
 from .shaping import ShapingParams
 from .simulation import shaping_torque
@@ -144,11 +145,9 @@ class GaitData:
         pc.setflags(write=False)
         object.__setattr__(self, "percent", pc)
         for name in ("mass", "leg_length", "speed"):
-            v = getattr(self, name)
-            if v is not None and not (math.isfinite(v) and v > 0):
-                raise ValueError(f"GaitData.{name} must be a finite positive number or None, got {v!r}")
-        if not math.isfinite(self.incline) or abs(self.incline) >= 0.5:
-            raise ValueError(f"GaitData.incline must be a finite angle with |incline| < 0.5 rad, got {self.incline!r}")
+            if getattr(self, name) is not None:
+                positive(f"GaitData.{name}", getattr(self, name))
+        real("GaitData.incline [rad]", self.incline, low=-0.5, high=0.5, low_open=True, high_open=True)
         if self.stride_time is not None:
             st = np.asarray(self.stride_time, dtype=np.float64).reshape(-1)
             if st.shape != (hip.shape[0],) or not np.all(np.isfinite(st) & (st > 0)):
@@ -541,8 +540,9 @@ def model_trajectory(
         raise ValueError(f"stride must be an index in [0, {data.n_strides}), got {stride!r}")
     if stride_time is None and data.stride_time is not None:
         stride_time = float(data.stride_time[stride])
-    if stride_time is None or not (math.isfinite(stride_time) and stride_time > 0):
-        raise ValueError(f"stride_time must be a positive duration [s] (the data has none), got {stride_time!r}")
+    if stride_time is None:
+        raise ValueError("stride_time must be a positive duration [s] (the data has none), got None")
+    stride_time = positive("stride_time [s]", stride_time)
     if not 0.0 < split < 100.0:
         raise ValueError(f"split must be in (0, 100) %, got {split!r}")
     if phase_bounds is not None and not (0.0 <= phase_bounds[0] <= phase_bounds[1] <= min(split, 100 - split)):

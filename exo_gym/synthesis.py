@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ._validation import positive
 from .gait import step_length
 from .model import BipedParams, HumanGains
 from .simulation import SimOptions, reduced_to_state, simulate_step, state_to_reduced
@@ -187,8 +188,8 @@ def solve(
     :returns: (the solution, the last Jacobian for the next solve)
     :raises SynthesisError: when a step falls or the residual does not reach ``tol``
     """
-    if target_speed is not None and not (np.isfinite(target_speed) and target_speed > 0):
-        raise ValueError(f"target_speed must be a positive speed in m/s, got {target_speed!r}")
+    if target_speed is not None:
+        target_speed = positive("target_speed [m/s]", target_speed)
     pack0 = per_phase_pack(gains)
     scales = free.scales(pack0)
     k = len(free.indices)

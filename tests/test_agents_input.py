@@ -31,6 +31,7 @@ OPTIONS = [
     ("cbo", "raw_samples", None, 0),
     ("cbo", "beta", "0.5", -0.1),
     ("cbo", "reward_floor", 1j, float("-inf")),
+    ("td3", "action_noise_sigma", "0.2", -0.1),
 ]
 
 
