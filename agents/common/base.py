@@ -57,8 +57,8 @@ class Agent(ABC):
     :param budget: planned number of evaluations (overridden by ``setup(budget=...)``); some agents
         size themselves from it, none stops at it (the runner does)
 
-    Subclasses set ``name`` (the registry name), ``version`` (of the plugin, for provenance) and
-    ``library`` (the module whose ``__version__`` is recorded).
+    Subclasses set ``name`` (their entry-point name, see :mod:`agents.common.registry`), ``version``
+    (of the plugin, for provenance) and ``library`` (the module whose ``__version__`` is recorded).
     """
 
     name: ClassVar[str] = "agent"

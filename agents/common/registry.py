@@ -62,14 +62,13 @@ def _normalised(name: str) -> str:
     return re.sub(r"[-_.]+", "-", name).lower()
 
 
-def checkout_entry_points(path: Path | None = None) -> dict[str, str] | None:
-    """Name -> ``"module:attribute"`` of the ``exo_gym.agents`` table of exo_gym's ``pyproject.toml``
-    (default :data:`PYPROJECT`), or None when there is no such file (an installed package).
+def checkout_entry_points() -> dict[str, str] | None:
+    """Name -> ``"module:attribute"`` of the ``exo_gym.agents`` table of exo_gym's :data:`PYPROJECT`,
+    or None when there is no such file (an installed package).
     """
-    path = PYPROJECT if path is None else path
-    if not path.is_file():
+    if not PYPROJECT.is_file():
         return None
-    with path.open("rb") as fh:
+    with PYPROJECT.open("rb") as fh:
         project = tomllib.load(fh).get("project", {})
     if _normalised(str(project.get("name", ""))) != _normalised(DISTRIBUTION):
         return None
