@@ -131,9 +131,12 @@ def test_passive_gait_metabolic_cost_is_plausible(passive_step, gait):
     assert c.cost_of_transport == pytest.approx(c.per_kg_m / p.g)
     # walking's cost of transport is of order 0.1-0.5 (humans ~0.3-0.5 gross at slow speeds); ours is
     # 0.53, at the top of that range because E_GC (mechanical, so divided by eta) is large for a slow
-    # gait with a high foot lift; the swing foot lifts by centimetres, not decimetres
-    assert 0.1 < c.cost_of_transport < 0.6
-    assert 0.005 < c.peak_lift < 0.15
+    # gait with a high foot lift; the swing foot lifts by centimetres, not decimetres.
+    # Pinned from this step at the default rtol 1e-6 (CoT 0.5322000, lift 0.0560482 m); at rtol 1e-10 they
+    # are 0.5322064 and 0.0560483 m, so the integrator's error is ~6e-6 and ~2e-7 m: the tolerances are
+    # about three times that
+    assert c.cost_of_transport == pytest.approx(0.53220, abs=2e-5)
+    assert c.peak_lift == pytest.approx(0.0560482, abs=1e-6)
     assert set(c.as_dict()) >= {"e_3lp", "e_cr", "e_gc", "e_ws", "total", "per_kg_m", "cost_of_transport"}
 
 

@@ -148,7 +148,12 @@ def test_exoskeleton_torque_acts_and_saturates(gait):
     assert r.u_abs_max[2] == pytest.approx(50.0)
     assert r.saturated_time == pytest.approx(r.duration, rel=1e-6)
     assert r.u_sq[2] == pytest.approx(50.0**2 * r.duration, rel=1e-6)
-    assert not np.allclose(r.state_post, simulate_step(gait.state).state_post, atol=1e-3) or not r.ok
+    # the torque acts: the passive step walks, the pushed one leaves its trajectory and fails
+    passive = simulate_step(gait.state)
+    assert passive.ok and not r.ok and r.reason == "swing heel came up through the ground"
+    t = r.times[-1]
+    at_t = np.array([np.interp(t, passive.times, col) for col in passive.states.T])
+    assert np.max(np.abs(r.states[-1] - at_t)) > 0.1
 
 
 def test_exoskeleton_callable_errors_are_clear(gait):
@@ -161,9 +166,9 @@ def test_exoskeleton_callable_errors_are_clear(gait):
 @pytest.mark.parametrize(
     "change,reason",
     [
-        (lambda x: x.__setitem__(slice(10, 16), x[10:16] * 3.0), None),
-        (lambda x: x.__setitem__(10, 0.0), None),
-        (lambda x: x.__setitem__(4, -1.4), None),
+        (lambda x: x.__setitem__(slice(10, 16), x[10:16] * 3.0), "stepped backward: heel strike behind the stance toe"),
+        (lambda x: x.__setitem__(10, 0.0), "fell: hip below the minimum height"),
+        (lambda x: x.__setitem__(4, -1.4), "fell: hip below the minimum height"),
     ],
 )
 def test_falls_are_results_with_reason_and_bounded_time(gait, change, reason):
@@ -173,16 +178,15 @@ def test_falls_are_results_with_reason_and_bounded_time(gait, change, reason):
     w = walk(x, 10)
     elapsed = time.perf_counter() - t0
     assert elapsed < 5.0
-    if not w.ok:
-        assert w.reason != "ok" and isinstance(w.reason, str)
-        assert np.all(np.isnan(w.steps[-1].state_post))
-    assert len(w.steps) <= 10
+    # each perturbation fails in the first step; the walk stops there with the step's reason
+    assert not w.ok and w.reason == reason and w.n_completed == 0 and len(w.steps) == 1
+    assert np.all(np.isnan(w.steps[-1].state_post))
 
 
-def test_hip_too_low_is_a_fall(gait):
+def test_no_human_torque_is_a_fall(gait):
     r = simulate_step(gait.state, gains=HumanGains(kp=np.zeros(5), kd=np.zeros(5)))
     assert not r.ok
-    assert "fell" in r.reason or "heel strike" in r.reason
+    assert r.reason == "fell: stance knee folded beyond the limit"  # nothing holds the stance knee
 
 
 def test_timeout_reason(gait):

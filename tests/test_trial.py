@@ -26,14 +26,18 @@ def test_passive_cost_is_the_nominal_gaits(gait):
     J, per_joint, metabolic = passive_trial()
     assert J == pytest.approx(gait.cost, rel=1e-4)  # rtol 1e-6 trial vs the precise fixed point
     assert per_joint.sum() == pytest.approx(J)
-    assert 0.1 < metabolic.cost_of_transport < 1.0
+    # 0.53220 from passive_trial() at the default rtol 1e-6; at rtol 1e-10 it is 0.532206, so the
+    # integrator's error is ~6e-6: abs=2e-5 is three times that (test_metabolic pins the same step)
+    assert metabolic.cost_of_transport == pytest.approx(0.53220, abs=2e-5)
 
 
 def test_hand_tuned_strategy_reduces_human_torque():
     r = evaluate(1)
     assert r.feasible, r.reason
-    # our model: about 9.8 % (the paper's Fig. 2 has strategy 1 as its hand-tuned baseline)
-    assert 0.05 < r.reduction < 0.2
+    # our model: 9.826 % (the paper's Fig. 2 has strategy 1 as its hand-tuned baseline); evaluate(1) at
+    # the default rtol 1e-6 gives 0.09826312, at rtol 1e-8 and 1e-10 0.098263118 (a difference of 3e-9):
+    # rel=1e-6 leaves room for the integrator's error and still catches a change of the law or the cost
+    assert r.reduction == pytest.approx(0.0982631, rel=1e-6)
     assert r.reduction == pytest.approx(1 - r.cost / r.passive_cost)
     per = r.reduction_per_joint
     assert np.sum((1 - per) * r.passive_cost_per_joint) == pytest.approx(r.cost)
@@ -108,18 +112,23 @@ def test_info_has_stable_python_types():
 
 
 def test_simple_search_on_strategy_6_beats_passive():
-    best, history = one_plus_one(get_strategy(6), budget=12, seed=1)
+    s6 = get_strategy(6)
+    best, history = one_plus_one(s6, budget=12, seed=1)
     assert best.feasible and best.reduction > 0.0
-    assert np.all(np.diff(history) >= 0)
+    # one entry per trial, from the unshaped start (score -1) to the best trial's score
+    assert len(history) == 12 and history[0] == pytest.approx(-1.0, abs=1e-9) and history[-1] == best.score
+    # the best trial is reproducible from its parameters: a trial is deterministic
+    assert evaluate(s6, s6.from_named(best.params_by_name)).score == pytest.approx(best.score, rel=1e-12)
 
 
 def test_more_free_parameters_do_not_do_worse():
-    """Strategy 2's best point is a point of strategy 3 (k3 = k5 = 1): same controller, same score;
-    a search of strategy 3 from there can only keep or improve it."""
-    best2, _ = one_plus_one(get_strategy(2), budget=6, seed=0)
-    k4, mu = best2.params_by_name["k4"], best2.params_by_name["mu_bar"]
-    x3 = np.array([1.0, k4, 1.0, mu])
-    same = evaluate(3, x3)
-    assert same.score == pytest.approx(best2.score, rel=1e-12)
-    best3, _ = one_plus_one(get_strategy(3), budget=6, seed=0, x0=x3)
-    assert best3.score >= best2.score
+    """A point of strategy 2 is a point of strategy 3 (k3 = k5 = 1): same controller, same score; a
+    search of strategy 3 from there uses k3 and k5 to improve on it."""
+    x2 = {"k4": 0.92, "mu_bar": 1.0}  # a shaped (not identity) point of strategy 2
+    r2 = evaluate(2, get_strategy(2).from_named(x2))
+    assert r2.feasible and r2.max_abs_u.max() > 0.0
+    x3 = np.array([1.0, x2["k4"], 1.0, x2["mu_bar"]])
+    assert evaluate(3, x3).score == pytest.approx(r2.score, rel=1e-12)
+    best3, history = one_plus_one(get_strategy(3), budget=6, seed=0, x0=x3)
+    assert history[0] == pytest.approx(r2.score, rel=1e-12)  # the search starts at x0
+    assert best3.score > r2.score and (best3.params_by_name["k3"], best3.params_by_name["k5"]) != (1.0, 1.0)
