@@ -83,8 +83,16 @@ def test_report_writes_markdown_and_figures(bench_dir):
              if ln.startswith(("| k", "| mu"))]
     assert [ln.split("|")[1].strip() for ln in table] == ["k3", "k4", "k5", "mu1", "mu2", "mu3", "mu4", "mu5"]
     assert all(len(cell.split("/")) == 2 for ln in table for cell in ln.split("|")[2:5])
-    # random is its own reference: its normalised score is 1 on every strategy
-    assert "| random | 1.00 | 1.00 | 1.00 |" in md
+    # normalised score, recomputed from the stored rewards: y = -(best reward of a run), 0 = the best of
+    # any agent on the strategy, 1 = random search's median; cmaes's row is its mean over seeds
+    y = {(a, s, seed): -max(r["reward"] for r in rows if (r["agent"], r["strategy"], r["seed"]) == (a, s, seed))
+         for a in ("random", "cmaes") for s in ("3", "6") for seed in (0, 1)}
+    norm = []
+    for s in ("3", "6"):
+        opt = min(v for (_, st, _), v in y.items() if st == s)
+        med = float(np.median([y["random", s, seed] for seed in (0, 1)]))
+        norm.append(np.mean([(y["cmaes", s, seed] - opt) / (med - opt) for seed in (0, 1)]))
+    assert f"| cmaes | {norm[0]:.2f} | {norm[1]:.2f} | {np.mean(norm):.2f} |" in md
 
 
 def test_report_on_a_missing_store_fails_clearly(tmp_path, capsys):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import sqlite3
 
 import numpy as np
@@ -223,7 +222,6 @@ def test_cli_flags_build_the_config():
                                                                             30, (0, 1))
     quick = config_from_args(build_parser().parse_args(["bench", "--track", "transfer", "--quick", "--out", "x"]))
     assert quick.preset == "quick" and quick.suite == "slopes-quick"
-    assert isinstance(args, argparse.Namespace)
 
 
 def test_report_cli_on_a_transfer_folder(quick_dir):
