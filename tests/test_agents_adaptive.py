@@ -69,6 +69,7 @@ def test_without_a_time_hook_the_agent_still_runs():
     assert res.completed and res.best.reward > -1.0
 
 
+@pytest.mark.slow
 def test_on_the_real_env_the_times_reach_the_measurement():
     env = gym.make("exo_gym/EnergyShaping-S3-v0", measurement="metabolic", evaluation_time=60.0, n_steps=4,
                    stability=False)
@@ -85,6 +86,7 @@ def test_bad_options(kwargs):
         agents.make("adaptive-cmaes", **kwargs)
 
 
+@pytest.mark.slow
 def test_bo_gp_has_a_fitted_noise_term():
     # skopt's Optimizer("GP") builds GaussianProcessRegressor(noise="gaussian"): a fitted WhiteKernel
     agent = agents.make("bo", n_initial_points=5, acq_func="EI", acq_optimizer="sampling", reward_floor=None)

@@ -26,6 +26,9 @@ FAST = {
     "sac": ({}, 40),
     "td3": ({}, 40),
 }
+#: Agents whose two seeded runs take more than ~2 s: marked slow (``pytest -m "not slow"`` leaves them out).
+SLOW = {"bo", "bo-optuna", "cbo", "ppo", "sac", "td3"}
+NAMES = [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n for n in agents.available()]
 
 
 @functools.cache
@@ -41,7 +44,7 @@ def runs(name: str) -> tuple[agents.RunResult, agents.RunResult]:
     return out[0], out[1]
 
 
-@pytest.mark.parametrize("name", agents.available())
+@pytest.mark.parametrize("name", NAMES)
 def test_same_seed_same_history(name):
     a, b = runs(name)
     assert a.completed and b.completed
@@ -51,14 +54,14 @@ def test_same_seed_same_history(name):
     np.testing.assert_array_equal(a.recommendation, b.recommendation)
 
 
-@pytest.mark.parametrize("name", agents.available())
+@pytest.mark.parametrize("name", NAMES)
 def test_improves_on_passive(name):
     a, _ = runs(name)
     assert a.best is not None and a.best.reward > -0.95, (name, a.best and a.best.reward)
     assert a.recommendation.shape == (4,) and np.all(np.abs(a.recommendation) <= 1)
 
 
-@pytest.mark.parametrize("name", agents.available())
+@pytest.mark.parametrize("name", NAMES)
 def test_other_seed_other_history(name):
     kwargs, budget = FAST.get(name, ({}, 20))
     a, _ = runs(name)
@@ -66,7 +69,7 @@ def test_other_seed_other_history(name):
     assert not np.array_equal(a.actions[: c.n_evaluations], c.actions)
 
 
-@pytest.mark.parametrize("name", agents.available())
+@pytest.mark.parametrize("name", NAMES)
 def test_provenance(name):
     a, _ = runs(name)
     assert a.agent["agent"] == name and a.agent["agent_version"] and a.agent["seed"] == 7

@@ -43,6 +43,7 @@ def test_skopt_lbfgs_acquisition_optimiser_and_batches():
     assert len({tuple(a) for a in res.actions}) == 8  # the constant liar spreads a batch
 
 
+@pytest.mark.slow
 def test_skopt_algorithm2_commits_only_stable_new_bests():
     pytest.importorskip("skopt")
     env = ToyEnv()

@@ -17,6 +17,7 @@ SETTINGS = {"bo": ({"n_initial_points": 4}, 14)}
 EXPLORING = {"ppo", "sac", "td3"}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", agents.available())
 def test_agent_improves_on_the_passive_gait(name):
     kwargs, budget = SETTINGS.get(name, ({}, 16))

@@ -33,6 +33,7 @@ def test_off_policy_buffer_holds_every_trial_and_learning_starts(name):
     assert agent.model._n_updates > 0
 
 
+@pytest.mark.slow
 def test_policy_learns_the_bandit():
     """SAC's deterministic action for the task improves on passive after a modest budget."""
     env = gym.make(TOY_ID)

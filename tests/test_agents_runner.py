@@ -145,6 +145,7 @@ def test_sync_vector_env_one_ask_per_batched_step():
     np.testing.assert_allclose(res.rewards, single.rewards)
 
 
+@pytest.mark.slow
 def test_async_vector_env_two_envs():
     envs = make_vec(2, "async")
     try:

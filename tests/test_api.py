@@ -39,12 +39,14 @@ def test_nominal_gait_api(gait):
     assert g.eigenvalues.shape == (12,)
 
 
+@pytest.mark.slow
 def test_demo_runs():
     out = subprocess.run([sys.executable, "-m", "exo_gym"], capture_output=True, text=True, timeout=300, check=False)
     assert out.returncode == 0, out.stderr
     assert "period" in out.stdout and "stable" in out.stdout
 
 
+@pytest.mark.slow
 def test_examples_run():
     from pathlib import Path
 

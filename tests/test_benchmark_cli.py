@@ -31,6 +31,7 @@ def bench_dir(tmp_path_factory):
     return out, argv
 
 
+@pytest.mark.slow
 def test_bench_stores_one_row_per_evaluation_with_metadata(bench_dir):
     out, _ = bench_dir
     with Store(out, create=False) as store:
@@ -52,6 +53,7 @@ def test_bench_stores_one_row_per_evaluation_with_metadata(bench_dir):
     assert run["versions"]["exo_gym"] == exo_gym.__version__
 
 
+@pytest.mark.slow
 def test_bench_again_runs_nothing(bench_dir, capsys):
     out, argv = bench_dir
     assert main(argv) == 0
@@ -60,6 +62,7 @@ def test_bench_again_runs_nothing(bench_dir, capsys):
         assert len(store.evaluations(with_info=False)) == 2 * 2 * 2 * BUDGET
 
 
+@pytest.mark.slow
 def test_report_writes_markdown_and_figures(bench_dir):
     out, _ = bench_dir
     assert main(["report", str(out)]) == 0
@@ -117,6 +120,7 @@ def test_presets_and_argument_parsing():
     assert exit_info.value.code == 2
 
 
+@pytest.mark.slow
 def test_console_entry_point_lists_the_subcommands():
     r = subprocess.run([sys.executable, "-m", "agents.benchmark.cli", "--help"], cwd=ROOT, capture_output=True,
                        text=True, timeout=60, check=False)

@@ -105,6 +105,7 @@ def test_help_texts_have_no_stray_markup(sub, capsys):
     assert "usage: exo-gym" in out and "``" not in out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("script", EXAMPLES, ids=[p.name for p in EXAMPLES])
 def test_every_example_accepts_help(script):
     r = subprocess.run([sys.executable, str(script), "--help"], cwd=ROOT, capture_output=True, text=True, timeout=120,

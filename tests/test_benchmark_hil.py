@@ -67,6 +67,7 @@ def hil_dir(tmp_path_factory):
     return out, argv
 
 
+@pytest.mark.slow
 def test_hil_bench_stores_experiment_time_and_true_reduction(hil_dir):
     out, _ = hil_dir
     with Store(out, create=False) as store:
@@ -82,6 +83,7 @@ def test_hil_bench_stores_experiment_time_and_true_reduction(hil_dir):
     assert counts == {"cmaes@30s": 2 * 4, "cmaes@60s": 2 * 2, "cmaes@reference": 6}
 
 
+@pytest.mark.slow
 def test_report_reads_the_recommendation_back_from_the_rows(hil_dir):
     out, _ = hil_dir
     runs, optimum = load_hil_runs(out)
@@ -100,6 +102,7 @@ def test_report_reads_the_recommendation_back_from_the_rows(hil_dir):
     assert "Human-in-the-loop" in (out / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_hil_bench_resumes_without_repeating(hil_dir, capsys):
     out, argv = hil_dir
     assert main(argv) == 0

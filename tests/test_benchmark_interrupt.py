@@ -22,6 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "agents.benchmark.cli"]
 
 
+@pytest.mark.slow
 def test_a_second_bench_on_the_same_folder_says_who_holds_it(tmp_path, capsys):
     holder = subprocess.Popen(
         [sys.executable, "-c", "import sys, time\nfrom agents.benchmark.lock import bench_lock\n"
@@ -49,6 +50,7 @@ def _rows(out: Path) -> int:
         return 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_a_signal_stops_the_workers_at_once_and_marks_the_run_interrupted(tmp_path, sig):
     out = tmp_path / "out"
@@ -86,6 +88,7 @@ def test_a_signal_stops_the_workers_at_once_and_marks_the_run_interrupted(tmp_pa
     assert "| interrupted |" in md and "Runs by status: interrupted 1" in md
 
 
+@pytest.mark.slow
 def test_a_run_whose_process_died_reads_as_interrupted_and_the_next_bench_marks_it(tmp_path):
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait(30)

@@ -47,6 +47,7 @@ def _rows(out: Path) -> dict[tuple[str, int], dict]:
         return {(r["agent"], r["idx"]): r for r in s.evaluations()}
 
 
+@pytest.mark.slow
 def test_sigkill_mid_run_then_resume_repeats_and_loses_nothing(tmp_path):
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "agents.benchmark.cli", "bench", "--agents", "random,cmaes", "--strategies", "3",

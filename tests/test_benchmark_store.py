@@ -38,6 +38,7 @@ def _cells(store: Store, n: int) -> list[int]:
                               env_id="x", run_id=None) for k in range(n)]
 
 
+@pytest.mark.slow
 def test_two_processes_writing_at_once_lose_nothing(tmp_path):
     with Store(tmp_path) as store:
         assert store.conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"

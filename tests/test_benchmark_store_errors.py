@@ -84,6 +84,7 @@ def test_a_refused_write_is_a_store_write_error_and_the_store_stays_consistent(t
         assert store.conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
 
 
+@pytest.mark.slow
 def test_a_full_disk_stops_the_bench_with_one_line_and_a_consistent_store(tmp_path):
     disk = tmp_path / "disk"
     disk.mkdir()
@@ -106,6 +107,7 @@ def finished_store(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_report_reads_a_store_on_a_read_only_filesystem(finished_store, tmp_path):
     out = finished_store
     elsewhere = tmp_path / "elsewhere"
@@ -126,6 +128,7 @@ def test_report_reads_a_store_on_a_read_only_filesystem(finished_store, tmp_path
     assert sorted(p.name for p in out.iterdir()) == before  # nothing written into the store's folder
 
 
+@pytest.mark.slow
 def test_report_on_a_read_only_folder_after_a_kill_says_why_it_cannot_read(tmp_path):
     # a killed writer leaves its last commits in the -wal file, which needs the -shm index to be read
     out = tmp_path / "killed"
@@ -140,6 +143,7 @@ def test_report_on_a_read_only_folder_after_a_kill_says_why_it_cannot_read(tmp_p
     assert f"its last trials are still in {DB_NAME}-wal" in r.stderr and "copy the folder" in r.stderr, r.stderr
 
 
+@pytest.mark.slow
 def test_read_only_store_opening_writes_nothing(finished_store):
     path = finished_store / DB_NAME
     before = path.read_bytes()

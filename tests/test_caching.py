@@ -44,6 +44,7 @@ def _numba_files(folder: Path) -> set[Path]:
     return {p for p in folder.rglob("*") if p.suffix in (".nbi", ".nbc")}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("home", ["unset", "unwritable"])
 def test_import_without_a_writable_cache_warns_once(tmp_path, home):
     blocker = tmp_path / "a-file"  # nothing can be created under a regular file, not even by root
@@ -60,6 +61,7 @@ def test_import_without_a_writable_cache_warns_once(tmp_path, home):
     assert _numba_files(PACKAGE) == before  # numba did not fall back to the package folder
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("variable", ["EXO_GYM_CACHE", "NUMBA_CACHE_DIR", "XDG_CACHE_HOME"])
 def test_kernels_are_cached_in_our_folder_not_the_package(tmp_path, variable):
     before = _numba_files(PACKAGE)

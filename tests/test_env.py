@@ -149,7 +149,8 @@ def test_metadata():
     assert set(env.metadata["render_modes"]) == {"human", "rgb_array"} and env.metadata["render_fps"] > 0
 
 
-@pytest.mark.parametrize("mode, context", [("sync", None), ("async", None), ("async", "spawn")])
+@pytest.mark.parametrize("mode, context", [("sync", None), pytest.param("async", None, marks=pytest.mark.slow),
+                                           pytest.param("async", "spawn", marks=pytest.mark.slow)])
 def test_make_vec_same_step(mode, context):
     vector_kwargs = {"autoreset_mode": AutoresetMode.SAME_STEP}
     if context:
@@ -168,6 +169,7 @@ def test_make_vec_same_step(mode, context):
         envs.close()
 
 
+@pytest.mark.slow
 def test_fresh_interpreter_make_without_import():
     code = (
         "import gymnasium as gym; env = gym.make('exo_gym:exo_gym/EnergyShaping-v0', n_steps=2, stability=False); "

@@ -62,6 +62,7 @@ def test_per_trial_evaluation_time_applies_to_that_trial_only():
     assert step(env)[4]["participant_exposure"] == pytest.approx(30 + 90 + 30 + 12.5 + 30)
 
 
+@pytest.mark.slow
 def test_measured_noise_falls_with_evaluation_time():
     spread = {}
     for seconds in (8.0, 120.0):

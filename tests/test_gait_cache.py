@@ -63,6 +63,7 @@ def test_good_entry_is_used_without_solving(cache, gait):
     assert np.array_equal(g.state, gait.state)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("damage", [_truncate, _empty, _flip_bit], ids=["truncated", "empty", "bit-flipped"])
 def test_damaged_entry_is_recomputed_and_overwritten(cache, gait, damage):
     path, solves = cache
@@ -76,6 +77,7 @@ def test_damaged_entry_is_recomputed_and_overwritten(cache, gait, damage):
     assert solves == [1]  # and that entry is used next time
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("resign", [False, True], ids=["old-checksum", "valid-checksum"])
 def test_plausible_but_wrong_state_is_recomputed(cache, gait, resign):
     """state x 1.3: caught by the checksum, and (re-signed, as a stale entry of an older simulator) by the step."""
@@ -113,6 +115,7 @@ def test_the_step_check_accepts_the_fixed_point_only(gait):
     assert gait_mod._returning_step(shifted, gait.params, gait.gains) is None
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["over-long", "under-a-file"])
 def test_unusable_cache_folder_warns_once_and_caches_in_memory(tmp_path, monkeypatch, gait, kind):
     if kind == "over-long":
@@ -135,6 +138,7 @@ def test_unusable_cache_folder_warns_once_and_caches_in_memory(tmp_path, monkeyp
     assert np.allclose(g1.state, gait.state, atol=1e-9)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fail_at", ["write", "rename"])
 def test_failed_write_leaves_no_temporary_file(cache, monkeypatch, fail_at):
     path, solves = cache

@@ -70,6 +70,7 @@ def test_splits_are_disjoint_and_cover_the_suite(name: str) -> None:
         assert h <= {x.name for x in suite("all", "held-out")}
 
 
+@pytest.mark.slow
 def test_splits_are_fixed_across_processes() -> None:
     """The same held-out names in a fresh interpreter with another hash seed (no dependence on hash())."""
     code = "from exo_gym.tasks import suite; print(sorted(t.name for t in suite('all', 'held-out')))"

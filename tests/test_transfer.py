@@ -103,6 +103,7 @@ def test_taskset_sample_observes_the_task():
 # -- the benchmark's numbers -------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_matrix_diagonal_is_the_optimum_own_evaluation(quick_dir):
     store = TransferStore(quick_dir, create=False)
     jobs = {j["key"]: j for j in store.jobs()}
@@ -120,6 +121,7 @@ def test_matrix_diagonal_is_the_optimum_own_evaluation(quick_dir):
         assert res.optimum_self[("3", 0, t.name)] == res.optimum[("3", 0, t.name)]
 
 
+@pytest.mark.slow
 def test_regret_and_trials(quick_dir):
     res = load_transfer(quick_dir)
     for method in ("oneset-mean", "oneset-worst", "ppo"):
@@ -138,6 +140,7 @@ def test_regret_and_trials(quick_dir):
         assert len(curve) == 6 and np.all(np.diff(curve) >= 0)
 
 
+@pytest.mark.slow
 def test_oneset_objective_is_the_mean_over_training_tasks(quick_dir):
     store = TransferStore(quick_dir, create=False)
     job = next(j for j in store.jobs() if j["key"] == "oneset|s3|seed0|mean")
@@ -149,6 +152,7 @@ def test_oneset_objective_is_the_mean_over_training_tasks(quick_dir):
     store.close()
 
 
+@pytest.mark.slow
 def test_report_writes_markdown_and_figures(quick_dir):
     path = write_transfer_report(quick_dir)
     text = path.read_text()
@@ -157,6 +161,7 @@ def test_report_writes_markdown_and_figures(quick_dir):
     assert (quick_dir / "transfer_adapt.png").stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_seeded_run_reproduces_its_numbers(quick_dir, tmp_path):
     run_transfer(_config(), tmp_path / "again", workers=2, progress=False)
     a, b = load_transfer(quick_dir), load_transfer(tmp_path / "again")
@@ -166,6 +171,7 @@ def test_seeded_run_reproduces_its_numbers(quick_dir, tmp_path):
     assert all(np.array_equal(a.adapt[k], b.adapt[k]) for k in a.adapt)
 
 
+@pytest.mark.slow
 def test_resume_replays_a_killed_job(quick_dir, tmp_path):
     import shutil
 
@@ -193,6 +199,7 @@ def test_resume_replays_a_killed_job(quick_dir, tmp_path):
     assert after.regret("oneset-mean", "3") == before.regret("oneset-mean", "3")
 
 
+@pytest.mark.slow
 def test_store_refuses_other_settings(quick_dir, tmp_path):
     import shutil
 
@@ -224,6 +231,7 @@ def test_cli_flags_build_the_config():
     assert quick.preset == "quick" and quick.suite == "slopes-quick"
 
 
+@pytest.mark.slow
 def test_report_cli_on_a_transfer_folder(quick_dir):
     from agents.benchmark.cli import main
 
@@ -243,6 +251,7 @@ def test_recommend_obs_is_backwards_compatible():
         agent.recommend(np.array([np.nan, 0, 0]))
 
 
+@pytest.mark.slow
 def test_contextual_bo_maps_the_task_to_its_optimum():
     pytest.importorskip("botorch")
     tasks = [TaskSpec("lo", {"task": -0.8, "dim": 1}), TaskSpec("hi", {"task": 0.8, "dim": 1})]
