@@ -24,7 +24,7 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from .config import PRESETS, BenchConfig, arg_type, parse_list, parse_seeds, parse_strategies, parse_targets
+from .config import PRESETS, BenchConfig, arg_type, given_flags, parse_list, parse_seeds, parse_strategies, parse_targets
 from .hil import add_hil_arguments, hil_config_from_args, wants_hil
 
 #: The tracks of exo-gym bench.
@@ -143,20 +143,8 @@ def config_from_args(args: argparse.Namespace) -> BenchConfig:
     if args.quick and args.preset not in (None, "quick"):
         raise SystemExit("--quick and --preset paper contradict each other")
     base = PRESETS[preset] if preset else PRESETS["paper"].replace(preset=None)
-    changes: dict = {}
-    if args.agents is not None:
-        changes["agents"] = tuple(args.agents)
-    if args.strategies is not None:
-        changes["strategies"] = tuple(args.strategies)
-    if args.seeds is not None:
-        changes["seeds"] = tuple(args.seeds)
-    if args.budget is not None:
-        changes["budget"] = args.budget
-    if args.env_kwargs is not None:
-        changes["env_kwargs"] = args.env_kwargs
-    if args.agent_kwargs is not None:
-        changes["agent_kwargs"] = args.agent_kwargs
-    elif "agents" in changes:
+    changes = given_flags(args)
+    if args.agent_kwargs is None and "agents" in changes:
         changes["agent_kwargs"] = {k: v for k, v in base.agent_kwargs.items() if k in changes["agents"]}
     if changes and preset:
         changes["preset"] = f"{preset} (modified)"

@@ -207,3 +207,19 @@ def arg_type(parse: Callable[[str], Any], name: str) -> Callable[[str], Any]:
 
     convert.__name__ = name
     return convert
+
+
+#: ``exo-gym bench`` flags (argparse dest) every track reads, and the config field each sets.
+COMMON_FLAGS = {"agents": "agents", "strategies": "strategies", "seeds": "seeds", "budget": "budget",
+                "env_kwargs": "env_kwargs", "agent_kwargs": "agent_kwargs"}
+
+
+def given_flags(args: argparse.Namespace, fields: Mapping[str, str | None] = COMMON_FLAGS) -> dict[str, Any]:
+    """``{field: value}`` of the flags in ``fields`` (``{dest: field}``) that the user gave (not None);
+    lists become tuples. A field of None drops that flag (a track that does not read it)."""
+    out: dict[str, Any] = {}
+    for dest, name in fields.items():
+        value = getattr(args, dest, None)
+        if name is not None and value is not None:
+            out[name] = tuple(value) if isinstance(value, list | tuple) else value
+    return out

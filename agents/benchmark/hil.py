@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from .config import _COST_RANK, BenchConfig, CellSpec, arg_type, parse_list
+from .config import _COST_RANK, COMMON_FLAGS, BenchConfig, CellSpec, arg_type, given_flags, parse_list
 
 __all__ = ["HIL_PRESETS", "HilConfig", "add_hil_arguments", "hil_config_from_args", "hil_section", "wants_hil"]
 
@@ -156,28 +156,13 @@ def wants_hil(args) -> bool:
 def hil_config_from_args(args) -> HilConfig:
     """The hil preset (``--quick``: quick, else paper) with the explicitly given flags applied."""
     base = HIL_PRESETS["quick" if args.quick or args.preset == "quick" else "paper"]
-    changes: dict[str, Any] = {}
-    if args.agents is not None:  # --agents, --strategies and --seeds arrive parsed (exo-gym bench's arg types)
-        changes["agents"] = tuple(args.agents)
-        changes["agent_kwargs"] = {k: v for k, v in base.agent_kwargs.items() if k in changes["agents"]}
-    if args.strategies is not None:
-        changes["strategies"] = tuple(args.strategies)
-    if args.seeds is not None:
-        changes["seeds"] = tuple(args.seeds)
-    if args.env_kwargs is not None:
-        changes["env_kwargs"] = args.env_kwargs
-    if args.agent_kwargs is not None:
-        changes["agent_kwargs"] = args.agent_kwargs
-    if args.measurement is not None:
-        changes["measurement"] = args.measurement
-    if args.evaluation_times is not None:
-        changes["evaluation_times"] = args.evaluation_times
-    if args.minutes is not None:
-        changes["minutes"] = args.minutes
-    if args.reference_budget is not None:
-        changes["reference_budget"] = args.reference_budget
     if args.budget is not None:
         raise ValueError("--track hil budgets experiment time: use --minutes instead of --budget")
+    changes = given_flags(args, {**COMMON_FLAGS, "budget": None, "measurement": "measurement",
+                                 "evaluation_times": "evaluation_times", "minutes": "minutes",
+                                 "reference_budget": "reference_budget"})
+    if args.agent_kwargs is None and "agents" in changes:
+        changes["agent_kwargs"] = {k: v for k, v in base.agent_kwargs.items() if k in changes["agents"]}
     if changes:
         changes["preset"] = f"{base.preset} (modified)"
     return base.replace(**changes)

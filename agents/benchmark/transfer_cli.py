@@ -7,7 +7,7 @@ import os
 import shlex
 import sys
 
-from .config import arg_type
+from .config import COMMON_FLAGS, arg_type, given_flags
 
 __all__ = ["add_arguments", "bench_transfer", "report_transfer"]
 
@@ -33,23 +33,8 @@ def config_from_args(args: argparse.Namespace):
         raise ValueError("the transfer track's presets are --quick and the default (full)")
     name = "quick" if args.quick or args.preset == "quick" else "full"
     base = TRANSFER_PRESETS[name]
-    changes: dict = {}
-    if args.suite is not None:
-        changes["suite"] = args.suite
-    if args.agents is not None:  # --agents, --strategies, --seeds arrive parsed (exo-gym bench's arg types)
-        changes["context_agents"] = tuple(args.agents)
-    if args.strategies is not None:
-        changes["strategies"] = tuple(args.strategies)
-    if args.seeds is not None:
-        changes["seeds"] = tuple(args.seeds)
-    if args.budget is not None:
-        changes["budget"] = args.budget
-    if args.adapt_budget is not None:
-        changes["adapt_budget"] = args.adapt_budget
-    if args.env_kwargs is not None:
-        changes["env_kwargs"] = args.env_kwargs
-    if args.agent_kwargs is not None:
-        changes["agent_kwargs"] = args.agent_kwargs
+    changes = given_flags(args, {**COMMON_FLAGS, "agents": "context_agents", "suite": "suite",
+                                 "adapt_budget": "adapt_budget"})
     if changes:
         changes["preset"] = f"{name} (modified)"
     return base.replace(**changes)
