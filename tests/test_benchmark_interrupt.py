@@ -104,3 +104,21 @@ def test_a_run_whose_process_died_reads_as_interrupted_and_the_next_bench_marks_
         assert store.mark_stale_runs() == 2
         raw = dict(store.conn.execute("SELECT run_id, status FROM runs"))
     assert raw == {live: "interrupted", gone: "interrupted"}
+
+
+def test_run_guarded_turns_sigterm_errors_and_interrupts_into_exit_statuses(capsys):
+    """Both bench tracks (optimisers, transfer) run through cli.run_guarded."""
+    import os
+    import signal
+
+    from agents.benchmark.cli import run_guarded
+
+    assert run_guarded(lambda: 7) == (7, None)
+    assert run_guarded(lambda: os.kill(os.getpid(), signal.SIGTERM)) == (None, 130)
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # restored
+
+    def bad():
+        raise ValueError("no such suite")
+
+    assert run_guarded(bad) == (None, 2)
+    assert "exo-gym bench: no such suite" in capsys.readouterr().err

@@ -21,7 +21,7 @@ import json
 import shlex
 import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from .config import PRESETS, BenchConfig, arg_type, given_flags, parse_list, parse_seeds, parse_strategies, parse_targets
@@ -155,6 +155,24 @@ def _raise_interrupt(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
+def run_guarded(call: Callable[[], Any]) -> tuple[Any, int | None]:
+    """``(call(), None)``, with SIGTERM stopping it like Ctrl-C; a store or configuration error, or an
+    interrupt, is one ``exo-gym bench:`` line on stderr and ``(None, exit status)`` (2, or 130)."""
+    from .store import StoreError
+
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        return call(), None
+    except (StoreError, ValueError) as exc:
+        print(f"exo-gym bench: {exc}", file=sys.stderr)
+        return None, 2
+    except KeyboardInterrupt:
+        print("exo-gym bench: interrupted; run the same command again to resume", file=sys.stderr)
+        return None, 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def _bench(args: argparse.Namespace) -> int:
     if args.track == "transfer":
         from .transfer_cli import bench_transfer
@@ -162,7 +180,6 @@ def _bench(args: argparse.Namespace) -> int:
         return bench_transfer(args)
 
     from .runner import run_benchmark
-    from .store import StoreError
 
     try:
         config = config_from_args(args)
@@ -173,18 +190,11 @@ def _bench(args: argparse.Namespace) -> int:
     where = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.workers or 'all CPU'} local workers"
     print(f"exo-gym bench: {n_cells} runs ({', '.join(config.agents)} x strategies {','.join(config.strategies)} x "
           f"{len(config.seeds)} seeds) of {config.budget} trials on {where} -> {args.out}", flush=True)
-    previous = signal.signal(signal.SIGTERM, _raise_interrupt)  # SIGTERM stops the bench like Ctrl-C
-    try:
-        summary = run_benchmark(config, args.out, workers=args.workers, scheduler=args.scheduler,
-                                progress=not args.no_progress, command=shlex.join(["exo-gym", *sys.argv[1:]]))
-    except (StoreError, ValueError) as exc:
-        print(f"exo-gym bench: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("exo-gym bench: interrupted; run the same command again to resume", file=sys.stderr)
-        return 130
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+    summary, status = run_guarded(lambda: run_benchmark(
+        config, args.out, workers=args.workers, scheduler=args.scheduler, progress=not args.no_progress,
+        command=shlex.join(["exo-gym", *sys.argv[1:]])))
+    if status is not None:
+        return status
     print(f"{summary.n_done}/{summary.n_cells} runs done ({summary.n_already_done} were already done), "
           f"{summary.n_new_evaluations} new trials, {summary.n_replayed} replayed from the store, "
           f"{summary.wall_time:.1f} s wall time")

@@ -43,7 +43,6 @@ def config_from_args(args: argparse.Namespace):
 def bench_transfer(args: argparse.Namespace) -> int:
     import agents
 
-    from .store import StoreError
     from .transfer import run_transfer
 
     if args.scheduler is not None:
@@ -62,15 +61,13 @@ def bench_transfer(args: argparse.Namespace) -> int:
     print(f"exo-gym bench --track transfer: suite {config.suite}, strategies {','.join(config.strategies)}, "
           f"{len(config.seeds)} seeds, budget {config.budget}, adaptation {config.adapt_budget}, contextual "
           f"{','.join(config.context_agents) or '-'} -> {args.out}", flush=True)
-    try:
-        summary = run_transfer(config, args.out, workers=args.workers, progress=not args.no_progress,
-                               command=shlex.join(["exo-gym", *sys.argv[1:]]))
-    except (StoreError, ValueError) as exc:
-        print(f"exo-gym bench: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("exo-gym bench: interrupted; run the same command again to resume", file=sys.stderr)
-        return 130
+    from .cli import run_guarded  # the exo-gym command tree, already loaded when this runs
+
+    summary, status = run_guarded(lambda: run_transfer(
+        config, args.out, workers=args.workers, progress=not args.no_progress,
+        command=shlex.join(["exo-gym", *sys.argv[1:]])))
+    if status is not None:
+        return status
     print(f"{summary['n_jobs_run']} jobs run, {summary['wall_time']:.1f} s wall time")
     for key, error in summary["failed"]:
         print(f"  failed: {key}: {error}", file=sys.stderr)
