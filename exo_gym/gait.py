@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import math
 import os
 import tempfile
 import warnings
@@ -43,8 +44,10 @@ __all__ = [
     "MODEL_VERSION",
     "REFERENCE_POST_IMPACT",
     "GaitNotFoundError",
+    "KrylovJacobian",
     "NominalGait",
     "find_fixed_point",
+    "krylov_jacobian",
     "nominal_gait",
     "poincare_jacobian",
     "poincare_map",
@@ -355,3 +358,89 @@ def nominal_gait(
     if cache:
         _MEMORY[key] = gait
     return gait
+
+
+@dataclass(frozen=True)
+class KrylovJacobian:
+    """An Arnoldi approximation of dP/dx at ``state`` from directional finite differences.
+
+    In the scaled free coordinates ``s = r / w`` (``w_i = max(1, |r_i|)``, the weights of
+    :func:`poincare_jacobian`'s perturbations) ``J_s V = V H + h v e_m^T``, with ``V`` (12, m)
+    orthonormal. ``matrix`` is the rank-m approximation ``W V H V^T W^-1`` (12, 12) of dP/dx.
+
+    :param basis: V (12, m); ``hessenberg``: H (m, m); ``residual``: h, the norm of the part of
+        ``J_s v_m`` outside the basis (0 when the basis is invariant or m = 12)
+    :param weights: w (12,); ``steps``: perturbed steps taken (m); ``fell``: a perturbed step fell
+    """
+
+    basis: NDArray[np.float64]
+    hessenberg: NDArray[np.float64]
+    residual: float
+    weights: NDArray[np.float64]
+    steps: int
+    fell: bool
+
+    @property
+    def ritz_values(self) -> NDArray[np.complex128]:
+        """Eigenvalues of H (m,), sorted by decreasing modulus: the resolved eigenvalues of dP/dx."""
+        e = np.linalg.eigvals(self.hessenberg) if self.steps else np.zeros(0, dtype=complex)
+        return e[np.argsort(-np.abs(e))]
+
+    @property
+    def matrix(self) -> NDArray[np.float64]:
+        V, w = self.basis, self.weights
+        return (w[:, None] * (V @ self.hessenberg @ V.T)) / w[None, :]
+
+
+def krylov_jacobian(
+    state: NDArray[np.float64],
+    image: NDArray[np.float64],
+    start: NDArray[np.float64],
+    params: BipedParams | None = None,
+    gains: HumanGains | None = None,
+    exo: Exo = None,
+    options: SimOptions = PRECISE,
+    eps: float = 1e-6,
+    tol: float = 1e-3,
+    max_dim: int = 12,
+) -> KrylovJacobian:
+    """Arnoldi on dP/dx at ``state`` from ``start`` with one perturbed step per dimension.
+
+    :param state: (16,) post-impact state; ``image``: P(state) in free coordinates (12,)
+    :param start: first direction (12,) in free coordinates (e.g. the residual P(x) - x)
+    :param eps: perturbation size in the scaled coordinates (as :func:`poincare_jacobian`'s ``eps``)
+    :param tol: stop when the part of ``J v_m`` outside the basis has norm <= ``tol`` (the rest of
+        the spectrum is then within ``tol`` of what the basis resolves, for the excited modes)
+    :param max_dim: most perturbed steps (12 gives the full Jacobian in a rotated basis)
+    """
+    r0 = state_to_reduced(state)
+    w = np.maximum(1.0, np.abs(r0))
+    f0 = np.asarray(image, dtype=np.float64)
+    V = np.zeros((12, max_dim + 1))
+    H = np.zeros((max_dim + 1, max_dim))
+    v = np.asarray(start, dtype=np.float64) / w
+    nv = float(np.linalg.norm(v))
+    if not np.isfinite(nv) or nv == 0.0:
+        v = np.ones(12)
+        nv = float(np.linalg.norm(v))
+    V[:, 0] = v / nv
+    m = 0
+    h_last = 0.0
+    while m < max_dim:
+        f = _reduced_map(r0 + eps * w * V[:, m], params, gains, exo, options)
+        if not np.all(np.isfinite(f)):
+            return KrylovJacobian(V[:, :m], H[:m, :m], math.inf, w, m + 1, True)
+        u = (f - f0) / (eps * w)
+        for _ in range(2):  # Gram-Schmidt, twice
+            c = V[:, : m + 1].T @ u
+            H[: m + 1, m] += c
+            u = u - V[:, : m + 1] @ c
+        h_last = float(np.linalg.norm(u))
+        m += 1
+        H[m, m - 1] = h_last
+        if h_last <= tol or m == 12:
+            break
+        V[:, m] = u / h_last
+    if m == 12:
+        h_last = 0.0
+    return KrylovJacobian(V[:, :m].copy(), H[:m, :m].copy(), h_last, w, m, False)

@@ -31,21 +31,35 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validation import boolean, integer, real, real_array
+from ._validation import boolean, integer, one_of, real, real_array
 from .dynamics import mass_matrix
-from .gait import nominal_gait, poincare_jacobian, step_length
+from .gait import krylov_jacobian, nominal_gait, poincare_jacobian, step_length
 from .metabolic import MetabolicCost, metabolic_cost
 from .model import BipedParams, HumanGains
 from .shaping import ShapingParams
-from .simulation import NOT_PD, SimOptions, StepResult, simulate_step, state_to_reduced
+from .simulation import NOT_PD, Exo, SimOptions, StepResult, reduced_to_state, simulate_step, state_to_reduced
 from .strategies import Strategy, get_strategy
 
-__all__ = ["MAX_STEPS", "SATURATION", "TrialResult", "evaluate", "passive_trial"]
+__all__ = ["MAX_STEPS", "METHODS", "SATURATION", "TrialResult", "evaluate", "passive_trial"]
 
 #: The paper's exoskeleton torque bound per joint [N m].
 SATURATION = 50.0
 #: The most steps one trial may walk (``n_steps``): ten times the paper's 10 (a trial's time grows with its steps).
 MAX_STEPS = 100
+#: How a trial finds the step it scores (``evaluate(method=...)``): ``"newton"`` (default) walks until
+#: the step-to-step map is in its linear regime, then corrects to the limit cycle by Newton's method;
+#: ``"fixed"`` walks exactly ``n_steps`` steps and scores the last (the method before issue 16).
+METHODS = ("newton", "fixed")
+#: ``"newton"``: the transient ends when ``max_i |P(x)_i - x_i| / max(1, |x_i|)`` (free coordinates) is below this.
+SETTLE_TOL = 0.05
+#: ``"newton"``: the scored step is the limit cycle's when its start returns to within this (same norm).
+FIXED_POINT_TOL = 1e-6
+#: ``"newton"``: the Arnoldi basis of the Jacobian stops when the part of ``J v`` outside it is below this.
+KRYLOV_TOL = 1e-4
+#: ``"newton"``: most Newton (chord) corrections; beyond them the trial is walked as ``"fixed"``.
+MAX_NEWTON = 8
+#: Finite-difference perturbation of the Poincaré Jacobian (relative to max(1, |x_i|)), at trial tolerance.
+FD_EPS = 1e-6
 
 @dataclass(frozen=True, eq=False)
 class TrialResult:
@@ -59,8 +73,11 @@ class TrialResult:
     :param passive_cost: J of the passive gait (same task, options and steps); ``passive_cost_per_joint`` (5,)
     :param reduction: 1 - cost / passive_cost; ``reduction_per_joint`` (5,)
     :param period: last step's duration [s]; ``speed`` [m/s]; ``step_length`` [m]
-    :param eigenvalues: of the Poincaré Jacobian at the converged state (12,), complex (NaN if not run)
-    :param max_abs_eigenvalue: max |eigenvalue| (NaN if not run)
+    :param eigenvalues: of the Poincaré Jacobian (12,), complex, by decreasing modulus (NaN if not run).
+        ``"fixed"``: all 12, one-sided differences at the start of the scored step. ``"newton"``: the
+        Ritz values of an Arnoldi basis at the transient's end, the dominant one (or pair) refined at the
+        limit cycle (an oblique Rayleigh quotient); entries the basis does not resolve are NaN
+    :param max_abs_eigenvalue: max |eigenvalue| over the resolved ones (NaN if not run)
     :param max_abs_u: max |u_j| applied in the last step [N m] (5,); ``max_request_u`` before saturation
     :param saturation_share: share of the last step's time with a joint at the bound
     :param matching_residual: RMS over the last step of the law's matching residual [N m]
@@ -72,6 +89,12 @@ class TrialResult:
     :param series: the last step's time series: ``t`` (n,), ``phase`` (n,), ``tau_h`` (n, 5),
         ``u`` (n, 5), ``q``, ``dq`` (n, 8) (empty arrays if it was not completed)
     :param wall_time: seconds this evaluation took
+    :param method: how the scored step was found (:data:`METHODS`)
+    :param steps_walked: every step simulated, perturbed ones included (the trial's cost)
+    :param converged: the scored step starts on the limit cycle (``fixed_point_residual`` below
+        :data:`FIXED_POINT_TOL`): the remaining steps of ``n_steps`` would repeat it
+    :param fixed_point_residual: ``max_i |P(x)_i - x_i| / max(1, |x_i|)`` of the scored step's start x
+        (free coordinates; NaN if it was not completed)
     """
 
     score: float
@@ -102,6 +125,10 @@ class TrialResult:
     params_by_name: dict[str, float]
     series: dict[str, NDArray[np.float64]] = field(repr=False)
     wall_time: float = 0.0
+    method: str = "fixed"
+    steps_walked: int = 0
+    converged: bool = False
+    fixed_point_residual: float = math.nan
 
     def summary(self) -> str:
         head = f"score {self.score:.4f}, {'feasible' if self.feasible else 'infeasible'} ({self.reason})"
@@ -164,6 +191,163 @@ def _min_eig_ratio(state: NDArray[np.float64], shaping: ShapingParams, params: B
     return float(np.linalg.eigvalsh(S * M)[0] / np.linalg.eigvalsh(M)[0])
 
 
+def _residual(r: NDArray[np.float64], image: NDArray[np.float64]) -> float:
+    """max_i |P(x)_i - x_i| / max(1, |x_i|) in free coordinates (the trial's convergence measure)."""
+    return float(np.max(np.abs(image - r) / np.maximum(1.0, np.abs(r))))
+
+
+@dataclass
+class _Walk:
+    """What :func:`_walk` found: the scored step (recorded) or the failed one, and the stability figures.
+
+    ``fail``: (index, failed step, last completed step or None); ``eigenvalues`` None when not run."""
+
+    last: StepResult | None = None
+    fail: tuple[int, StepResult, StepResult | None] | None = None
+    eigenvalues: NDArray[np.complex128] | None = None
+    perturbed_fell: bool = False
+    steps_walked: int = 0
+    converged: bool = False
+    residual: float = math.nan
+
+
+class _Stepper:
+    """simulate_step for one trial's task and controller, counting the steps."""
+
+    def __init__(self, params: BipedParams, gains: HumanGains, exo: Exo, fast: SimOptions, recorded: SimOptions):
+        self.params, self.gains, self.exo, self.fast, self.recorded = params, gains, exo, fast, recorded
+        self.count = 0
+
+    def __call__(self, x: NDArray[np.float64], record: bool = False) -> StepResult:
+        self.count += 1
+        return simulate_step(x, self.params, self.gains, self.exo, self.recorded if record else self.fast)
+
+
+def _walk_on(step: _Stepper, w: _Walk, x: NDArray[np.float64], first: int, n_steps: int,
+             prev: StepResult | None) -> tuple[NDArray[np.float64], StepResult | None]:
+    """Walk steps ``first .. n_steps - 1`` from ``x``, the last one recorded (``w.fail`` set on a fall).
+    Returns (start of the last step, last step)."""
+    for i in range(first, n_steps):
+        s = step(x, record=i == n_steps - 1)
+        if not s.ok:
+            w.fail = (i, s, prev)
+            return x, None
+        if i < n_steps - 1:
+            x = s.state_post
+        prev = s
+    return x, prev
+
+
+def _full_check(step: _Stepper, w: _Walk, x: NDArray[np.float64], last: StepResult, stability: bool) -> _Walk:
+    """The scored step is ``last`` (from ``x``); the one-sided 12-step Jacobian at ``x`` (method "fixed")."""
+    r, image = state_to_reduced(x), state_to_reduced(last.state_post)
+    w.last, w.residual = last, _residual(r, image)
+    w.converged = w.residual < FIXED_POINT_TOL
+    if stability:
+        J = poincare_jacobian(x, step.params, step.gains, step.exo, step.fast, eps=FD_EPS, central=False, image=image)
+        step.count += 12
+        if np.all(np.isfinite(J)):
+            eig = np.linalg.eigvals(J)
+            w.eigenvalues = eig[np.argsort(-np.abs(eig))]
+        else:
+            w.perturbed_fell = True
+    return w
+
+
+def _broyden(J: NDArray[np.float64], s: NDArray[np.float64], y: NDArray[np.float64], w: NDArray[np.float64]
+             ) -> NDArray[np.float64]:
+    """Broyden's update of J (12, 12) so that J s = y, least change in the scaled coordinates r / w."""
+    ws = s / w**2
+    return J + np.outer(y - J @ s, ws) / float(s @ ws)
+
+
+def _walk(x0: NDArray[np.float64], params: BipedParams, gains: HumanGains, exo: Exo, fast: SimOptions,
+          recorded: SimOptions, n_steps: int, stability: bool, method: str, jacobian0: NDArray[np.float64]
+          ) -> _Walk:
+    """Walk a trial from ``x0``: its scored step, or the step that failed, and the stability figures.
+
+    ``"fixed"``: ``n_steps`` steps, the last scored, the 12-step Jacobian at its start. ``"newton"``:
+    walk until the residual is below :data:`SETTLE_TOL` (within ``n_steps``; otherwise as "fixed"),
+    then Newton (Broyden) steps ``x <- x + (I - J)^-1 (P(x) - x)``, each a recorded step, from
+    ``J = jacobian0`` (the passive gait's, (12, 12)) updated with the transient's secants, until the
+    residual is below :data:`FIXED_POINT_TOL`: that step is the limit cycle's and is scored, and the
+    eigenvalues are an Arnoldi basis's at its start (:func:`~exo_gym.gait.krylov_jacobian`). An
+    unstable limit cycle, or a Newton step that falls or does not converge, hands over to "fixed"
+    walking of the remaining steps, so a trial that would fall within ``n_steps`` still falls."""
+    step = _Stepper(params, gains, exo, fast, recorded)
+    w = _Walk()
+
+    def done() -> _Walk:
+        w.steps_walked = step.count
+        return w
+
+    x, prev = x0, None
+    history: list[NDArray[np.float64]] = []  # the transient's free coordinates x_0, x_1, ...
+    for i in range(n_steps):
+        s = step(x, record=method == "fixed" and i == n_steps - 1)
+        if not s.ok:
+            w.fail = (i, s, prev)
+            return done()
+        r, image = state_to_reduced(x), state_to_reduced(s.state_post)
+        history.append(r)
+        if method == "newton" and _residual(r, image) < SETTLE_TOL:
+            break
+        if i == n_steps - 1:
+            if method == "newton":  # never settled: score step n as "fixed" does
+                s = step(x, record=True)
+            _full_check(step, w, x, s, stability)
+            return done()
+        x, prev = s.state_post, s
+    history.append(image)
+
+    def krylov(x: NDArray[np.float64], image: NDArray[np.float64]) -> NDArray[np.complex128] | None:
+        """The resolved eigenvalues at x (12,), NaN-padded; None when a perturbed step fell."""
+        K = krylov_jacobian(x, image, history[-1] - history[-2], params, gains, exo, fast, eps=FD_EPS, tol=KRYLOV_TOL)
+        step.count += K.steps
+        if K.fell:
+            return None
+        return np.concatenate([K.ritz_values, np.full(12 - K.steps, np.nan + 0j)])
+
+    def hand_over() -> _Walk:
+        """Walk the steps after step i as "fixed" would (step n again, recorded, if i was the last)."""
+        start, last = _walk_on(step, w, s.state_post, i + 1, n_steps, s) if i < n_steps - 1 else (x, step(x, True))
+        if last is not None:
+            r0, r1 = state_to_reduced(start), state_to_reduced(last.state_post)
+            w.last, w.residual = last, _residual(r0, r1)
+            if stability:
+                w.eigenvalues = krylov(start, r1)
+                w.perturbed_fell = w.eigenvalues is None
+        return done()
+
+    # the transient has settled at x (step i, image P(x)): Newton to the limit cycle
+    scale = np.maximum(1.0, np.abs(r))
+    J = jacobian0
+    for k in range(max(0, len(history) - 4), len(history) - 2):  # the last secants, nearest the cycle
+        J = _broyden(J, history[k + 1] - history[k], history[k + 2] - history[k + 1], scale)
+    rk, F = r, image - r
+    for _ in range(MAX_NEWTON):
+        try:
+            d = np.linalg.solve(np.eye(12) - J, F)
+        except np.linalg.LinAlgError:
+            break
+        if not np.all(np.isfinite(d)):
+            break
+        sc = step(reduced_to_state(rk + d), record=True)
+        if not sc.ok:
+            break
+        F_new = state_to_reduced(sc.state_post) - rk - d
+        J = _broyden(J, d, F_new - F + d, scale)
+        rk, F = rk + d, F_new
+        if _residual(rk, rk + F) < FIXED_POINT_TOL:
+            eig = krylov(reduced_to_state(rk), rk + F) if stability else None
+            if eig is not None and np.nanmax(np.abs(eig)) >= 1.0:
+                break  # an unstable limit cycle: the walk itself decides (it may fall)
+            w.last, w.residual, w.converged = sc, _residual(rk, rk + F), True
+            w.eigenvalues, w.perturbed_fell = eig, stability and eig is None
+            return done()
+    return hand_over()
+
+
 _PASSIVE: dict[tuple, tuple[NDArray[np.float64], float, MetabolicCost]] = {}
 
 
@@ -173,24 +357,24 @@ def passive_trial(
     n_steps: int = 10,
     options: SimOptions | None = None,
     guess: ArrayLike | None = None,
+    method: str = "newton",
 ) -> tuple[float, NDArray[np.float64], MetabolicCost]:
-    """(J, J per joint (5,), metabolic cost) of the passive gait's last step, walked like a trial
-    (from the nominal gait, searched from ``guess``, same options), cached per task."""
+    """(J, J per joint (5,), metabolic cost) of the passive gait's scored step, walked like a trial
+    (from the nominal gait, searched from ``guess``, same options and ``method``), cached per task."""
     params = BipedParams() if params is None else params
     gains = HumanGains() if gains is None else gains
     options = SimOptions(u_max=SATURATION) if options is None else options
-    key = (params, gains.key(), n_steps, options)
+    method = one_of("method", method, METHODS)
+    key = (params, gains.key(), n_steps, options, method)
     if key not in _PASSIVE:
-        x = nominal_gait(params, gains, guess=guess).state
-        last = None
-        for i in range(n_steps):
-            opts = dataclasses.replace(options, record=True) if i == n_steps - 1 else options
-            last = simulate_step(x, params, gains, None, opts)
-            if not last.ok:
-                raise RuntimeError(f"the passive gait fails as a trial: {last.reason}")
-            x = last.state_post
-        per_joint = _step_cost(last, params)
-        _PASSIVE[key] = (per_joint, float(per_joint.sum()), metabolic_cost(last, params))
+        fast = dataclasses.replace(options, record=False)
+        gait = nominal_gait(params, gains, guess=guess)
+        w = _walk(gait.state, params, gains, None, fast, dataclasses.replace(options, record=True), n_steps, False,
+                  method, gait.jacobian)
+        if w.last is None:
+            raise RuntimeError(f"the passive gait fails as a trial: {w.fail[1].reason if w.fail else 'no step'}")
+        per_joint = _step_cost(w.last, params)
+        _PASSIVE[key] = (per_joint, float(per_joint.sum()), metabolic_cost(w.last, params))
     per_joint, total, metabolic = _PASSIVE[key]
     return total, per_joint.copy(), metabolic
 
@@ -208,6 +392,7 @@ def evaluate(
     stability: bool = True,
     options: SimOptions | None = None,
     guess: ArrayLike | None = None,
+    method: str = "newton",
 ) -> TrialResult:
     """Run one trial of ``strategy`` at parameters ``x`` (physical units, :attr:`Strategy.names`).
 
@@ -215,11 +400,15 @@ def evaluate(
     :param x: the free parameters (default: the strategy's default, no shaping)
     :param params, gains: the task (default :class:`BipedParams`, :class:`HumanGains`)
     :param start: post-impact state (16,) to walk from (default: the task's nominal gait)
-    :param n_steps: steps walked; the last one is the converged step that is scored
+    :param n_steps: steps a trial stands for: ``"fixed"`` walks them all and scores the last;
+        ``"newton"`` walks at most these before it corrects to the limit cycle (a fall or an instability
+        within them is found either way)
     :param u_max: actuator saturation per joint [N m] (the paper: 50)
     :param max_saturation_share: allowed share of the scored step spent saturated (the paper's
         |u| < sat: 0); more is infeasible
-    :param stability: run the Poincaré stability check (12 extra steps)
+    :param stability: run the Poincaré stability check (``"fixed"``: 12 extra steps; ``"newton"``: the
+        Arnoldi basis its Newton correction needs anyway, plus one or two steps at the limit cycle)
+    :param method: ``"newton"`` or ``"fixed"`` (:data:`METHODS`)
     :param options: integrator options (``u_max`` and ``record`` are set here)
     :param guess: where the search for the task's nominal gait starts (16,) (a shipped task's state;
         default the reference cycle's post-impact state)
@@ -236,10 +425,11 @@ def evaluate(
     u_max = real("u_max", u_max, low=0.0, low_open=True)
     max_saturation_share = real("max_saturation_share", max_saturation_share, low=0.0, high=1.0)
     stability = boolean("stability", stability)
+    method = one_of("method", method, METHODS)
     base = SimOptions() if options is None else options
     fast = dataclasses.replace(base, u_max=float(u_max), record=False)
     recorded = dataclasses.replace(base, u_max=float(u_max), record=True)
-    passive, passive_joint, passive_metabolic = passive_trial(params, gains, n_steps, fast, guess)
+    passive, passive_joint, passive_metabolic = passive_trial(params, gains, n_steps, fast, guess, method)
     x0 = nominal_gait(params, gains, guess=guess).state if start is None else real_array("start", start, finite=False)
     state_to_reduced(x0)  # validates the start state (shape, finite)
 
@@ -252,7 +442,7 @@ def evaluate(
         "params_by_name": strategy.named(x),
     }
 
-    def result(score, outcome, reason, steps_completed, last, final_state, eig=None) -> TrialResult:
+    def result(score, outcome, reason, steps_completed, last, final_state, eig=None, **extra) -> TrialResult:
         """The record; the step figures are the last step's when it ended in heel strike, else NaN."""
         nan5 = np.full(5, np.nan)
         done = last is not None and last.ok
@@ -272,7 +462,7 @@ def evaluate(
             speed=float(length / T),
             step_length=float(length),
             eigenvalues=np.full(12, np.nan, dtype=complex) if eig is None else eig,
-            max_abs_eigenvalue=math.nan if eig is None else float(np.max(np.abs(eig))),
+            max_abs_eigenvalue=math.nan if eig is None else float(np.nanmax(np.abs(eig))),
             max_abs_u=last.u_abs_max if last is not None else nan5,
             max_request_u=last.u_request_max if last is not None else nan5,
             saturation_share=float(last.saturated_time / T) if done else math.nan,
@@ -282,7 +472,9 @@ def evaluate(
             final_state=final_state,
             series=_series(last if done else None),
             wall_time=time.perf_counter() - t_start,
+            method=method,
             **common,
+            **extra,
         )
 
     ratio = _min_eig_ratio(x0, shaping, params)
@@ -290,36 +482,32 @@ def evaluate(
         return result(-4.0 + ratio / (1.0 - ratio), "not_positive_definite",
                       "closed-loop inertia M~ not positive definite at the start", 0, None, np.full(16, np.nan))
 
-    x_prev = x0
-    last = None
-    for i in range(n_steps):
-        opts = recorded if i == n_steps - 1 else fast
-        step = simulate_step(x_prev, params, gains, shaping, opts)
-        if not step.ok:
-            T_ref = last.duration if last is not None else nominal_gait(params, gains, guess=guess).period
-            progress = (i + min(step.duration / T_ref, 0.999)) / n_steps
-            outcome = "not_positive_definite" if step.code == NOT_PD else "fell"
-            final = last.state_post if last is not None else np.full(16, np.nan)
-            return result(-3.0 - (1.0 - progress), outcome, f"step {i + 1} of {n_steps}: {step.reason}", i, step, final)
-        if i < n_steps - 1:
-            x_prev = step.state_post
-        last = step
+    w = _walk(x0, params, gains, shaping, fast, recorded, n_steps, stability, method,
+              nominal_gait(params, gains, guess=guess).jacobian)
+    extra = {"steps_walked": w.steps_walked, "converged": w.converged, "fixed_point_residual": w.residual}
+    if w.fail is not None:
+        i, step, prev = w.fail
+        T_ref = prev.duration if prev is not None else nominal_gait(params, gains, guess=guess).period
+        progress = (i + min(step.duration / T_ref, 0.999)) / n_steps
+        outcome = "not_positive_definite" if step.code == NOT_PD else "fell"
+        final = prev.state_post if prev is not None else np.full(16, np.nan)
+        return result(-3.0 - (1.0 - progress), outcome, f"step {i + 1} of {n_steps}: {step.reason}", i, step, final,
+                      **extra)
+    last = w.last
     assert last is not None
-    eig = None
-    if stability:
-        image = state_to_reduced(last.state_post)
-        J = poincare_jacobian(x_prev, params, gains, shaping, fast, eps=1e-6, central=False, image=image)
-        if not np.all(np.isfinite(J)):
-            return result(-3.0 - 1e-3, "fell", "a perturbed step fell in the Poincaré stability check", n_steps,
-                          last, last.state_post)
-        eig = np.linalg.eigvals(J)
-        rho = float(np.max(np.abs(eig)))
+    eig = w.eigenvalues
+    if w.perturbed_fell:
+        return result(-3.0 - 1e-3, "fell", "a perturbed step fell in the Poincaré stability check", n_steps,
+                      last, last.state_post, **extra)
+    if eig is not None:
+        rho = float(np.nanmax(np.abs(eig)))
         if rho >= 1.0:
             return result(-2.0 - (rho - 1.0) / rho, "unstable", f"unstable gait: max |eigenvalue| {rho:.3f} >= 1",
-                          n_steps, last, last.state_post, eig)
+                          n_steps, last, last.state_post, eig, **extra)
     share = float(last.saturated_time / last.duration)
     if share > max_saturation_share:
         return result(-1.25 - 0.25 * share, "saturated",
                       f"exoskeleton saturated {100 * share:.1f} % of the step (|u| > {u_max:g} N m)",
-                      n_steps, last, last.state_post, eig)
-    return result(-float(_step_cost(last, params).sum()) / passive, "ok", "ok", n_steps, last, last.state_post, eig)
+                      n_steps, last, last.state_post, eig, **extra)
+    return result(-float(_step_cost(last, params).sum()) / passive, "ok", "ok", n_steps, last, last.state_post, eig,
+                  **extra)

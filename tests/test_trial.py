@@ -34,10 +34,14 @@ def test_passive_cost_is_the_nominal_gaits(gait):
 def test_hand_tuned_strategy_reduces_human_torque():
     r = evaluate(1)
     assert r.feasible, r.reason
-    # our model: 9.826 % (the paper's Fig. 2 has strategy 1 as its hand-tuned baseline); evaluate(1) at
-    # the default rtol 1e-6 gives 0.09826312, at rtol 1e-8 and 1e-10 0.098263118 (a difference of 3e-9):
-    # rel=1e-6 leaves room for the integrator's error and still catches a change of the law or the cost
-    assert r.reduction == pytest.approx(0.0982631, rel=1e-6)
+    # our model: 9.858 % on the limit cycle (the paper's Fig. 2 has strategy 1 as its hand-tuned
+    # baseline); evaluate(1) at the default rtol 1e-6 gives 0.098579544, at rtol 1e-8 and 1e-10
+    # 0.098579547 (a difference of 3e-9); the tenth step of method="fixed" scored 0.0982631, 3e-4 short
+    # of the cycle. rel=1e-6 leaves room for the integrator's error and still catches a change of the
+    # law or the cost
+    assert r.converged and r.method == "newton"
+    assert r.reduction == pytest.approx(0.0985795, rel=1e-6)
+    assert evaluate(1, method="fixed").reduction == pytest.approx(0.0982631, rel=1e-6)
     assert r.reduction == pytest.approx(1 - r.cost / r.passive_cost)
     per = r.reduction_per_joint
     assert np.sum((1 - per) * r.passive_cost_per_joint) == pytest.approx(r.cost)
