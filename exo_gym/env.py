@@ -21,7 +21,7 @@ from .simulation import SimOptions
 from .strategies import Strategy, get_strategy
 from .tasks import FEATURES, SPLITS, feature_vector, get_task, observable_features, suite
 from .tasks import Task as WalkingTask
-from .trial import MAX_STEPS, SATURATION, TrialResult, evaluate
+from .trial import MAX_STEPS, METHODS, SATURATION, TrialResult, evaluate
 
 __all__ = ["MAX_NOISE", "TASK_RANGES", "EnergyShapingEnv", "Task", "noisy_cost"]
 
@@ -138,7 +138,7 @@ class EnergyShapingEnv(gym.Env):
     ``gym.make("exo_gym/EnergyShaping-v0", strategy=6, slope=0.095, mass_scale=1.0, leg_scale=1.0,
     task=None, task_distribution=None, n_steps=10, u_max=50.0, max_saturation_share=0.0, noise=0.0,
     warm_start=False, stability=True, render_mode=None, measurement=None, evaluation_time=None,
-    measurement_options=None)``
+    measurement_options=None, trial_method="newton")``
 
     * ``strategy``: a Table II number or a registered name (or a :class:`Strategy`)
     * ``task``: a :class:`exo_gym.tasks.Task` or a shipped task's name (``exo_gym.tasks.suite``);
@@ -153,6 +153,8 @@ class EnergyShapingEnv(gym.Env):
     * ``n_steps``: steps walked per trial, an integer in [1, :data:`~exo_gym.trial.MAX_STEPS`] (100)
     * ``noise``: relative standard deviation of the cost measurement, a real in [0, :data:`MAX_NOISE`)
     * ``max_saturation_share``: in [0, 1]; ``warm_start``, ``stability``: bools (``numpy.bool_`` too)
+    * ``trial_method``: how a trial finds the step it scores, ``"newton"`` (the limit cycle) or
+      ``"fixed"`` (the ``n_steps``-th step), :data:`exo_gym.trial.METHODS`
     * ``measurement``: None (off), ``"metabolic"`` (respirometry) or ``"torque"``: a human-in-the-loop
       measurement (:mod:`exo_gym.experiment`); the reward is then the measured normalised cost,
       ``info["true_reward"]`` / ``info["true_reduction"]`` the noise-free ones
@@ -192,6 +194,7 @@ class EnergyShapingEnv(gym.Env):
         measurement: str | None = None,
         evaluation_time: float | None = None,
         measurement_options: dict[str, Any] | None = None,
+        trial_method: str = "newton",
     ) -> None:
         self.strategy = get_strategy(strategy)
         if self.strategy.dim == 0:
@@ -203,6 +206,7 @@ class EnergyShapingEnv(gym.Env):
         self.noise = real("noise", noise, low=0.0, high=MAX_NOISE, high_open=True)
         self.warm_start = boolean("warm_start", warm_start)
         self.stability = boolean("stability", stability)
+        self.trial_method = one_of("trial_method", trial_method, METHODS)
         self.task_pool = self._pool(task_distribution)
         self.task_ranges = None if self.task_pool is not None else self._ranges(task_distribution)
         scaled = Task(slope, mass_scale, leg_scale)  # validates the old task arguments in any case
@@ -333,7 +337,7 @@ class EnergyShapingEnv(gym.Env):
         r = evaluate(
             self.strategy, x, params=self.task.params, gains=self.task.gains, start=self._start,
             n_steps=self.n_steps, u_max=self.u_max, max_saturation_share=self.max_saturation_share,
-            stability=self.stability, options=self.options, guess=self._guess,
+            stability=self.stability, options=self.options, guess=self._guess, method=self.trial_method,
         )
         self._last = r
         info = r.as_info()

@@ -1,28 +1,41 @@
 """``exo-gym speed``: the simulator's speed (a benchmark, not a test).
 
 Prints, after warm-up, the median wall time of one gait step, of one full passive trial (10 steps from
-the nominal state plus a one-sided Poincaré stability check, 12 more steps), of the same trial with the
-energy-shaping law on (:func:`exo_gym.trial.evaluate`) and their ratio, the real-time factor, and the
-compile time of a first call in a fresh process with an empty numba cache, and with a warm one.
+the nominal state plus a one-sided Poincaré stability check, 12 more steps), of trials with the
+energy-shaping law on (:func:`exo_gym.trial.evaluate`, ``method="fixed"`` and ``"newton"``) and their
+ratio to the passive one, the real-time factor, the compile time of a first call in a fresh process with
+an empty numba cache and with a warm one, and issue 16's comparison: one strategy-3 trial through the
+Gymnasium environment (a random action of magnitude 0.2 around identity) with either trial method,
+against MuJoCo's Walker2d-v5 simulating the same walking time (:data:`MUJOCO_SECONDS` of ``mj_step``),
+timed interleaved in one loop.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 
+import gymnasium as gym
 import numpy as np
 
 from .command_line import positive_int
 from .gait import nominal_gait, poincare_jacobian
 from .simulation import SimOptions, simulate_step, walk
-from .strategies import TABLE_III
-from .trial import evaluate
+from .strategies import TABLE_III, get_strategy
+from .trial import METHODS, evaluate
+
+#: Simulated time of the MuJoCo reference [s]: a trial's 10 steps of the passive gait (period 0.556 s),
+#: rounded as in issue 16.
+MUJOCO_SECONDS = 5.5
+#: The env trial's actions: identity plus a uniform draw of this magnitude per coordinate (action units).
+ACTION_MAGNITUDE = 0.2
 
 #: The subcommand's one-line help (``exo-gym --help``).
 HELP = "the simulator's speed: one step, one trial, a shaped trial"
@@ -62,6 +75,55 @@ def _median_time(fn, repeat: int) -> float:
     return statistics.median(times)
 
 
+def _mujoco_walker() -> Callable[[], None] | None:
+    """One run of MuJoCo's Walker2d-v5 over :data:`MUJOCO_SECONDS` by ``mj_step`` (None without mujoco)."""
+    try:
+        import mujoco
+
+        walker = gym.make("Walker2d-v5")
+    except (ImportError, gym.error.DependencyNotInstalled):
+        return None
+    walker.reset(seed=0)
+    model, data = walker.unwrapped.model, walker.unwrapped.data
+    n = round(MUJOCO_SECONDS / model.opt.timestep)
+
+    def run() -> None:
+        mujoco.mj_resetData(model, data)
+        for _ in range(n):
+            mujoco.mj_step(model, data)
+
+    return run
+
+
+def env_vs_mujoco(repeat: int, seed: int = 0) -> dict[str, float]:
+    """Median wall time [s] of one strategy-3 env trial per trial method and of the MuJoCo run
+    (``"mujoco"``, NaN without mujoco), interleaved in one loop; ``"steps <method>"`` the median of
+    the trial's simulated steps."""
+    envs = {m: gym.make("exo_gym/EnergyShaping-S3-v0", trial_method=m) for m in METHODS}
+    rng = np.random.default_rng(seed)
+    a0 = next(iter(envs.values())).unwrapped.params_to_action(get_strategy(3).default)
+    actions = [np.clip(a0 + rng.uniform(-ACTION_MAGNITUDE, ACTION_MAGNITUDE, a0.shape), -1, 1) for _ in range(repeat)]
+    mj = _mujoco_walker()
+    times: dict[str, list[float]] = {m: [] for m in (*METHODS, "mujoco")}
+    steps: dict[str, list[int]] = {m: [] for m in METHODS}
+    for k, a in enumerate([actions[0], *actions]):  # the first round is a warm-up
+        for m, env in envs.items():
+            env.reset(seed=seed)
+            t0 = time.perf_counter()
+            env.step(a)
+            if k:
+                times[m].append(time.perf_counter() - t0)
+                steps[m].append(env.unwrapped.last_trial.steps_walked)
+        if mj is not None:
+            t0 = time.perf_counter()
+            mj()
+            if k:
+                times["mujoco"].append(time.perf_counter() - t0)
+    out = {m: statistics.median(v) if v else math.nan for m, v in times.items()}
+    out.update({f"steps {m}": statistics.median(v) for m, v in steps.items()})
+    return out
+
+
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     """The options of ``exo-gym speed``; sets ``func`` to :func:`run`."""
     ap.add_argument("--repeat", type=positive_int, default=30, help="timed repetitions (default 30)")
@@ -90,8 +152,12 @@ def run(args: argparse.Namespace) -> int:
     probes = (("strategy 1 (hand-tuned)", "1", None), ("strategy 6 at 1 (u = 0)", "6", None),
               ("strategy 6 at Table III (CMA-ES)", "6", TABLE_III["cmaes"]))
     for label, name, xs in probes:
-        evaluate(name, xs)  # warm-up
-        shaped[label] = (_median_time(lambda n=name, v=xs: evaluate(n, v), max(3, args.repeat // 5)), evaluate(name, xs))
+        for m in METHODS:
+            evaluate(name, xs, method=m)  # warm-up
+            shaped[f"{label}, {m}"] = (
+                _median_time(lambda n=name, v=xs, m=m: evaluate(n, v, method=m), max(3, args.repeat // 5)),
+                evaluate(name, xs, method=m))
+    versus = env_vs_mujoco(args.repeat)
     r = simulate_step(x, options=opts)
     print(f"integrator                    : Dormand-Prince 5(4), rtol {opts.rtol:g}, atol {opts.atol:g}")
     print(f"one step                      : {step * 1e3:8.3f} ms median  ({r.n_evals} dynamics evaluations, "
@@ -99,6 +165,16 @@ def run(args: argparse.Namespace) -> int:
     print(f"one step with record          : {rec * 1e3:8.3f} ms median")
     print(f"one full trial (10 + 12 steps): {full * 1e3:8.1f} ms median  (max |eig| {trial(x, opts):.4f})")
     for label, (t, r) in shaped.items():
-        print(f"shaped trial, {label:33s}: {t * 1e3:8.1f} ms median  ({t / full:.2f} x passive; {r.reason})")
+        print(f"shaped trial, {label:41s}: {t * 1e3:8.1f} ms median  ({t / full:.2f} x passive; "
+              f"{r.steps_walked} steps; reduction {r.reduction:.6f}, max |eig| {r.max_abs_eigenvalue:.4f}; {r.reason})")
+    mj = versus["mujoco"]
+    for m in METHODS:
+        t = versus[m]
+        ratio = f"{t / mj:.2f} x MuJoCo" if math.isfinite(mj) else "no MuJoCo"
+        print(f"env strategy-3 trial, {m:6s}        : {t * 1e3:8.1f} ms median  ({versus[f'steps {m}']:.0f} steps; {ratio})")
+    if math.isfinite(mj):
+        print(f"MuJoCo Walker2d-v5, {MUJOCO_SECONDS:g} s mj_step : {mj * 1e3:8.1f} ms median")
+    else:
+        print('MuJoCo Walker2d-v5             : not measured (pip install "exo_gym[speed]" brings mujoco)')
     print(f"real-time factor              : {gait.period / step:8.1f} x  (simulated {gait.period:.4f} s per step)")
     return 0
