@@ -337,12 +337,15 @@ def _walk(x0: NDArray[np.float64], params: BipedParams, gains: HumanGains, exo: 
             break
         F_new = state_to_reduced(sc.state_post) - rk - d
         J = _broyden(J, d, F_new - F + d, scale)
-        rk, F = rk + d, F_new
-        if _residual(rk, rk + F) < FIXED_POINT_TOL:
+        before, rk, F = _residual(rk, rk + F), rk + d, F_new
+        now = _residual(rk, rk + F)
+        if now > 2.0 * before:
+            break  # diverging: no limit cycle near (the walk may still converge elsewhere, or fall)
+        if now < FIXED_POINT_TOL:
             eig = krylov(reduced_to_state(rk), rk + F) if stability else None
             if eig is not None and np.nanmax(np.abs(eig)) >= 1.0:
                 break  # an unstable limit cycle: the walk itself decides (it may fall)
-            w.last, w.residual, w.converged = sc, _residual(rk, rk + F), True
+            w.last, w.residual, w.converged = sc, now, True
             w.eigenvalues, w.perturbed_fell = eig, stability and eig is None
             return done()
     return hand_over()
