@@ -58,15 +58,22 @@ def _imports(folder: str) -> dict[str, str]:
     return found
 
 
+#: exo_gym modules that may import an extra (lazily, with a fallback when it is missing): the
+#: speed benchmark's MuJoCo reference.
+OPTIONAL = {"exo_gym/speed.py": {"speed"}}
+
+
 @pytest.mark.parametrize("folder, allowed", [("exo_gym", {"dependencies"}), ("agents", None), ("tests", None)])
 def test_every_import_is_declared(folder, allowed):
-    """exo_gym needs only the dependencies; agents and tests may use the extras (imported lazily)."""
+    """exo_gym needs only the dependencies (but :data:`OPTIONAL`); agents and tests may use the extras
+    (imported lazily)."""
     declared, dists = _declared(), packages_distributions()
     missing = []
     for module, where in _imports(folder).items():
         names = {_normal(d) for d in dists.get(module, [module])}
         groups = set().union(*(declared.get(n, set()) for n in names))
-        if not groups or (allowed is not None and not groups & allowed):
+        ok = None if allowed is None else allowed | OPTIONAL.get(where, set())
+        if not groups or (ok is not None and not groups & ok):
             missing.append(f"{module} ({where}; distribution {sorted(names)}, declared in {sorted(groups) or 'none'})")
     assert not missing, "imported but not declared in pyproject.toml: " + "; ".join(missing)
 

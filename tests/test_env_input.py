@@ -175,6 +175,7 @@ BAD_KWARGS: dict[str, list[Any]] = {
     "measurement": ["metabolics", "", 1, True, ["torque"], {"torque": 1}, "TORQUE"],
     "evaluation_time": [60, 60.0, -1, math.nan, "60", True],  # without a measurement, any value is refused
     "measurement_options": [{"tau": 40}, "tau=40", [("tau", 40)], 1],
+    "trial_method": ["Newton", "", "fixed ", 1, True, None, ["fixed"]],
 }
 
 

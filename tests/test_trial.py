@@ -93,6 +93,23 @@ def test_bad_input_raises_clear_errors():
         evaluate(42)
     with pytest.raises(ValueError, match="state must have shape"):
         evaluate(3, start=np.zeros(3))
+    with pytest.raises(ValueError, match="method"):
+        evaluate(3, method="Newton")
+
+
+def test_newton_trial_is_the_limit_cycle_and_falls_like_the_fixed_one():
+    """The scored step starts on the cycle (its residual below 1e-6, the fixed trial's tenth step is
+    2e-3 away at this slowly converging point), in fewer steps; a short trial that cannot settle is
+    walked as "fixed", step for step."""
+    x = [1.1, 1.1, 1.1, 0.9]
+    new, old = evaluate(3, x), evaluate(3, x, method="fixed")
+    assert new.converged and new.fixed_point_residual < 1e-6 < old.fixed_point_residual
+    assert not old.converged and new.steps_walked < old.steps_walked == 22
+    # one step from the passive gait is far from settled (residual 0.22 > SETTLE_TOL): scored as is,
+    # walked again with the record on
+    short_new, short_old = evaluate(3, x, n_steps=1, stability=False), evaluate(3, x, n_steps=1, stability=False, method="fixed")
+    assert not short_new.converged and short_new.steps_walked == 2 and short_old.steps_walked == 1
+    assert short_new.cost == short_old.cost and short_new.period == short_old.period
 
 
 def test_warm_start_from_a_converged_state():
