@@ -132,6 +132,10 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.set_defaults(func=run)
 
 
+def _line(label: str, text: str) -> None:
+    print(f"{label:<50s}: {text}")
+
+
 def run(args: argparse.Namespace) -> int:
     """Measure and print the figures; returns the exit status."""
     opts = SimOptions(rtol=args.rtol, atol=args.rtol / 10, record=False)
@@ -139,8 +143,8 @@ def run(args: argparse.Namespace) -> int:
         with tempfile.TemporaryDirectory() as d:
             cold = _first_call(d)
             warm = _first_call(d)
-        print(f"first call, empty numba cache : {cold:8.2f} s  (compile, once)")
-        print(f"first call, warm numba cache  : {warm:8.2f} s  (every later process)")
+        _line("first call, empty numba cache", f"{cold:8.2f} s  (compile, once)")
+        _line("first call, warm numba cache", f"{warm:8.2f} s  (every later process)")
     gait = nominal_gait()
     x = gait.state
     simulate_step(x, options=opts)  # warm-up
@@ -152,29 +156,30 @@ def run(args: argparse.Namespace) -> int:
     probes = (("strategy 1 (hand-tuned)", "1", None), ("strategy 6 at 1 (u = 0)", "6", None),
               ("strategy 6 at Table III (CMA-ES)", "6", TABLE_III["cmaes"]))
     for label, name, xs in probes:
+        results = {m: evaluate(name, xs, method=m) for m in METHODS}  # also the warm-up
+        times: dict[str, list[float]] = {m: [] for m in METHODS}
+        for _ in range(max(3, args.repeat // 5)):  # the two methods interleaved
+            for m in METHODS:
+                times[m].append(_median_time(lambda n=name, v=xs, m=m: evaluate(n, v, method=m), 1))
         for m in METHODS:
-            evaluate(name, xs, method=m)  # warm-up
-            shaped[f"{label}, {m}"] = (
-                _median_time(lambda n=name, v=xs, m=m: evaluate(n, v, method=m), max(3, args.repeat // 5)),
-                evaluate(name, xs, method=m))
+            shaped[f"{label}, {m}"] = (statistics.median(times[m]), results[m])
     versus = env_vs_mujoco(args.repeat)
     r = simulate_step(x, options=opts)
-    print(f"integrator                    : Dormand-Prince 5(4), rtol {opts.rtol:g}, atol {opts.atol:g}")
-    print(f"one step                      : {step * 1e3:8.3f} ms median  ({r.n_evals} dynamics evaluations, "
-          f"{step / r.n_evals * 1e9:.0f} ns each)")
-    print(f"one step with record          : {rec * 1e3:8.3f} ms median")
-    print(f"one full trial (10 + 12 steps): {full * 1e3:8.1f} ms median  (max |eig| {trial(x, opts):.4f})")
+    _line("integrator", f"Dormand-Prince 5(4), rtol {opts.rtol:g}, atol {opts.atol:g}")
+    _line("one step", f"{step * 1e3:8.3f} ms median  ({r.n_evals} dynamics evaluations, {step / r.n_evals * 1e9:.0f} ns each)")
+    _line("one step with record", f"{rec * 1e3:8.3f} ms median")
+    _line("one full passive trial (10 + 12 steps)", f"{full * 1e3:8.1f} ms median  (max |eig| {trial(x, opts):.4f})")
     for label, (t, r) in shaped.items():
-        print(f"shaped trial, {label:41s}: {t * 1e3:8.1f} ms median  ({t / full:.2f} x passive; "
-              f"{r.steps_walked} steps; reduction {r.reduction:.6f}, max |eig| {r.max_abs_eigenvalue:.4f}; {r.reason})")
+        _line(f"trial, {label}", f"{t * 1e3:8.1f} ms median  ({t / full:.2f} x passive; {r.steps_walked} steps; "
+              f"reduction {r.reduction:.6f}, max |eig| {r.max_abs_eigenvalue:.4f}; {r.reason})")
     mj = versus["mujoco"]
     for m in METHODS:
         t = versus[m]
         ratio = f"{t / mj:.2f} x MuJoCo" if math.isfinite(mj) else "no MuJoCo"
-        print(f"env strategy-3 trial, {m:6s}        : {t * 1e3:8.1f} ms median  ({versus[f'steps {m}']:.0f} steps; {ratio})")
+        _line(f"env strategy-3 trial, {m}", f"{t * 1e3:8.1f} ms median  ({versus[f'steps {m}']:.0f} steps; {ratio})")
     if math.isfinite(mj):
-        print(f"MuJoCo Walker2d-v5, {MUJOCO_SECONDS:g} s mj_step : {mj * 1e3:8.1f} ms median")
+        _line(f"MuJoCo Walker2d-v5, {MUJOCO_SECONDS:g} s of mj_step", f"{mj * 1e3:8.1f} ms median")
     else:
-        print('MuJoCo Walker2d-v5             : not measured (pip install "exo_gym[speed]" brings mujoco)')
-    print(f"real-time factor              : {gait.period / step:8.1f} x  (simulated {gait.period:.4f} s per step)")
+        _line("MuJoCo Walker2d-v5", 'not measured (pip install "exo_gym[speed]" brings mujoco)')
+    _line("real-time factor", f"{gait.period / step:8.1f} x  (simulated {gait.period:.4f} s per step)")
     return 0
