@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .caching import CacheWarning, user_cache_dir, writable_dir
+from .cost import step_cost
 from .dynamics import points
 from .model import BipedParams, HumanGains
 from .simulation import (
@@ -225,7 +226,7 @@ def _describe(x, J, resid, res: StepResult, params, gains) -> NominalGait:
     eig = eig[np.argsort(-np.abs(eig))]
     T = res.duration
     L = step_length(res, params)
-    per_joint = res.tau_h_sq / (T * params.mgl**2)
+    per_joint = step_cost(res, params)
     return NominalGait(
         state=x,
         period=T,

@@ -2,20 +2,26 @@
 
 :func:`evaluate` runs a strategy's parameter vector through the shaping law (10): it checks that
 the closed-loop inertia ``M~`` is positive definite at the start (and the simulator checks it at
-every accepted step), walks ``n_steps`` steps (10, as in the paper) from the nominal gait or a given
-state, takes the cost (11) of the last, converged step, and checks stability with the Poincaré map
-(a one-sided finite-difference Jacobian, 12 extra steps). It never raises for a bad outcome: a fall,
-an unstable gait, an indefinite ``M~`` or a saturated actuator make an infeasible
-:class:`TrialResult` with a reason and a graded score.
+every accepted step), walks from the nominal gait or a given state, scores the cost (11)
+(:mod:`exo_gym.cost`) of the converged step and checks stability with the Poincaré map. With
+``method="newton"`` (the default) the walk stops once the step-to-step map is in its linear regime
+and Newton's method finds the limit cycle, whose step is scored; stability comes from an Arnoldi
+basis of the Jacobian there (:func:`exo_gym.gait.krylov_jacobian`). ``method="fixed"`` walks
+``n_steps`` steps (10, as in the paper), scores the last and takes a one-sided finite-difference
+Jacobian (12 extra steps). Either way a trial that would fall within ``n_steps`` falls. It never
+raises for a bad outcome: a fall, an unstable gait, an indefinite ``M~`` or a saturated actuator
+make an infeasible :class:`TrialResult` with a reason and a graded score.
 
 Score (what an optimiser maximises): ``-J / J_passive`` when feasible (the passive gait scores -1,
 a 30 % torque reduction -0.7). An infeasible trial scores ``-1 - P`` with a penalty graded by how
-far it got, so it is always worse than the passive gait and never flat:
+far it got, so it is always worse than the passive gait and never flat. The constants are one
+scoring policy, :data:`SCORING` (a :class:`ScoringPolicy`; defaults shown):
 
 * saturated more than allowed, otherwise fine:  ``P = 0.25 + 0.25 * share``            (0.25 .. 0.5)
 * walked every step but unstable:               ``P = 1 + (rho - 1) / rho``, rho = max|eig|  (1 .. 2)
 * fell (or M~ indefinite) during the walk:       ``P = 2 + (1 - progress)``               (2 .. 3)
-  (progress = completed steps plus the fraction of the failing step, over ``n_steps``)
+  (progress = completed steps plus the fraction of the failing step, at most 0.999, over ``n_steps``;
+  a perturbed step of the stability check that falls: ``P = 2 + 0.001``)
 * M~ indefinite at the start:                    ``P = 3 + v / (1 + v)``, ``v = -lambda_min(M~) / lambda_min(M)``
                                                                                        (3 .. 4)
 """
@@ -32,6 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._validation import boolean, integer, one_of, real, real_array
+from .cost import step_cost
 from .dynamics import mass_matrix
 from .gait import krylov_jacobian, nominal_gait, poincare_jacobian, step_length
 from .metabolic import MetabolicCost, metabolic_cost
@@ -40,7 +47,48 @@ from .shaping import ShapingParams
 from .simulation import NOT_PD, Exo, SimOptions, StepResult, reduced_to_state, simulate_step, state_to_reduced
 from .strategies import Strategy, get_strategy
 
-__all__ = ["MAX_STEPS", "METHODS", "SATURATION", "TrialResult", "evaluate", "passive_trial"]
+__all__ = ["MAX_STEPS", "METHODS", "SATURATION", "SCORING", "ScoringPolicy", "TrialResult", "evaluate", "passive_trial"]
+
+@dataclass(frozen=True)
+class ScoringPolicy:
+    """The graded penalty ``P`` of an infeasible trial (its score is ``-1 - P``); see the module docstring.
+
+    :param saturated, saturated_per_share: ``P = saturated + saturated_per_share * share``
+    :param unstable: ``P = unstable + (rho - 1) / rho``
+    :param fell: ``P = fell + (1 - progress)``; ``perturbed_fell`` is added at full progress
+    :param step_fraction_max: the failing step's fraction counted toward progress, at most this
+    :param not_positive_definite: ``P = not_positive_definite + v / (1 + v)``
+    """
+
+    saturated: float = 0.25
+    saturated_per_share: float = 0.25
+    unstable: float = 1.0
+    fell: float = 2.0
+    perturbed_fell: float = 1e-3
+    step_fraction_max: float = 0.999
+    not_positive_definite: float = 3.0
+
+    def saturated_score(self, share: float) -> float:
+        return -1.0 - (self.saturated + self.saturated_per_share * share)
+
+    def unstable_score(self, rho: float) -> float:
+        return -1.0 - (self.unstable + (rho - 1.0) / rho)
+
+    def fell_score(self, completed: int, step_fraction: float, n_steps: int) -> float:
+        progress = (completed + min(step_fraction, self.step_fraction_max)) / n_steps
+        return -1.0 - (self.fell + (1.0 - progress))
+
+    def perturbed_fell_score(self) -> float:
+        return -1.0 - (self.fell + self.perturbed_fell)
+
+    def not_positive_definite_score(self, ratio: float) -> float:
+        """``ratio = lambda_min(M~) / lambda_min(M) <= 0``, so ``v = -ratio``."""
+        v = -ratio
+        return -1.0 - (self.not_positive_definite + v / (1.0 + v))
+
+
+#: The scoring policy of every trial.
+SCORING = ScoringPolicy()
 
 #: The paper's exoskeleton torque bound per joint [N m].
 SATURATION = 50.0
@@ -168,10 +216,6 @@ class TrialResult:
             "steps_completed": int(self.steps_completed),
             "params": dict(self.params_by_name),
         }
-
-
-def _step_cost(step: StepResult, params: BipedParams) -> NDArray[np.float64]:
-    return step.tau_h_sq / (step.duration * params.mgl**2)
 
 
 def _series(step: StepResult | None) -> dict[str, NDArray[np.float64]]:
@@ -376,7 +420,7 @@ def passive_trial(
                   method, gait.jacobian)
         if w.last is None:
             raise RuntimeError(f"the passive gait fails as a trial: {w.fail[1].reason if w.fail else 'no step'}")
-        per_joint = _step_cost(w.last, params)
+        per_joint = step_cost(w.last, params)
         _PASSIVE[key] = (per_joint, float(per_joint.sum()), metabolic_cost(w.last, params))
     per_joint, total, metabolic = _PASSIVE[key]
     return total, per_joint.copy(), metabolic
@@ -449,7 +493,7 @@ def evaluate(
         """The record; the step figures are the last step's when it ended in heel strike, else NaN."""
         nan5 = np.full(5, np.nan)
         done = last is not None and last.ok
-        cost_j = _step_cost(last, params) if done else nan5
+        cost_j = step_cost(last, params) if done else nan5
         length = step_length(last, params) if done else math.nan
         T = last.duration if done else math.nan
         return TrialResult(
@@ -482,7 +526,7 @@ def evaluate(
 
     ratio = _min_eig_ratio(x0, shaping, params)
     if ratio <= 0.0:
-        return result(-4.0 + ratio / (1.0 - ratio), "not_positive_definite",
+        return result(SCORING.not_positive_definite_score(ratio), "not_positive_definite",
                       "closed-loop inertia M~ not positive definite at the start", 0, None, np.full(16, np.nan))
 
     w = _walk(x0, params, gains, shaping, fast, recorded, n_steps, stability, method,
@@ -491,26 +535,25 @@ def evaluate(
     if w.fail is not None:
         i, step, prev = w.fail
         T_ref = prev.duration if prev is not None else nominal_gait(params, gains, guess=guess).period
-        progress = (i + min(step.duration / T_ref, 0.999)) / n_steps
         outcome = "not_positive_definite" if step.code == NOT_PD else "fell"
         final = prev.state_post if prev is not None else np.full(16, np.nan)
-        return result(-3.0 - (1.0 - progress), outcome, f"step {i + 1} of {n_steps}: {step.reason}", i, step, final,
+        return result(SCORING.fell_score(i, step.duration / T_ref, n_steps), outcome, f"step {i + 1} of {n_steps}: {step.reason}", i, step, final,
                       **extra)
     last = w.last
     assert last is not None
     eig = w.eigenvalues
     if w.perturbed_fell:
-        return result(-3.0 - 1e-3, "fell", "a perturbed step fell in the Poincaré stability check", n_steps,
+        return result(SCORING.perturbed_fell_score(), "fell", "a perturbed step fell in the Poincaré stability check", n_steps,
                       last, last.state_post, **extra)
     if eig is not None:
         rho = float(np.nanmax(np.abs(eig)))
         if rho >= 1.0:
-            return result(-2.0 - (rho - 1.0) / rho, "unstable", f"unstable gait: max |eigenvalue| {rho:.3f} >= 1",
+            return result(SCORING.unstable_score(rho), "unstable", f"unstable gait: max |eigenvalue| {rho:.3f} >= 1",
                           n_steps, last, last.state_post, eig, **extra)
     share = float(last.saturated_time / last.duration)
     if share > max_saturation_share:
-        return result(-1.25 - 0.25 * share, "saturated",
+        return result(SCORING.saturated_score(share), "saturated",
                       f"exoskeleton saturated {100 * share:.1f} % of the step (|u| > {u_max:g} N m)",
                       n_steps, last, last.state_post, eig, **extra)
-    return result(-float(_step_cost(last, params).sum()) / passive, "ok", "ok", n_steps, last, last.state_post, eig,
+    return result(-float(step_cost(last, params).sum()) / passive, "ok", "ok", n_steps, last, last.state_post, eig,
                   **extra)

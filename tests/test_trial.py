@@ -153,3 +153,37 @@ def test_more_free_parameters_do_not_do_worse():
     best3, history = one_plus_one(get_strategy(3), budget=6, seed=0, x0=x3)
     assert history[0] == pytest.approx(r2.score, rel=1e-12)  # the search starts at x0
     assert best3.score > r2.score and (best3.params_by_name["k3"], best3.params_by_name["k5"]) != (1.0, 1.0)
+
+
+def test_scoring_policy_grades_in_the_documented_bands():
+    import dataclasses
+
+    from exo_gym.trial import SCORING, ScoringPolicy
+
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        SCORING.fell = 5.0  # one policy for every trial
+    assert SCORING == ScoringPolicy()
+    assert SCORING.saturated_score(0.0) == pytest.approx(-1.25) and SCORING.saturated_score(1.0) == pytest.approx(-1.5)
+    assert SCORING.unstable_score(1.0) == pytest.approx(-2.0) and -3.0 < SCORING.unstable_score(1e6) < -2.99
+    assert SCORING.fell_score(10, 0.0, 10) == pytest.approx(-3.0) and SCORING.fell_score(0, 0.0, 10) == pytest.approx(-4.0)
+    assert SCORING.fell_score(0, 5.0, 10) == pytest.approx(-4.0 + 0.0999)  # a step's fraction counts at most 0.999
+    assert SCORING.perturbed_fell_score() == pytest.approx(-3.001)
+    assert SCORING.not_positive_definite_score(0.0) == pytest.approx(-4.0)
+    assert -5.0 < SCORING.not_positive_definite_score(-1e6) < -4.99
+
+
+def test_step_cost_is_the_recorded_torque_integral(gait):
+    from exo_gym.cost import step_cost
+    from exo_gym.simulation import simulate_step
+
+    step = simulate_step(gait.state)
+    per_joint = step_cost(step, gait.params)
+    # the integral of tau_h^2 by the trapezoid rule over the ~540 recorded samples, independently of
+    # the integrator's own quadrature: they differ by 1e-4 to 6e-4 per joint (4e-3 at the swing ankle,
+    # whose torque is 1e-4 of the rest), 4e-4 in total, the trapezoid rule's error at this spacing
+    t, tau = step.times, step.tau_h
+    trapezoid = np.sum(0.5 * (tau[1:] ** 2 + tau[:-1] ** 2) * np.diff(t)[:, None], axis=0)
+    trapezoid /= step.duration * gait.params.mgl**2
+    np.testing.assert_allclose(per_joint, trapezoid, rtol=5e-3)
+    assert per_joint.sum() == pytest.approx(trapezoid.sum(), rel=1e-3)
+    assert per_joint.sum() == pytest.approx(gait.cost, rel=1e-4)
