@@ -123,15 +123,17 @@ class TrialResult:
     :param period: last step's duration [s]; ``speed`` [m/s]; ``step_length`` [m]
     :param eigenvalues: of the Poincaré Jacobian (12,), complex, by decreasing modulus (NaN if not run).
         ``"fixed"``: all 12, one-sided differences at the start of the scored step. ``"newton"``: the
-        Ritz values of an Arnoldi basis at the transient's end, the dominant one (or pair) refined at the
-        limit cycle (an oblique Rayleigh quotient); entries the basis does not resolve are NaN
+        Ritz values of an Arnoldi basis (:func:`~exo_gym.gait.krylov_jacobian`) at the start of the
+        scored step, the limit cycle (or step ``n_steps``'s start when the trial was walked as
+        "fixed"); entries the basis does not resolve are NaN
     :param max_abs_eigenvalue: max |eigenvalue| over the resolved ones (NaN if not run)
     :param max_abs_u: max |u_j| applied in the last step [N m] (5,); ``max_request_u`` before saturation
     :param saturation_share: share of the last step's time with a joint at the bound
     :param matching_residual: RMS over the last step of the law's matching residual [N m]
     :param metabolic: the last step's metabolic cost (:mod:`exo_gym.metabolic`), None if it was not
         completed; ``passive_metabolic`` the passive gait's
-    :param steps_completed: steps that ended in heel strike (of ``n_steps``)
+    :param steps_completed: steps that ended in heel strike (of ``n_steps``; all of them when the trial
+        converged: the steps it did not walk would repeat the limit cycle)
     :param final_state: post-impact state after the last completed step (16,) (a warm start)
     :param shaping: the controller settings; ``params_by_name`` the strategy's parameters by name
     :param series: the last step's time series: ``t`` (n,), ``phase`` (n,), ``tau_h`` (n, 5),
@@ -282,7 +284,7 @@ def _walk_on(step: _Stepper, w: _Walk, x: NDArray[np.float64], first: int, n_ste
     return x, prev
 
 
-def _full_check(step: _Stepper, w: _Walk, x: NDArray[np.float64], last: StepResult, stability: bool) -> _Walk:
+def _full_check(step: _Stepper, w: _Walk, x: NDArray[np.float64], last: StepResult, stability: bool) -> None:
     """The scored step is ``last`` (from ``x``); the one-sided 12-step Jacobian at ``x`` (method "fixed")."""
     r, image = state_to_reduced(x), state_to_reduced(last.state_post)
     w.last, w.residual = last, _residual(r, image)
@@ -295,7 +297,6 @@ def _full_check(step: _Stepper, w: _Walk, x: NDArray[np.float64], last: StepResu
             w.eigenvalues = eig[np.argsort(-np.abs(eig))]
         else:
             w.perturbed_fell = True
-    return w
 
 
 def _broyden(J: NDArray[np.float64], s: NDArray[np.float64], y: NDArray[np.float64], w: NDArray[np.float64]
