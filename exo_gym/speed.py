@@ -7,7 +7,9 @@ ratio to the passive one, the real-time factor, the compile time of a first call
 an empty numba cache and with a warm one, and issue 16's comparison: one strategy-3 trial through the
 Gymnasium environment (a random action of magnitude 0.2 around identity) with either trial method,
 against MuJoCo's Walker2d-v5 simulating the same walking time (:data:`MUJOCO_SECONDS` of ``mj_step``),
-timed interleaved in one loop.
+timed interleaved in one loop, and issue 16's four shaped points (:data:`FOUR_POINTS`) by method and
+rtol (1e-6, 1e-4): time, steps, reduction against the limit cycle's at rtol 1e-6, and the residual
+``||P(x) - x||`` of the scored step's start.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from .command_line import positive_int
 from .gait import nominal_gait, poincare_jacobian
 from .simulation import SimOptions, simulate_step, walk
 from .strategies import TABLE_III, get_strategy
-from .trial import METHODS, evaluate
+from .trial import METHODS, SATURATION, TrialResult, evaluate
 
 #: Simulated time of the MuJoCo reference [s]: a trial's 10 steps of the passive gait (period 0.556 s),
 #: rounded as in issue 16.
@@ -124,6 +126,32 @@ def env_vs_mujoco(repeat: int, seed: int = 0) -> dict[str, float]:
     return out
 
 
+#: Issue 16's four shaped points: (label, strategy, parameters).
+FOUR_POINTS = (
+    ("6 Table III CMA-ES", "6", TABLE_III["cmaes"]),
+    ("6 Table III BO", "6", TABLE_III["bo"]),
+    ("3 (1.1, 1.1, 1.1, 0.9)", "3", (1.1, 1.1, 1.1, 0.9)),
+    ("3 (0.9, 0.95, 1.1, 1.05)", "3", (0.9, 0.95, 1.1, 1.05)),
+)
+
+
+def four_points(repeat: int) -> list[tuple[str, str, float, float, TrialResult]]:
+    """Issue 16's four points by method and rtol (1e-6, 1e-4): (point, "method rtol", median wall
+    time [s], its reduction minus the newton rtol-1e-6 reduction, the result), timed interleaved."""
+    variants = {f"{m} {rt:g}": (m, SimOptions(rtol=rt, atol=rt / 10, u_max=SATURATION)) for m in METHODS
+                for rt in (1e-6, 1e-4)}
+    rows = []
+    for label, name, xs in FOUR_POINTS:
+        results = {k: evaluate(name, xs, method=m, options=o) for k, (m, o) in variants.items()}
+        times: dict[str, list[float]] = {k: [] for k in variants}
+        for _ in range(repeat):
+            for k, (m, o) in variants.items():
+                times[k].append(_median_time(lambda n=name, v=xs, m=m, o=o: evaluate(n, v, method=m, options=o), 1))
+        best = results["newton 1e-06"].reduction
+        rows += [(label, k, statistics.median(times[k]), r.reduction - best, r) for k, r in results.items()]
+    return rows
+
+
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     """The options of ``exo-gym speed``; sets ``func`` to :func:`run`."""
     ap.add_argument("--repeat", type=positive_int, default=30, help="timed repetitions (default 30)")
@@ -164,6 +192,7 @@ def run(args: argparse.Namespace) -> int:
         for m in METHODS:
             shaped[f"{label}, {m}"] = (statistics.median(times[m]), results[m])
     versus = env_vs_mujoco(args.repeat)
+    points = four_points(max(3, args.repeat // 10))
     r = simulate_step(x, options=opts)
     _line("integrator", f"Dormand-Prince 5(4), rtol {opts.rtol:g}, atol {opts.atol:g}")
     _line("one step", f"{step * 1e3:8.3f} ms median  ({r.n_evals} dynamics evaluations, {step / r.n_evals * 1e9:.0f} ns each)")
@@ -181,5 +210,8 @@ def run(args: argparse.Namespace) -> int:
         _line(f"MuJoCo Walker2d-v5, {MUJOCO_SECONDS:g} s of mj_step", f"{mj * 1e3:8.1f} ms median")
     else:
         _line("MuJoCo Walker2d-v5", 'not measured (pip install "exo_gym[speed]" brings mujoco)')
+    for label, variant, t, delta, r in points:
+        _line(f"issue 16 point {label}, {variant}", f"{t * 1e3:8.1f} ms median  ({r.steps_walked} steps; reduction "
+              f"{r.reduction:.6f}, {delta:+.1e} from newton 1e-6; residual {r.fixed_point_residual:.0e}; {r.reason})")
     _line("real-time factor", f"{gait.period / step:8.1f} x  (simulated {gait.period:.4f} s per step)")
     return 0
