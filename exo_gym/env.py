@@ -77,8 +77,9 @@ class EnergyShapingEnv(gym.Env):
     """Tune the exoskeleton's energy-shaping parameters to reduce the human's joint torques.
 
     One episode is one walking trial (paper §III-C): the action sets the shaping parameters of a
-    strategy (Table II), the biped walks ``n_steps`` steps under the human PD and law (10), and the
-    reward scores the converged step's human torque cost (11) against the passive gait.
+    strategy (Table II), the biped walks under the human PD and law (10) until its gait converges (a
+    trial of ``n_steps`` steps, :func:`exo_gym.trial.evaluate` with ``trial_method``), and the reward
+    scores the converged step's human torque cost (11) against the passive gait.
 
     ## Action space
     ``Box(-1, 1, (d,), float32)``, ``d`` = the strategy's number of free parameters (24 for strategy
