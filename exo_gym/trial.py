@@ -105,7 +105,7 @@ FIXED_POINT_TOL = 1e-6
 #: ``"newton"``: the Arnoldi basis of the Jacobian stops when the part of ``J v`` outside it is below this.
 KRYLOV_TOL = 1e-4
 #: ``"newton"``: most Newton (chord) corrections; beyond them the trial is walked as ``"fixed"``.
-MAX_NEWTON = 8
+MAX_NEWTON = 10
 #: Finite-difference perturbation of the Poincaré Jacobian (relative to max(1, |x_i|)), at trial tolerance.
 FD_EPS = 1e-6
 
