@@ -5,7 +5,8 @@ are the 12 values ``(phi, theta_a..theta_sa, and their rates)`` (:func:`state_to
 constraint fixes the others. ``P`` maps one post-impact state to the next; the gait is a fixed point
 ``x* = P(x*)`` found by Newton's method from a few converging steps, and it is locally exponentially
 stable when every eigenvalue of ``dP/dx`` at ``x*`` lies inside the unit circle (paper §IV-A). The
-Jacobian is taken by finite differences of whole steps (central by default: 24 steps).
+Jacobian is taken by finite differences of whole steps (central by default: 24 steps), or, cheaper,
+as an Arnoldi basis from directional differences (:func:`krylov_jacobian`, what a trial uses).
 
 Results are cached in memory and on disk (:func:`~exo_gym.caching.user_cache_dir`), keyed by the
 model, the gains, the options and the package's model version, so a new process does not redo them.
@@ -410,8 +411,9 @@ def krylov_jacobian(
     :param state: (16,) post-impact state; ``image``: P(state) in free coordinates (12,)
     :param start: first direction (12,) in free coordinates (e.g. the residual P(x) - x)
     :param eps: perturbation size in the scaled coordinates (as :func:`poincare_jacobian`'s ``eps``)
-    :param tol: stop when the part of ``J v_m`` outside the basis has norm <= ``tol`` (the rest of
-        the spectrum is then within ``tol`` of what the basis resolves, for the excited modes)
+    :param tol: stop when the part of ``J v_m`` outside the basis has norm <= ``tol``: the basis is
+        then nearly invariant, and its Ritz values are eigenvalues of a matrix within ``tol`` of ``J_s``
+        on it (eigenvalues whose modes ``start`` does not excite are not seen)
     :param max_dim: most perturbed steps (12 gives the full Jacobian in a rotated basis)
     """
     r0 = state_to_reduced(state)
