@@ -20,8 +20,8 @@ register_suite("toy-test", TRAIN, HELD, overwrite=True)
 
 
 def _config(**kw) -> TransferConfig:
-    base = dict(suite="toy-test", strategies=("3",), seeds=(0,), budget=12, adapt_budget=6, context_agents=("ppo",),
-                env_id=TOY)
+    base = {"suite": "toy-test", "strategies": ("3",), "seeds": (0,), "budget": 12, "adapt_budget": 6,
+            "context_agents": ("ppo",), "env_id": TOY}
     return TransferConfig(**{**base, **kw})
 
 
@@ -67,10 +67,28 @@ def test_suite_bad_input():
 
 
 def test_aggregate():
-    assert aggregate([-0.5, -1.0, -0.9], "mean") == pytest.approx(-0.8)
-    assert aggregate([-0.5, -1.0, -0.9], "worst") == -1.0
+    r = [-0.5, -1.0, -0.9]
+    assert aggregate(r, "mean") == pytest.approx(-0.8)
+    assert aggregate(r, "worst") == -1.0
+    # CVaR at alpha: the mean over the worst alpha * 3 tasks, a fractional task weighted by its fraction
+    assert aggregate(r, "cvar", 0.5) == pytest.approx((-1.0 + 0.5 * -0.9) / 1.5)
+    assert aggregate(r, "cvar", 2 / 3) == pytest.approx((-1.0 - 0.9) / 2)
+    assert aggregate(r, "cvar", 1.0) == pytest.approx(aggregate(r, "mean"))
+    assert aggregate(r, "cvar", 1e-9) == pytest.approx(aggregate(r, "worst"))
+    rng = np.random.default_rng(0)  # between the worst case and the mean, decreasing as the tail narrows
+    for _ in range(50):
+        x = rng.normal(size=int(rng.integers(1, 9)))
+        values = [aggregate(x, "cvar", a) for a in (1.0, 0.7, 0.4, 0.1)]
+        assert x.min() - 1e-12 <= min(values) and max(values) <= x.mean() + 1e-12
+        assert np.all(np.diff(values) <= 1e-12)
     with pytest.raises(ValueError, match="criterion"):
         aggregate([1.0], "median")
+    with pytest.raises(ValueError, match="alpha"):
+        aggregate([1.0], "cvar", 0.0)
+    with pytest.raises(ValueError, match="alpha"):
+        aggregate([1.0], "cvar", 1.5)
+    with pytest.raises(ValueError, match="at least one"):
+        aggregate([], "mean")
 
 
 def test_taskset_all_walks_every_task():
@@ -124,7 +142,7 @@ def test_matrix_diagonal_is_the_optimum_own_evaluation(quick_dir):
 @pytest.mark.slow
 def test_regret_and_trials(quick_dir):
     res = load_transfer(quick_dir)
-    for method in ("oneset-mean", "oneset-worst", "ppo"):
+    for method in ("oneset-mean", "oneset-worst", "oneset-cvar", "ppo"):
         walks = res.methods[(method, "3", 0)]["walks"]
         expected = [100 * (res.optimum[("3", 0, t.name)] - (walks[t.name][0] if walks[t.name][1] else 0.0))
                     for t in HELD]
@@ -133,22 +151,51 @@ def test_regret_and_trials(quick_dir):
         assert r["n"] == len(HELD) and 0.0 <= r["feasible"] <= 1.0
     assert res.methods[("oneset-mean", "3", 0)]["trials"] == 12 * len(TRAIN)  # each candidate walks every task
     assert res.methods[("ppo", "3", 0)]["trials"] == 12 * len(TRAIN)
-    # adaptation: every held-out task from a cold start and from each method's prediction
-    starts = {k[0] for k in res.adapt}
-    assert starts == {"cold", "oneset-mean", "oneset-worst", "ppo"}
-    for k, curve in res.adapt.items():
+    # adaptation: every held-out task by CMA-ES and BO, from a cold start and from each method's prediction
+    starts = {"cold", "oneset-mean", "oneset-worst", "oneset-cvar", "ppo"}
+    assert set(res.adapt) == {(a, m, "3", 0, t.name) for a in ("cmaes", "bo-optuna") for m in starts for t in HELD}
+    for curve in res.adapt.values():
         assert len(curve) == 6 and np.all(np.diff(curve) >= 0)
+    for agent in ("cmaes", "bo-optuna"):
+        summary = res.adapt_summary("cold", "3", agent)
+        assert summary["n"] == len(HELD) and 1 <= summary["trials"] <= 6
+        assert res.adapt_regret_curve("cold", "3", agent).shape == (6,)
 
 
 @pytest.mark.slow
-def test_oneset_objective_is_the_mean_over_training_tasks(quick_dir):
+def test_bo_adaptation_starts_from_the_prediction(quick_dir):
     store = TransferStore(quick_dir, create=False)
-    job = next(j for j in store.jobs() if j["key"] == "oneset|s3|seed0|mean")
-    for r in store.evaluations(job["job_id"]):
-        per = r["info"]["per_task"]
-        assert set(per) == {t.name for t in TRAIN}
-        assert r["reward"] == pytest.approx(np.mean([p["reward"] for p in per.values()]))
-        assert r["trials"] == len(TRAIN)
+    jobs = {j["key"]: j for j in store.jobs()}
+    for t in HELD:
+        for m in ("oneset-mean", "ppo"):
+            walk = {r["task"]: r for r in store.evaluations(jobs[f"heldout|s3|seed0|{m}"]["job_id"])}[t.name]
+            rows = store.evaluations(jobs[f"adapt|s3|seed0|{t.name}|{m}|bo-optuna"]["job_id"])
+            # the prediction is BO's first trial, walked on the same task: the zero-shot walk again
+            assert np.allclose(rows[0]["action"], walk["action"], atol=1e-6)
+            assert rows[0]["reward"] == pytest.approx(walk["reward"])
+        cold = store.evaluations(jobs[f"adapt|s3|seed0|{t.name}|cold|bo-optuna"]["job_id"])
+        assert np.allclose(cold[0]["action"], 0.0) and cold[0]["reward"] == pytest.approx(-1.0)  # the passive gait
+    store.close()
+
+
+@pytest.mark.slow
+def test_oneset_objectives_are_mean_worst_and_cvar_over_training_tasks(quick_dir):
+    store = TransferStore(quick_dir, create=False)
+    assert _config().cvar_alpha == 0.5 and len(TRAIN) == 3  # CVaR: the worst task and half the second worst
+
+    def cvar(x):
+        x = np.sort(x)
+        return (x[0] + 0.5 * x[1]) / 1.5
+
+    for c, of in (("mean", np.mean), ("worst", np.min), ("cvar", cvar)):
+        job = next(j for j in store.jobs() if j["key"] == f"oneset|s3|seed0|{c}")
+        rows = store.evaluations(job["job_id"])
+        assert len(rows) == 12
+        for r in rows:
+            per = r["info"]["per_task"]
+            assert set(per) == {t.name for t in TRAIN}
+            assert r["reward"] == pytest.approx(of([p["reward"] for p in per.values()]))
+            assert r["trials"] == len(TRAIN)
     store.close()
 
 
@@ -166,7 +213,7 @@ def test_seeded_run_reproduces_its_numbers(quick_dir, tmp_path):
     run_transfer(_config(), tmp_path / "again", workers=2, progress=False)
     a, b = load_transfer(quick_dir), load_transfer(tmp_path / "again")
     assert a.optimum == b.optimum and a.matrix == b.matrix
-    for m in ("oneset-mean", "oneset-worst", "ppo"):
+    for m in ("oneset-mean", "oneset-worst", "oneset-cvar", "ppo"):
         assert a.regret(m, "3") == b.regret(m, "3")
     assert all(np.array_equal(a.adapt[k], b.adapt[k]) for k in a.adapt)
 
@@ -214,6 +261,10 @@ def test_config_bad_input():
         _config(budget=1)
     with pytest.raises(ValueError, match="criteria"):
         _config(criteria=("median",))
+    with pytest.raises(ValueError, match="alpha"):
+        _config(cvar_alpha=0.0)
+    with pytest.raises(ValueError, match="adapt_agents"):
+        _config(adapt_agents=("ppo",))
     with pytest.raises(ValueError, match="unknown suite"):
         _config(suite="nope")
 

@@ -4,19 +4,23 @@ For each strategy and seed, on a suite's train/held-out split (:mod:`.transfer_t
 
 1. ``optimum``: CMA-ES on every task (``budget`` trials): the per-task optimum, the oracle.
 2. ``matrix``: each task's optimum walked on every task (one trial per pair).
-3. ``oneset``: one action for all training tasks by CMA-ES on the mean or the worst task's reward
-   (``budget`` candidates, each walking every training task: ``budget x n_train`` trials), walked on the
+3. ``oneset``: one action for all training tasks by CMA-ES on the mean, the worst task's or the CVaR
+   (the mean over the worst ``cvar_alpha`` fraction of the tasks) of the rewards (``budget`` candidates, each walking every training task: ``budget x n_train`` trials), walked on the
    held-out tasks.
 4. ``context``: contextual agents (PPO, SAC, contextual BO) trained on the training tasks drawn at random
    (``budget x n_train`` trials, the one-set budget) with the task as observation; ``recommend(obs)`` of
    each held-out task is walked on it (zero-shot).
-5. ``adapt``: on each held-out task CMA-ES for ``adapt_budget`` trials from a cold start (x0 = 0,
-   sigma0 0.3) and from each one-set and contextual prediction (x0 = that action, sigma0 0.15).
+5. ``adapt``: on each held-out task each of ``adapt_agents`` (CMA-ES, GP-BO) for ``adapt_budget`` trials
+   from a cold start (x0 = 0, the passive gait) and from each one-set and contextual prediction (x0 = that
+   action). CMA-ES: sigma0 0.3 cold, 0.15 warm; ``bo-optuna``: x0 is its first trial, then
+   ``_BO_STARTUP`` random trials before its GP, the same from either start.
 
 Each unit is a *job* in the results folder's SQLite store (tables ``transfer_jobs`` and
 ``transfer_evaluations``, one row per walking trial, next to the optimiser benchmark's tables). Jobs of
-phase 1 (1, 3, 4) run in parallel local processes, then phase 2 (2, the held-out walks, 5), which needs
-their results. Resume: run the same command again; done jobs are skipped, a killed one is replayed from
+phase 1 (1, 3, 4) run in parallel, then phase 2 (2, the held-out walks, 5), which needs their results:
+in local processes (which write their trials to the SQLite file) or on a Dask cluster (whose workers
+send each trial through a ``distributed.Queue`` to the client, the only writer, as in :mod:`.runner`).
+Resume: run the same command again; done jobs are skipped, a killed one is replayed from
 its stored trials into a fresh agent (:class:`.runner.ReplayEnv`) and continued.
 """
 
@@ -31,6 +35,7 @@ import os
 import platform
 import socket
 import time
+import uuid
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -41,7 +46,7 @@ from exo_gym._validation import integer
 
 from .config import ENV_ID
 from .store import Store, StoreError, dumps
-from .transfer_tasks import TaskSetEnv, TaskSpec, suite
+from .transfer_tasks import CRITERIA, CVAR_ALPHA, TaskSetEnv, TaskSpec, aggregate, suite
 
 __all__ = ["TRANSFER_PRESETS", "TRANSFER_SCHEMA_VERSION", "TransferConfig", "TransferStore", "run_transfer"]
 
@@ -59,6 +64,7 @@ CREATE TABLE IF NOT EXISTS transfer_evaluations (
 )
 """
 _WARM_SIGMA, _COLD_SIGMA = 0.15, 0.3
+_BO_STARTUP = 5  # bo-optuna's random trials after x0 in an adaptation run (its default 10 would eat the budget)
 _ADAPT_SEED = 1000  # adaptation runs use other seeds than the oracle's run on the same task
 
 
@@ -72,9 +78,12 @@ class TransferConfig:
     :param budget: trials of each per-task CMA-ES run, and candidates of each one-set run
     :param adapt_budget: trials of each adaptation run
     :param context_agents: contextual agents (registered names: ppo, sac, cbo)
-    :param criteria: one-set objectives ("mean", "worst")
+    :param criteria: one-set objectives ("mean", "worst", "cvar"; :func:`.transfer_tasks.aggregate`)
+    :param cvar_alpha: CVaR's tail fraction in (0, 1]: the mean reward over the worst ``alpha`` of the training
+        tasks (0.5: the worst half)
     :param adapt_from: the methods whose held-out actions start an adaptation run (besides the cold start);
         None: every one-set and contextual method
+    :param adapt_agents: the optimisers of the adaptation runs ("cmaes", "bo-optuna")
     :param agent_kwargs: per contextual agent, ``agents.make`` keyword arguments
     :param env_kwargs: ``gym.make`` keyword arguments of every task's env
     """
@@ -85,8 +94,10 @@ class TransferConfig:
     budget: int
     adapt_budget: int
     context_agents: tuple[str, ...] = ("ppo", "sac", "cbo")
-    criteria: tuple[str, ...] = ("mean", "worst")
+    criteria: tuple[str, ...] = CRITERIA
+    cvar_alpha: float = CVAR_ALPHA
     adapt_from: tuple[str, ...] | None = None
+    adapt_agents: tuple[str, ...] = ("cmaes", "bo-optuna")
     agent_kwargs: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     env_kwargs: Mapping[str, Any] = field(default_factory=dict)
     env_id: str = ENV_ID
@@ -97,9 +108,13 @@ class TransferConfig:
             raise ValueError("the transfer benchmark needs at least one strategy and one seed")
         for name in ("budget", "adapt_budget"):
             integer(name, getattr(self, name), low=2)
-        bad = [c for c in self.criteria if c not in ("mean", "worst")]
+        bad = [c for c in self.criteria if c not in CRITERIA]
         if bad:
-            raise ValueError(f"criteria must be 'mean' or 'worst', got {bad}")
+            raise ValueError(f"criteria must be among {CRITERIA}, got {bad}")
+        aggregate([0.0], "cvar", self.cvar_alpha)  # validates cvar_alpha
+        bad = [a for a in self.adapt_agents if a not in _ADAPT_AGENTS]
+        if bad or not self.adapt_agents:
+            raise ValueError(f"adapt_agents must be a non-empty subset of {_ADAPT_AGENTS}, got {self.adapt_agents}")
         self.train, self.held_out  # noqa: B018  (validates the suite)
 
     @property
@@ -115,6 +130,9 @@ class TransferConfig:
 
     def replace(self, **changes: Any) -> TransferConfig:
         return dataclasses.replace(self, **changes)
+
+
+_ADAPT_AGENTS = ("cmaes", "bo-optuna")
 
 
 TRANSFER_PRESETS: dict[str, TransferConfig] = {
@@ -176,10 +194,13 @@ class TransferStore:
                               "wall_time = COALESCE(wall_time, 0) + ? WHERE job_id = ?",
                               (status, None if result is None else dumps(result), error, wall_time, job_id))
 
-    def add_evaluation(self, job_id: int, idx: int, row: Mapping[str, Any]) -> None:
+    def add_evaluation(self, job_id: int, idx: int, row: Mapping[str, Any], *, on_duplicate: str = "error") -> None:
+        """Commit one trial of a job. :raises sqlite3.IntegrityError: it exists and ``on_duplicate="error"``
+        (``"ignore"`` keeps the stored one)."""
+        verb = "INSERT OR IGNORE" if on_duplicate == "ignore" else "INSERT"
         with self.store.transaction():
             self.conn.execute(
-                "INSERT INTO transfer_evaluations VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                f"{verb} INTO transfer_evaluations VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (job_id, idx, row["task"], dumps(row["action"]), row["reward"], int(row["feasible"]),
                  row["reduction"], row["reason"], row["trials"], row["eval_time"], dumps(row["info"])))
 
@@ -245,9 +266,11 @@ def phase1_jobs(config: TransferConfig) -> list[Job]:
                                 {**common, "tasks": [t.as_dict()], "mode": "sample", "agent": "cmaes",
                                  "agent_kwargs": {"sigma0": _COLD_SIGMA}, "budget": config.budget}))
             for c in config.criteria:
+                alpha = {"alpha": config.cvar_alpha} if c == "cvar" else {}
                 jobs.append(Job(f"oneset|s{s}|seed{seed}|{c}", 1, "oneset", f"oneset-{c}", s, seed, None,
                                 {**common, "tasks": [t.as_dict() for t in train], "mode": "all", "criterion": c,
-                                 "agent": "cmaes", "agent_kwargs": {"sigma0": _COLD_SIGMA}, "budget": config.budget}))
+                                 **alpha, "agent": "cmaes", "agent_kwargs": {"sigma0": _COLD_SIGMA},
+                                 "budget": config.budget}))
             for a in config.context_agents:
                 jobs.append(Job(f"context|s{s}|seed{seed}|{a}", 1, "context", a, s, seed, None,
                                 {**common, "tasks": [t.as_dict() for t in train], "mode": "sample", "agent": a,
@@ -290,15 +313,24 @@ def phase2_jobs(config: TransferConfig, results: Mapping[str, Any]) -> list[Job]
                     jobs.append(Job(f"heldout|s{s}|seed{seed}|{ag}", 2, "eval", ag, s, seed, None,
                                     {**common, "walks": [(u.as_dict(), rec[u.name]) for u in tasks]}))
             for t in held:
-                runs = {"cold": (None, _COLD_SIGMA)} | {m: (v[t.name], _WARM_SIGMA) for m, v in starts.items()
-                                                        if config.adapt_from is None or m in config.adapt_from}
-                for m, (x0, sigma0) in runs.items():
-                    kwargs = {"sigma0": sigma0} | ({} if x0 is None else {"x0": list(x0)})
-                    jobs.append(Job(f"adapt|s{s}|seed{seed}|{t.name}|{m}", 2, "adapt", m, s, seed, t.name,
-                                    {**common, "tasks": [t.as_dict()], "mode": "sample", "agent": "cmaes",
-                                     "agent_kwargs": kwargs, "budget": config.adapt_budget,
-                                     "seed": _ADAPT_SEED + seed}))
+                runs = {"cold": None} | {m: v[t.name] for m, v in starts.items()
+                                         if config.adapt_from is None or m in config.adapt_from}
+                for agent in config.adapt_agents:
+                    for m, x0 in runs.items():
+                        suffix = "" if agent == "cmaes" else f"|{agent}"  # cmaes keeps its keys of older stores
+                        jobs.append(Job(f"adapt|s{s}|seed{seed}|{t.name}|{m}{suffix}", 2, "adapt", m, s, seed, t.name,
+                                        {**common, "tasks": [t.as_dict()], "mode": "sample", "agent": agent,
+                                         "agent_kwargs": _adapt_kwargs(agent, x0), "budget": config.adapt_budget,
+                                         "seed": _ADAPT_SEED + seed}))
     return jobs
+
+
+def _adapt_kwargs(agent: str, x0: Sequence[float] | None) -> dict[str, Any]:
+    """An adaptation run's agent settings: a cold start (``x0`` None: the box centre) or from ``x0``."""
+    start = {} if x0 is None else {"x0": [float(v) for v in x0]}
+    if agent == "cmaes":
+        return {"sigma0": _COLD_SIGMA if x0 is None else _WARM_SIGMA} | start
+    return {"n_startup_trials": _BO_STARTUP} | start
 
 
 def _task(d: Mapping[str, Any]) -> TaskSpec:
@@ -315,24 +347,57 @@ def _row(task: str, action: Any, reward: float, info: Mapping[str, Any], eval_ti
             "info": dict(info)}
 
 
-def run_job(job: Job, job_id: int, db: str, parent_pid: int | None = None) -> dict[str, Any]:
-    """Run (or finish) one job in this process; every trial is committed to the store as it ends."""
+class _Sink:
+    """Where a worker's trials go: ``("store", path)``, the SQLite file itself (local workers), or
+    ``("queue", name)``, a Dask queue the client drains into the file (:class:`.runner._QueueSink`)."""
+
+    def __init__(self, sink: tuple[str, str]) -> None:
+        from .runner import _QueueSink
+
+        kind, where = sink
+        if kind not in ("store", "queue"):
+            raise ValueError(f"sink must be ('store', path) or ('queue', name), got {sink!r}")
+        self.store = TransferStore(where, create=False) if kind == "store" else None
+        self.queue = _QueueSink(where) if kind == "queue" else None
+
+    def write(self, job_id: int, idx: int, row: dict[str, Any]) -> None:
+        if self.store is not None:
+            self.store.add_evaluation(job_id, idx, row)
+        else:
+            self.queue.write({**row, "job_id": job_id, "idx": idx})
+
+    def close(self) -> None:
+        if self.store is not None:
+            self.store.close()
+
+
+def run_job(job: Job, job_id: int, prior: Sequence[Mapping[str, Any]], sink: tuple[str, str],
+            parent_pid: int | None = None) -> dict[str, Any]:
+    """Run (or finish) one job in this process; every new trial goes to ``sink`` as it ends.
+
+    :param prior: the job's stored trials (index order), replayed before anything is walked
+    :param sink: ``("store", path)`` or ``("queue", name)`` (see :class:`_Sink`)
+    :param parent_pid: the process that must stay alive (a local worker exits when it is orphaned)
+    :return: the outcome: ``key``, ``job_id``, ``status`` ("done" or "failed"), ``error``, ``result``, ``wall_time``;
+        the driver stores it (a failed job is a result with its reason)
+    """
     import exo_gym  # noqa: F401  (registers the env ids)
 
     t0 = time.perf_counter()
-    store = TransferStore(db, create=False)
-    prior = store.evaluations(job_id)
+    out = _Sink(sink)
+    prior = sorted(prior, key=lambda r: r["idx"])
     try:
         if job.kind == "eval":
-            result = _run_walks(job, job_id, store, prior, parent_pid)
+            result = _run_walks(job, job_id, out, prior, parent_pid)
         else:
-            result = _run_agent(job, job_id, store, prior, parent_pid)
+            result = _run_agent(job, job_id, out, prior, parent_pid)
         status, error = "done", None
     except Exception as exc:  # noqa: BLE001  (a failed job is a result with its reason)
         result, status, error = None, "failed", f"{type(exc).__name__}: {exc}"
-    store.finish_job(job_id, status, result, error, time.perf_counter() - t0)
-    store.close()
-    return {"key": job.key, "status": status, "error": error}
+    finally:
+        out.close()
+    return {"key": job.key, "job_id": job_id, "status": status, "error": error, "result": result,
+            "wall_time": time.perf_counter() - t0}
 
 
 def _check_parent(parent_pid: int | None) -> None:
@@ -340,7 +405,7 @@ def _check_parent(parent_pid: int | None) -> None:
         os._exit(3)  # orphaned by a killed main process: stop before writing anything more
 
 
-def _run_walks(job: Job, job_id: int, store: TransferStore, prior: list[dict], parent_pid: int | None) -> dict:
+def _run_walks(job: Job, job_id: int, out: _Sink, prior: list[dict], parent_pid: int | None) -> dict:
     import gymnasium as gym
 
     spec = job.spec
@@ -355,11 +420,11 @@ def _run_walks(job: Job, job_id: int, store: TransferStore, prior: list[dict], p
         _, reward, _, _, info = env.step(np.asarray(action, dtype=np.float32))
         env.close()
         _check_parent(parent_pid)
-        store.add_evaluation(job_id, idx, _row(t.name, action, reward, info, time.perf_counter() - t1))
+        out.write(job_id, idx, _row(t.name, action, reward, info, time.perf_counter() - t1))
     return {"n": len(spec["walks"])}
 
 
-def _run_agent(job: Job, job_id: int, store: TransferStore, prior: list[dict], parent_pid: int | None) -> dict:
+def _run_agent(job: Job, job_id: int, out: _Sink, prior: list[dict], parent_pid: int | None) -> dict:
     import agents
 
     from .runner import ReplayEnv
@@ -368,7 +433,7 @@ def _run_agent(job: Job, job_id: int, store: TransferStore, prior: list[dict], p
     seed = int(spec.get("seed", job.seed))
     tasks = [_task(t) for t in spec["tasks"]]
     base = TaskSetEnv(tasks, spec["mode"], spec.get("criterion", "mean"), env_id=spec["env_id"],
-                      env_kwargs={"strategy": job.strategy, **dict(spec["env_kwargs"])})
+                      alpha=float(spec.get("alpha", CVAR_ALPHA)), env_kwargs={"strategy": job.strategy, **dict(spec["env_kwargs"])})
     kwargs = dict(spec["agent_kwargs"])
     if "x0" in kwargs:
         kwargs["x0"] = np.asarray(kwargs["x0"], dtype=float)
@@ -381,7 +446,7 @@ def _run_agent(job: Job, job_id: int, store: TransferStore, prior: list[dict], p
             return
         _check_parent(parent_pid)
         task = ev.info.get("task_name") if spec["mode"] == "sample" else None
-        store.add_evaluation(job_id, ev.index, _row(task, ev.action, ev.reward, ev.info, ev.eval_time))
+        out.write(job_id, ev.index, _row(task, ev.action, ev.reward, ev.info, ev.eval_time))
 
     result = agents.run(agent, env, budget=int(spec["budget"]), seed=seed, on_error="raise", callback=callback)
     if result.interrupted:
@@ -405,9 +470,15 @@ def _run_agent(job: Job, job_id: int, store: TransferStore, prior: list[dict], p
 
 
 def run_transfer(config: TransferConfig, out: str | os.PathLike[str], *, workers: int | None = None,
-                 progress: bool = True, command: str = "") -> dict[str, Any]:
-    """Run every job of ``config`` not yet done in ``out``'s store (phase 1, then phase 2), in parallel local
-    processes; returns counts and the status ("done" or "incomplete" with the failed jobs)."""
+                 scheduler: Any = None, progress: bool = True, command: str = "") -> dict[str, Any]:
+    """Run every job of ``config`` not yet done in ``out``'s store (phase 1, then phase 2).
+
+    :param workers: local worker processes (default: the CPU count); ignored with ``scheduler``
+    :param scheduler: a Dask scheduler address (``"tcp://host:port"``) or a ``distributed.Client``
+    :return: ``n_jobs_run``, ``failed`` (key, error), ``status`` ("done" or "incomplete"), ``wall_time`` [s]
+    :raises KeyboardInterrupt: SIGINT (or SIGTERM via the CLI): the run is marked ``interrupted``; its
+        unfinished jobs stay pending and resume by replay
+    """
     from .runner import env_spec, git_commit, package_versions
 
     t_start = time.perf_counter()
@@ -418,6 +489,12 @@ def run_transfer(config: TransferConfig, out: str | os.PathLike[str], *, workers
         host=socket.gethostname(), python=platform.python_version())
     failed: list[tuple[str, str]] = []
     n_run = 0
+    run_status = "interrupted"
+
+    def finish(outcome: dict[str, Any]) -> None:
+        store.finish_job(outcome["job_id"], outcome["status"], outcome["result"], outcome["error"],
+                         outcome["wall_time"] or 0.0)
+
     try:
         for phase in (1, 2):
             if phase == 1:
@@ -427,15 +504,15 @@ def run_transfer(config: TransferConfig, out: str | os.PathLike[str], *, workers
                 jobs = phase2_jobs(config, by_key)
             ids = [store.ensure_job(j, run_id) for j in jobs]
             status = {j["job_id"]: j["status"] for j in store.jobs()}
-            todo = [(j, i) for j, i in zip(jobs, ids) if status[i] != "done"]
-            outcomes = _run_pool(todo, str(store.store.path), workers, progress, f"transfer phase {phase}")
+            todo = [(j, i, store.evaluations(i)) for j, i in zip(jobs, ids) if status[i] != "done"]
+            outcomes = _run_jobs(todo, store, workers, scheduler, progress, f"transfer phase {phase}", finish)
             n_run += len(outcomes)
             failed += [(o["key"], o["error"]) for o in outcomes if o["status"] != "done"]
+        run_status = "done" if not failed else "incomplete"
     finally:
-        store.store.finish_run(run_id, "done" if not failed else "incomplete")
+        store.store.finish_run(run_id, run_status)
         store.close()
-    return {"n_jobs_run": n_run, "failed": failed, "status": "done" if not failed else "incomplete",
-            "wall_time": time.perf_counter() - t_start}
+    return {"n_jobs_run": n_run, "failed": failed, "status": run_status, "wall_time": time.perf_counter() - t_start}
 
 
 def _env_spec(env_id: str, spec_of) -> dict[str, Any]:
@@ -448,35 +525,104 @@ def _env_spec(env_id: str, spec_of) -> dict[str, Any]:
     return spec_of(env_id)
 
 
-def _run_pool(todo: Sequence[tuple[Job, int]], db: str, workers: int | None, progress: bool, desc: str) -> list[dict]:
-    from tqdm.auto import tqdm
+def _crashed(job: Job, job_id: int, exc: BaseException) -> dict[str, Any]:
+    """The outcome of a job whose worker raised or died."""
+    return {"key": job.key, "job_id": job_id, "status": "failed", "error": f"{type(exc).__name__}: {exc}",
+            "result": None, "wall_time": None}
 
-    from .runner import warm_worker
+
+def _run_jobs(todo: Sequence[tuple[Job, int, list[dict]]], store: TransferStore, workers: int | None,
+              scheduler: Any, progress: bool, desc: str, finish) -> list[dict]:
+    """Run ``todo`` (job, id, its stored trials) locally or on Dask, the slowest first (a short tail);
+    ``finish(outcome)`` is called in this process as each job ends."""
+    from tqdm.auto import tqdm
 
     if not todo:
         return []
-    n_workers = max(1, min(workers or os.cpu_count() or 1, len(todo)))
-    # the slowest jobs first (most trials), so that the pool's tail is short
-    order = sorted(todo, key=lambda ji: -_trials(ji[0]))
-    outcomes = []
+    order = sorted(todo, key=lambda jip: -_trials(jip[0]))
     bar = tqdm(total=len(order), unit="job", desc=desc, disable=not progress, dynamic_ncols=True)
+    outcomes: list[dict] = []
+
+    def done(outcome: dict[str, Any]) -> None:
+        finish(outcome)
+        outcomes.append(outcome)
+        bar.update(1)
+
+    try:
+        if scheduler is None:
+            _run_local(order, str(store.store.path), workers, done)
+        else:
+            _run_dask(order, store, scheduler, done)
+    finally:
+        bar.close()
+    return outcomes
+
+
+def _run_local(order, db: str, workers: int | None, done) -> None:
+    from .runner import warm_worker
+
+    n_workers = max(1, min(workers or os.cpu_count() or 1, len(order)))
     ctx = multiprocessing.get_context("spawn")
     pool = cf.ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=warm_worker)
     try:
-        futures = {pool.submit(run_job, j, i, db, os.getpid()): j for j, i in order}
+        futures = {pool.submit(run_job, j, i, prior, ("store", db), os.getpid()): (j, i) for j, i, prior in order}
         for fut in cf.as_completed(futures):
             try:
-                outcomes.append(fut.result())
+                outcome = fut.result()
             except Exception as exc:  # noqa: BLE001  (a dead worker)
-                outcomes.append({"key": futures[fut].key, "status": "failed", "error": f"{type(exc).__name__}: {exc}"})
-            bar.update(1)
+                outcome = _crashed(*futures[fut], exc)
+            done(outcome)
     except BaseException:
         pool.shutdown(wait=False, cancel_futures=True)
         raise
-    finally:
-        bar.close()
     pool.shutdown(wait=True)
-    return outcomes
+
+
+def _run_dask(order, store: TransferStore, scheduler: Any, done) -> None:
+    """The jobs as Dask tasks; their trials come back through a ``distributed.Queue`` (this process writes)."""
+    try:
+        from distributed import Client, Queue
+    except ImportError as exc:  # pragma: no cover - the cluster extra
+        raise ImportError('--scheduler needs Dask distributed: pip install "exo_gym[cluster]"') from exc
+    from .runner import warm_worker
+
+    own = not isinstance(scheduler, Client)
+    client = Client(scheduler) if own else scheduler
+    futures: dict = {}
+    try:
+        queue = Queue(f"exo-gym-transfer-{uuid.uuid4().hex}", client=client)
+        client.run(warm_worker)
+        futures = {client.submit(run_job, j, i, prior, ("queue", queue.name), None, pure=False,
+                                 key=f"exo-gym-transfer-{i}-{uuid.uuid4().hex[:8]}"): (j, i) for j, i, prior in order}
+
+        def drain() -> int:
+            items = queue.get(batch=True)
+            for _, row in items:  # ("eval", row): a task the cluster re-ran sends rows already stored, kept once
+                store.add_evaluation(row["job_id"], row["idx"], row, on_duplicate="ignore")
+            return len(items)
+
+        pending = dict(futures)
+        while pending:
+            n = drain()
+            finished = [f for f in pending if f.done()]
+            if finished:
+                drain()  # a task's puts complete before it returns: its rows are all in the queue now
+            for fut in finished:
+                job, job_id = pending.pop(fut)
+                try:
+                    outcome = fut.result()
+                except Exception as exc:  # noqa: BLE001  (the task raised or its worker died)
+                    outcome = _crashed(job, job_id, exc)
+                done(outcome)
+            if not n and not finished:
+                time.sleep(0.2)
+    except BaseException:
+        if futures:  # SIGINT/SIGTERM or a write error: the cluster stops the jobs too
+            client.cancel(list(futures))
+        raise
+    finally:
+        if own:
+            client.close()
 
 
 def _trials(job: Job) -> int:

@@ -19,10 +19,19 @@ def _positive_int(text: str) -> int:
     return n
 
 
+def _tail_fraction(text: str) -> float:
+    x = float(text)
+    if not 0.0 < x <= 1.0:
+        raise ValueError(f"{text!r} is not in (0, 1]")
+    return x
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The transfer track's flags of ``exo-gym bench``."""
     p.add_argument("--suite", default=None, help="transfer track: task suite with a train/held-out split")
     p.add_argument("--adapt-budget", type=arg_type(_positive_int, "adapt budget"), default=None, help="transfer track: trials of each adaptation run")
+    p.add_argument("--cvar-alpha", type=arg_type(_tail_fraction, "cvar alpha"), default=None,
+                   help="transfer track: CVaR's tail fraction of the one-set criterion oneset-cvar (default 0.5)")
 
 
 def config_from_args(args: argparse.Namespace):
@@ -34,7 +43,7 @@ def config_from_args(args: argparse.Namespace):
     name = "quick" if args.quick or args.preset == "quick" else "full"
     base = TRANSFER_PRESETS[name]
     changes = given_flags(args, {**COMMON_FLAGS, "agents": "context_agents", "suite": "suite",
-                                 "adapt_budget": "adapt_budget"})
+                                 "adapt_budget": "adapt_budget", "cvar_alpha": "cvar_alpha"})
     if changes:
         changes["preset"] = f"{name} (modified)"
     return base.replace(**changes)
@@ -45,9 +54,6 @@ def bench_transfer(args: argparse.Namespace) -> int:
 
     from .transfer import run_transfer
 
-    if args.scheduler is not None:
-        print("exo-gym bench: --track transfer runs on local workers only (no --scheduler yet)", file=sys.stderr)
-        return 2
     try:
         config = config_from_args(args)
         unknown = [a for a in config.context_agents if a not in agents.available()]
@@ -58,13 +64,15 @@ def bench_transfer(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"exo-gym bench: {exc}", file=sys.stderr)
         return 2
+    where = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.workers or 'all CPU'} local workers"
     print(f"exo-gym bench --track transfer: suite {config.suite}, strategies {','.join(config.strategies)}, "
           f"{len(config.seeds)} seeds, budget {config.budget}, adaptation {config.adapt_budget}, contextual "
-          f"{','.join(config.context_agents) or '-'} -> {args.out}", flush=True)
+          f"{','.join(config.context_agents) or '-'}, adaptation by {','.join(config.adapt_agents)}, on {where} "
+          f"-> {args.out}", flush=True)
     from .cli import run_guarded  # the exo-gym command tree, already loaded when this runs
 
     summary, status = run_guarded(lambda: run_transfer(
-        config, args.out, workers=args.workers, progress=not args.no_progress,
+        config, args.out, workers=args.workers, scheduler=args.scheduler, progress=not args.no_progress,
         command=shlex.join(["exo-gym", *sys.argv[1:]])))
     if status is not None:
         return status

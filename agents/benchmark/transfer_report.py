@@ -9,8 +9,9 @@ Definitions (every number is read back from the store; nothing is re-run):
   mean and worst are over held-out tasks and seeds. *Trials* counts every walking trial the method took
   while learning (a one-set candidate walks every training task: one trial per task); the zero-shot
   walk on the held-out task is not counted.
-- Adaptation: trials until the best feasible reduction so far reaches 90 % of R* (runs that never do are
-  counted at their budget and marked), and the regret of the best so far against trials.
+- Adaptation (per optimiser, CMA-ES or GP-BO, and start): trials until the best feasible reduction so far
+  reaches 90 % of R* (runs that never do are counted at their budget and marked), and the regret of the
+  best so far against trials.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from .transfer import TransferStore
+from .transfer_tasks import CVAR_ALPHA
 
 __all__ = ["TransferResults", "load_transfer", "write_transfer_report"]
 
@@ -48,7 +50,8 @@ class TransferResults:
     optimum_self: dict[tuple[str, int, str], float]  # the optimum's own best evaluation: its reduction
     matrix: dict[tuple[str, int], dict[tuple[str, str], tuple[float, bool]]]  # (from, to) -> (reduction, feasible)
     methods: dict[tuple[str, str, int], dict[str, Any]]  # (method, strategy, seed) -> per-task walks, trials
-    adapt: dict[tuple[str, str, int, str], np.ndarray]  # (start, strategy, seed, task) -> best-so-far eff. reduction
+    adapt: dict[tuple[str, str, str, int, str], np.ndarray]  # (agent, start, strategy, seed, task) -> best so far
+    cvar_alpha: float = CVAR_ALPHA  # the one-set CVaR's tail fraction
 
     @property
     def strategies(self) -> list[str]:
@@ -71,11 +74,16 @@ class TransferResults:
         return {"mean": float(np.mean(regrets)), "worst": float(np.max(regrets)), "feasible": float(np.mean(feas)),
                 "trials": float(np.mean(trials)), "n": len(regrets)}
 
-    def adapt_summary(self, start: str, strategy: str) -> dict[str, Any]:
+    @property
+    def adapt_runs(self) -> list[tuple[str, str]]:
+        """The (agent, start) pairs of the adaptation runs: agents in order, the cold start first."""
+        return sorted({k[:2] for k in self.adapt}, key=lambda k: (k[0], k[1] != "cold", k[1]))
+
+    def adapt_summary(self, start: str, strategy: str, agent: str = "cmaes") -> dict[str, Any]:
         """Trials to reach 90 % of R* (mean over held-out tasks and seeds; misses count as the budget)."""
         hits, missed = [], 0
-        for (m, s, seed, t), curve in self.adapt.items():
-            if m != start or s != strategy or (s, seed, t) not in self.optimum:
+        for (a, m, s, seed, t), curve in self.adapt.items():
+            if a != agent or m != start or s != strategy or (s, seed, t) not in self.optimum:
                 continue
             target = TARGET * self.optimum[(s, seed, t)]
             reached = np.flatnonzero(curve >= target - 1e-12)
@@ -88,10 +96,10 @@ class TransferResults:
             return {}
         return {"trials": float(np.mean(hits)), "missed": missed, "n": len(hits)}
 
-    def adapt_regret_curve(self, start: str, strategy: str) -> np.ndarray:
+    def adapt_regret_curve(self, start: str, strategy: str, agent: str = "cmaes") -> np.ndarray:
         """(n,) mean regret [points] of the best so far against trials, over held-out tasks and seeds."""
-        curves = [100 * (self.optimum[(s, seed, t)] - c) for (m, s, seed, t), c in self.adapt.items()
-                  if m == start and s == strategy and (s, seed, t) in self.optimum]
+        curves = [100 * (self.optimum[(s, seed, t)] - c) for (a, m, s, seed, t), c in self.adapt.items()
+                  if a == agent and m == start and s == strategy and (s, seed, t) in self.optimum]
         if not curves:
             return np.zeros(0)
         n = min(len(c) for c in curves)
@@ -117,7 +125,8 @@ def load_transfer(directory: str | os.PathLike[str]) -> TransferResults:
 
     train = [t.name for t in suite(config["suite"], "train")]
     held = [t.name for t in suite(config["suite"], "held-out")]
-    res = TransferResults(train, held, {}, {}, {}, defaultdict(dict), {}, {})
+    res = TransferResults(train, held, {}, {}, {}, defaultdict(dict), {}, {},
+                          float(config.get("cvar_alpha", CVAR_ALPHA)))
     for j in jobs:
         if j["status"] != "done":
             continue
@@ -135,7 +144,7 @@ def load_transfer(directory: str | os.PathLike[str]) -> TransferResults:
             entry = res.methods.setdefault((j["method"], s, seed), {"walks": {}, "trials": 0})
             entry["walks"] = {r["task"]: (_eff(r), r["feasible"]) for r in rows}
         elif j["kind"] == "adapt":
-            res.adapt[(j["method"], s, seed, j["task"])] = np.maximum.accumulate([0.0] + [_eff(r) for r in rows])[1:]
+            res.adapt[(j["spec"]["agent"], j["method"], s, seed, j["task"])] = np.maximum.accumulate([0.0] + [_eff(r) for r in rows])[1:]
     for (s, seed), m in res.matrix.items():
         for (a, b), (red, _) in m.items():
             if a == b:
@@ -160,9 +169,11 @@ def write_transfer_report(directory: str | os.PathLike[str], out: str | os.PathL
     directory = source if out is None else Path(out)
     tasks = res.train + res.held_out
     md = ["# Transfer: is one parameter set task-invariant?\n",
-          f"Written {time.strftime('%Y-%m-%d %H:%M:%S')} from `{source / 'results.sqlite'}`. Train tasks: "
-          f"{', '.join(res.train)}; held-out: {', '.join(res.held_out)}. Regret: points of torque reduction below "
-          "the held-out task's own CMA-ES optimum (an infeasible walk counts as 0 % reduction: exoskeleton off).\n"]
+          (f"Written {time.strftime('%Y-%m-%d %H:%M:%S')} from `{source / 'results.sqlite'}`. Train tasks: "
+           f"{', '.join(res.train)}; held-out: {', '.join(res.held_out)}. Regret: points of torque reduction below "
+           "the held-out task's own CMA-ES optimum (an infeasible walk counts as 0 % reduction: exoskeleton off). "
+           "One set for all (`oneset-*`): CMA-ES on the mean, the worst or the CVaR (the mean over the worst "
+           f"{res.cvar_alpha:g} of the training tasks) of the rewards.\n")]
     md.append("## Held-out tasks, zero-shot\n")
     md.append("| strategy | method | regret mean [pts] | regret worst [pts] | feasible share | trials |")
     md.append("|---|---|---|---|---|---|")
@@ -218,22 +229,25 @@ def write_transfer_report(directory: str | os.PathLike[str], out: str | os.PathL
         fig.savefig(directory / png, dpi=110)
         plt.close(fig)
         md.append(f"![transfer matrix, strategy {s}]({png})\n")
-    starts = sorted({k[0] for k in res.adapt}, key=lambda m: (m != "cold", m))
-    if starts:
+    runs = res.adapt_runs
+    if runs:
         md.append("## Adaptation on held-out tasks\n")
-        md.append(f"CMA-ES on each held-out task; trials until the best feasible reduction reaches {TARGET:.0%} of "
-                  "the task's optimum (misses counted at the budget).\n")
-        md.append("| strategy | start | trials to 90 % | missed | regret after 1 trial [pts] | regret at the end [pts] |")
-        md.append("|---|---|---|---|---|---|")
+        md.append(f"Each optimiser on each held-out task from a cold start or a prediction; trials until the best "
+                  f"feasible reduction reaches {TARGET:.0%} of the task's optimum (misses counted at the budget).\n")
+        md.append("| strategy | agent | start | trials to 90 % | missed | regret after 1 trial [pts] | "
+                  "regret at the end [pts] |")
+        md.append("|---|---|---|---|---|---|---|")
         fig, axes = plt.subplots(1, len(res.strategies), figsize=(4.5 * len(res.strategies), 3.5), squeeze=False)
         for ax, s in zip(axes[0], res.strategies):
-            for m in starts:
-                a = res.adapt_summary(m, s)
-                c = res.adapt_regret_curve(m, s)
+            for agent, m in runs:
+                a = res.adapt_summary(m, s, agent)
+                c = res.adapt_regret_curve(m, s, agent)
                 if not a:
                     continue
-                md.append(f"| {s} | {m} | {_fmt(a['trials'])} | {a['missed']}/{a['n']} | {_fmt(c[0])} | {_fmt(c[-1])} |")
-                ax.plot(np.arange(1, len(c) + 1), c, label=m)
+                md.append(f"| {s} | {agent} | {m} | {_fmt(a['trials'])} | {a['missed']}/{a['n']} | {_fmt(c[0])} | "
+                          f"{_fmt(c[-1])} |")
+                ax.plot(np.arange(1, len(c) + 1), c, label=f"{agent} from {m}",
+                        linestyle="-" if agent == "cmaes" else "--")
             ax.set_title(f"strategy {s}")
             ax.set_xlabel("trials on the held-out task")
             ax.set_ylabel("regret [points]")

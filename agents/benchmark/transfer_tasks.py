@@ -5,7 +5,7 @@ fixed train / held-out split, each task selected by ``gym.make(..., task=name)``
 :data:`LOCAL_SUITES`.
 
 :class:`TaskSetEnv` is one env over several tasks: ``mode="all"`` walks one action on every task (one
-"episode" of an optimiser that wants one set for all; its reward is the mean or the worst task's),
+"episode" of an optimiser that wants one set for all; its reward is the mean, the worst case or the CVaR over the tasks),
 ``mode="sample"`` walks one task per episode, drawn uniformly by ``reset`` (the contextual agents'
 env: the observation is the task's).
 """
@@ -20,7 +20,7 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
-__all__ = ["LOCAL_SUITES", "SPLITS", "TaskSetEnv", "TaskSpec", "register_suite", "suite", "suite_names"]
+__all__ = ["CRITERIA", "CVAR_ALPHA", "LOCAL_SUITES", "SPLITS", "TaskSetEnv", "TaskSpec", "register_suite", "suite", "suite_names"]
 
 SPLITS = ("train", "held-out")
 
@@ -104,14 +104,37 @@ def suite(name: str, split: str) -> list[TaskSpec]:
     return list(LOCAL_SUITES[name][SPLITS.index(split)])
 
 
-def aggregate(rewards: Sequence[float], criterion: str) -> float:
-    """The set-for-all objective of per-task rewards: "mean" or "worst" (CVaR at the worst task)."""
-    r = np.asarray(rewards, dtype=float)
+#: The set-for-all objectives of :func:`aggregate`.
+CRITERIA = ("mean", "worst", "cvar")
+#: CVaR's default tail fraction: the mean reward over the worst half of the tasks.
+CVAR_ALPHA = 0.5
+
+
+def aggregate(rewards: Sequence[float], criterion: str, alpha: float = CVAR_ALPHA) -> float:
+    """The set-for-all objective of per-task rewards (higher is better), all tasks weighted equally.
+
+    "mean": their mean; "worst": their minimum; "cvar": the conditional value at risk of the lower tail,
+    the mean over the worst ``alpha`` fraction of the tasks (``alpha n`` tasks; a fractional last task is
+    weighted by the fraction), so ``alpha = 1`` is the mean and ``alpha -> 0`` the worst case.
+
+    :param rewards: (n,) one reward per task, n >= 1
+    :param alpha: CVaR's tail fraction in (0, 1] (used by "cvar" only)
+    :raises ValueError: unknown criterion, no rewards, or ``alpha`` outside (0, 1]
+    """
+    if criterion not in CRITERIA:
+        raise ValueError(f"criterion must be one of {CRITERIA}, got {criterion!r}")
+    if not (isinstance(alpha, (int, float)) and 0.0 < float(alpha) <= 1.0):
+        raise ValueError(f"alpha (CVaR's tail fraction) must be in (0, 1], got {alpha!r}")
+    r = np.sort(np.asarray(rewards, dtype=float).reshape(-1))
+    if r.size == 0:
+        raise ValueError("rewards must hold at least one task's reward")
     if criterion == "mean":
         return float(r.mean())
     if criterion == "worst":
-        return float(r.min())
-    raise ValueError(f"criterion must be 'mean' or 'worst', got {criterion!r}")
+        return float(r[0])
+    k = float(alpha) * r.size  # tasks in the tail
+    weights = np.clip(k - np.arange(r.size), 0.0, 1.0)  # 1 for the floor(k) worst, the fraction for the next
+    return float(weights @ r / k)
 
 
 class TaskSetEnv(gym.Env):
@@ -124,22 +147,23 @@ class TaskSetEnv(gym.Env):
         mean reduction (an infeasible task counts 0: the user switches the exoskeleton off);
         "sample": ``reset`` draws a task uniformly from ``np_random`` and ``step`` walks it
         (``info["task_name"]`` names it)
-    :param criterion: "mean" or "worst" (mode "all")
+    :param criterion: "mean", "worst" or "cvar" (mode "all"; see :func:`aggregate`)
+    :param alpha: CVaR's tail fraction (criterion "cvar")
     :param env_id: the env's id; ``env_kwargs`` are passed to every task's env
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "autoreset_mode": gym.vector.AutoresetMode.SAME_STEP}
 
     def __init__(self, tasks: Sequence[TaskSpec], mode: str, criterion: str = "mean", *, env_id: str,
-                 env_kwargs: Mapping[str, Any] | None = None,
+                 alpha: float = CVAR_ALPHA, env_kwargs: Mapping[str, Any] | None = None,
                  make: Callable[..., gym.Env] = gym.make) -> None:
         if mode not in ("all", "sample"):
             raise ValueError(f"mode must be 'all' or 'sample', got {mode!r}")
-        aggregate([0.0], criterion)  # validates the criterion
+        aggregate([0.0], criterion, alpha)  # validates the criterion and alpha
         self.tasks = list(tasks)
         if not self.tasks:
             raise ValueError("TaskSetEnv needs at least one task")
-        self.mode, self.criterion = mode, criterion
+        self.mode, self.criterion, self.alpha = mode, criterion, float(alpha)
         self.envs = [make(env_id, **dict(env_kwargs or {}), **dict(t.env_kwargs)) for t in self.tasks]
         self.action_space = self.envs[0].action_space
         self.observation_space = self.envs[0].observation_space
@@ -187,7 +211,7 @@ class TaskSetEnv(gym.Env):
             "params": first.get("params", {}),
         }
         obs = self.envs[self.current].reset()[0]
-        return obs, aggregate(rewards, self.criterion), True, False, info
+        return obs, aggregate(rewards, self.criterion, self.alpha), True, False, info
 
     def obs_of(self, i: int) -> np.ndarray:
         """Task ``i``'s observation (constant for a task)."""
