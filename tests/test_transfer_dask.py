@@ -1,0 +1,59 @@
+"""The transfer track on Dask distributed (a LocalCluster of 2 worker processes on loopback), on the toy env."""
+
+from __future__ import annotations
+
+import sqlite3
+
+import pytest
+
+from agents.benchmark.transfer import TransferConfig, TransferStore, run_transfer
+from agents.benchmark.transfer_report import load_transfer
+from agents.benchmark.transfer_tasks import TaskSpec, register_suite
+
+distributed = pytest.importorskip("distributed")
+
+TOY = "tests.toy_env:exo_gym_test/Toy-v0"
+register_suite("toy-dask", [TaskSpec(f"t{v}", {"task": v}) for v in (-0.5, 0.5)], [TaskSpec("t0.0", {"task": 0.0})],
+               overwrite=True)
+CONFIG = TransferConfig(suite="toy-dask", strategies=("3",), seeds=(0,), budget=6, adapt_budget=6, context_agents=(),
+                        criteria=("mean", "cvar"), env_id=TOY)
+
+
+def _rows(out) -> dict[tuple[str, int], tuple]:
+    """Every stored trial: (job key, idx) -> (task, action, reward, feasible, trials)."""
+    store = TransferStore(out, create=False, read_only=True)
+    try:
+        return {(j["key"], r["idx"]): (r["task"], r["action"], r["reward"], r["feasible"], r["trials"])
+                for j in store.jobs() for r in store.evaluations(j["job_id"])}
+    finally:
+        store.close()
+
+
+@pytest.mark.slow
+def test_transfer_on_local_cluster_matches_local_workers_and_resumes(tmp_path):
+    local = run_transfer(CONFIG, tmp_path / "local", workers=2, progress=False)
+    assert local["status"] == "done", local["failed"]
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        out = tmp_path / "dask"
+        summary = run_transfer(CONFIG, out, scheduler=client, progress=False)
+        assert summary["status"] == "done", summary["failed"]
+        assert summary["n_jobs_run"] == local["n_jobs_run"]
+        # every trial came back through the queue once, and the seeded jobs found what the local run found
+        first = _rows(out)
+        assert first == _rows(tmp_path / "local")
+        n_oneset = sum(1 for key, _ in first if key == "oneset|s3|seed0|cvar")
+        assert n_oneset == 6
+        a, b = load_transfer(tmp_path / "local"), load_transfer(out)
+        assert a.optimum == b.optimum and a.matrix == b.matrix and a.adapt.keys() == b.adapt.keys()
+
+        # a client killed after 3 trials of one job: the next run replays them on the cluster and walks the rest
+        con = sqlite3.connect(out / "results.sqlite")
+        (job_id,) = con.execute("SELECT job_id FROM transfer_jobs WHERE key = 'oneset|s3|seed0|cvar'").fetchone()
+        con.execute("DELETE FROM transfer_evaluations WHERE job_id = ? AND idx >= 3", (job_id,))
+        con.execute("UPDATE transfer_jobs SET status = 'pending', result = NULL WHERE job_id = ?", (job_id,))
+        con.commit()
+        con.close()
+        again = run_transfer(CONFIG, out, scheduler=client, progress=False)
+        assert again["status"] == "done" and again["n_jobs_run"] == 1
+    assert _rows(out) == first
