@@ -206,6 +206,17 @@ def test_report_writes_markdown_and_figures(quick_dir):
     assert "| 3 | oneset-mean |" in text and "Transfer matrix" in text
     assert (quick_dir / "transfer_matrix_s3.png").stat().st_size > 0
     assert (quick_dir / "transfer_adapt.png").stat().st_size > 0
+    # the time table: every job once, with its trials and its stored wall time
+    res = load_transfer(quick_dir)
+    store = TransferStore(quick_dir, create=False)
+    jobs = store.jobs()
+    store.close()
+    n_jobs, n_trials, wall = res.times[("3", "per-task optimum (cmaes)")]
+    optima = [j for j in jobs if j["kind"] == "optimum"]
+    assert (n_jobs, n_trials) == (len(TRAIN + HELD), 12 * len(TRAIN + HELD))
+    assert wall == pytest.approx(sum(j["wall_time"] for j in optima)) and wall > 0
+    assert sum(v[0] for v in res.times.values()) == len(jobs)
+    assert "| 3 | adaptation (bo-optuna) |" in text
 
 
 @pytest.mark.slow
@@ -279,7 +290,29 @@ def test_cli_flags_build_the_config():
     assert (c.suite, c.strategies, c.context_agents, c.budget, c.seeds) == ("today", ("3", "5", "6"), ("ppo", "cbo"),
                                                                             30, (0, 1))
     quick = config_from_args(build_parser().parse_args(["bench", "--track", "transfer", "--quick", "--out", "x"]))
-    assert quick.preset == "quick" and quick.suite == "slopes-quick"
+    assert quick.preset == "quick" and quick.suite == "slopes-quick" and quick.cvar_alpha == 0.5
+    alpha = config_from_args(build_parser().parse_args(["bench", "--track", "transfer", "--quick", "--cvar-alpha",
+                                                        "0.25", "--out", "x"]))
+    assert alpha.cvar_alpha == 0.25 and alpha.preset == "quick (modified)"
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["bench", "--track", "transfer", "--cvar-alpha", "1.5", "--out", "x"])
+
+
+def test_cli_passes_the_scheduler_to_the_transfer_track(monkeypatch, tmp_path, capsys):
+    from agents.benchmark import transfer
+    from agents.benchmark.cli import main
+
+    seen = {}
+
+    def fake_run(config, out, **kw):
+        seen.update(kw, config=config)
+        return {"n_jobs_run": 0, "failed": [], "status": "done", "wall_time": 0.0}
+
+    monkeypatch.setattr(transfer, "run_transfer", fake_run)
+    assert main(["bench", "--track", "transfer", "--quick", "--scheduler", "tcp://127.0.0.1:1", "--out",
+                 str(tmp_path)]) == 0
+    assert seen["scheduler"] == "tcp://127.0.0.1:1" and seen["config"].preset == "quick"
+    assert "Dask scheduler tcp://127.0.0.1:1" in capsys.readouterr().out
 
 
 @pytest.mark.slow

@@ -9,13 +9,17 @@ Definitions (every number is read back from the store; nothing is re-run):
   mean and worst are over held-out tasks and seeds. *Trials* counts every walking trial the method took
   while learning (a one-set candidate walks every training task: one trial per task); the zero-shot
   walk on the held-out task is not counted.
-- Adaptation (per optimiser, CMA-ES or GP-BO, and start): trials until the best feasible reduction so far
-  reaches 90 % of R* (runs that never do are counted at their budget and marked), and the regret of the
-  best so far against trials.
+- Adaptation (per optimiser, CMA-ES or GP-BO, and start): the best so far is the best effective reduction
+  of the trials so far or 0 (the exoskeleton off, always at hand), so a prediction worse than passive
+  costs R* here but more in the zero-shot table; trials until it reaches 90 % of R* (runs that never do
+  are counted at their budget and marked), and its regret against trials.
+- Time: per job kind, the jobs' summed wall time [s] and its share per trial (the full preset's cost is
+  estimated from it).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from collections import defaultdict
@@ -52,6 +56,7 @@ class TransferResults:
     methods: dict[tuple[str, str, int], dict[str, Any]]  # (method, strategy, seed) -> per-task walks, trials
     adapt: dict[tuple[str, str, str, int, str], np.ndarray]  # (agent, start, strategy, seed, task) -> best so far
     cvar_alpha: float = CVAR_ALPHA  # the one-set CVaR's tail fraction
+    times: dict[tuple[str, str], list[float]] = dataclasses.field(default_factory=dict)  # (strategy, job) -> [jobs, trials, wall s]
 
     @property
     def strategies(self) -> list[str]:
@@ -131,6 +136,10 @@ def load_transfer(directory: str | os.PathLike[str]) -> TransferResults:
         if j["status"] != "done":
             continue
         rows, s, seed = evals[j["job_id"]], j["strategy"], int(j["seed"])
+        label = {"optimum": "per-task optimum (cmaes)", "oneset": "one set (cmaes)", "eval": "walks (matrix, held-out)",
+                 "context": f"contextual ({j['method']})"}.get(j["kind"], f"adaptation ({j['spec'].get('agent')})")
+        t = res.times.setdefault((s, label), [0, 0, 0.0])
+        t[0], t[1], t[2] = t[0] + 1, t[1] + sum(r["trials"] for r in rows), t[2] + (j["wall_time"] or 0.0)
         if j["kind"] == "optimum":
             res.optimum[(s, seed, j["task"])] = max([0.0] + [_eff(r) for r in rows])
             res.optimum_trials[(s, seed, j["task"])] = sum(r["trials"] for r in rows)
@@ -232,8 +241,9 @@ def write_transfer_report(directory: str | os.PathLike[str], out: str | os.PathL
     runs = res.adapt_runs
     if runs:
         md.append("## Adaptation on held-out tasks\n")
-        md.append(f"Each optimiser on each held-out task from a cold start or a prediction; trials until the best "
-                  f"feasible reduction reaches {TARGET:.0%} of the task's optimum (misses counted at the budget).\n")
+        md.append(f"Each optimiser on each held-out task from a cold start or a prediction; trials until the best so far "
+                  f"(best feasible reduction, or 0 % with the exoskeleton off) reaches {TARGET:.0%} of the task's "
+                  "optimum (misses counted at the budget).\n")
         md.append("| strategy | agent | start | trials to 90 % | missed | regret after 1 trial [pts] | "
                   "regret at the end [pts] |")
         md.append("|---|---|---|---|---|---|---|")
@@ -256,6 +266,13 @@ def write_transfer_report(directory: str | os.PathLike[str], out: str | os.PathL
         fig.savefig(directory / "transfer_adapt.png", dpi=110)
         plt.close(fig)
         md.append("\n![regret against trials](transfer_adapt.png)\n")
+    md.append("## Time\n")
+    md.append("Summed wall time of the finished jobs (each in one worker process; a job resumed after a kill counts "
+              "both parts).\n")
+    md.append("| strategy | job | jobs | trials | wall [s] | s per trial |")
+    md.append("|---|---|---|---|---|---|")
+    for (s, label), (n_jobs, n_trials, wall) in sorted(res.times.items()):
+        md.append(f"| {s} | {label} | {n_jobs} | {n_trials} | {_fmt(wall)} | {_fmt(wall / max(n_trials, 1), 3)} |")
     path = directory / "transfer.md"
     path.write_text("\n".join(md) + "\n")
     return path
