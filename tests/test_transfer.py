@@ -267,6 +267,22 @@ def test_store_refuses_other_settings(quick_dir, tmp_path):
         run_transfer(_config(budget=13), out, workers=1, progress=False)
 
 
+@pytest.mark.slow
+def test_an_interrupt_marks_the_run_interrupted_and_leaves_its_jobs_to_resume(tmp_path):
+    from agents.benchmark.store import Store
+
+    config = _config(context_agents=(), criteria=("mean",), env_kwargs={"interrupt_at": 3})  # Ctrl-C at trial 4
+    with pytest.raises(KeyboardInterrupt):
+        run_transfer(config, tmp_path, workers=1, progress=False)
+    with Store(tmp_path, create=False, read_only=True) as s:
+        assert [r["status"] for r in s.runs()] == ["interrupted"]
+    store = TransferStore(tmp_path, create=False, read_only=True)
+    jobs = store.jobs()
+    assert jobs and all(j["status"] == "pending" for j in jobs)  # none marked failed or done
+    assert all(len(store.evaluations(j["job_id"])) <= 3 for j in jobs)
+    store.close()
+
+
 def test_config_bad_input():
     with pytest.raises(ValueError, match="budget"):
         _config(budget=1)

@@ -477,7 +477,7 @@ def run_transfer(config: TransferConfig, out: str | os.PathLike[str], *, workers
     :param scheduler: a Dask scheduler address (``"tcp://host:port"``) or a ``distributed.Client``
     :return: ``n_jobs_run``, ``failed`` (key, error), ``status`` ("done" or "incomplete"), ``wall_time`` [s]
     :raises KeyboardInterrupt: SIGINT (or SIGTERM via the CLI): the run is marked ``interrupted``; its
-        unfinished jobs stay pending and resume by replay
+        unfinished jobs stay pending and resume by replay (another error marks it ``failed``)
     """
     from .runner import env_spec, git_commit, package_versions
 
@@ -489,7 +489,7 @@ def run_transfer(config: TransferConfig, out: str | os.PathLike[str], *, workers
         host=socket.gethostname(), python=platform.python_version())
     failed: list[tuple[str, str]] = []
     n_run = 0
-    run_status = "interrupted"
+    run_status = "failed"  # an error (store, settings) stops the run; an interrupt marks it below
 
     def finish(outcome: dict[str, Any]) -> None:
         store.finish_job(outcome["job_id"], outcome["status"], outcome["result"], outcome["error"],
@@ -509,6 +509,9 @@ def run_transfer(config: TransferConfig, out: str | os.PathLike[str], *, workers
             n_run += len(outcomes)
             failed += [(o["key"], o["error"]) for o in outcomes if o["status"] != "done"]
         run_status = "done" if not failed else "incomplete"
+    except KeyboardInterrupt:
+        run_status = "interrupted"
+        raise
     finally:
         store.store.finish_run(run_id, run_status)
         store.close()
@@ -563,6 +566,7 @@ def _run_local(order, db: str, workers: int | None, done) -> None:
 
     n_workers = max(1, min(workers or os.cpu_count() or 1, len(order)))
     ctx = multiprocessing.get_context("spawn")
+    before = set(multiprocessing.active_children())
     pool = cf.ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=warm_worker)
     try:
         futures = {pool.submit(run_job, j, i, prior, ("store", db), os.getpid()): (j, i) for j, i, prior in order}
@@ -573,7 +577,14 @@ def _run_local(order, db: str, workers: int | None, done) -> None:
                 outcome = _crashed(*futures[fut], exc)
             done(outcome)
     except BaseException:
+        # SIGINT/SIGTERM: cancel what has not started and stop the running jobs now (a worker killed
+        # mid-transaction leaves no partial row: SQLite rolls it back)
         pool.shutdown(wait=False, cancel_futures=True)
+        workers_now = [p for p in multiprocessing.active_children() if p not in before]
+        for proc in workers_now:
+            proc.terminate()
+        for proc in workers_now:
+            proc.join(5)
         raise
     pool.shutdown(wait=True)
 
