@@ -177,3 +177,130 @@ def test_warm_start_commit_without_env_hook_warns():
         res = agents.run(agents.make("bo", algorithm2=True, n_initial_points=3, acq_optimizer="sampling"), env,
                          budget=4, seed=0)
     assert res.completed and res.warm_start_commits == ()
+
+
+# -- the callback and sink protocol (agents.RunCallback, agents.TrialSink) ----------------------------------
+
+
+class SlowTell(agents.Agent):
+    """Random actions in batches of 3; each tell sleeps ``pause`` seconds (an agent with a known own time)."""
+
+    name = "slow-tell"
+
+    def __init__(self, pause: float, **kw):
+        super().__init__(**kw)
+        self.pause = pause
+
+    @property
+    def batch_size(self) -> int:
+        return 3
+
+    def _setup(self, batch_size):
+        self.gen = self._rng()
+        self.told = 0
+
+    def _ask(self, n, obs):
+        return list(self.gen.uniform(-1, 1, (n, self.dim)))
+
+    def _tell(self, actions, rewards, infos):
+        import time
+
+        time.sleep(self.pause)
+        self.told += len(actions)
+
+    def _recommend(self):
+        return np.zeros(self.dim)
+
+
+def test_a_callback_that_returns_true_stops_the_run_and_the_evaluations_done_are_told():
+    class StopAtFifth(agents.RunCallback):
+        def __init__(self):
+            self.seen, self.ended = [], []
+
+        def on_evaluation(self, ev):
+            self.seen.append(ev.index)
+            return ev.index == 4  # mid-batch (batches of 3: the 5th evaluation is the 2nd of batch 1)
+
+        def on_end(self, result):
+            self.ended.append(result)
+
+    cb = StopAtFifth()
+    agent = SlowTell(pause=0.0)
+    res = agents.run(agent, gym.make(TOY_ID), budget=12, seed=0, callback=cb)
+    assert res.stopped and not res.interrupted and res.error is None and not res.completed
+    assert res.n_evaluations == 5 and cb.seen == [0, 1, 2, 3, 4]  # the rest of batch 1 is not evaluated
+    assert agent.told == 5 and res.recommendation is not None  # told what was done, then recommended
+    assert cb.ended == [res]
+    # a plain callable keeps its old meaning: called with each evaluation, its return value ignored
+    seen = []
+    res = agents.run(SlowTell(pause=0.0), gym.make(TOY_ID), budget=6, seed=0, callback=lambda ev: seen.append(ev) or True)
+    assert res.completed and not res.stopped and [e.index for e in seen] == list(range(6))
+
+
+def test_on_tell_sees_the_agents_time_and_can_stop():
+    pause = 0.05
+
+    class Tells(agents.RunCallback):
+        def __init__(self):
+            self.calls = []
+
+        def on_tell(self, evaluations, seconds):
+            self.calls.append(([e.index for e in evaluations], seconds, [e.agent_time for e in evaluations]))
+            return len(self.calls) == 2
+
+    cb = Tells()
+    res = agents.run(SlowTell(pause=pause), gym.make(TOY_ID), budget=12, seed=0, callback=[cb])
+    assert res.stopped and res.n_evaluations == 6
+    assert [c[0] for c in cb.calls] == [[0, 1, 2], [3, 4, 5]]
+    for indices, seconds, agent_times in cb.calls:
+        assert pause <= seconds < pause + 0.5  # the tell's wall time, the sleep included
+        # each told evaluation's agent time includes its equal share of the tell, also in the result
+        assert all(t >= seconds / 3 for t in agent_times)
+        assert [res.history[i].agent_time for i in indices] == agent_times
+    assert res.agent_time >= 2 * pause
+
+
+def test_a_custom_sink_gets_every_evaluation_then_the_tell_time():
+    class ListSink:
+        def __init__(self):
+            self.rows, self.times, self.log = {}, {}, []
+
+        def write(self, ev):
+            self.rows[ev.index] = ev.reward
+            self.log.append(("write", ev.index))
+
+        def add_agent_time(self, evaluations, seconds):
+            for e in evaluations:
+                self.times[e.index] = self.times.get(e.index, 0.0) + seconds / len(evaluations)
+            self.log.append(("tell", tuple(e.index for e in evaluations)))
+
+    sink = ListSink()
+    assert isinstance(sink, agents.TrialSink)
+    res = agents.run(SlowTell(pause=0.01), gym.make(TOY_ID), budget=7, seed=1, sink=sink)
+    assert res.completed and sink.rows == {e.index: e.reward for e in res.history}
+    assert sink.log[:4] == [("write", 0), ("write", 1), ("write", 2), ("tell", (0, 1, 2))]
+    assert sink.log[-2:] == [("write", 6), ("tell", (6,))]  # the last batch is cut to the budget
+    assert all(sink.times[i] >= 0.01 / 3 for i in range(6)) and sink.times[6] >= 0.01
+    # the sink writes before the callbacks see the evaluation, so a stop keeps the stopping evaluation stored
+    sink2 = ListSink()
+    res = agents.run(SlowTell(pause=0.0), gym.make(TOY_ID), budget=9, seed=1, sink=sink2,
+                     callback=type("Stop", (agents.RunCallback,), {"on_evaluation": lambda self, ev: ev.index == 1})())
+    assert res.stopped and sorted(sink2.rows) == [0, 1]
+
+
+def test_bad_callbacks_and_sinks_are_type_errors():
+    env = gym.make(TOY_ID)
+    with pytest.raises(TypeError, match="callback"):
+        agents.run(agents.make("random"), env, budget=2, callback=3)
+    with pytest.raises(TypeError, match="callback"):
+        agents.run(agents.make("random"), env, budget=2, callback=[print, "x"])
+    with pytest.raises(TypeError, match="sink"):
+        agents.run(agents.make("random"), env, budget=2, sink=object())
+
+
+def test_the_runner_class_runs_like_run():
+    env = gym.make(TOY_ID)
+    a = agents.Runner(agents.make("cmaes", popsize=4), env, budget=8, seed=3).run()
+    b = agents.run(agents.make("cmaes", popsize=4), env, budget=8, seed=3)
+    np.testing.assert_array_equal(a.rewards, b.rewards)
+    assert a.completed and not a.stopped

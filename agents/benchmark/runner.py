@@ -17,9 +17,10 @@ resumed trials draw other noise than an uninterrupted run would.
 **Parallel model.** Cells are independent tasks of an existing engine, nothing home-made:
 ``concurrent.futures.ProcessPoolExecutor`` (spawn context, each worker loads the numba cache once)
 by default, or ``distributed.Client(scheduler)`` for a Dask cluster. Local workers write to the
-SQLite file themselves (WAL mode, one short transaction per evaluation) and exit if the main process
-dies; Dask workers may be on other machines, so they send each row through a ``distributed.Queue`` to
-the client, which is the only writer. The client reads the stored rows of a cell and ships them with
+SQLite file themselves (WAL mode, one short transaction per evaluation) through the runner's sink
+protocol (:class:`agents.TrialSink`) and die (SIGTERM) as soon as the main process dies; Dask workers may
+be on other machines, so they send each row through a ``distributed.Queue`` to the client, which is the
+only writer. The client reads the stored rows of a cell and ships them with
 the task, so the workers never need the file.
 """
 
@@ -30,9 +31,11 @@ import math
 import multiprocessing
 import os
 import platform
+import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 import traceback
 import uuid
@@ -108,30 +111,42 @@ class ReplayEnv(gym.Wrapper):
 
 
 class _StoreSink:
-    def __init__(self, path: str) -> None:
+    """The cell's rows in the SQLite file (a :class:`agents.TrialSink`); replayed evaluations are stored already."""
+
+    def __init__(self, path: str, row: Callable[[Any], dict[str, Any]], cell_id: int, n_prior: int) -> None:
         self.store = Store(path, create=False)
+        self.row, self.cell_id, self.n_prior = row, cell_id, n_prior
 
-    def write(self, row: dict[str, Any]) -> None:
-        self.store.add_evaluation(row)
+    def write(self, evaluation: Any) -> None:
+        if evaluation.index >= self.n_prior:
+            self.store.add_evaluation(self.row(evaluation))
 
-    def add_agent_time(self, cell_id: int, indices: list[int], each: float) -> None:
-        self.store.add_agent_time(cell_id, indices, each)
+    def add_agent_time(self, evaluations: Sequence[Any], seconds: float) -> None:
+        live = [e.index for e in evaluations if e.index >= self.n_prior]
+        if live and seconds > 0:
+            self.store.add_agent_time(self.cell_id, live, seconds / len(evaluations))
 
     def close(self) -> None:
         self.store.close()
 
 
 class _QueueSink:
-    def __init__(self, name: str) -> None:
+    """The cell's rows sent through a Dask queue to the client, the store's only writer (a :class:`agents.TrialSink`)."""
+
+    def __init__(self, name: str, row: Callable[[Any], dict[str, Any]], cell_id: int, n_prior: int) -> None:
         from distributed import Queue
 
         self.queue = Queue(name)
+        self.row, self.cell_id, self.n_prior = row, cell_id, n_prior
 
-    def write(self, row: dict[str, Any]) -> None:
-        self.queue.put(("eval", row))
+    def write(self, evaluation: Any) -> None:
+        if evaluation.index >= self.n_prior:
+            self.queue.put(("eval", self.row(evaluation)))
 
-    def add_agent_time(self, cell_id: int, indices: list[int], each: float) -> None:
-        self.queue.put(("time", cell_id, indices, each))
+    def add_agent_time(self, evaluations: Sequence[Any], seconds: float) -> None:
+        live = [e.index for e in evaluations if e.index >= self.n_prior]
+        if live and seconds > 0:
+            self.queue.put(("time", self.cell_id, live, seconds / len(evaluations)))
 
     def close(self) -> None:
         pass
@@ -143,61 +158,36 @@ def run_cell(
     run_id: int,
     prior: Sequence[Mapping[str, Any]],
     sink: tuple[str, str],
-    parent_pid: int | None = None,
 ) -> dict[str, Any]:
     """Run (or finish) one cell; every new evaluation goes to ``sink`` as it ends.
 
     :param prior: the cell's stored rows, replayed before anything is simulated
     :param sink: ``("store", path)`` (write to the SQLite file) or ``("queue", name)`` (a Dask queue)
-    :param parent_pid: the process that must stay alive (a local worker exits when it is orphaned)
     :return: the outcome (status, error, provenance, counts and times)
     """
     import agents
     import exo_gym  # noqa: F401  (registers the env ids)
 
     t0 = time.perf_counter()
-    out = _make_sink(sink)
     prior = sorted(prior, key=lambda r: r["idx"])[: spec.budget]
     if [r["idx"] for r in prior] != list(range(len(prior))):
         raise RuntimeError(f"{spec.label}: the stored evaluations are not 0..{len(prior) - 1} (a gap): cannot replay")
     n_prior = len(prior)
     if n_prior and spec.env_kwargs.get("warm_start"):
         raise RuntimeError(f"{spec.label}: an env with warm_start=True cannot be resumed mid-way (start state not stored)")
-    env = ReplayEnv(gym.make(spec.env_id, strategy=spec.strategy, **dict(spec.env_kwargs)), prior)
     agent = agents.make(spec.agent.partition("@")[0], **dict(spec.agent_kwargs))  # "cmaes@60s": a labelled cmaes
-    n_told = 0
-    tell = agent.tell
-
-    def timed_tell(actions, rewards, infos=None):
-        nonlocal n_told
-        t = time.perf_counter()
-        tell(actions, rewards, infos)
-        dt = time.perf_counter() - t
-        indices = list(range(n_told, n_told + len(actions)))
-        n_told += len(actions)
-        if agent.warm_start_commit and indices and indices[-1] < n_prior:
-            raise RuntimeError(
-                f"{spec.label}: the agent moves the warm start (Algorithm 1/2) during the replayed evaluations; the "
-                "env's start state is not stored, so this cell cannot be resumed mid-way"
-            )
-        live = [i for i in indices if i >= n_prior]
-        if live and dt > 0:
-            out.add_agent_time(cell_id, live, dt / len(indices))
-
-    agent.tell = timed_tell  # the runner calls agent.tell: time it per batch and store it per row
-
-    def callback(ev) -> None:
-        if ev.index < n_prior:
-            return
-        if parent_pid is not None and os.getppid() != parent_pid:
-            os._exit(3)  # orphaned by a killed main process: stop before writing anything more
-        out.write(evaluation_row(spec, cell_id, run_id, ev, agent.version))
-
+    if n_prior and agent.warm_start_commit:
+        raise RuntimeError(
+            f"{spec.label}: the agent moves the warm start (Algorithm 1/2) during the replayed evaluations; the "
+            "env's start state is not stored, so this cell cannot be resumed mid-way"
+        )
+    out = _make_sink(sink, lambda ev: evaluation_row(spec, cell_id, run_id, ev, agent.version), cell_id, n_prior)
+    env = ReplayEnv(gym.make(spec.env_id, strategy=spec.strategy, **dict(spec.env_kwargs)), prior)
     try:
-        result = agents.run(agent, env, budget=spec.budget, seed=spec.seed, on_error="warn", callback=callback)
+        result = agents.run(agent, env, budget=spec.budget, seed=spec.seed, on_error="warn", sink=out)
     finally:
         env.close()
-    out.close()
+        out.close()
     if result.error is not None:
         status, error = "failed", f"{result.error.source} {result.error.stage}: {result.error.type}: {result.error.message}"
     elif result.interrupted:
@@ -252,22 +242,38 @@ def evaluation_row(spec: CellSpec, cell_id: int, run_id: int, ev: Any, agent_ver
     }
 
 
-def _make_sink(sink: tuple[str, str]) -> _StoreSink | _QueueSink:
+def _make_sink(sink: tuple[str, str], row: Callable[[Any], dict[str, Any]], cell_id: int,
+               n_prior: int) -> _StoreSink | _QueueSink:
     kind, where = sink
     if kind == "store":
-        return _StoreSink(where)
+        return _StoreSink(where, row, cell_id, n_prior)
     if kind == "queue":
-        return _QueueSink(where)
+        return _QueueSink(where, row, cell_id, n_prior)
     raise ValueError(f"unknown sink {sink!r}")
 
 
-def warm_worker() -> None:
-    """Load the compiled simulator (numba cache) and the passive gait once per worker process."""
+def warm_worker(parent_pid: int | None = None) -> None:
+    """A worker process's start: load the compiled simulator (numba cache) and the passive gait once.
+
+    :param parent_pid: the process that must stay alive: the worker then dies on SIGTERM (the default action,
+        set explicitly), and a watcher thread sends it SIGTERM once it is orphaned (the main process was killed),
+        so it writes nothing more; a kill mid-transaction leaves no partial row (SQLite rolls it back)
+    """
+    if parent_pid is not None:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        threading.Thread(target=_die_when_orphaned, args=(parent_pid,), name="exo-gym-orphan-watch",
+                         daemon=True).start()
     from exo_gym.strategies import get_strategy
     from exo_gym.trial import evaluate
 
     s = get_strategy(3)
     evaluate(s, s.default, n_steps=1, stability=False)
+
+
+def _die_when_orphaned(parent_pid: int, period: float = 0.1) -> None:
+    while os.getppid() == parent_pid:
+        time.sleep(period)
+    os.kill(os.getpid(), signal.SIGTERM)
 
 
 # -- the driver -------------------------------------------------------------------------------------------
@@ -408,10 +414,11 @@ def _run_local(todo, store: Store, run_id: int, workers: int | None, cell_ids, b
     ctx = multiprocessing.get_context("spawn")
     outcomes = []
     before = set(multiprocessing.active_children())
-    pool = cf.ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=warm_worker)
+    pool = cf.ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=warm_worker,
+                                  initargs=(os.getpid(),))
     try:
         futures = {
-            pool.submit(run_cell, spec, cid, run_id, prior, ("store", str(store.path)), os.getpid()): (spec, cid)
+            pool.submit(run_cell, spec, cid, run_id, prior, ("store", str(store.path))): (spec, cid)
             for spec, cid, prior in todo
         }
         pending = set(futures)
@@ -455,7 +462,7 @@ def _run_dask(todo, store: Store, run_id: int, scheduler: Any, cell_ids, bar, on
         queue = Queue(f"exo-gym-{run_id}-{uuid.uuid4().hex}", client=client)
         client.run(warm_worker)
         futures = {
-            client.submit(run_cell, spec, cid, run_id, prior, ("queue", queue.name), None, pure=False,
+            client.submit(run_cell, spec, cid, run_id, prior, ("queue", queue.name), pure=False,
                           key=f"exo-gym-cell-{cid}-{uuid.uuid4().hex[:8]}"): (spec, cid)
             for spec, cid, prior in todo
         }

@@ -1,8 +1,9 @@
 """The core every agent shares: the :class:`Agent` contract, the registry and the runner."""
 
 from .base import Agent, MissingDependencyError
+from .callbacks import RunCallback, TrialSink
 from .registry import ENTRY_POINT_GROUP, UnknownAgentError, available, make, register, unregister
-from .runner import AgentRunWarning, Evaluation, RunError, RunResult, run
+from .runner import AgentRunWarning, Evaluation, RunError, Runner, RunResult, run
 
 __all__ = [
     "ENTRY_POINT_GROUP",
@@ -10,8 +11,11 @@ __all__ = [
     "AgentRunWarning",
     "Evaluation",
     "MissingDependencyError",
+    "RunCallback",
     "RunError",
     "RunResult",
+    "Runner",
+    "TrialSink",
     "UnknownAgentError",
     "available",
     "make",

@@ -4,10 +4,15 @@ One evaluation is one episode of the one-step env: ``reset`` then one ``step``. 
 runner asks the agent for its preferred batch (:attr:`Agent.batch_size`, e.g. the CMA-ES population)
 and evaluates it trial by trial; with a vector env (``autoreset_mode=SAME_STEP``) one ask of
 ``num_envs`` actions is one batched ``step``.
+
+:class:`Runner` holds one run's state; :func:`run` is ``Runner(...).run()``. Callers plug in through
+:class:`~agents.RunCallback` (watch each evaluation and tell, stop the run) and :class:`~agents.TrialSink`
+(store each evaluation as it ends), never by replacing the agent's methods.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 import traceback
@@ -22,8 +27,9 @@ import numpy as np
 from exo_gym._validation import integer
 
 from .base import Agent, feasible_of
+from .callbacks import CallbackLike, TrialSink, as_callbacks
 
-__all__ = ["AgentRunWarning", "Evaluation", "RunError", "RunResult", "run"]
+__all__ = ["AgentRunWarning", "Evaluation", "RunError", "RunResult", "Runner", "run"]
 
 
 class AgentRunWarning(UserWarning):
@@ -94,6 +100,7 @@ class RunResult:
     :param error: the exception that ended the run early, if any
     :param warm_start_commits: evaluation indices whose gait became the warm start (Algorithms 1, 2)
     :param wall_time: whole run [s]
+    :param stopped: a callback stopped the run early (:meth:`~agents.RunCallback.on_evaluation` returned True)
     """
 
     agent: dict[str, Any]
@@ -106,6 +113,7 @@ class RunResult:
     error: RunError | None
     warm_start_commits: tuple[int, ...]
     wall_time: float
+    stopped: bool = False
 
     @property
     def n_evaluations(self) -> int:
@@ -191,6 +199,234 @@ def _guard(source: Literal["agent", "env"], stage: str, n_done: int, fn: Callabl
         raise _Stop(err, exc) from exc
 
 
+class Runner:
+    """One run of ``agent`` on ``env``: ask, evaluate, tell until the budget is spent; see :func:`run`.
+
+    :param callbacks: :class:`~agents.RunCallback` objects (or plain callables of each evaluation), called in
+        order after the sink
+    :param sink: a :class:`~agents.TrialSink` that stores every evaluation as it ends
+    """
+
+    def __init__(
+        self,
+        agent: Agent,
+        env: gym.Env | gym.vector.VectorEnv,
+        budget: int | None = None,
+        seed: int | None = None,
+        *,
+        on_error: Literal["warn", "raise"] = "warn",
+        callbacks: CallbackLike | None = None,
+        sink: TrialSink | None = None,
+    ) -> None:
+        if not isinstance(agent, Agent):
+            raise TypeError(f"run needs an agents.Agent, got {type(agent).__name__}")
+        if on_error not in ("warn", "raise"):
+            raise ValueError(f"on_error must be 'warn' or 'raise', got {on_error!r}")
+        budget = agent.budget if budget is None else budget
+        if budget is None:
+            raise ValueError("run needs a budget (number of evaluations): pass budget= or give the agent one")
+        self.agent, self.env = agent, env
+        self.budget = integer("budget", budget, low=1)
+        self.seed = agent.seed if seed is None else seed
+        self.on_error = on_error
+        self.callbacks = as_callbacks(callbacks, sink)
+        self.vector = isinstance(env, gym.vector.VectorEnv)
+        self.num_envs = int(env.num_envs) if self.vector else 1
+        if self.vector:
+            mode = getattr(env, "autoreset_mode", None) or env.metadata.get("autoreset_mode")
+            if mode != gym.vector.AutoresetMode.SAME_STEP:
+                raise ValueError(
+                    f"a vector env must use autoreset_mode=SAME_STEP (one step = one batch of trials), got {mode!r}: "
+                    'pass vector_kwargs={"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP} to make_vec'
+                )
+            if self.budget % self.num_envs:
+                raise ValueError(
+                    f"budget {self.budget} is not a multiple of the vector env's num_envs {self.num_envs}")
+        self.action_space = env.single_action_space if self.vector else env.action_space
+        self.observation_space = env.single_observation_space if self.vector else env.observation_space
+        self.env_id: str | None = getattr(getattr(env, "spec", None), "id", None)
+
+    # -- one run ---------------------------------------------------------------------------------------
+
+    def run(self) -> RunResult:
+        """Run the whole budget (or until an interrupt, an error or a callback's stop); the :class:`RunResult`."""
+        self.history: list[Evaluation] = []
+        self._commits: list[int] = []
+        self._untold: list[Evaluation] = []
+        self._best = math.nan
+        self._stop_requested = False
+        self._warned_commit = False
+        error: RunError | None = None
+        interrupted = False
+        recommendation: np.ndarray | None = None
+        t_start = time.perf_counter()
+        try:
+            try:
+                self._loop()
+            except KeyboardInterrupt:
+                interrupted = True
+                try:
+                    self._tell_untold()
+                except KeyboardInterrupt:
+                    pass
+            recommendation = _guard("agent", "recommend", len(self.history), self.agent.recommend)
+        except _Stop as stop:
+            error = stop.error
+            if self.on_error == "raise":
+                raise stop.exc
+            warnings.warn(
+                f"run of agent {self.agent.name!r} stopped after {error.n_evaluations} evaluations: {error.source} "
+                f"{error.stage} raised {error.type}: {error.message} (result.error.traceback has the traceback)",
+                AgentRunWarning,
+                stacklevel=3,
+            )
+        result = RunResult(
+            agent=self.agent.provenance(),
+            env_id=self.env_id,
+            seed=self.seed,
+            budget=self.budget,
+            history=tuple(self.history),
+            recommendation=recommendation,
+            interrupted=interrupted,
+            error=error,
+            warm_start_commits=tuple(self._commits),
+            wall_time=time.perf_counter() - t_start,
+            stopped=self._stop_requested and not interrupted and error is None,
+        )
+        for cb in self.callbacks:
+            cb.on_end(result)
+        return result
+
+    def _loop(self) -> None:
+        obs, _ = _guard("env", "reset", 0, lambda: self.env.reset(seed=self.seed))
+        t0 = time.perf_counter()
+        _guard("agent", "setup", 0, lambda: self.agent.setup(
+            self.action_space,
+            self.observation_space,
+            observation=np.asarray(obs[0] if self.vector else obs),
+            seed=self.seed,
+            budget=self.budget,
+            batch_size=self.num_envs if self.vector else None,
+        ))
+        t_setup = time.perf_counter() - t0
+        batch = 0
+        while len(self.history) < self.budget and not self._stop_requested:
+            n = self._batch_size()
+            obs_batch = np.asarray(obs) if self.vector else np.repeat(np.asarray(obs)[None], n, axis=0)
+            t0 = time.perf_counter()
+            actions = _guard("agent", "ask", len(self.history), self.agent.ask, n, obs_batch)
+            t_ask = time.perf_counter() - t0 + (t_setup if batch == 0 else 0.0)
+            evaluated = [np.asarray(a, dtype=self.action_space.dtype) for a in actions]
+            if self.vector:
+                obs = self._step_vector(evaluated, batch, t_ask / n)
+            else:
+                obs = self._step_each(evaluated, batch, t_ask / n)
+            self._tell_untold()
+            self._commit_warm_start()
+            batch += 1
+
+    def _batch_size(self) -> int:
+        if self.vector:
+            return self.num_envs
+        # a contextual agent is asked one trial at a time: each reset may bring another task
+        if self.agent.contextual:
+            return 1
+        return max(1, min(self.agent.batch_size, self.budget - len(self.history)))
+
+    def _step_vector(self, actions: list[np.ndarray], batch: int, t_ask_each: float) -> Any:
+        """One batched step of all ``actions``; the next observations."""
+        t0 = time.perf_counter()
+        obs, rewards, terms, truncs, infos = _guard("env", "step", len(self.history), self.env.step, np.stack(actions))
+        t_eval = (time.perf_counter() - t0) / len(actions)
+        if not np.all(np.logical_or(terms, truncs)):
+            raise _one_step_error(len(self.history))
+        step_infos = infos.get("final_info", infos)
+        for i, a in enumerate(actions):
+            self._record(a, rewards[i], _unbatch(step_infos, i), batch, t_eval, t_ask_each)
+        return obs
+
+    def _step_each(self, actions: list[np.ndarray], batch: int, t_ask_each: float) -> Any:
+        """Evaluate ``actions`` one episode each, until done or a callback stops; the next observation."""
+        env, unwrapped = self.env, self.env.unwrapped
+        obs = None
+        for a in actions:
+            t0 = time.perf_counter()
+            # adaptive sampling: the agent's evaluation time of this trial, if the env measures
+            # (on the noise-free model every evaluation is exact, so there is no time to choose)
+            seconds = getattr(self.agent, "next_evaluation_time", None)
+            set_time = getattr(unwrapped, "set_evaluation_time", None)
+            if seconds is not None and set_time is not None and getattr(unwrapped, "measurement", None):
+                _guard("env", "set_evaluation_time", len(self.history), set_time, seconds)
+            _, reward, term, trunc, info = _guard("env", "step", len(self.history), env.step, a)
+            if not (term or trunc):
+                raise _one_step_error(len(self.history))
+            obs, _ = _guard("env", "reset", len(self.history), env.reset)
+            self._record(a, reward, info, batch, time.perf_counter() - t0, t_ask_each)
+            if self._stop_requested:
+                break
+        return obs
+
+    def _record(self, action: np.ndarray, reward: float, info: Mapping[str, Any], batch: int, t_eval: float,
+                t_agent: float) -> None:
+        info = dict(info)
+        feasible = feasible_of(info)
+        reward = float(reward)
+        if feasible and (math.isnan(self._best) or reward > self._best):
+            self._best = reward
+        ev = Evaluation(
+            index=len(self.history),
+            batch=batch,
+            action=np.array(action),
+            params={str(k): float(v) for k, v in dict(info.get("params", {})).items()},
+            reward=reward,
+            feasible=feasible,
+            reason=str(info.get("reason", "")),
+            eval_time=t_eval,
+            agent_time=t_agent,
+            best_reward=self._best,
+            info=info,
+        )
+        self.history.append(ev)
+        self._untold.append(ev)
+        for cb in self.callbacks:
+            if cb.on_evaluation(ev) is True:
+                self._stop_requested = True
+
+    def _tell_untold(self) -> None:
+        """Tell the recorded, not yet told evaluations; their agent time gets the tell's, shared equally."""
+        if not self._untold:
+            return
+        told, self._untold = self._untold, []
+        t0 = time.perf_counter()
+        _guard("agent", "tell", len(self.history), self.agent.tell, [np.asarray(e.action, dtype=float) for e in told],
+               [e.reward for e in told], [e.info for e in told])
+        seconds = time.perf_counter() - t0
+        share = seconds / len(told)
+        told = [dataclasses.replace(e, agent_time=e.agent_time + share) for e in told]
+        self.history[told[0].index:told[-1].index + 1] = told
+        for cb in self.callbacks:
+            if cb.on_tell(told, seconds) is True:
+                self._stop_requested = True
+
+    def _commit_warm_start(self) -> None:
+        if not self.agent.warm_start_commit:
+            return
+        hook = None if self.vector else getattr(self.env.unwrapped, "commit_warm_start", None)
+        if hook is None:
+            if not self._warned_commit:
+                self._warned_commit = True
+                where = "a vector env" if self.vector else f"{type(self.env.unwrapped).__name__} has no commit_warm_start()"
+                warnings.warn(
+                    f"agent {self.agent.name!r} asks for warm-start updates (Algorithm 1/2 rule) but {where}; "
+                    "the env's own warm_start setting decides",
+                    AgentRunWarning,
+                    stacklevel=4,
+                )
+            return
+        _guard("env", "commit_warm_start", len(self.history), hook)
+        self._commits.append(len(self.history) - 1)
+
+
 def run(
     agent: Agent,
     env: gym.Env | gym.vector.VectorEnv,
@@ -198,7 +434,8 @@ def run(
     seed: int | None = None,
     *,
     on_error: Literal["warn", "raise"] = "warn",
-    callback: Callable[[Evaluation], None] | None = None,
+    callback: CallbackLike | None = None,
+    sink: TrialSink | None = None,
 ) -> RunResult:
     """Optimise the env's action with ``agent`` for ``budget`` evaluations.
 
@@ -210,201 +447,20 @@ def run(
     :param on_error: an exception of the agent or the env ends the run and is recorded in
         ``result.error`` with its traceback; "warn" also warns (:class:`AgentRunWarning`), "raise"
         re-raises it
-    :param callback: called with each :class:`Evaluation` as it completes
-    :return: the :class:`RunResult`; a KeyboardInterrupt returns what was done (``interrupted=True``)
+    :param callback: a plain callable, called with each :class:`Evaluation` as it completes (its return value
+        is ignored), or a :class:`~agents.RunCallback` (which may stop the run), or a sequence of them
+    :param sink: a :class:`~agents.TrialSink` that stores each evaluation as it completes, and the agent's tell
+        time after it
+    :return: the :class:`RunResult`; a KeyboardInterrupt returns what was done (``interrupted=True``), a
+        callback's stop likewise (``stopped=True``)
     """
-    if not isinstance(agent, Agent):
-        raise TypeError(f"run needs an agents.Agent, got {type(agent).__name__}")
-    if on_error not in ("warn", "raise"):
-        raise ValueError(f"on_error must be 'warn' or 'raise', got {on_error!r}")
-    budget = agent.budget if budget is None else budget
-    if budget is None:
-        raise ValueError("run needs a budget (number of evaluations): pass budget= or give the agent one")
-    budget = integer("budget", budget, low=1)
-    seed = agent.seed if seed is None else seed
-    vector = isinstance(env, gym.vector.VectorEnv)
-    num_envs = int(env.num_envs) if vector else 1
-    if vector:
-        mode = getattr(env, "autoreset_mode", None) or env.metadata.get("autoreset_mode")
-        if mode != gym.vector.AutoresetMode.SAME_STEP:
-            raise ValueError(
-                f"a vector env must use autoreset_mode=SAME_STEP (one step = one batch of trials), got {mode!r}: "
-                'pass vector_kwargs={"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP} to make_vec'
-            )
-        if budget % num_envs:
-            raise ValueError(f"budget {budget} is not a multiple of the vector env's num_envs {num_envs}")
-    action_space = env.single_action_space if vector else env.action_space
-    observation_space = env.single_observation_space if vector else env.observation_space
-    spec = getattr(env, "spec", None)
-    env_id = getattr(spec, "id", None)
-
-    history: list[Evaluation] = []
-    commits: list[int] = []
-    error: RunError | None = None
-    interrupted = False
-    recommendation: np.ndarray | None = None
-    best = math.nan
-    untold: tuple[list[np.ndarray], list[float], list[dict[str, Any]]] = ([], [], [])
-    warned_commit = False
-    t_start = time.perf_counter()
-
-    def record(action: np.ndarray, reward: float, info: Mapping[str, Any], batch: int, t_eval: float, t_agent: float):
-        nonlocal best
-        info = dict(info)
-        feasible = feasible_of(info)
-        reward = float(reward)
-        if feasible and (math.isnan(best) or reward > best):
-            best = reward
-        ev = Evaluation(
-            index=len(history),
-            batch=batch,
-            action=np.array(action),
-            params={str(k): float(v) for k, v in dict(info.get("params", {})).items()},
-            reward=reward,
-            feasible=feasible,
-            reason=str(info.get("reason", "")),
-            eval_time=t_eval,
-            agent_time=t_agent,
-            best_reward=best,
-            info=info,
-        )
-        history.append(ev)
-        untold[0].append(np.asarray(action, dtype=float))
-        untold[1].append(reward)
-        untold[2].append(info)
-        if callback is not None:
-            callback(ev)
-
-    def tell_untold() -> float:
-        """Tell the recorded, not yet told evaluations; the agent's time [s]."""
-        if not untold[0]:
-            return 0.0
-        t0 = time.perf_counter()
-        args = (list(untold[0]), list(untold[1]), list(untold[2]))
-        for lst in untold:
-            lst.clear()
-        _guard("agent", "tell", len(history), agent.tell, *args)
-        return time.perf_counter() - t0
-
-    def commit_warm_start() -> None:
-        nonlocal warned_commit
-        if not agent.warm_start_commit:
-            return
-        hook = None if vector else getattr(env.unwrapped, "commit_warm_start", None)
-        if hook is None:
-            if not warned_commit:
-                warned_commit = True
-                where = "a vector env" if vector else f"{type(env.unwrapped).__name__} has no commit_warm_start()"
-                warnings.warn(
-                    f"agent {agent.name!r} asks for warm-start updates (Algorithm 1/2 rule) but {where}; "
-                    "the env's own warm_start setting decides",
-                    AgentRunWarning,
-                    stacklevel=3,
-                )
-            return
-        _guard("env", "commit_warm_start", len(history), hook)
-        commits.append(len(history) - 1)
-
-    try:
-        try:
-            obs, _ = _guard("env", "reset", 0, lambda: env.reset(seed=seed))
-            t0 = time.perf_counter()
-            _guard(
-                "agent",
-                "setup",
-                0,
-                lambda: agent.setup(
-                    action_space,
-                    observation_space,
-                    observation=np.asarray(obs[0] if vector else obs),
-                    seed=seed,
-                    budget=budget,
-                    batch_size=num_envs if vector else None,
-                ),
-            )
-            t_setup = time.perf_counter() - t0
-            batch = 0
-            while len(history) < budget:
-                # a contextual agent is asked one trial at a time: each reset may bring another task
-                n = num_envs if vector else 1 if agent.contextual else max(1, min(agent.batch_size, budget - len(history)))
-                obs_batch = np.asarray(obs) if vector else np.repeat(np.asarray(obs)[None], n, axis=0)
-                t0 = time.perf_counter()
-                actions = _guard("agent", "ask", len(history), agent.ask, n, obs_batch)
-                t_ask = time.perf_counter() - t0 + (t_setup if batch == 0 else 0.0)
-                evaluated = [np.asarray(a, dtype=action_space.dtype) for a in actions]
-                if vector:
-                    t0 = time.perf_counter()
-                    obs, rewards, terms, truncs, infos = _guard(
-                        "env", "step", len(history), env.step, np.stack(evaluated)
-                    )
-                    t_eval = (time.perf_counter() - t0) / n
-                    if not np.all(np.logical_or(terms, truncs)):
-                        raise _one_step_error(len(history))
-                    step_infos = infos.get("final_info", infos)
-                    for i, a in enumerate(evaluated):
-                        record(a, rewards[i], _unbatch(step_infos, i), batch, t_eval, t_ask / n)
-                else:
-                    for a in evaluated:
-                        t0 = time.perf_counter()
-                        # adaptive sampling: the agent's evaluation time of this trial, if the env measures
-                        # (on the noise-free model every evaluation is exact, so there is no time to choose)
-                        seconds = getattr(agent, "next_evaluation_time", None)
-                        set_time = getattr(env.unwrapped, "set_evaluation_time", None)
-                        if seconds is not None and set_time is not None and getattr(env.unwrapped, "measurement", None):
-                            _guard("env", "set_evaluation_time", len(history), set_time, seconds)
-                        _, reward, term, trunc, info = _guard("env", "step", len(history), env.step, a)
-                        if not (term or trunc):
-                            raise _one_step_error(len(history))
-                        obs, _ = _guard("env", "reset", len(history), env.reset)
-                        record(a, reward, info, batch, time.perf_counter() - t0, t_ask / n)
-                t_tell = tell_untold()
-                if t_tell:
-                    share = t_tell / n
-                    for k in range(len(history) - n, len(history)):
-                        history[k] = _replace_time(history[k], history[k].agent_time + share)
-                commit_warm_start()
-                batch += 1
-        except KeyboardInterrupt:
-            interrupted = True
-            try:
-                tell_untold()
-            except KeyboardInterrupt:
-                pass
-        recommendation = _guard("agent", "recommend", len(history), agent.recommend)
-    except _Stop as stop:
-        error = stop.error
-        if on_error == "raise":
-            raise stop.exc
-        warnings.warn(
-            f"run of agent {agent.name!r} stopped after {error.n_evaluations} evaluations: {error.source} "
-            f"{error.stage} raised {error.type}: {error.message} (result.error.traceback has the traceback)",
-            AgentRunWarning,
-            stacklevel=2,
-        )
-    return RunResult(
-        agent=agent.provenance(),
-        env_id=env_id,
-        seed=seed,
-        budget=budget,
-        history=tuple(history),
-        recommendation=recommendation,
-        interrupted=interrupted,
-        error=error,
-        warm_start_commits=tuple(commits),
-        wall_time=time.perf_counter() - t_start,
-    )
+    return Runner(agent, env, budget, seed, on_error=on_error, callbacks=callback, sink=sink).run()
 
 
 def _one_step_error(n_done: int) -> _Stop:
     msg = "the episode did not end after one step; agents.run needs one-step episodes (one step = one trial)"
     exc = RuntimeError(msg)
     return _Stop(RunError("env", "step", "RuntimeError", msg, "", n_done), exc)
-
-
-def _replace_time(ev: Evaluation, agent_time: float) -> Evaluation:
-    import dataclasses
-
-    return dataclasses.replace(ev, agent_time=agent_time)
 
 
 def _unbatch(infos: Mapping[str, Any], i: int) -> dict[str, Any]:
