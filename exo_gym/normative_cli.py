@@ -3,7 +3,8 @@
 Reads Fukuchi et al. 2018 or Embry et al. 2018 data (:mod:`exo_gym.normative`), maps each stride into
 the model scaled to the subject, applies the shaping law with the given strategy-6 parameters (the
 paper's Table III by default), and writes fig4.png (ankle and knee torque over the gait cycle,
-exoskeleton vs human, mean ± sd over the strides of each condition) and normative.csv.
+exoskeleton vs human, mean ± sd over the strides of each condition) and normative.csv. The sd is the
+sample one (ddof 1, :data:`exo_gym.stats.SD_DDOF`), as in the benchmark report.
 """
 
 from __future__ import annotations
@@ -12,7 +13,6 @@ import argparse
 import csv
 import json
 import re
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +26,7 @@ from .normative import (
     load_fukuchi,
     model_trajectory,
 )
+from .stats import SD_DDOF, nan_mean_sd
 from .strategies import TABLE_III, get_strategy
 
 __all__ = ["CSV_COLUMNS", "HELP", "add_arguments", "run"]
@@ -156,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
                 for arr in (H, E):
                     col = arr[:, i, j]
                     ok = col[np.isfinite(col)]
-                    row += [float(ok.mean()) if ok.size else "", float(ok.std()) if ok.size > 1 else ""]
+                    row += [float(ok.mean()) if ok.size else "", float(ok.std(ddof=SD_DDOF)) if ok.size > 1 else ""]
             rows.append(row)
     with open(out / "normative.csv", "w", newline="", encoding="utf-8") as fh:
         writer = csv.writer(fh, lineterminator="\n")
@@ -167,7 +168,7 @@ def run(args: argparse.Namespace) -> int:
     for cond, (pc, H, E) in curves.items():
         parts = []
         for j, joint in enumerate(("ankle", "knee")):
-            h, e = _mean_sd(H[:, :, j])[0], _mean_sd(E[:, :, j])[0]
+            h, e = nan_mean_sd(H[:, :, j])[0], nan_mean_sd(E[:, :, j])[0]
             ok = np.isfinite(h) & np.isfinite(e)
             corr = float(np.corrcoef(h[ok], e[ok])[0, 1]) if ok.sum() > 2 and np.std(h[ok]) > 0 else float("nan")
             peak_h = np.abs(h[np.isfinite(h)]).max() if np.isfinite(h).any() else float("nan")
@@ -175,13 +176,6 @@ def run(args: argparse.Namespace) -> int:
             parts.append(f"{joint}: exo peak {peak_e:.1f} N m, human peak {peak_h:.1f} N m, r = {corr:.2f}")
         print(f"  {cond} ({H.shape[0]} strides): " + "; ".join(parts))
     return 0
-
-
-def _mean_sd(arr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and sd over axis 0, NaN where a column has no finite value (no warning)."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        return np.nanmean(arr, axis=0), np.nanstd(arr, axis=0)
 
 
 def _figure(curves, path: Path, label: str) -> None:
@@ -198,7 +192,7 @@ def _figure(curves, path: Path, label: str) -> None:
             for arr, color, name in ((H, "tab:red", "human"), (E, "tab:blue", "exoskeleton")):
                 if not np.isfinite(arr[:, :, j]).any():
                     continue
-                m, s = _mean_sd(arr[:, :, j])
+                m, s = nan_mean_sd(arr[:, :, j])
                 ax.plot(pc, m, color=color, label=name)
                 ax.fill_between(pc, m - s, m + s, color=color, alpha=0.25)
             ax.axhline(0.0, color="k", lw=0.5)

@@ -9,22 +9,24 @@ import numpy as np
 import pytest
 from matplotlib.collections import PathCollection
 
-from agents.benchmark.figures import seed_bars
-from agents.benchmark.cli import main as cli_main
-from agents.benchmark.report import (
+from agents.benchmark.analysis import (
+    TABLE_III_ROWS,
     agent_order,
     convergence_curves,
     design,
     evaluations_to_reach,
     fixed_target,
-    group_runs,
-    headline,
-    load_results,
+    load_tables,
+    normalised_scores,
     per_seed,
+    rank_sum_tests,
+    run_table,
     table_iii_runs,
     time_split,
-    write_report,
 )
+from agents.benchmark.cli import main as cli_main
+from agents.benchmark.figures import seed_bars
+from agents.benchmark.report import headline, write_report
 from agents.benchmark.store import Store
 
 AGENTS = ("random", "bo-optuna", "cmaes")
@@ -78,9 +80,7 @@ def _best_reduction(rewards, feasible) -> float:
 
 def test_per_seed_values_are_each_runs_best_and_every_seed_is_a_dot(store_dir, tmp_path):
     out, data = store_dir
-    cells, store = load_results(out)
-    store.close()
-    red = per_seed(group_runs(cells), lambda c: c.reduction)
+    red = per_seed(run_table(load_tables(out).trials), "reduction")
     for (a, s, seed), (rw, fe) in data.items():
         st = red[(a, s)]
         assert st.seeds == SEEDS and st.n == len(SEEDS)
@@ -103,36 +103,36 @@ def test_per_seed_values_are_each_runs_best_and_every_seed_is_a_dot(store_dir, t
 def test_agents_and_table_iii_in_the_papers_column_order(store_dir):
     assert agent_order(["random", "ppo", "bo-optuna", "cmaes", "bo"]) == ["cmaes", "bo", "bo-optuna", "ppo", "random"]
     out, data = store_dir
-    cells, store = load_results(out)
-    store.close()
-    best = table_iii_runs(group_runs(cells), AGENTS)
+    trials = load_tables(out).trials
+    best = table_iii_runs(run_table(trials), trials)
     assert list(best) == ["cmaes", "bo-optuna", "random"]
-    for a, c in best.items():
+    for a, row in best.items():
         top = max((max(r for r, f in zip(*data[(a, "6", seed)]) if f), seed) for seed in SEEDS)
-        assert c.strategy == "6" and (c.best["reward"], c.seed) == pytest.approx(top)
+        assert row["strategy"] == "6" and (row["reward"], row["seed"]) == pytest.approx(top)
+        assert row["param.k3_heel"] == row["reward"]  # the toy store's parameter is the trial's reward
 
 
 def test_design_counts_agents_strategies_and_seeds(store_dir, tmp_path):
     out, _ = store_dir
-    cells, store = load_results(out)
-    store.close()
-    d = design(cells)
+    runs = run_table(load_tables(out).trials)
+    d = design(runs)
     assert (d.agents, d.strategies, d.seeds) == (["cmaes", "bo-optuna", "random"], ["3", "6"], [0, 1, 2])
     assert (d.n_runs, d.n_trials, d.full) == (18, 18 * BUDGET, True)
     assert d.label() == "18 runs (3 agents x 2 strategies x 3 seeds)"
-    assert design([c for c in cells if not (c.agent == "random" and c.seed == 2)]).full is False
+    assert design(runs[~((runs["agent"] == "random") & (runs["seed"] == 2))]).full is False
 
 
 def test_convergence_is_best_so_far_reduction_ending_at_the_fig2_value(store_dir):
     out, data = store_dir
-    cells, store = load_results(out)
-    store.close()
-    by = group_runs(cells)
-    curves = convergence_curves(by)
+    trials = load_tables(out).trials
+    runs = run_table(trials)
+    curves = convergence_curves(trials)
+    assert len(curves) == len(AGENTS) * len(STRATEGIES)
     for (a, s), c in curves.items():
         assert c.shape == (len(SEEDS), BUDGET)
         assert np.all(c >= 0) and np.all(np.diff(c, axis=1) >= 0)
-        assert c[:, -1] == pytest.approx([run.reduction for run in by[(a, s)]])
+        fig2 = runs[(runs["agent"] == a) & (runs["strategy"] == s)].sort_values("seed")["reduction"]
+        assert c[:, -1] == pytest.approx(fig2.to_numpy())
         for j, seed in enumerate(SEEDS):
             rw, fe = data[(a, s, seed)]
             assert c[j] == pytest.approx([_best_reduction(rw[: i + 1], fe[: i + 1]) for i in range(BUDGET)])
@@ -146,18 +146,17 @@ def test_fixed_target_is_monotone_over_targets(store_dir, tmp_path):
     with Store(tmp_path) as store:
         _fill(store, "cmaes", "3", 0, r0, np.ones(BUDGET, bool))
         _fill(store, "cmaes", "3", 1, r1, np.ones(BUDGET, bool))
-    cells, store = load_results(tmp_path)
-    store.close()
-    assert [evaluations_to_reach(c, 0.1) for c in cells] == [21.0, math.inf]
-    five, ten = fixed_target(group_runs(cells), (0.05, 0.1))[("cmaes", "3")]
+    trials = load_tables(tmp_path).trials
+    assert [evaluations_to_reach(g["best_so_far_reduction"].to_numpy(), 0.1)
+            for _, g in trials.groupby("seed")] == [21.0, math.inf]
+    five, ten = fixed_target(trials, (0.05, 0.1))[("cmaes", "3")]
     assert (five.median, five.reached, five.n) == (22.0, 2, 2)
     assert (ten.median, ten.reached, ten.n) == (math.inf, 1, 2)  # not 21 from the one seed that reached it
     # on random runs: a row never needs fewer evaluations for a higher target, nor reaches it more often
     out, data = store_dir
-    cells, store = load_results(out)
-    store.close()
+    trials = load_tables(out).trials
     targets = (0.02, 0.05, 0.1, 0.2, 0.3)
-    table = fixed_target(group_runs(cells), targets)
+    table = fixed_target(trials, targets)
     for (a, s), row in table.items():
         assert np.all(np.diff([r.median for r in row]) >= 0) and np.all(np.diff([r.reached for r in row]) <= 0)
         for r in row:  # per seed: the first trial whose best feasible reduction so far reaches the target
@@ -170,14 +169,12 @@ def test_fixed_target_is_monotone_over_targets(store_dir, tmp_path):
     assert any(0 < r.reached < r.n for row in table.values() for r in row)
     for bad in ((0.0, 0.1), (0.1, 1.5), (), (math.nan,), (True,), ("0.1",)):
         with pytest.raises(ValueError, match="targets"):
-            fixed_target(group_runs(cells), bad)
+            fixed_target(trials, bad)
 
 
 def test_time_per_feasible_and_infeasible_trial(store_dir):
     out, data = store_dir
-    cells, store = load_results(out)
-    store.close()
-    split = time_split(cells)
+    split = time_split(load_tables(out).trials)
     assert list(split) == ["cmaes", "bo-optuna", "random"]
     for a, t in split.items():
         n_feas = sum(int(fe.sum()) for (ag, _, _), (_, fe) in data.items() if ag == a)
@@ -188,9 +185,7 @@ def test_time_per_feasible_and_infeasible_trial(store_dir):
 
 def test_headline_lines_are_the_fig2_values_best_first(store_dir, capsys):
     out, data = store_dir
-    cells, store = load_results(out)
-    store.close()
-    lines = headline(cells)
+    lines = headline(run_table(load_tables(out).trials))
     assert lines[0].startswith("18 runs (3 agents x 2 strategies x 3 seeds), seeds 0–2, 540 walking trials")
     for s, line in zip(STRATEGIES, lines[1:]):
         stats = {a: [_best_reduction(*data[(a, s, seed)]) for seed in SEEDS] for a in AGENTS}
@@ -211,10 +206,73 @@ def test_report_of_a_run_without_feasible_trials(tmp_path):
     with Store(tmp_path) as store:
         _fill(store, "random", "6", 0, -1.5 - np.arange(5) / 10, np.zeros(5, bool), budget=5)
     path = write_report(tmp_path)
-    cells, store = load_results(tmp_path)
-    store.close()
-    (c,) = cells
-    assert c.reduction == 0.0 and np.all(c.best_so_far_reduction == 0.0)
-    assert [r.median for r in fixed_target(group_runs(cells), (0.05,))[("random", "6")]] == [math.inf]
-    assert math.isnan(time_split(cells)["random"].per_feasible_ms)
-    assert path.exists() and table_iii_runs(group_runs(cells), ["random"]) == {}
+    trials = load_tables(tmp_path).trials
+    runs = run_table(trials)
+    (c,) = runs.itertuples()
+    assert c.reduction == 0.0 and c.best_index == -1 and math.isnan(c.best_reward) and c.n_feasible == 0
+    assert np.all(trials["best_so_far_reduction"] == 0.0) and trials["best_so_far"].isna().all()
+    assert [r.median for r in fixed_target(trials, (0.05,))[("random", "6")]] == [math.inf]
+    assert math.isnan(time_split(trials)["random"].per_feasible_ms)
+    assert path.exists() and table_iii_runs(runs, trials) == {}
+
+
+def test_the_trial_table_has_one_row_per_trial_with_the_runs_columns(store_dir):
+    out, data = store_dir
+    t = load_tables(out).trials
+    assert len(t) == len(AGENTS) * len(STRATEGIES) * len(SEEDS) * BUDGET
+    for col in ("run_id", "cell_id", "agent", "strategy", "seed", "budget", "status", "index", "batch", "reward",
+                "reduction", "feasible", "reason", "cost", "metabolic_cost", "eval_time", "agent_time", "best_so_far",
+                "best_so_far_reduction", "param.k3_heel"):
+        assert col in t.columns, col
+    one = t[(t["agent"] == "cmaes") & (t["strategy"] == "6") & (t["seed"] == 1)]
+    rw, fe = data[("cmaes", "6", 1)]
+    assert one["index"].tolist() == list(range(BUDGET)) and (one["status"] == "done").all()
+    np.testing.assert_array_equal(one["reward"], rw)
+    np.testing.assert_array_equal(one["feasible"], fe)
+    assert one["reduction"].isna().tolist() == (~fe).tolist()  # infeasible trials have no reduction
+    brute = [max([r for r, f in zip(rw[: i + 1], fe[: i + 1]) if f], default=np.nan) for i in range(BUDGET)]
+    np.testing.assert_array_equal(one["best_so_far"], brute)
+    runs = run_table(t)
+    assert len(runs) == len(AGENTS) * len(STRATEGIES) * len(SEEDS)
+    r = runs[(runs["agent"] == "cmaes") & (runs["strategy"] == "6") & (runs["seed"] == 1)].iloc[0]
+    assert (r.n, r.n_feasible, r.best_reward_any) == (BUDGET, int(fe.sum()), rw.max())
+    assert r.best_index == int(np.flatnonzero(fe)[np.argmax(rw[fe])])
+    assert r.metabolic_reduction == pytest.approx(1 - 5.0 * -rw[r.best_index] / 5.0)  # E = 5 J, E_passive = 5
+    assert list(runs["agent"].drop_duplicates()) == ["cmaes", "bo-optuna", "random"]  # the paper's order
+
+
+def test_normalised_scores_and_rank_sum_tests_against_brute_force(store_dir):
+    from scipy.stats import mannwhitneyu
+
+    out, data = store_dir
+    runs = run_table(load_tables(out).trials)
+    scores = normalised_scores(runs)
+    best_any = {k: max(rw) for k, (rw, _) in data.items()}
+    for s in STRATEGIES:
+        y = {a: [-best_any[(a, s, seed)] for seed in SEEDS] for a in AGENTS}
+        opt, med = min(min(v) for v in y.values()), float(np.median(y["random"]))
+        for a in AGENTS:
+            assert scores.loc[a, s] == pytest.approx(np.mean([(v - opt) / (med - opt) for v in y[a]]))
+    assert normalised_scores(runs[runs["agent"] != "random"]).empty
+    tests = rank_sum_tests(runs)
+    assert len(tests) == len(STRATEGIES) * 3  # 3 pairs of 3 agents
+    for t in tests.itertuples():
+        x = [best_any[(t.a, t.strategy, seed)] for seed in SEEDS]
+        y = [best_any[(t.b, t.strategy, seed)] for seed in SEEDS]
+        ref = mannwhitneyu(x, y, alternative="two-sided")
+        assert (t.U, t.p) == pytest.approx((ref.statistic, ref.pvalue))
+        assert t.higher == (t.a if np.median(x) > np.median(y) else t.b)
+
+
+def test_one_sd_convention_and_one_definition_of_the_names():
+    from exo_gym import PHASES
+    from exo_gym.stats import SD_DDOF, mean_sd
+    from exo_gym.strategies import get_strategy
+
+    from agents.benchmark import analysis, report
+
+    assert SD_DDOF == 1
+    assert mean_sd([0.1, 0.2, np.nan, 0.6]) == pytest.approx((0.3, np.std([0.1, 0.2, 0.6], ddof=1)))
+    assert math.isnan(mean_sd([0.4])[1]) and all(math.isnan(v) for v in mean_sd([]))
+    assert analysis.PHASES is PHASES and report.PHASES is PHASES
+    assert [f"{n}_{p}" for p in PHASES for n in TABLE_III_ROWS] == list(get_strategy(6).names)

@@ -210,7 +210,8 @@ def _bench(args: argparse.Namespace) -> int:
 def _write_report(directory: str, out: str | None, targets: Sequence[float], command: str) -> int:
     from pathlib import Path
 
-    from .report import headline, load_results, write_report
+    from .analysis import load_tables, run_table
+    from .report import headline, write_report
     from .store import StoreError
 
     folder = Path(out if out is not None else directory)
@@ -234,8 +235,7 @@ def _write_report(directory: str, out: str | None, targets: Sequence[float], com
         if not report_transfer(directory, folder)[1]:
             return 0  # a transfer-only folder
         path = write_report(directory, targets=targets, out=folder)
-        cells, store = load_results(directory)
-        store.close()
+        runs = run_table(load_tables(directory).trials)
     except (StoreError, FileNotFoundError, ValueError) as exc:
         print(f"exo-gym {command}: {exc}", file=sys.stderr)
         return 2
@@ -243,7 +243,7 @@ def _write_report(directory: str, out: str | None, targets: Sequence[float], com
         print(f"exo-gym {command}: cannot write the report into {folder}: {exc.strerror or exc}", file=sys.stderr)
         return 2
     print(f"report: {path}")
-    print("\n".join(headline(cells)))
+    print("\n".join(headline(runs)))
     return 0
 
 

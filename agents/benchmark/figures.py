@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from exo_gym.stats import nan_mean_sd
+
 __all__ = ["convergence_figure", "seed_bars", "time_figure"]
 
 Key = tuple[str, str]  # (agent, strategy)
@@ -69,8 +71,8 @@ def seed_bars(path: Path, agents: Sequence[str], strategies: Sequence[str], valu
 
 def convergence_figure(path: Path, agents: Sequence[str], strategies: Sequence[str],
                        curves: Mapping[Key, np.ndarray]) -> Figure:
-    """Best-so-far torque reduction (%) against evaluations, one panel per strategy, mean (line) ± 1 sd (band)
-    over seeds, with one legend shared by all panels.
+    """Best-so-far torque reduction (%) against evaluations, one panel per strategy, mean (line) ± 1 sd (band; the
+    sample sd, none for one seed) over seeds, with one legend shared by all panels.
 
     :param curves: (n_seeds, n_evaluations) best-so-far reductions per key, fractions
     """
@@ -84,7 +86,7 @@ def convergence_figure(path: Path, agents: Sequence[str], strategies: Sequence[s
             c = curves.get((a, s))
             if c is None or c.size == 0:
                 continue
-            m, sd = 100 * c.mean(axis=0), 100 * c.std(axis=0)
+            m, sd = (100 * v for v in nan_mean_sd(c, axis=0))
             ev = np.arange(1, c.shape[1] + 1)
             ax.plot(ev, m, color=colors[a], lw=1.5, label=f"{a} (n={c.shape[0]})")
             ax.fill_between(ev, m - sd, m + sd, color=colors[a], alpha=0.2, lw=0)

@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from exo_gym.stats import mean_sd
+
 from .config import _COST_RANK, COMMON_FLAGS, BenchConfig, CellSpec, arg_type, given_flags, parse_list
 
 __all__ = ["HIL_PRESETS", "HilConfig", "add_hil_arguments", "hil_config_from_args", "hil_section", "wants_hil"]
@@ -269,8 +271,9 @@ def hil_section(directory: str | os.PathLike[str], *, out: str | os.PathLike[str
                 cells.append(f"{med:.1f} ({reached}/{len(group)})" if med <= budget_minutes
                              else f"> {budget_minutes:g} ({reached}/{len(group)})")
             final = np.array([_at(r, budget_minutes) for r in group])
+            m, sd = mean_sd(final[:, 0])  # the sample sd (ddof 1), as everywhere in the report
             md.append(f"| {s} | {label} | " + " | ".join(cells) +
-                      f" | {100 * final[:, 0].mean():.1f} ± {100 * final[:, 0].std():.1f} % | "
+                      f" | {100 * m:.1f}" + (f" ± {100 * sd:.1f}" if math.isfinite(sd) else "") + " % | "
                       f"{100 * final[:, 1].mean():.1f} % |")
     md.append("\nMedian over seeds (a run that never reaches the target counts as infinite); the true reduction at "
               "the budget is mean ± sd over seeds, beside what the recommendation's own measurement said.\n")
