@@ -10,7 +10,8 @@ module             what
 ``settings``       :func:`check_settings`: agent and env keyword arguments against their signatures
 ``lock``           :func:`bench_lock`: one bench per results folder (``fcntl.flock``, the holder's pid)
 ``runner``         :func:`run_benchmark`: cells in local processes or on Dask; resume by replay
-``report``         :func:`write_report`: Markdown and PNG figures (Fig. 2, Table III, Fig. 3, ...)
+``analysis``       :func:`load_tables`: the store as pandas tables (one row per trial / per run), pure analysis
+``report``         :func:`write_report`: Markdown (and :mod:`figures`' PNGs: Fig. 2, Table III, Fig. 3, ...)
 ``cli``            the ``exo-gym`` console script: the whole command tree, ``bench`` and ``report`` here
 ``transfer*``      ``--track transfer`` (issue 13): task suites, jobs and store tables, report, CLI hooks
 ``scaling``        ``exo-gym scaling``: paper-preset wall time, 1 -> 2 worker speed-up
