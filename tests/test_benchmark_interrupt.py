@@ -122,3 +122,13 @@ def test_run_guarded_turns_sigterm_errors_and_interrupts_into_exit_statuses(caps
 
     assert run_guarded(bad) == (None, 2)
     assert "exo-gym bench: no such suite" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_the_fallback_orphan_watch_sends_the_worker_sigterm():
+    """Where prctl(PR_SET_PDEATHSIG) is missing, a thread polls the parent; a parent that is not ours (orphaned)
+    makes the process end by SIGTERM, its default action (the SIGKILL resume test covers the Linux path)."""
+    code = ("import signal; signal.signal(signal.SIGTERM, signal.SIG_DFL)\n"
+            "from agents.benchmark.runner import _poll_parent\n_poll_parent(-1, 0.01)\nprint('survived')")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == -signal.SIGTERM and "survived" not in proc.stdout, proc.stderr

@@ -256,13 +256,12 @@ def warm_worker(parent_pid: int | None = None) -> None:
     """A worker process's start: load the compiled simulator (numba cache) and the passive gait once.
 
     :param parent_pid: the process that must stay alive: the worker then dies on SIGTERM (the default action,
-        set explicitly), and a watcher thread sends it SIGTERM once it is orphaned (the main process was killed),
-        so it writes nothing more; a kill mid-transaction leaves no partial row (SQLite rolls it back)
+        set explicitly) and gets SIGTERM once it is orphaned (the main process was killed), so it writes nothing
+        more; a kill mid-transaction leaves no partial row (SQLite rolls it back)
     """
     if parent_pid is not None:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
-        threading.Thread(target=_die_when_orphaned, args=(parent_pid,), name="exo-gym-orphan-watch",
-                         daemon=True).start()
+        _sigterm_when_orphaned(parent_pid)
     from exo_gym.strategies import get_strategy
     from exo_gym.trial import evaluate
 
@@ -270,7 +269,27 @@ def warm_worker(parent_pid: int | None = None) -> None:
     evaluate(s, s.default, n_steps=1, stability=False)
 
 
-def _die_when_orphaned(parent_pid: int, period: float = 0.1) -> None:
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def _sigterm_when_orphaned(parent_pid: int) -> None:
+    """Have the kernel send this process SIGTERM when its parent dies (Linux ``prctl(PR_SET_PDEATHSIG)``: no
+    thread, no polling); elsewhere a daemon thread checks the parent once a second."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            ok = ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) == 0
+        except (OSError, AttributeError):
+            ok = False
+        if ok:
+            if os.getppid() != parent_pid:  # orphaned before the request took effect
+                os.kill(os.getpid(), signal.SIGTERM)
+            return
+    threading.Thread(target=_poll_parent, args=(parent_pid,), name="exo-gym-orphan-watch", daemon=True).start()
+
+
+def _poll_parent(parent_pid: int, period: float = 1.0) -> None:
     while os.getppid() == parent_pid:
         time.sleep(period)
     os.kill(os.getpid(), signal.SIGTERM)
