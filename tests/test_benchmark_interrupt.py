@@ -130,5 +130,6 @@ def test_the_fallback_orphan_watch_sends_the_worker_sigterm():
     makes the process end by SIGTERM, its default action (the SIGKILL resume test covers the Linux path)."""
     code = ("import signal; signal.signal(signal.SIGTERM, signal.SIG_DFL)\n"
             "from agents.benchmark.runner import _poll_parent\n_poll_parent(-1, 0.01)\nprint('survived')")
-    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120,
+                          check=False)
     assert proc.returncode == -signal.SIGTERM and "survived" not in proc.stdout, proc.stderr
