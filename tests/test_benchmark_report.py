@@ -265,11 +265,10 @@ def test_normalised_scores_and_rank_sum_tests_against_brute_force(store_dir):
 
 
 def test_one_sd_convention_and_one_definition_of_the_names():
+    from agents.benchmark import analysis, report
     from exo_gym import PHASES
     from exo_gym.stats import SD_DDOF, mean_sd
     from exo_gym.strategies import get_strategy
-
-    from agents.benchmark import analysis, report
 
     assert SD_DDOF == 1
     assert mean_sd([0.1, 0.2, np.nan, 0.6]) == pytest.approx((0.3, np.std([0.1, 0.2, 0.6], ddof=1)))
