@@ -43,8 +43,11 @@ class SkoptBO(Agent):
     :param algorithm2: the paper's warm-start rule
     :param x0: (d,) the first point evaluated (Algorithm 2's ``f_min = f(X)``), default (None) the box
         centre (action 0, the passive gait); ``False`` skips it. It counts as one of the ``n_initial_points``.
+    :param gp_restarts: restarts of the GP's hyperparameter fit (``GaussianProcessRegressor``'s
+        ``n_restarts_optimizer``) on skopt's own GP kernel; None (default) is skopt's ``"GP"`` as it
+        builds it (2 restarts), 0 fits once from the previous defaults (faster)
     :param options: extra ``skopt.Optimizer`` keyword arguments (``acq_func_kwargs``,
-        ``acq_optimizer_kwargs``, ``n_jobs``)
+        ``acq_optimizer_kwargs`` such as ``{"n_points": 10000, "n_restarts_optimizer": 5}``, ``n_jobs``)
     :param reward_floor: rewards below it are told to the GP as the floor (None: as they are). The
         env's graded penalties for infeasible trials (-1.25 .. -5) span far more than the feasible
         rewards (about -1.1 .. -0.5); left as they are, they dominate the GP's fit and hide the
@@ -67,6 +70,7 @@ class SkoptBO(Agent):
         batch_strategy: str = "cl_min",
         algorithm2: bool = False,
         x0: np.ndarray | bool | None = None,
+        gp_restarts: int | None = None,
         options: dict[str, Any] | None = None,
         reward_floor: float | None = -1.5,
     ) -> None:
@@ -86,6 +90,7 @@ class SkoptBO(Agent):
         allowed = {"acq_func_kwargs", "acq_optimizer_kwargs", "n_jobs"}
         if set(options or {}) - allowed:
             raise ValueError(f"options may only hold {sorted(allowed)}, got {sorted(options)}")
+        self.gp_restarts = None if gp_restarts is None else integer("gp_restarts", gp_restarts, low=0)
         self.n_initial_points = n_initial_points
         self.acq_func = acq_func
         self.acq_optimizer = acq_optimizer
@@ -109,6 +114,7 @@ class SkoptBO(Agent):
             "batch_size": self._batch_size,
             "batch_strategy": self.batch_strategy,
             "algorithm2": self.algorithm2,
+            "gp_restarts": self.gp_restarts,
             "x0": self.x0 if isinstance(self.x0, bool) else self.x0.tolist(),
             "options": self.skopt_options,
             "reward_floor": self.reward_floor,
@@ -118,9 +124,16 @@ class SkoptBO(Agent):
         if self.algorithm2 and batch_size not in (None, 1):
             raise ValueError("bo algorithm2 evaluates one point at a time: use a single env")
         low, high = self.action_space.low.astype(float), self.action_space.high.astype(float)
+        dimensions = [(float(lo), float(hi)) for lo, hi in zip(low, high)]
+        estimator: Any = "GP"
+        if self.gp_restarts is not None:  # skopt's GP (kernel, noise, normalize_y) with other restarts
+            from skopt.utils import cook_estimator
+
+            estimator = cook_estimator("GP", space=dimensions, random_state=self.seed,
+                                       n_restarts_optimizer=self.gp_restarts)
         self.optimizer = self._skopt.Optimizer(
-            dimensions=[(float(lo), float(hi)) for lo, hi in zip(low, high)],
-            base_estimator="GP",
+            dimensions=dimensions,
+            base_estimator=estimator,
             acq_func=self.acq_func,
             acq_optimizer=self.acq_optimizer,
             n_initial_points=self.n_initial_points,

@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import shlex
 import signal
 import sys
@@ -110,6 +111,9 @@ def _add_bench_parser(subparsers) -> None:
                    help='JSON {agent: {kwarg: value}}, e.g. \'{"cmaes": {"popsize": 8}}\' (checked against each '
                    'agent before anything runs; a run holding no trials may be rerun with other settings)')
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--estimate", action="store_true",
+                   help="run nothing: print the projected wall time on --workers from the run times stored in --out "
+                   "(e.g. one seed of the same preset on a few strategies), scheduled longest first")
     p.add_argument("--report", action="store_true", help="write the report into --out afterwards")
     p.epilog = ("Ctrl-C (SIGINT) or SIGTERM stops the workers at once and marks the invocation 'interrupted'; "
                 "run the same command again to resume.")
@@ -186,6 +190,15 @@ def _bench(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"exo-gym bench: {exc}", file=sys.stderr)
         return 2
+    if args.estimate:
+        from .schedule import estimate_lines
+
+        try:
+            print("\n".join(estimate_lines(config, args.out, args.workers or os.cpu_count() or 1)))
+        except (FileNotFoundError, ValueError) as exc:
+            print(f"exo-gym bench --estimate: {exc}", file=sys.stderr)
+            return 2
+        return 0
     n_cells = len(config.cells())
     where = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.workers or 'all CPU'} local workers"
     print(f"exo-gym bench: {n_cells} runs ({', '.join(config.agents)} x strategies {','.join(config.strategies)} x "
@@ -212,6 +225,7 @@ def _write_report(directory: str, out: str | None, targets: Sequence[float], com
 
     from .report import headline, load_results, write_report
     from .store import StoreError
+    from .timing import idle_line, store_idle
 
     folder = Path(out if out is not None else directory)
     try:
@@ -235,6 +249,7 @@ def _write_report(directory: str, out: str | None, targets: Sequence[float], com
             return 0  # a transfer-only folder
         path = write_report(directory, targets=targets, out=folder)
         cells, store = load_results(directory)
+        idle = store_idle(store.runs(), store.cell_spans())
         store.close()
     except (StoreError, FileNotFoundError, ValueError) as exc:
         print(f"exo-gym {command}: {exc}", file=sys.stderr)
@@ -244,6 +259,7 @@ def _write_report(directory: str, out: str | None, targets: Sequence[float], com
         return 2
     print(f"report: {path}")
     print("\n".join(headline(cells)))
+    print(idle_line(idle))
     return 0
 
 

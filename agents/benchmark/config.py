@@ -102,6 +102,8 @@ PRESETS: dict[str, BenchConfig] = {
         strategies=("2", "3", "4", "5", "6", "7", "8"),
         seeds=(0, 1, 2, 3, 4, 5),
         budget=150,
+        agent_kwargs={"bo": {"acq_optimizer": "sampling", "gp_restarts": 0,
+                            "options": {"acq_optimizer_kwargs": {"n_points": 5000}}}},
         preset="paper",
     ),
 }

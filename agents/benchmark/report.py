@@ -36,6 +36,7 @@ import numpy as np
 from .figures import convergence_figure, seed_bars, time_figure
 from .hil import hil_section
 from .store import Store
+from .timing import idle_text, store_idle
 
 __all__ = [
     "CellResult", "Design", "SeedStats", "TargetResult", "TimeSplit", "agent_order", "convergence_curves", "design",
@@ -355,7 +356,7 @@ def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] 
     store_path = store.path
     directory = source if out is None else Path(out)
     try:
-        runs, all_cells = store.runs(), store.cells()
+        runs, all_cells, spans = store.runs(), store.cells(), store.cell_spans()
     finally:
         store.close()
     if not cells:
@@ -580,6 +581,7 @@ def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] 
             f"{ms(t.per_feasible_ms)} | {ms(t.per_infeasible_ms)} | {ms(1e3 * sim / t.n)} | {ms(t.optimiser_ms)} | "
             f"{100 * t.optimiser / tot if tot else 0:.0f} % |")
     add("")
+    add(idle_text(store_idle(runs, spans)))
 
     md.extend(hil_section(source, out=directory))  # human-in-the-loop runs, if the store has any
 

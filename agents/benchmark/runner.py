@@ -46,6 +46,7 @@ import numpy as np
 
 from .config import BenchConfig, CellSpec
 from .lock import bench_lock
+from .schedule import expected_cost, longest_first
 from .settings import check_settings, registered_spec
 from .store import Store, StoreError, StoreWriteError, finite_or_none, store_file
 
@@ -155,7 +156,7 @@ def run_cell(
     import agents
     import exo_gym  # noqa: F401  (registers the env ids)
 
-    t0 = time.perf_counter()
+    t0, started = time.perf_counter(), time.time()
     out = _make_sink(sink)
     prior = sorted(prior, key=lambda r: r["idx"])[: spec.budget]
     if [r["idx"] for r in prior] != list(range(len(prior))):
@@ -219,6 +220,8 @@ def run_cell(
         "n_live": env.n_live,
         "n_total": result.n_evaluations,
         "wall_time": time.perf_counter() - t0,
+        "started": started,
+        "finished": time.time(),
         "best_reward": None if best is None else best.reward,
     }
 
@@ -350,6 +353,7 @@ def _run_locked(config: BenchConfig, store: Store, out, workers, scheduler, prog
             already += 1
             continue
         todo.append((spec, cid, prior))
+    todo = longest_first(todo, lambda t: expected_cost(t[0], done=len(t[2])))  # LPT: the long GP runs first
     total = sum(s.budget for s in specs)
     bar = _bar(total, store.progress(cell_ids)[0], progress)
     outcomes: list[dict[str, Any]] = []
@@ -393,6 +397,8 @@ def _run_locked(config: BenchConfig, store: Store, out, workers, scheduler, prog
 def _finish(store: Store, run_id: int, outcome: dict[str, Any], on_outcome) -> None:
     store.set_cell(outcome["cell_id"], status=outcome["status"], error=outcome["error"],
                    provenance=outcome.get("provenance"), wall_time=outcome.get("wall_time"), run_id=run_id)
+    if outcome.get("started") is not None:
+        store.add_cell_span(outcome["cell_id"], run_id, outcome["started"], outcome["finished"])
     if on_outcome is not None:
         on_outcome(outcome)
 
@@ -405,6 +411,7 @@ def _crashed(spec: CellSpec, cid: int, exc: BaseException) -> dict[str, Any]:
 
 def _run_local(todo, store: Store, run_id: int, workers: int | None, cell_ids, bar, on_outcome) -> list[dict]:
     n_workers = max(1, min(workers or os.cpu_count() or 1, len(todo)))
+    store.set_run_workers(run_id, n_workers)
     ctx = multiprocessing.get_context("spawn")
     outcomes = []
     before = set(multiprocessing.active_children())
@@ -454,10 +461,11 @@ def _run_dask(todo, store: Store, run_id: int, scheduler: Any, cell_ids, bar, on
     try:
         queue = Queue(f"exo-gym-{run_id}-{uuid.uuid4().hex}", client=client)
         client.run(warm_worker)
-        futures = {
+        store.set_run_workers(run_id, sum(client.nthreads().values()))
+        futures = {  # a higher priority runs first: todo's order, longest first
             client.submit(run_cell, spec, cid, run_id, prior, ("queue", queue.name), None, pure=False,
-                          key=f"exo-gym-cell-{cid}-{uuid.uuid4().hex[:8]}"): (spec, cid)
-            for spec, cid, prior in todo
+                          key=f"exo-gym-cell-{cid}-{uuid.uuid4().hex[:8]}", priority=len(todo) - k): (spec, cid)
+            for k, (spec, cid, prior) in enumerate(todo)
         }
 
         def drain() -> int:

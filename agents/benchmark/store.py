@@ -5,11 +5,12 @@ Tables (``SCHEMA_VERSION`` 1):
 ``meta(key, value)``
     ``schema = "exo_gym.benchmark"``, ``schema_version``, ``created``: the marker that tells this store
     from any other SQLite file (a file without it is refused, never overwritten).
-``runs(run_id, started, finished, status, command, preset, config, versions, env_spec, git_commit, host, python, pid)``
+``runs(run_id, started, finished, status, command, preset, config, versions, env_spec, git_commit, host, python, pid, workers)``
     one row per ``bench`` invocation: JSON config (the cells' settings), package versions, the env's
     registered spec, the git commit of the checkout (if any), the owner process. ``status`` is ``running``,
     ``done``, ``incomplete`` or ``interrupted`` (SIGINT/SIGTERM; a ``running`` row whose process is gone
-    reads as ``interrupted`` and is marked so by the next bench). Stores without ``pid`` get the column.
+    reads as ``interrupted`` and is marked so by the next bench). ``workers``: the worker processes (or Dask
+    threads) the invocation ran its cells on. Stores without ``pid`` or ``workers`` get the column.
 ``cells(cell_id, agent, strategy, seed, budget, agent_kwargs, env_kwargs, env_id, status, error, provenance, wall_time, run_id)``
     one row per (agent, strategy, seed); ``status`` is ``pending``, ``done``, ``failed`` or ``interrupted``.
 ``evaluations(cell_id, idx, agent, agent_version, strategy, seed, batch, action, params, reward, best_reward,
@@ -18,6 +19,9 @@ cost, reduction, feasible, reason, metabolic_cost, passive_metabolic_cost, eval_
     evaluation can never be stored twice. ``params`` (physical values by name), ``action`` and ``info``
     (the env's whole info dict) are JSON. A cost that was not measured (the trial fell) and a metabolic
     cost that was not measured (``info["metabolic_cost"] == -1.0``) are NULL.
+``cell_spans(cell_id, run_id, started, finished)``
+    when a cell ran in an invocation (epoch seconds, in its worker), one row per cell and invocation that
+    returned; stores written before the table get it empty (their idle share reads as not recorded).
 
 Every process opens its own :class:`Store`; writes are short ``BEGIN IMMEDIATE`` transactions and a
 writer waits up to ``timeout`` seconds for another one's lock, so concurrent workers lose nothing. A
@@ -53,7 +57,7 @@ CREATE TABLE IF NOT EXISTS runs (
     run_id INTEGER PRIMARY KEY AUTOINCREMENT,
     started REAL NOT NULL, finished REAL, status TEXT NOT NULL,
     command TEXT, preset TEXT, config TEXT, versions TEXT, env_spec TEXT, git_commit TEXT, host TEXT, python TEXT,
-    pid INTEGER
+    pid INTEGER, workers INTEGER
 );
 CREATE TABLE IF NOT EXISTS cells (
     cell_id INTEGER PRIMARY KEY AUTOINCREMENT,
@@ -71,6 +75,10 @@ CREATE TABLE IF NOT EXISTS evaluations (
     metabolic_cost REAL, passive_metabolic_cost REAL,
     eval_time REAL, agent_time REAL, wall_clock REAL, run_id INTEGER, info TEXT NOT NULL,
     PRIMARY KEY (cell_id, idx)
+);
+CREATE TABLE IF NOT EXISTS cell_spans (
+    cell_id INTEGER NOT NULL REFERENCES cells (cell_id), run_id INTEGER NOT NULL,
+    started REAL NOT NULL, finished REAL NOT NULL
 );
 """
 
@@ -253,8 +261,10 @@ class Store:
             self.conn.execute("INSERT OR IGNORE INTO meta VALUES ('schema', ?)", (SCHEMA,))
             self.conn.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
             self.conn.execute("INSERT OR IGNORE INTO meta VALUES ('created', ?)", (repr(time.time()),))
-            if "pid" not in {r[1] for r in self.conn.execute("PRAGMA table_info(runs)")}:
-                self.conn.execute("ALTER TABLE runs ADD COLUMN pid INTEGER")  # stores written before the column
+            columns = {r[1] for r in self.conn.execute("PRAGMA table_info(runs)")}
+            for name in ("pid", "workers"):  # stores written before the column
+                if name not in columns:
+                    self.conn.execute(f"ALTER TABLE runs ADD COLUMN {name} INTEGER")
 
     def transaction(self) -> _Transaction:
         """``with store.transaction():`` one ``BEGIN IMMEDIATE`` ... ``COMMIT`` (ROLLBACK on error).
@@ -289,6 +299,11 @@ class Store:
     def finish_run(self, run_id: int, status: str) -> None:
         with self.transaction():
             self.conn.execute("UPDATE runs SET finished = ?, status = ? WHERE run_id = ?", (time.time(), status, run_id))
+
+    def set_run_workers(self, run_id: int, workers: int) -> None:
+        """Record how many workers (processes or Dask threads) the invocation runs its cells on."""
+        with self.transaction():
+            self.conn.execute("UPDATE runs SET workers = ? WHERE run_id = ?", (int(workers), run_id))
 
     def mark_stale_runs(self) -> int:
         """Mark every ``running`` invocation ``interrupted`` (call it holding the folder's bench lock, when no
@@ -373,6 +388,19 @@ class Store:
                 "wall_time = COALESCE(wall_time, 0) + COALESCE(?, 0), run_id = COALESCE(?, run_id) WHERE cell_id = ?",
                 (status, error, None if provenance is None else dumps(provenance), wall_time, run_id, cell_id),
             )
+
+    def add_cell_span(self, cell_id: int, run_id: int, started: float, finished: float) -> None:
+        """Record that a cell ran from ``started`` to ``finished`` (epoch seconds) in invocation ``run_id``."""
+        with self.transaction():
+            self.conn.execute("INSERT INTO cell_spans VALUES (?, ?, ?, ?)",
+                              (cell_id, run_id, float(started), float(finished)))
+
+    def cell_spans(self) -> list[dict[str, Any]]:
+        """Every recorded (cell_id, run_id, started, finished); empty for a store older than the table."""
+        tables = {r[0] for r in self.conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        if "cell_spans" not in tables:  # an old store opened read-only
+            return []
+        return self._dicts("SELECT * FROM cell_spans ORDER BY run_id, started")
 
     def cells(self) -> list[dict[str, Any]]:
         rows = self._dicts("SELECT * FROM cells ORDER BY agent, CAST(strategy AS INTEGER), strategy, seed")

@@ -1,0 +1,169 @@
+"""Which cell runs first, and how long a benchmark will take: longest-processing-time-first (LPT).
+
+Both pools take the cells in the order given (the local ``ProcessPoolExecutor`` hands the next queued
+cell to the first free worker; on Dask the order is the tasks' priority). Sorting the cells by their
+expected run time, longest first, is Graham's LPT rule: the makespan is at most 4/3 - 1/(3W) of the
+optimum on W workers, and the long GP runs do not end up as a tail on one worker while the others idle.
+
+The expected run time of a cell is ``budget x (simulation per trial + optimiser per trial)``, the
+optimiser's part from :data:`AGENT_SECONDS` (it grows with the history for GP agents). It only has to
+rank the cells; :func:`estimate` projects a whole benchmark's wall time from measured run times instead.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, TypeVar
+
+if TYPE_CHECKING:
+    from .config import BenchConfig, CellSpec
+
+__all__ = ["AGENT_SECONDS", "SIM_SECONDS", "Estimate", "estimate", "estimate_lines", "expected_cost", "list_schedule",
+           "longest_first", "measured_costs"]
+
+#: One walking trial's simulation [s] (10 steps and the Poincaré check, ``exo-gym speed``: 80-140 ms).
+SIM_SECONDS = 0.1
+#: The optimiser's own time per trial [s], mean over a run of :data:`REFERENCE_BUDGET` trials, by agent
+#: (the paper preset's ``bo`` settings; measured by ``python -m agents.benchmark.skopt_compare`` and the
+#: README's optimiser timings). Agents not listed count 0.
+AGENT_SECONDS: dict[str, float] = {"bo": 0.5, "bo-optuna": 0.15, "cbo": 0.5, "ppo": 0.02, "sac": 0.05, "td3": 0.05,
+                                   "cmaes": 0.001, "random": 0.0}
+#: Agents whose time per trial grows (about linearly) with the number of trials told: GP models.
+GROWING = frozenset({"bo", "bo-optuna", "cbo"})
+REFERENCE_BUDGET = 150
+
+T = TypeVar("T")
+
+
+def expected_cost(spec: CellSpec, done: int = 0) -> float:
+    """Expected seconds of the cell's trials still to run (``done`` of its ``budget`` stored already)."""
+    agent = spec.agent.partition("@")[0]  # "cmaes@60s": a labelled cmaes
+    per_trial = AGENT_SECONDS.get(agent, 0.0)
+    left = max(0, spec.budget - done)
+    if agent in GROWING:  # trial n takes 2 per_trial n / REFERENCE_BUDGET: per_trial on average over a reference run
+        agent_time = per_trial * (spec.budget * (spec.budget + 1) - done * (done + 1)) / REFERENCE_BUDGET
+    else:
+        agent_time = per_trial * left
+    return left * SIM_SECONDS + agent_time
+
+
+def longest_first(items: Sequence[T], cost: Callable[[T], float]) -> list[T]:
+    """``items`` by ``cost`` descending; equal costs keep their order (a stable sort)."""
+    return sorted(items, key=lambda x: -cost(x))
+
+
+def list_schedule(costs: Sequence[float], workers: int) -> list[float]:
+    """Each worker's busy time when ``workers`` take the tasks in the given order, each next task going to
+    the worker that frees first (a pool's behaviour); the makespan is the maximum.
+
+    :raises ValueError: workers < 1 or a negative or non-finite cost
+    """
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    loads = [0.0] * workers
+    for c in costs:
+        if not (math.isfinite(c) and c >= 0):
+            raise ValueError(f"task costs must be finite and >= 0, got {c!r}")
+        i = min(range(workers), key=loads.__getitem__)
+        loads[i] += c
+    return loads
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A projected benchmark: ``wall`` [s] on ``workers``, ``cpu`` [s] (sum of the run times), the
+    idle share of that schedule, per-agent CPU [s], and which (agent, strategy) borrowed another
+    strategy's measurement (``borrowed[(agent, strategy)] = measured strategy``)."""
+
+    wall: float
+    cpu: float
+    workers: int
+    n_cells: int
+    idle_share: float
+    per_agent: dict[str, float]
+    borrowed: dict[tuple[str, str], str]
+
+
+def estimate(config: BenchConfig, measured: Mapping[tuple[str, str], float], workers: int,
+             dims: Mapping[str, int] | None = None) -> Estimate:
+    """Project ``config``'s wall time on ``workers`` from measured run times, scheduled LPT.
+
+    :param measured: seconds of one run of ``config.budget`` trials per (agent, strategy); a strategy not
+        measured for an agent takes that agent's measured strategy of the nearest dimension (the larger on
+        a tie)
+    :param dims: strategy name -> number of parameters (default: the registered strategies')
+    :raises ValueError: an agent of ``config`` without any measurement
+    """
+    if dims is None:
+        from exo_gym.strategies import get_strategy
+
+        dims = {s: get_strategy(s).dim for s in {*config.strategies, *(s for _, s in measured)}}
+    costs: list[float] = []
+    per_agent: dict[str, float] = {}
+    borrowed: dict[tuple[str, str], str] = {}
+    for spec in config.cells():
+        have = [s for a, s in measured if a == spec.agent]
+        if not have:
+            raise ValueError(f"no measured run of agent {spec.agent!r} (measured: {sorted(measured)})")
+        s = spec.strategy if spec.strategy in have else min(
+            have, key=lambda m: (abs(dims[m] - dims[spec.strategy]), -dims[m]))
+        if s != spec.strategy:
+            borrowed[(spec.agent, spec.strategy)] = s
+        c = float(measured[(spec.agent, s)])
+        costs.append(c)
+        per_agent[spec.agent] = per_agent.get(spec.agent, 0.0) + c
+    loads = list_schedule(sorted(costs, reverse=True), workers)
+    wall = max(loads)
+    cpu = sum(costs)
+    return Estimate(wall=wall, cpu=cpu, workers=workers, n_cells=len(costs),
+                    idle_share=0.0 if wall <= 0 else 1.0 - cpu / (workers * wall), per_agent=per_agent,
+                    borrowed=borrowed)
+
+
+def measured_costs(cells: Sequence[Mapping[str, object]], config: BenchConfig) -> dict[tuple[str, str], float]:
+    """Median stored run time per (agent, strategy) of the ``done`` cells (``Store.cells()`` rows) with
+    ``config``'s budget, agent kwargs and env kwargs (other settings are another benchmark)."""
+    import statistics
+
+    groups: dict[tuple[str, str], list[float]] = {}
+    for c in cells:
+        agent = str(c["agent"])
+        if (c["status"] != "done" or c["wall_time"] is None or int(c["budget"]) != config.budget
+                or dict(c["agent_kwargs"] or {}) != dict(config.agent_kwargs.get(agent, {}))
+                or dict(c["env_kwargs"] or {}) != dict(config.env_kwargs)):
+            continue
+        groups.setdefault((agent, str(c["strategy"])), []).append(float(c["wall_time"]))
+    return {k: statistics.median(v) for k, v in groups.items()}
+
+
+def estimate_lines(config: BenchConfig, folder: str, workers: int) -> list[str]:
+    """``exo-gym bench --estimate``: the projected wall time of ``config`` on ``workers`` from the run times
+    stored in ``folder`` (e.g. one seed of the preset on two strategies), as printed lines.
+
+    :raises FileNotFoundError: no store in ``folder``; :raises ValueError: an agent without a stored run
+    """
+    from .store import Store
+
+    with Store(folder, create=False, read_only=True) as store:
+        measured = measured_costs(store.cells(), config)
+    est = estimate(config, measured, workers)
+    lines = [f"measured in {folder}: " + ", ".join(f"{a} s{s} {t:.1f} s" for (a, s), t in sorted(measured.items()))
+             + f" per run of {config.budget} trials (median over its seeds)"]
+    if est.borrowed:
+        lines.append("not measured, taken from the nearest dimension: "
+                     + ", ".join(f"{a} s{s} <- s{m}" for (a, s), m in sorted(est.borrowed.items())))
+    lines.append(f"estimate: {est.n_cells} runs, CPU {_duration(est.cpu)} ("
+                 + ", ".join(f"{a} {_duration(t)}" for a, t in est.per_agent.items())
+                 + f"); longest first on {workers} workers: wall {est.wall:.1f} s ({_duration(est.wall)}), "
+                 f"idle {100 * est.idle_share:.1f} % (pool start and worker warm-up not included)")
+    return lines
+
+
+def _duration(seconds: float) -> str:
+    """``"1 h 05 min"``, ``"12 min 30 s"`` or ``"4.2 s"``."""
+    if seconds < 60:
+        return f"{seconds:.1f} s"
+    h, rem = divmod(round(seconds), 3600)
+    return f"{h} h {rem // 60:02d} min" if h else f"{rem // 60} min {rem % 60:02d} s"

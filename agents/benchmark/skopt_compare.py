@@ -1,0 +1,100 @@
+"""``python -m agents.benchmark.skopt_compare``: the paper preset's fast ``bo`` settings against skopt's defaults.
+
+For every strategy and seed it runs ``bo`` twice on the same env and seed, once with skopt's defaults and
+once with the paper preset's settings (``PRESETS["paper"].agent_kwargs["bo"]``), alternating which goes
+first, and prints per run the best feasible torque reduction and the optimiser's own time per
+evaluation (ask + tell, measured by :func:`agents.run`): its median over the GP-driven evaluations and
+over the last 10. One process, one thread per process is up to the caller (``OMP_NUM_THREADS=1``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from .config import ENV_ID, PRESETS, arg_type, parse_seeds, parse_strategies
+
+#: The two settings compared: skopt's defaults and the paper preset's.
+VARIANTS: dict[str, Mapping[str, Any]] = {"default": {}, "preset": PRESETS["paper"].agent_kwargs.get("bo", {})}
+
+
+def run_one(strategy: str, seed: int, budget: int, kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """One ``bo`` run: best feasible reduction (fraction, None if no feasible trial), wall [s], and the
+    optimiser's time per evaluation [s] (median over the GP evaluations and over the last 10)."""
+    import gymnasium as gym
+
+    import agents
+    import exo_gym  # noqa: F401  (registers the env id)
+
+    agent = agents.make("bo", **dict(kwargs))
+    env = gym.make(ENV_ID, strategy=strategy)
+    t0 = time.perf_counter()
+    try:
+        result = agents.run(agent, env, budget=budget, seed=seed, on_error="raise")
+    finally:
+        env.close()
+    wall = time.perf_counter() - t0
+    feasible = [e.info.get("reduction") for e in result.history if e.feasible]
+    gp = [e.agent_time for e in result.history[agent.n_initial_points:]]
+    return {"strategy": strategy, "seed": seed, "budget": budget, "settings": dict(kwargs), "wall": wall,
+            "best_reduction": max(feasible) if feasible else None,
+            "agent_time_median": statistics.median(gp) if gp else 0.0,
+            "agent_time_last10": statistics.median(gp[-10:]) if gp else 0.0,
+            "sim_time": sum(e.eval_time for e in result.history)}
+
+
+def compare(strategies: Sequence[str], seeds: Sequence[int], budget: int) -> list[dict[str, Any]]:
+    """Every (strategy, seed) with both :data:`VARIANTS`, the order alternating with the seed."""
+    rows = []
+    for s in strategies:
+        for k, seed in enumerate(seeds):
+            names = list(VARIANTS) if k % 2 == 0 else list(VARIANTS)[::-1]
+            for name in names:
+                row = run_one(s, seed, budget, VARIANTS[name]) | {"variant": name}
+                rows.append(row)
+                print(json.dumps(row), flush=True)
+    return rows
+
+
+def summary(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    """Per strategy and variant: best reductions per seed [%], and medians of wall and optimiser time."""
+    lines = []
+    for s in dict.fromkeys(r["strategy"] for r in rows):
+        for v in VARIANTS:
+            mine = [r for r in rows if r["strategy"] == s and r["variant"] == v]
+            if not mine:
+                continue
+            best = ", ".join("-" if r["best_reduction"] is None else f"{100 * r['best_reduction']:.2f}" for r in mine)
+            lines.append(
+                f"strategy {s} {v:8s}: best reduction per seed [%] {best}; optimiser per evaluation median "
+                f"{statistics.median(r['agent_time_median'] for r in mine):.3f} s (last 10: "
+                f"{statistics.median(r['agent_time_last10'] for r in mine):.3f} s); run wall median "
+                f"{statistics.median(r['wall'] for r in mine):.1f} s")
+    return lines
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m agents.benchmark.skopt_compare", description=__doc__.split("\n")[0])
+    ap.add_argument("--strategies", type=arg_type(parse_strategies, "strategies"), default=("3", "6"))
+    ap.add_argument("--seeds", type=arg_type(parse_seeds, "seeds"), default=(0, 1, 2))
+    ap.add_argument("--budget", type=int, default=PRESETS["paper"].budget)
+    ap.add_argument("--json", default=None, help="also write the rows to this JSON file")
+    args = ap.parse_args(argv)
+    print(f"load average before: {os.getloadavg()[0]:.2f}; settings {json.dumps(VARIANTS)}", flush=True)
+    rows = compare(args.strategies, args.seeds, args.budget)
+    print("\n".join(summary(rows)))
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as f:
+            json.dump(rows, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,130 @@
+"""Longest-processing-time-first: the expected cost of a cell, the pool's list schedule, the runner's order, and
+``exo-gym bench --estimate``."""
+
+from __future__ import annotations
+
+import pytest
+
+from agents.benchmark.cli import main
+from agents.benchmark.config import BenchConfig, CellSpec
+from agents.benchmark.runner import run_benchmark
+from agents.benchmark.schedule import (
+    REFERENCE_BUDGET,
+    SIM_SECONDS,
+    estimate,
+    expected_cost,
+    list_schedule,
+    longest_first,
+    measured_costs,
+)
+from agents.benchmark.store import Store
+TOY_ID = "tests.toy_env:exo_gym_test/Toy-v0"  # "module:id": the spawned workers import the module
+
+
+def _spec(agent: str, budget: int = 150, strategy: str = "3") -> CellSpec:
+    return CellSpec(agent, strategy, 0, budget)
+
+
+def test_expected_cost_ranks_gp_agents_first_and_counts_only_the_trials_left():
+    costs = {a: expected_cost(_spec(a)) for a in ("bo", "bo-optuna", "cmaes", "random", "cmaes@60s")}
+    assert costs["bo"] > costs["bo-optuna"] > costs["cmaes"] > costs["random"] == pytest.approx(150 * SIM_SECONDS)
+    assert costs["cmaes@60s"] == costs["cmaes"]  # a labelled agent costs what its agent does
+    for agent in ("bo", "cmaes"):  # the trials left: cost(all) = cost(first k) + cost(after k)
+        whole, first = expected_cost(_spec(agent)), expected_cost(_spec(agent, budget=40))
+        assert expected_cost(_spec(agent), done=40) == pytest.approx(whole - first)
+        assert expected_cost(_spec(agent), done=150) == 0.0
+    # a GP agent's later trials cost more than its first ones (its model grows with the history)
+    assert expected_cost(_spec("bo"), done=140) > expected_cost(_spec("bo", budget=10))
+    # over a reference run the GP agent's mean optimiser time per trial is its table value
+    from agents.benchmark.schedule import AGENT_SECONDS
+
+    per_trial = (costs["bo"] - REFERENCE_BUDGET * SIM_SECONDS) / REFERENCE_BUDGET
+    assert per_trial == pytest.approx(AGENT_SECONDS["bo"] * (REFERENCE_BUDGET + 1) / REFERENCE_BUDGET)
+
+
+def test_list_schedule_is_the_pools_greedy_assignment_and_lpt_shortens_the_tail():
+    assert list_schedule([1, 1, 1, 1, 4], 2) == [6, 2]  # in the given order the long task comes last
+    assert sorted(list_schedule(longest_first([1, 1, 1, 1, 4], float), 2)) == [4, 4]
+    # Graham's tight example for two workers: LPT gives 7 against the optimum 6 (ratio 4/3 - 1/6)
+    assert max(list_schedule(longest_first([2, 2, 2, 3, 3], float), 2)) == 7
+    assert list_schedule([], 3) == [0.0, 0.0, 0.0]
+    with pytest.raises(ValueError, match="workers"):
+        list_schedule([1.0], 0)
+    with pytest.raises(ValueError, match="costs"):
+        list_schedule([1.0, float("nan")], 2)
+
+
+def test_longest_first_is_stable():
+    items = [("a", 1), ("b", 3), ("c", 1), ("d", 3)]
+    assert longest_first(items, lambda x: x[1]) == [("b", 3), ("d", 3), ("a", 1), ("c", 1)]
+
+
+def test_estimate_borrows_the_nearest_dimension_and_schedules_lpt():
+    config = BenchConfig(agents=("bo", "random"), strategies=("2", "3", "6"), seeds=(0, 1), budget=150)
+    dims = {"2": 2, "3": 4, "6": 24}
+    measured = {("bo", "3"): 100.0, ("bo", "6"): 300.0, ("random", "3"): 10.0}
+    est = estimate(config, measured, workers=2, dims=dims)
+    assert est.borrowed == {("bo", "2"): "3", ("random", "2"): "3", ("random", "6"): "3"}
+    costs = [100.0] * 4 + [300.0] * 2 + [10.0] * 6  # bo s2, s3 x 2 seeds; bo s6; random
+    assert est.cpu == pytest.approx(sum(costs)) and est.n_cells == 12
+    assert est.per_agent == pytest.approx({"bo": 1000.0, "random": 60.0})
+    assert est.wall == pytest.approx(max(list_schedule(sorted(costs, reverse=True), 2))) == pytest.approx(530.0)
+    assert est.idle_share == pytest.approx(1 - 1060.0 / (2 * 530.0))
+    with pytest.raises(ValueError, match="no measured run of agent 'random'"):
+        estimate(config, {("bo", "3"): 1.0}, workers=2, dims=dims)
+
+
+def test_measured_costs_take_only_done_runs_of_the_same_settings():
+    config = BenchConfig(agents=("bo",), strategies=("3",), seeds=(0,), budget=150, agent_kwargs={"bo": {"gp_restarts": 0}})
+    base = {"agent": "bo", "strategy": "3", "status": "done", "budget": 150, "agent_kwargs": {"gp_restarts": 0},
+            "env_kwargs": {}}
+    cells = [base | {"wall_time": 10.0}, base | {"wall_time": 30.0}, base | {"wall_time": 20.0},
+             base | {"wall_time": 99.0, "status": "failed"}, base | {"wall_time": 99.0, "budget": 40},
+             base | {"wall_time": 99.0, "agent_kwargs": {}}, base | {"wall_time": 99.0, "env_kwargs": {"n_steps": 2}}]
+    assert measured_costs(cells, config) == {("bo", "3"): 20.0}
+
+
+def _runs(out) -> tuple[list[dict], list[dict], list[dict]]:
+    with Store(out, create=False) as s:
+        return s.runs(), s.cells(), s.cell_spans()
+
+
+@pytest.mark.slow
+def test_the_runner_starts_the_longest_remaining_run_first(tmp_path):
+    # run 1: bo alone, 12 trials; run 2 extends it by one trial and adds random's 13: random's 13 trials are the
+    # longer job now, so it starts first although the configuration lists bo first
+    first = BenchConfig(agents=("bo",), strategies=("3",), seeds=(0,), budget=12, env_id=TOY_ID,
+                        agent_kwargs={"bo": {"acq_optimizer": "sampling"}})
+    assert run_benchmark(first, tmp_path, workers=1, progress=False).status == "done"
+    second = first.replace(agents=("bo", "random"), budget=13)
+    assert [c.agent for c in second.cells()] == ["bo", "random"]
+    assert run_benchmark(second, tmp_path, workers=1, progress=False).status == "done"
+    runs, cells, spans = _runs(tmp_path)
+    agent_of = {c["cell_id"]: c["agent"] for c in cells}
+    assert [r["workers"] for r in runs] == [1, 1]
+    second_run = [s for s in spans if s["run_id"] == runs[1]["run_id"]]
+    assert [agent_of[s["cell_id"]] for s in sorted(second_run, key=lambda s: s["started"])] == ["random", "bo"]
+    for s in spans:  # each span inside its invocation's window
+        run = next(r for r in runs if r["run_id"] == s["run_id"])
+        assert run["started"] <= s["started"] < s["finished"] <= run["finished"]
+
+
+@pytest.mark.slow
+def test_bench_estimate_prints_the_projection_from_the_stored_runs_and_runs_nothing(tmp_path, capsys):
+    measured = BenchConfig(agents=("random",), strategies=("3", "6"), seeds=(0,), budget=3, env_id=TOY_ID)
+    assert run_benchmark(measured, tmp_path, workers=1, progress=False).status == "done"
+    _, cells, _ = _runs(tmp_path)
+    walls = {c["strategy"]: c["wall_time"] for c in cells}
+    n_before = len(_runs(tmp_path)[0])
+    argv = ["bench", "--agents", "random", "--strategies", "2-8", "--seeds", "6", "--budget", "3", "--workers", "2",
+            "--out", str(tmp_path), "--estimate"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "estimate: 42 runs" in out and "random s2 <- s3" in out and "random s8 <- s3" in out and "s6 <-" not in out
+    dims = {"2": 2, "3": 4, "4": 5, "5": 8, "6": 24, "7": 4, "8": 8}
+    costs = [walls["3"] if abs(d - 4) <= abs(d - 24) else walls["6"] for d in dims.values()] * 6
+    wall = max(list_schedule(sorted(costs, reverse=True), 2))
+    assert f"wall {wall:.1f} s" in out
+    assert len(_runs(tmp_path)[0]) == n_before  # nothing was run
+    assert main(argv[:-3] + ["--out", str(tmp_path / "none"), "--estimate"]) == 2
+    assert "no benchmark store" in capsys.readouterr().err
