@@ -200,7 +200,8 @@ def test_headline_lines_are_the_fig2_values_best_first(store_dir, capsys):
     # exo-gym report DIR prints them after writing the report
     assert cli_main(["report", str(out)]) == 0
     printed = capsys.readouterr().out.splitlines()
-    assert printed[0] == f"report: {out / 'report.md'}" and printed[1:] == lines
+    assert printed[0] == f"report: {out / 'report.md'}" and printed[1:-1] == lines
+    assert printed[-1].startswith("idle workers: not recorded")  # a hand-made store: no invocation recorded
     with pytest.raises(SystemExit) as exc:
         cli_main(["report", str(out), "--targets", "0.05,abc"])
     assert exc.value.code == 2

@@ -9,6 +9,7 @@ from agents.benchmark.cli import main
 from agents.benchmark.config import BenchConfig, CellSpec
 from agents.benchmark.runner import run_benchmark
 from agents.benchmark.schedule import (
+    AGENT_SECONDS,
     REFERENCE_BUDGET,
     SIM_SECONDS,
     estimate,
@@ -18,6 +19,7 @@ from agents.benchmark.schedule import (
     measured_costs,
 )
 from agents.benchmark.store import Store
+
 TOY_ID = "tests.toy_env:exo_gym_test/Toy-v0"  # "module:id": the spawned workers import the module
 
 
@@ -36,8 +38,6 @@ def test_expected_cost_ranks_gp_agents_first_and_counts_only_the_trials_left():
     # a GP agent's later trials cost more than its first ones (its model grows with the history)
     assert expected_cost(_spec("bo"), done=140) > expected_cost(_spec("bo", budget=10))
     # over a reference run the GP agent's mean optimiser time per trial is its table value
-    from agents.benchmark.schedule import AGENT_SECONDS
-
     per_trial = (costs["bo"] - REFERENCE_BUDGET * SIM_SECONDS) / REFERENCE_BUDGET
     assert per_trial == pytest.approx(AGENT_SECONDS["bo"] * (REFERENCE_BUDGET + 1) / REFERENCE_BUDGET)
 

@@ -70,14 +70,17 @@ class BenchConfig:
                 raise ValueError(f"{name} has duplicates: {list(values)}")
 
     def cells(self) -> list[CellSpec]:
-        """Every (agent, strategy, seed), slow agents first so that the pool's tail is short."""
+        """Every (agent, strategy, seed), the longest expected runs first (:mod:`.schedule`; the runner
+        orders what is left to run the same way)."""
+        from .schedule import expected_cost, longest_first
+
         out = [
             CellSpec(a, s, int(seed), self.budget, dict(self.agent_kwargs.get(a, {})), dict(self.env_kwargs), self.env_id)
             for a in self.agents
             for s in self.strategies
             for seed in self.seeds
         ]
-        return sorted(out, key=lambda c: -_COST_RANK.get(c.agent, 1))
+        return longest_first(out, expected_cost)
 
     def as_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -87,12 +90,10 @@ class BenchConfig:
         return dataclasses.replace(self, **changes)
 
 
-#: Rough relative cost of an agent's own work per evaluation (for ordering cells, longest first).
-_COST_RANK = {"bo": 5, "bo-optuna": 4, "ppo": 3, "sac": 3, "td3": 3, "cmaes": 2, "random": 1}
-
 #: ``quick``: the README's main job, a few minutes on a 2-core machine (see the README for the figure).
 #: ``paper``: §IV-C: every strategy 2-8, six runs per agent and strategy, CMA-ES and BO as in the paper,
-#: random search as the baseline the normalised score needs.
+#: random search as the baseline the normalised score needs; ``bo`` with skopt's faster settings (sampled
+#: acquisition, no GP restarts, 5000 candidates), which find the same optimum within noise (README, The benchmark).
 PRESETS: dict[str, BenchConfig] = {
     "quick": BenchConfig(
         agents=("random", "cmaes", "bo-optuna"), strategies=("3", "6"), seeds=(0, 1), budget=40, preset="quick"

@@ -31,7 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from .config import _COST_RANK, COMMON_FLAGS, BenchConfig, CellSpec, arg_type, given_flags, parse_list
+from .config import COMMON_FLAGS, BenchConfig, CellSpec, arg_type, given_flags, parse_list
+from .schedule import expected_cost, longest_first
 
 __all__ = ["HIL_PRESETS", "HilConfig", "add_hil_arguments", "hil_config_from_args", "hil_section", "wants_hil"]
 
@@ -87,7 +88,7 @@ class HilConfig(BenchConfig):
                     for seed in self.seeds:
                         out.append(CellSpec(f"{a}@{t:g}s", s, int(seed), budget, kwargs,
                                             {**env, "evaluation_time": float(t)}, self.env_id))
-        return sorted(out, key=lambda c: -_COST_RANK.get(c.agent.partition("@")[0], 1))  # slow agents first
+        return longest_first(out, expected_cost)  # the longest expected runs first
 
     def replace(self, **changes: Any) -> HilConfig:
         return dataclasses.replace(self, **changes)
