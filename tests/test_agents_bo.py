@@ -82,12 +82,12 @@ def test_optuna_constraint_and_batches():
 
 def test_skopt_gets_the_fast_settings_and_keeps_its_gp_otherwise():
     pytest.importorskip("skopt")
-    from agents.benchmark.config import PRESETS
+    from agents.benchmark.config import FAST_BO
 
     space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
     default = agents.make("bo")
     default.setup(space, None, seed=0, budget=20)
-    fast = agents.make("bo", **PRESETS["paper"].agent_kwargs["bo"])  # the paper preset's settings
+    fast = agents.make("bo", **FAST_BO)
     fast.setup(space, None, seed=0, budget=20)
     d, f = default.optimizer, fast.optimizer
     assert (d.acq_optimizer, d.n_points, d.base_estimator_.n_restarts_optimizer) == ("lbfgs", 10000, 2)
@@ -95,7 +95,7 @@ def test_skopt_gets_the_fast_settings_and_keeps_its_gp_otherwise():
     for key in ("kernel", "noise", "normalize_y"):  # otherwise skopt's own GP: same kernel, noise and scaling
         assert repr(f.base_estimator_.get_params()[key]) == repr(d.base_estimator_.get_params()[key])
     assert fast.options["gp_restarts"] == 0 and default.options["gp_restarts"] is None
-    fast = agents.make("bo", **(PRESETS["paper"].agent_kwargs["bo"] | {"n_initial_points": 3}))
+    fast = agents.make("bo", **(FAST_BO | {"n_initial_points": 3}))
     res = agents.run(fast, gym.make(TOY_ID, dim=3), budget=8, seed=0, on_error="raise")  # fits and asks
     models = fast.optimizer.models
     assert res.completed and len(models) == 8 - 3 + 1  # a GP fitted on every tell from the 3rd point on

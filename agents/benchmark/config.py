@@ -10,7 +10,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["ENV_ID", "PRESETS", "BenchConfig", "CellSpec", "parse_list", "parse_seeds", "parse_strategies",
+__all__ = ["ENV_ID", "FAST_BO", "PRESETS", "BenchConfig", "CellSpec", "parse_list", "parse_seeds", "parse_strategies",
            "parse_targets"]
 
 ENV_ID = "exo_gym/EnergyShaping-v0"
@@ -90,10 +90,15 @@ class BenchConfig:
         return dataclasses.replace(self, **changes)
 
 
+#: ``bo``'s faster skopt settings (sampled acquisition over 5000 candidates, no GP restarts): about 4x less
+#: optimiser time, the same optimum within noise on strategy 3 but 2-6 points less on strategy 6 at 80 trials
+#: (README, The benchmark), so not the paper preset's default: ``--agent-kwargs '{"bo": FAST_BO}'``.
+FAST_BO: dict[str, Any] = {"acq_optimizer": "sampling", "gp_restarts": 0,
+                           "options": {"acq_optimizer_kwargs": {"n_points": 5000}}}
+
 #: ``quick``: the README's main job, a few minutes on a 2-core machine (see the README for the figure).
 #: ``paper``: §IV-C: every strategy 2-8, six runs per agent and strategy, CMA-ES and BO as in the paper,
-#: random search as the baseline the normalised score needs; ``bo`` with skopt's faster settings (sampled
-#: acquisition, no GP restarts, 5000 candidates), which find the same optimum within noise (README, The benchmark).
+#: random search as the baseline the normalised score needs.
 PRESETS: dict[str, BenchConfig] = {
     "quick": BenchConfig(
         agents=("random", "cmaes", "bo-optuna"), strategies=("3", "6"), seeds=(0, 1), budget=40, preset="quick"
@@ -103,8 +108,6 @@ PRESETS: dict[str, BenchConfig] = {
         strategies=("2", "3", "4", "5", "6", "7", "8"),
         seeds=(0, 1, 2, 3, 4, 5),
         budget=150,
-        agent_kwargs={"bo": {"acq_optimizer": "sampling", "gp_restarts": 0,
-                            "options": {"acq_optimizer_kwargs": {"n_points": 5000}}}},
         preset="paper",
     ),
 }

@@ -1,7 +1,7 @@
-"""``python -m agents.benchmark.skopt_compare``: the paper preset's fast ``bo`` settings against skopt's defaults.
+"""``python -m agents.benchmark.skopt_compare``: ``bo``'s fast skopt settings against skopt's defaults.
 
 For every strategy and seed it runs ``bo`` twice on the same env and seed, once with skopt's defaults and
-once with the paper preset's settings (``PRESETS["paper"].agent_kwargs["bo"]``), alternating which goes
+once with :data:`~.config.FAST_BO`, alternating which goes
 first, and prints per run the best feasible torque reduction and the optimiser's own time per
 evaluation (ask + tell, measured by :func:`agents.run`): its median over the GP-driven evaluations and
 over the last 10. One process, one thread per process is up to the caller (``OMP_NUM_THREADS=1``).
@@ -18,10 +18,10 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from .config import ENV_ID, PRESETS, arg_type, parse_seeds, parse_strategies
+from .config import ENV_ID, FAST_BO, PRESETS, arg_type, parse_seeds, parse_strategies
 
-#: The two settings compared: skopt's defaults and the paper preset's.
-VARIANTS: dict[str, Mapping[str, Any]] = {"default": {}, "preset": PRESETS["paper"].agent_kwargs.get("bo", {})}
+#: The two settings compared: skopt's defaults and the fast ones.
+VARIANTS: dict[str, Mapping[str, Any]] = {"default": {}, "fast": FAST_BO}
 
 
 def run_one(strategy: str, seed: int, budget: int, kwargs: Mapping[str, Any]) -> dict[str, Any]:
