@@ -37,7 +37,10 @@ def test_expected_cost_ranks_gp_agents_first_and_counts_only_the_trials_left():
         assert expected_cost(_spec(agent), done=150) == 0.0
     # a GP agent's later trials cost more than its first ones (its model grows with the history)
     assert expected_cost(_spec("bo"), done=140) > expected_cost(_spec("bo", budget=10))
-    # over a reference run the GP agent's mean optimiser time per trial is its table value
+    # a GP agent's run costs more with more parameters (strategy 6: 24, strategy 3: 4); the others' do not
+    assert expected_cost(_spec("bo", strategy="6")) > costs["bo"]
+    assert expected_cost(_spec("cmaes", strategy="6")) == costs["cmaes"]
+    # over a reference run on 4 parameters the GP agent's mean optimiser time per trial is its table value
     per_trial = (costs["bo"] - REFERENCE_BUDGET * SIM_SECONDS) / REFERENCE_BUDGET
     assert per_trial == pytest.approx(AGENT_SECONDS["bo"] * (REFERENCE_BUDGET + 1) / REFERENCE_BUDGET)
 

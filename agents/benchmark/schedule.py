@@ -12,6 +12,7 @@ rank the cells; :func:`estimate` projects a whole benchmark's wall time from mea
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -25,12 +26,15 @@ __all__ = ["AGENT_SECONDS", "SIM_SECONDS", "Estimate", "estimate", "estimate_lin
 
 #: One walking trial's simulation [s] (10 steps and the Poincaré check, ``exo-gym speed``: 80-140 ms).
 SIM_SECONDS = 0.1
-#: The optimiser's own time per trial [s], mean over a run of :data:`REFERENCE_BUDGET` trials, by agent
-#: (the paper preset's ``bo`` settings; measured by ``python -m agents.benchmark.skopt_compare`` and the
-#: README's optimiser timings). Agents not listed count 0.
-AGENT_SECONDS: dict[str, float] = {"bo": 0.5, "bo-optuna": 0.15, "cbo": 0.5, "ppo": 0.02, "sac": 0.05, "td3": 0.05,
+#: The optimiser's own time per trial [s] on a 4-parameter strategy, mean over a run of
+#: :data:`REFERENCE_BUDGET` trials, by agent; rough, only the ranking matters. ``bo``: skopt's defaults took a
+#: median 2.7 s per trial on strategy 3 and 4.5 s on strategy 6 over 80 trials (``python -m
+#: agents.benchmark.skopt_compare``), more at 150; ``bo-optuna``: the README's 0.15 s; the others are smaller.
+#: Agents not listed count 0.
+AGENT_SECONDS: dict[str, float] = {"bo": 3.0, "bo-optuna": 0.15, "cbo": 0.5, "ppo": 0.02, "sac": 0.05, "td3": 0.05,
                                    "cmaes": 0.001, "random": 0.0}
-#: Agents whose time per trial grows (about linearly) with the number of trials told: GP models.
+#: Agents whose time per trial grows (about linearly) with the number of trials told, and with the number of
+#: parameters d as ``1 + (d - 4) / 32`` (1.6x at d = 24, as measured for ``bo``): GP models.
 GROWING = frozenset({"bo", "bo-optuna", "cbo"})
 REFERENCE_BUDGET = 150
 
@@ -44,9 +48,21 @@ def expected_cost(spec: CellSpec, done: int = 0) -> float:
     left = max(0, spec.budget - done)
     if agent in GROWING:  # trial n takes 2 per_trial n / REFERENCE_BUDGET: per_trial on average over a reference run
         agent_time = per_trial * (spec.budget * (spec.budget + 1) - done * (done + 1)) / REFERENCE_BUDGET
+        agent_time *= 1.0 + (_dim(spec.strategy) - 4) / 32
     else:
         agent_time = per_trial * left
     return left * SIM_SECONDS + agent_time
+
+
+@functools.cache
+def _dim(strategy: str) -> int:
+    """Parameters of a registered strategy (4 for a name that is not one: a test env's)."""
+    from exo_gym.strategies import get_strategy
+
+    try:
+        return get_strategy(strategy).dim
+    except ValueError:
+        return 4
 
 
 def longest_first(items: Sequence[T], cost: Callable[[T], float]) -> list[T]:
