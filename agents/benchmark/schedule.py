@@ -134,7 +134,7 @@ def estimate(config: BenchConfig, measured: Mapping[tuple[str, str], float], wor
     wall = max(loads)
     cpu = sum(costs)
     return Estimate(wall=wall, cpu=cpu, workers=workers, n_cells=len(costs),
-                    idle_share=0.0 if wall <= 0 else 1.0 - cpu / (workers * wall), per_agent=per_agent,
+                    idle_share=0.0 if wall <= 0 else max(0.0, 1.0 - cpu / (workers * wall)), per_agent=per_agent,
                     borrowed=borrowed)
 
 
