@@ -91,7 +91,7 @@ class BenchConfig:
 
 
 #: ``bo``'s faster skopt settings (sampled acquisition over 5000 candidates, no GP restarts): about 4x less
-#: optimiser time, the same optimum within noise on strategy 3 but 2-6 points less on strategy 6 at 80 trials
+#: optimiser time, the same optimum within noise on strategy 3 but 1.7-6.1 points less on strategy 6 (every seed) at 80 trials
 #: (README, The benchmark), so not the paper preset's default: ``--agent-kwargs '{"bo": FAST_BO}'``.
 FAST_BO: dict[str, Any] = {"acq_optimizer": "sampling", "gp_restarts": 0,
                            "options": {"acq_optimizer_kwargs": {"n_points": 5000}}}

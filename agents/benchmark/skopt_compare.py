@@ -18,6 +18,8 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from exo_gym.command_line import positive_int
+
 from .config import ENV_ID, FAST_BO, PRESETS, arg_type, parse_seeds, parse_strategies
 
 #: The two settings compared: skopt's defaults and the fast ones.
@@ -83,7 +85,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m agents.benchmark.skopt_compare", description=__doc__.split("\n")[0])
     ap.add_argument("--strategies", type=arg_type(parse_strategies, "strategies"), default=("3", "6"))
     ap.add_argument("--seeds", type=arg_type(parse_seeds, "seeds"), default=(0, 1, 2))
-    ap.add_argument("--budget", type=int, default=PRESETS["paper"].budget)
+    ap.add_argument("--budget", type=positive_int, default=PRESETS["paper"].budget)
     ap.add_argument("--json", default=None, help="also write the rows to this JSON file")
     args = ap.parse_args(argv)
     print(f"load average before: {os.getloadavg()[0]:.2f}; settings {json.dumps(VARIANTS)}", flush=True)
