@@ -35,7 +35,7 @@ import math
 import numbers
 import os
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -73,12 +73,14 @@ class StoreTables:
     :param cells: the store's cells (all of them, also those without a trial yet)
     :param runs: the store's invocations (``exo-gym bench`` runs), oldest first
     :param path: the SQLite file
+    :param spans: when each run of a cell started and finished (``Store.cell_spans``; empty for old stores)
     """
 
     trials: pd.DataFrame
     cells: list[dict[str, Any]]
     runs: list[dict[str, Any]]
     path: Path
+    spans: list[dict[str, Any]] = field(default_factory=list)
 
 
 def load_tables(directory: str | os.PathLike[str]) -> StoreTables:
@@ -89,7 +91,8 @@ def load_tables(directory: str | os.PathLike[str]) -> StoreTables:
     """
     with Store(directory, create=False, read_only=True) as store:
         rows, cells, runs, path = store.evaluations(with_info=False), store.cells(), store.runs(), store.path
-    return StoreTables(trial_table(rows, cells), cells, runs, path)
+        spans = store.cell_spans()
+    return StoreTables(trial_table(rows, cells), cells, runs, path, spans)
 
 
 def trial_table(rows: Iterable[Mapping[str, Any]], cells: Iterable[Mapping[str, Any]]) -> pd.DataFrame:

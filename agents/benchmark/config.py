@@ -10,7 +10,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["ENV_ID", "PRESETS", "BenchConfig", "CellSpec", "parse_list", "parse_seeds", "parse_strategies",
+__all__ = ["ENV_ID", "FAST_BO", "PRESETS", "BenchConfig", "CellSpec", "parse_list", "parse_seeds", "parse_strategies",
            "parse_targets"]
 
 ENV_ID = "exo_gym/EnergyShaping-v0"
@@ -70,14 +70,17 @@ class BenchConfig:
                 raise ValueError(f"{name} has duplicates: {list(values)}")
 
     def cells(self) -> list[CellSpec]:
-        """Every (agent, strategy, seed), slow agents first so that the pool's tail is short."""
+        """Every (agent, strategy, seed), the longest expected runs first (:mod:`.schedule`; the runner
+        orders what is left to run the same way)."""
+        from .schedule import expected_cost, longest_first
+
         out = [
             CellSpec(a, s, int(seed), self.budget, dict(self.agent_kwargs.get(a, {})), dict(self.env_kwargs), self.env_id)
             for a in self.agents
             for s in self.strategies
             for seed in self.seeds
         ]
-        return sorted(out, key=lambda c: -_COST_RANK.get(c.agent, 1))
+        return longest_first(out, expected_cost)
 
     def as_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -87,8 +90,11 @@ class BenchConfig:
         return dataclasses.replace(self, **changes)
 
 
-#: Rough relative cost of an agent's own work per evaluation (for ordering cells, longest first).
-_COST_RANK = {"bo": 5, "bo-optuna": 4, "ppo": 3, "sac": 3, "td3": 3, "cmaes": 2, "random": 1}
+#: ``bo``'s faster skopt settings (sampled acquisition over 5000 candidates, no GP restarts): about 4x less
+#: optimiser time, the same optimum within noise on strategy 3 but 1.7-6.1 points less on strategy 6 (every seed) at 80 trials
+#: (README, The benchmark), so not the paper preset's default: ``--agent-kwargs '{"bo": FAST_BO}'``.
+FAST_BO: dict[str, Any] = {"acq_optimizer": "sampling", "gp_restarts": 0,
+                           "options": {"acq_optimizer_kwargs": {"n_points": 5000}}}
 
 #: ``quick``: the README's main job, a few minutes on a 2-core machine (see the README for the figure).
 #: ``paper``: §IV-C: every strategy 2-8, six runs per agent and strategy, CMA-ES and BO as in the paper,

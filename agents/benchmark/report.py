@@ -53,6 +53,7 @@ from .analysis import (
 )
 from .figures import convergence_figure, seed_bars, time_figure
 from .hil import hil_section
+from .timing import idle_text, store_idle
 
 __all__ = ["DEFAULT_TARGETS", "headline", "render_markdown", "write_report"]
 
@@ -288,6 +289,7 @@ def render_markdown(tables: StoreTables, folder: Path, targets: Sequence[float] 
             f"{ms(t.per_feasible_ms)} | {ms(t.per_infeasible_ms)} | {ms(1e3 * sim / t.n)} | {ms(t.optimiser_ms)} | "
             f"{100 * t.optimiser / tot if tot else 0:.0f} % |")
     add("")
+    add(idle_text(store_idle(tables.runs, tables.spans)))
     return md
 
 
