@@ -349,35 +349,36 @@ def _row(task: str, action: Any, reward: float, info: Mapping[str, Any], eval_ti
 
 class _Sink:
     """Where a worker's trials go: ``("store", path)``, the SQLite file itself (local workers), or
-    ``("queue", name)``, a Dask queue the client drains into the file (:class:`.runner._QueueSink`)."""
+    ``("queue", name)``, a Dask queue the client drains into the file (``("eval", row)`` messages, as the
+    optimiser benchmark's queue sink sends)."""
 
     def __init__(self, sink: tuple[str, str]) -> None:
-        from .runner import _QueueSink
-
         kind, where = sink
         if kind not in ("store", "queue"):
             raise ValueError(f"sink must be ('store', path) or ('queue', name), got {sink!r}")
         self.store = TransferStore(where, create=False) if kind == "store" else None
-        self.queue = _QueueSink(where) if kind == "queue" else None
+        self.queue = None
+        if kind == "queue":
+            from distributed import Queue
+
+            self.queue = Queue(where)
 
     def write(self, job_id: int, idx: int, row: dict[str, Any]) -> None:
         if self.store is not None:
             self.store.add_evaluation(job_id, idx, row)
         else:
-            self.queue.write({**row, "job_id": job_id, "idx": idx})
+            self.queue.put(("eval", {**row, "job_id": job_id, "idx": idx}))
 
     def close(self) -> None:
         if self.store is not None:
             self.store.close()
 
 
-def run_job(job: Job, job_id: int, prior: Sequence[Mapping[str, Any]], sink: tuple[str, str],
-            parent_pid: int | None = None) -> dict[str, Any]:
+def run_job(job: Job, job_id: int, prior: Sequence[Mapping[str, Any]], sink: tuple[str, str]) -> dict[str, Any]:
     """Run (or finish) one job in this process; every new trial goes to ``sink`` as it ends.
 
     :param prior: the job's stored trials (index order), replayed before anything is walked
     :param sink: ``("store", path)`` or ``("queue", name)`` (see :class:`_Sink`)
-    :param parent_pid: the process that must stay alive (a local worker exits when it is orphaned)
     :return: the outcome: ``key``, ``job_id``, ``status`` ("done" or "failed"), ``error``, ``result``, ``wall_time``;
         the driver stores it (a failed job is a result with its reason)
     """
@@ -388,9 +389,9 @@ def run_job(job: Job, job_id: int, prior: Sequence[Mapping[str, Any]], sink: tup
     prior = sorted(prior, key=lambda r: r["idx"])
     try:
         if job.kind == "eval":
-            result = _run_walks(job, job_id, out, prior, parent_pid)
+            result = _run_walks(job, job_id, out, prior)
         else:
-            result = _run_agent(job, job_id, out, prior, parent_pid)
+            result = _run_agent(job, job_id, out, prior)
         status, error = "done", None
     except Exception as exc:  # noqa: BLE001  (a failed job is a result with its reason)
         result, status, error = None, "failed", f"{type(exc).__name__}: {exc}"
@@ -400,12 +401,7 @@ def run_job(job: Job, job_id: int, prior: Sequence[Mapping[str, Any]], sink: tup
             "wall_time": time.perf_counter() - t0}
 
 
-def _check_parent(parent_pid: int | None) -> None:
-    if parent_pid is not None and os.getppid() != parent_pid:
-        os._exit(3)  # orphaned by a killed main process: stop before writing anything more
-
-
-def _run_walks(job: Job, job_id: int, out: _Sink, prior: list[dict], parent_pid: int | None) -> dict:
+def _run_walks(job: Job, job_id: int, out: _Sink, prior: list[dict]) -> dict:
     import gymnasium as gym
 
     spec = job.spec
@@ -419,12 +415,11 @@ def _run_walks(job: Job, job_id: int, out: _Sink, prior: list[dict], parent_pid:
         t1 = time.perf_counter()
         _, reward, _, _, info = env.step(np.asarray(action, dtype=np.float32))
         env.close()
-        _check_parent(parent_pid)
         out.write(job_id, idx, _row(t.name, action, reward, info, time.perf_counter() - t1))
     return {"n": len(spec["walks"])}
 
 
-def _run_agent(job: Job, job_id: int, out: _Sink, prior: list[dict], parent_pid: int | None) -> dict:
+def _run_agent(job: Job, job_id: int, out: _Sink, prior: list[dict]) -> dict:
     import agents
 
     from .runner import ReplayEnv
@@ -444,7 +439,6 @@ def _run_agent(job: Job, job_id: int, out: _Sink, prior: list[dict], parent_pid:
     def callback(ev) -> None:
         if ev.index < n_prior:
             return
-        _check_parent(parent_pid)
         task = ev.info.get("task_name") if spec["mode"] == "sample" else None
         out.write(job_id, ev.index, _row(task, ev.action, ev.reward, ev.info, ev.eval_time))
 
@@ -567,9 +561,11 @@ def _run_local(order, db: str, workers: int | None, done) -> None:
     n_workers = max(1, min(workers or os.cpu_count() or 1, len(order)))
     ctx = multiprocessing.get_context("spawn")
     before = set(multiprocessing.active_children())
-    pool = cf.ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=warm_worker)
+    # a worker dies with this process (SIGTERM when orphaned, runner.warm_worker), writing nothing more
+    pool = cf.ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=warm_worker,
+                                  initargs=(os.getpid(),))
     try:
-        futures = {pool.submit(run_job, j, i, prior, ("store", db), os.getpid()): (j, i) for j, i, prior in order}
+        futures = {pool.submit(run_job, j, i, prior, ("store", db)): (j, i) for j, i, prior in order}
         for fut in cf.as_completed(futures):
             try:
                 outcome = fut.result()
@@ -603,7 +599,7 @@ def _run_dask(order, store: TransferStore, scheduler: Any, done) -> None:
     try:
         queue = Queue(f"exo-gym-transfer-{uuid.uuid4().hex}", client=client)
         client.run(warm_worker)
-        futures = {client.submit(run_job, j, i, prior, ("queue", queue.name), None, pure=False,
+        futures = {client.submit(run_job, j, i, prior, ("queue", queue.name), pure=False,
                                  key=f"exo-gym-transfer-{i}-{uuid.uuid4().hex[:8]}"): (j, i) for j, i, prior in order}
 
         def drain() -> int:
