@@ -475,33 +475,47 @@ def _run_local(todo, store: Store, run_id: int, workers: int | None, cell_ids, b
     return outcomes
 
 
-def _run_dask(todo, store: Store, run_id: int, scheduler: Any, cell_ids, bar, on_outcome) -> list[dict]:
+def run_on_dask(
+    scheduler: Any,
+    name: str,
+    submit: Callable[[Any, str], dict[Any, Any]],
+    on_item: Callable[[tuple], None],
+    on_done: Callable[[Any, Any], None],
+    on_crash: Callable[[Any, BaseException], Any],
+    on_client: Callable[[Any], None] | None = None,
+    on_tick: Callable[[], None] | None = None,
+) -> None:
+    """Run tasks on a Dask cluster whose workers send their rows through one ``distributed.Queue`` to this
+    process, the store's only writer (the optimiser benchmark's cells and the transfer track's jobs).
+
+    :param scheduler: a ``distributed.Client`` or a scheduler address (then a client is opened and closed here)
+    :param name: the queue's name prefix
+    :param submit: ``submit(client, queue_name)`` submits the tasks: ``{future: tag}``
+    :param on_item: handles one queue message (the workers' ``queue.put`` items), in order
+    :param on_done: ``on_done(tag, outcome)`` for each finished task, after all its messages were handled;
+        ``outcome`` is the task's return value, or ``on_crash(tag, exc)`` if it raised or its worker died
+    :param on_client: called once with the client, after the workers are warmed
+    :param on_tick: called after each round of the polling loop (a progress bar)
+    :raises BaseException: SIGINT/SIGTERM or an error in a handler, after cancelling the tasks
+    """
     try:
         from distributed import Client, Queue
     except ImportError as exc:  # pragma: no cover - the cluster extra
         raise ImportError('--scheduler needs Dask distributed: pip install "exo_gym[cluster]"') from exc
     own = not isinstance(scheduler, Client)
     client = Client(scheduler) if own else scheduler
-    outcomes = []
     futures: dict = {}
     try:
-        queue = Queue(f"exo-gym-{run_id}-{uuid.uuid4().hex}", client=client)
+        queue = Queue(f"{name}-{uuid.uuid4().hex}", client=client)
         client.run(warm_worker)
-        store.set_run_workers(run_id, sum(client.nthreads().values()))
-        futures = {  # a higher priority runs first: todo's order, longest first
-            client.submit(run_cell, spec, cid, run_id, prior, ("queue", queue.name), pure=False,
-                          key=f"exo-gym-cell-{cid}-{uuid.uuid4().hex[:8]}", priority=len(todo) - k): (spec, cid)
-            for k, (spec, cid, prior) in enumerate(todo)
-        }
+        if on_client is not None:
+            on_client(client)
+        futures = submit(client, queue.name)
 
         def drain() -> int:
             items = queue.get(batch=True)
             for item in items:
-                if item[0] == "eval":
-                    # a task the cluster re-ran after losing a worker sends rows already stored: keep the first
-                    store.add_evaluation(item[1], on_duplicate="ignore")
-                else:
-                    store.add_agent_time(item[1], item[2], item[3])
+                on_item(item)
             return len(items)
 
         pending = dict(futures)
@@ -511,23 +525,49 @@ def _run_dask(todo, store: Store, run_id: int, scheduler: Any, cell_ids, bar, on
             if finished:
                 drain()  # a task's puts complete before it returns: its rows are all in the queue now
             for fut in finished:
-                spec, cid = pending.pop(fut)
+                tag = pending.pop(fut)
                 try:
                     outcome = fut.result()
                 except Exception as exc:  # noqa: BLE001  (the task raised or its worker died)
-                    outcome = _crashed(spec, cid, exc)
-                outcomes.append(outcome)
-                _finish(store, run_id, outcome, on_outcome)
-            _update_bar(bar, *store.progress(cell_ids), len(outcomes), len(todo))
+                    outcome = on_crash(tag, exc)
+                on_done(tag, outcome)
+            if on_tick is not None:
+                on_tick()
             if not n and not finished:
                 time.sleep(0.2)
     except BaseException:
-        if futures:  # SIGINT/SIGTERM or a write error: the cluster stops the cells too
+        if futures:  # SIGINT/SIGTERM or a write error: the cluster stops the tasks too
             client.cancel(list(futures))
         raise
     finally:
         if own:
             client.close()
+
+
+def _run_dask(todo, store: Store, run_id: int, scheduler: Any, cell_ids, bar, on_outcome) -> list[dict]:
+    outcomes: list[dict] = []
+
+    def submit(client: Any, queue: str) -> dict:
+        return {  # a higher priority runs first: todo's order, longest first
+            client.submit(run_cell, spec, cid, run_id, prior, ("queue", queue), pure=False,
+                          key=f"exo-gym-cell-{cid}-{uuid.uuid4().hex[:8]}", priority=len(todo) - k): (spec, cid)
+            for k, (spec, cid, prior) in enumerate(todo)
+        }
+
+    def on_item(item: tuple) -> None:
+        if item[0] == "eval":
+            # a task the cluster re-ran after losing a worker sends rows already stored: keep the first
+            store.add_evaluation(item[1], on_duplicate="ignore")
+        else:
+            store.add_agent_time(item[1], item[2], item[3])
+
+    def on_done(_tag: Any, outcome: dict) -> None:
+        outcomes.append(outcome)
+        _finish(store, run_id, outcome, on_outcome)
+
+    run_on_dask(scheduler, f"exo-gym-{run_id}", submit, on_item, on_done, lambda tag, exc: _crashed(*tag, exc),
+                on_client=lambda client: store.set_run_workers(run_id, sum(client.nthreads().values())),
+                on_tick=lambda: _update_bar(bar, *store.progress(cell_ids), len(outcomes), len(todo)))
     return outcomes
 
 

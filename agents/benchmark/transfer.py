@@ -587,49 +587,18 @@ def _run_local(order, db: str, workers: int | None, done) -> None:
 
 def _run_dask(order, store: TransferStore, scheduler: Any, done) -> None:
     """The jobs as Dask tasks; their trials come back through a ``distributed.Queue`` (this process writes)."""
-    try:
-        from distributed import Client, Queue
-    except ImportError as exc:  # pragma: no cover - the cluster extra
-        raise ImportError('--scheduler needs Dask distributed: pip install "exo_gym[cluster]"') from exc
-    from .runner import warm_worker
+    from .runner import run_on_dask
 
-    own = not isinstance(scheduler, Client)
-    client = Client(scheduler) if own else scheduler
-    futures: dict = {}
-    try:
-        queue = Queue(f"exo-gym-transfer-{uuid.uuid4().hex}", client=client)
-        client.run(warm_worker)
-        futures = {client.submit(run_job, j, i, prior, ("queue", queue.name), pure=False,
-                                 key=f"exo-gym-transfer-{i}-{uuid.uuid4().hex[:8]}"): (j, i) for j, i, prior in order}
+    def submit(client: Any, queue: str) -> dict:
+        return {client.submit(run_job, j, i, prior, ("queue", queue), pure=False,
+                              key=f"exo-gym-transfer-{i}-{uuid.uuid4().hex[:8]}"): (j, i) for j, i, prior in order}
 
-        def drain() -> int:
-            items = queue.get(batch=True)
-            for _, row in items:  # ("eval", row): a task the cluster re-ran sends rows already stored, kept once
-                store.add_evaluation(row["job_id"], row["idx"], row, on_duplicate="ignore")
-            return len(items)
+    def on_item(item: tuple) -> None:  # ("eval", row): a task the cluster re-ran sends rows already stored, kept once
+        row = item[1]
+        store.add_evaluation(row["job_id"], row["idx"], row, on_duplicate="ignore")
 
-        pending = dict(futures)
-        while pending:
-            n = drain()
-            finished = [f for f in pending if f.done()]
-            if finished:
-                drain()  # a task's puts complete before it returns: its rows are all in the queue now
-            for fut in finished:
-                job, job_id = pending.pop(fut)
-                try:
-                    outcome = fut.result()
-                except Exception as exc:  # noqa: BLE001  (the task raised or its worker died)
-                    outcome = _crashed(job, job_id, exc)
-                done(outcome)
-            if not n and not finished:
-                time.sleep(0.2)
-    except BaseException:
-        if futures:  # SIGINT/SIGTERM or a write error: the cluster stops the jobs too
-            client.cancel(list(futures))
-        raise
-    finally:
-        if own:
-            client.close()
+    run_on_dask(scheduler, "exo-gym-transfer", submit, on_item, lambda _tag, outcome: done(outcome),
+                lambda tag, exc: _crashed(*tag, exc))
 
 
 def _trials(job: Job) -> int:
