@@ -169,6 +169,9 @@ class EnergyShapingEnv(gym.Env):
 
     ## Version History
     * v0: initial release
+    * v0, exo_gym 0.2.0: a trial scores its gait's limit cycle (``trial_method="newton"``, the default;
+      rewards move by a median 6e-5 from 0.1.0's); ``trial_method="fixed"`` gives 0.1.0's trial (the
+      tenth step of 10)
     """
 
     metadata: ClassVar[dict[str, Any]] = {

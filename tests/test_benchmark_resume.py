@@ -13,6 +13,7 @@ import sqlite3
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import gymnasium as gym
@@ -21,7 +22,7 @@ import psutil
 import pytest
 
 import agents
-import exo_gym  # noqa: F401
+import exo_gym
 from agents.benchmark.config import BenchConfig
 from agents.benchmark.runner import run_benchmark, run_cell
 from agents.benchmark.store import Store, StoreError
@@ -115,3 +116,18 @@ def test_sigkill_mid_run_then_resume_repeats_and_loses_nothing(tmp_path):
         outcome = run_cell(spec, cell["cell_id"], 99, prior, ("store", str(out)))
     assert outcome["status"] == "failed" and "ReplayMismatchError" in outcome["error"]
     assert outcome["n_live"] == 0 and len(_rows(out)) == 2 * BUDGET  # nothing simulated, nothing written
+
+
+def test_resuming_a_store_of_another_exo_gym_version_warns(tmp_path):
+    from agents.benchmark.runner import MixedVersionsWarning
+
+    small = BenchConfig(agents=("random",), strategies=("3",), seeds=(0,), budget=2, env_kwargs=ENV)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", MixedVersionsWarning)
+        assert run_benchmark(small, tmp_path, workers=1, progress=False).status == "done"
+    with sqlite3.connect(tmp_path / "results.sqlite") as db:  # as if an older release had written that run
+        (versions,) = db.execute("SELECT versions FROM runs").fetchone()
+        db.execute("UPDATE runs SET versions = ?", (json.dumps({**json.loads(versions), "exo_gym": "0.0.1"}),))
+    bigger = BenchConfig(agents=("random",), strategies=("3",), seeds=(0,), budget=3, env_kwargs=ENV)
+    with pytest.warns(MixedVersionsWarning, match=r"exo_gym 0\.0\.1; new trials come from exo_gym " + exo_gym.__version__):
+        assert run_benchmark(bigger, tmp_path, workers=1, progress=False).status == "done"

@@ -39,6 +39,7 @@ import threading
 import time
 import traceback
 import uuid
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -360,8 +361,10 @@ def _run_locked(config: BenchConfig, store: Store, out, workers, scheduler, prog
     cell_ids = store.ensure_cells(  # refuses changed settings or a shrunk budget before the run is recorded
         [dict(agent=s.agent, strategy=s.strategy, seed=s.seed, budget=s.budget, agent_kwargs=s.agent_kwargs,
               env_kwargs=s.env_kwargs, env_id=s.env_id) for s in specs], None)
+    versions = package_versions()
+    _warn_mixed_versions(store.runs(), versions["exo_gym"], out)
     run_id = store.start_run(
-        command=command, preset=config.preset, config=config.as_dict(), versions=package_versions(),
+        command=command, preset=config.preset, config=config.as_dict(), versions=versions,
         env_spec=env_spec(config.env_id), git_commit=git_commit(), host=socket.gethostname(),
         python=platform.python_version(),
     )
@@ -417,6 +420,22 @@ def _run_locked(config: BenchConfig, store: Store, out, workers, scheduler, prog
         n_replayed=sum(o.get("n_replayed", 0) for o in outcomes), wall_time=time.perf_counter() - t_start,
         status=status, failed=failed,
     )
+
+
+class MixedVersionsWarning(UserWarning):
+    """A store resumed by another exo_gym version than the one that wrote its earlier trials."""
+
+
+def _warn_mixed_versions(runs: Sequence[Mapping[str, Any]], now: str | None, out: Any) -> None:
+    """Warn when earlier invocations in the store ran another exo_gym: its trials then mix two simulators
+    (each invocation's versions stay in the report's provenance)."""
+    earlier = {str((r.get("versions") or {}).get("exo_gym")) for r in runs} - {"None", str(now)}
+    if earlier:
+        warnings.warn(
+            f"{out}: earlier runs in this store used exo_gym {', '.join(sorted(earlier))}; new trials come from "
+            f"exo_gym {now} (a trial's figures may differ between versions: start a new --out to compare)",
+            MixedVersionsWarning, stacklevel=3,
+        )
 
 
 def _finish(store: Store, run_id: int, outcome: dict[str, Any], on_outcome) -> None:
