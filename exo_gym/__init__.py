@@ -17,6 +17,7 @@ import gymnasium as _gym
 from ._version import __version__
 from .biped import Biped
 from .gait import NominalGait, nominal_gait
+from .memo import clear_memos
 from .model import JOINTS, PHASES, BipedParams, HumanGains
 from .shaping import ShapingParams
 from .simulation import SimOptions, StepResult, WalkResult, simulate_step, walk
@@ -39,6 +40,7 @@ __all__ = [
     "TrialResult",
     "WalkResult",
     "__version__",
+    "clear_memos",
     "evaluate",
     "get_strategy",
     "nominal_gait",

@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 from .caching import CacheWarning, user_cache_dir, writable_dir
 from .cost import step_cost
 from .dynamics import points
+from .memo import Memo
 from .model import BipedParams, HumanGains
 from .simulation import (
     Exo,
@@ -244,7 +245,7 @@ def _describe(x, J, resid, res: StepResult, params, gains) -> NominalGait:
     )
 
 
-_MEMORY: dict[str, NominalGait] = {}
+_MEMORY: Memo[NominalGait] = Memo("nominal gait")  # by _key(params, gains, guess)
 _WARNED: set[str] = set()
 
 #: A cached fixed point is used only when one precise step returns it to within this (reduced coordinates).

@@ -7,6 +7,7 @@ import argparse
 
 import numpy as np
 
+from .cost import step_cost
 from .env import Task as ScaledTask
 from .gait import PRECISE, state_to_reduced
 from .simulation import simulate_step
@@ -25,7 +26,7 @@ def _passive_step(task: Task) -> tuple[float, float]:
     res = simulate_step(task.state, task.params, task.gains, None, PRECISE)
     if not res.ok:
         return float("nan"), float("inf")
-    cost = float(res.tau_h_sq.sum() / (res.duration * task.params.mgl**2))
+    cost = float(step_cost(res, task.params).sum())
     resid = float(np.max(np.abs(state_to_reduced(res.state_post) - state_to_reduced(task.state))))
     return cost, resid
 

@@ -41,6 +41,7 @@ from ._validation import boolean, integer, one_of, real, real_array
 from .cost import step_cost
 from .dynamics import mass_matrix
 from .gait import krylov_jacobian, nominal_gait, poincare_jacobian, step_length
+from .memo import Memo
 from .metabolic import MetabolicCost, metabolic_cost
 from .model import BipedParams, HumanGains
 from .shaping import ShapingParams
@@ -396,7 +397,7 @@ def _walk(x0: NDArray[np.float64], params: BipedParams, gains: HumanGains, exo: 
     return hand_over()
 
 
-_PASSIVE: dict[tuple, tuple[NDArray[np.float64], float, MetabolicCost]] = {}
+_PASSIVE: Memo[tuple[NDArray[np.float64], float, MetabolicCost]] = Memo("passive trial")
 
 
 def passive_trial(
@@ -414,7 +415,8 @@ def passive_trial(
     options = SimOptions(u_max=SATURATION) if options is None else options
     method = one_of("method", method, METHODS)
     key = (params, gains.key(), n_steps, options, method)
-    if key not in _PASSIVE:
+
+    def walk_passive() -> tuple[NDArray[np.float64], float, MetabolicCost]:
         fast = dataclasses.replace(options, record=False)
         gait = nominal_gait(params, gains, guess=guess)
         w = _walk(gait.state, params, gains, None, fast, dataclasses.replace(options, record=True), n_steps, False,
@@ -422,8 +424,9 @@ def passive_trial(
         if w.last is None:
             raise RuntimeError(f"the passive gait fails as a trial: {w.fail[1].reason if w.fail else 'no step'}")
         per_joint = step_cost(w.last, params)
-        _PASSIVE[key] = (per_joint, float(per_joint.sum()), metabolic_cost(w.last, params))
-    per_joint, total, metabolic = _PASSIVE[key]
+        return per_joint, float(per_joint.sum()), metabolic_cost(w.last, params)
+
+    per_joint, total, metabolic = _PASSIVE.get(key, walk_passive)
     return total, per_joint.copy(), metabolic
 
 

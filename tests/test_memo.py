@@ -1,0 +1,61 @@
+"""The one memoisation layer (exo_gym.memo): computed once per key, cleared together."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import exo_gym
+from exo_gym import memo as memo_mod
+from exo_gym.trial import passive_trial
+
+
+@pytest.fixture
+def registry(monkeypatch):
+    """A copy of the registry, so memos made here do not outlive the test."""
+    monkeypatch.setattr(memo_mod, "_REGISTRY", dict(memo_mod._REGISTRY))
+
+
+def test_a_value_is_computed_once_per_key_and_a_failure_stores_nothing(registry):
+    m = memo_mod.Memo("test values")
+    calls = []
+
+    def compute(v):
+        def f():
+            calls.append(v)
+            return v * 2
+        return f
+
+    assert m.get("a", compute(1)) == 2 and m.get("a", compute(5)) == 2 and m.get("b", compute(3)) == 6
+    assert calls == [1, 3] and len(m) == 2 and "a" in m
+
+    def boom():
+        raise RuntimeError("no")
+
+    with pytest.raises(RuntimeError):
+        m.get("c", boom)
+    assert "c" not in m and len(m) == 2
+
+
+def test_names_are_unique_and_listed(registry):
+    m = memo_mod.Memo("test unique")
+    assert memo_mod.memos()["test unique"] is m
+    with pytest.raises(ValueError, match="test unique"):
+        memo_mod.Memo("test unique")
+
+
+def test_the_gait_and_passive_trial_memos_clear_together_and_recompute_the_same():
+    first = passive_trial(n_steps=4)
+    held = memo_mod.memos()
+    assert len(held["nominal gait"]) >= 1 and len(held["passive trial"]) >= 1
+    exo_gym.clear_memos()
+    assert all(len(m) == 0 for m in held.values())
+    again = passive_trial(n_steps=4)  # the gait comes back from the disk cache (or is searched again)
+    assert again[0] == first[0] and np.array_equal(again[1], first[1])
+    assert len(held["passive trial"]) == 1
+
+
+def test_the_passive_trial_returns_a_copy_of_what_it_holds():
+    total, per_joint, _ = passive_trial(n_steps=4)
+    per_joint[:] = 0.0
+    assert passive_trial(n_steps=4)[1].sum() == pytest.approx(total, rel=1e-12)
