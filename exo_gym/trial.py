@@ -330,7 +330,7 @@ def _walk(x0: NDArray[np.float64], params: BipedParams, gains: HumanGains, exo: 
     x, prev = x0, None
     history: list[NDArray[np.float64]] = []  # the transient's free coordinates x_0, x_1, ...
     for i in range(n_steps):
-        s = step(x, record=method == "fixed" and i == n_steps - 1)
+        s = step(x, record=i == n_steps - 1)  # the last step of n_steps may be the scored one
         if not s.ok:
             w.fail = (i, s, prev)
             return done()
@@ -338,9 +338,7 @@ def _walk(x0: NDArray[np.float64], params: BipedParams, gains: HumanGains, exo: 
         history.append(r)
         if method == "newton" and _residual(r, image) < SETTLE_TOL:
             break
-        if i == n_steps - 1:
-            if method == "newton":  # never settled: score step n as "fixed" does
-                s = step(x, record=True)
+        if i == n_steps - 1:  # "fixed", or "newton" that never settled: score step n
             _full_check(step, w, x, s, stability)
             return done()
         x, prev = s.state_post, s
@@ -355,8 +353,8 @@ def _walk(x0: NDArray[np.float64], params: BipedParams, gains: HumanGains, exo: 
         return np.concatenate([K.ritz_values, np.full(12 - K.steps, np.nan + 0j)])
 
     def hand_over() -> _Walk:
-        """Walk the steps after step i as "fixed" would (step n again, recorded, if i was the last)."""
-        start, last = _walk_on(step, w, s.state_post, i + 1, n_steps, s) if i < n_steps - 1 else (x, step(x, True))
+        """Walk the steps after step i as "fixed" would (step n, recorded already, if i was the last)."""
+        start, last = _walk_on(step, w, s.state_post, i + 1, n_steps, s) if i < n_steps - 1 else (x, s)
         if last is not None:
             r0, r1 = state_to_reduced(start), state_to_reduced(last.state_post)
             w.last, w.residual = last, _residual(r0, r1)

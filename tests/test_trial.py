@@ -106,9 +106,9 @@ def test_newton_trial_is_the_limit_cycle_and_falls_like_the_fixed_one():
     assert new.converged and new.fixed_point_residual < 1e-6 < old.fixed_point_residual
     assert not old.converged and new.steps_walked < old.steps_walked == 22
     # one step from the passive gait is far from settled (residual 0.22 > SETTLE_TOL): scored as is,
-    # walked again with the record on
+    # the same single recorded step as "fixed" walks
     short_new, short_old = evaluate(3, x, n_steps=1, stability=False), evaluate(3, x, n_steps=1, stability=False, method="fixed")
-    assert not short_new.converged and short_new.steps_walked == 2 and short_old.steps_walked == 1
+    assert not short_new.converged and short_new.steps_walked == short_old.steps_walked == 1
     assert short_new.cost == short_old.cost and short_new.period == short_old.period
 
 
