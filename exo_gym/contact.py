@@ -21,17 +21,20 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .dynamics import _JIT, cholesky_solve_into, mass_matrix, swing_heel_jacobian
-from .model import FLAT, HEEL, P_LF, P_SLOPE, TOE
+from .dynamics import mass_matrix, swing_heel_jacobian
+from .kernels import JIT
+from .kernels.layout import P_LF, P_SLOPE
+from .kernels.linalg import cholesky_solve_into
+from .model import FLAT, HEEL, TOE
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def n_constraints(phase):
     """c: 2 for heel and toe contact, 3 for flat foot."""
     return 3 if phase == FLAT else 2
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def embed(z, dz, phase, p):
     """(q, dq) (8,), (8,) of the reduced state in ``phase``."""
     q = np.zeros(8)
@@ -50,7 +53,7 @@ def embed(z, dz, phase, p):
     return q, dq
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def constraint_jacobian(q, phase, p):
     """A = da/dq (c, 8)."""
     c = n_constraints(phase)
@@ -64,7 +67,7 @@ def constraint_jacobian(q, phase, p):
     return A
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def constraint_bias(q, dq, phase, p):
     """A' dq (c,): zero for heel and flat contact (A constant), nonzero for the toe."""
     c = n_constraints(phase)
@@ -77,7 +80,7 @@ def constraint_bias(q, dq, phase, p):
     return out
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def constraint_value(q, phase, p):
     """a(q) (c,)."""
     c = n_constraints(phase)
@@ -94,7 +97,7 @@ def constraint_value(q, phase, p):
     return out
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def multipliers(M, h, N, tau, A, bias):
     """lambda (c,) of (2)-(3): W [A' dq - A M^-1 (C dq + N - tau)] with W = (A M^-1 A^T)^-1.
 
@@ -105,7 +108,7 @@ def multipliers(M, h, N, tau, A, bias):
     return W @ (bias - A @ np.linalg.solve(M, h + N - tau))
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def foot_flat_impact(q, dq, p):
     """dq+ (8,) after the sole lands (heel -> flat), ``q`` with phi at the slope.
 
@@ -125,7 +128,7 @@ def foot_flat_impact(q, dq, p):
     return out
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def heel_strike_impact(q, dq, p):
     """(dq+ (8,), impulse (2,)): the swing heel sticks, the old stance toe leaves the ground.
 
@@ -154,7 +157,7 @@ def heel_strike_impact(q, dq, p):
     return dq_plus, imp
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def relabel(q, dq):
     """Swap the legs after heel strike; (px, py) and their rates are set to 0. An involution on the
     angles: relabel(relabel(x)) == x for x with px = py = 0."""
@@ -170,7 +173,7 @@ def relabel(q, dq):
     return qn, dqn
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def ground_height(point, origin, slope):
     """Height of ``point`` above the ground line through ``origin`` at ``slope`` [m]."""
     dx = point[0] - origin[0]

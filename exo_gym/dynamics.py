@@ -19,14 +19,11 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .caching import configure_numba_cache
-from .model import P_B, P_D, P_G, P_LA, P_LF, P_LS, P_LT, P_M
-
-#: Options of every compiled kernel; cached in exo_gym's cache folder, never in the package (:mod:`.caching`).
-_JIT = {"cache": configure_numba_cache(), "error_model": "numpy"}
+from .kernels import JIT
+from .kernels.layout import P_B, P_D, P_G, P_LA, P_LF, P_LS, P_LT, P_M
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def segment_angles(q):
     """alpha (6,): absolute segment angles from the vertical [rad]."""
     a = np.empty(6)
@@ -36,13 +33,13 @@ def segment_angles(q):
     return a
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def segment_rates(dq):
     """alpha' (6,) [rad/s]."""
     return segment_angles(dq)
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def _to_q(v_abs):
     """T^T v: a generalised force in (p, alpha) coordinates -> q coordinates (8,)."""
     out = np.empty(8)
@@ -56,7 +53,7 @@ def _to_q(v_abs):
     return out
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def _abs_to_q_matrix(Ma):
     """T^T Ma T for an (8, 8) matrix in (p, alpha) coordinates."""
     tmp = np.empty((8, 8))
@@ -72,7 +69,7 @@ def _abs_to_q_matrix(Ma):
     return out
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def mass_matrix(q, p):
     """M(q) (8, 8) [kg, kg m, kg m^2]."""
     M = np.empty((8, 8))
@@ -81,7 +78,7 @@ def mass_matrix(q, p):
     return M
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def dynamics_into(q, dq, p, M, hn, ws):
     """Fill M = M(q) (8, 8) and hn = C(q, dq) dq + N(q) (8,) without allocating.
 
@@ -145,7 +142,7 @@ def dynamics_into(q, dq, p, M, hn, ws):
         M[2 + k, 1] = ay
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def mass_matrix_derivative(q, p):
     """dM[k] = dM/dq_k (8, 8, 8)."""
     a = segment_angles(q)
@@ -171,7 +168,7 @@ def mass_matrix_derivative(q, p):
     return out
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def coriolis_vector(q, dq, p):
     """C(q, dq) dq (8,), from the closed form in absolute coordinates (no Christoffel sum)."""
     a = segment_angles(q)
@@ -191,7 +188,7 @@ def coriolis_vector(q, dq, p):
     return _to_q(h)
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def christoffel_matrix(dM, dq):
     """C_ij = sum_k 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) dq_k for any dM (n, n, n)."""
     n = dq.shape[0]
@@ -205,13 +202,13 @@ def christoffel_matrix(dM, dq):
     return C
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def coriolis_matrix(q, dq, p):
     """C(q, dq) (8, 8) in Christoffel form."""
     return christoffel_matrix(mass_matrix_derivative(q, p), dq)
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def gravity(q, p):
     """N(q) = dV/dq (8,) [N, N m]."""
     a = segment_angles(q)
@@ -223,7 +220,7 @@ def gravity(q, p):
     return _to_q(n)
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def potential_energy(q, p):
     """V(q) = g (m py + sum_k b_k cos alpha_k) [J] (zero at py = 0 with the chain horizontal)."""
     a = segment_angles(q)
@@ -233,14 +230,14 @@ def potential_energy(q, p):
     return p[P_G] * v
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def kinetic_energy(q, dq, p):
     """T = 1/2 dq^T M dq [J]."""
     M = mass_matrix(q, p)
     return 0.5 * dq @ (M @ dq)
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def points(q, p):
     """Named points (10, 2) [m], rows as in :data:`POINT_NAMES`: heel, ankle, knee, hip, swing knee,
     swing ankle, swing heel, toe, swing toe, and the whole-body COM."""
@@ -290,7 +287,7 @@ POINT_NAMES = (
 )
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def swing_heel_jacobian(q, p):
     """d(swing heel)/dq (2, 8)."""
     a = segment_angles(q)
@@ -306,55 +303,3 @@ def swing_heel_jacobian(q, p):
     for r in range(2):
         J[r] = _to_q(Ja[r])
     return J
-
-
-@nb.njit(**_JIT)
-def cholesky_factor_into(A, n, off):
-    """Cholesky factor L of A[off:n, off:n] in place in its lower triangle, with the reciprocal
-    1 / L_jj stored on the diagonal (the solves multiply); False if A is not positive definite."""
-    return cholesky_factor_from(A, n, off, off)
-
-
-@nb.njit(**_JIT)
-def cholesky_factor_from(A, n, off, start):
-    """Finish a Cholesky factorisation of A[off:n, off:n] whose columns off..start-1 already hold the
-    factor (columns start.. hold A's lower triangle); False if A is not positive definite."""
-    for j in range(start, n):
-        s = A[j, j]
-        for k in range(off, j):
-            s -= A[j, k] * A[j, k]
-        if not (s > 0.0):
-            return False
-        inv = 1.0 / np.sqrt(s)
-        A[j, j] = inv
-        for i in range(j + 1, n):
-            s = A[i, j]
-            for k in range(off, j):
-                s -= A[i, k] * A[j, k]
-            A[i, j] = s * inv
-    return True
-
-
-@nb.njit(**_JIT)
-def cholesky_solve_factored(L, b, n, off):
-    """Solve (L L^T) x = b[off:n] in place in b, with L from :func:`cholesky_factor_into`."""
-    for i in range(off, n):
-        s = b[i]
-        for k in range(off, i):
-            s -= L[i, k] * b[k]
-        b[i] = s * L[i, i]
-    for i in range(n - 1, off - 1, -1):
-        s = b[i]
-        for k in range(i + 1, n):
-            s -= L[k, i] * b[k]
-        b[i] = s * L[i, i]
-
-
-@nb.njit(**_JIT)
-def cholesky_solve_into(A, b, n, off):
-    """Solve A[off:, off:] x = b[off:] in place in b (A overwritten by its Cholesky factor); False if
-    A is not positive definite."""
-    if not cholesky_factor_into(A, n, off):
-        return False
-    cholesky_solve_factored(A, b, n, off)
-    return True

@@ -46,7 +46,7 @@ from numpy.typing import ArrayLike, NDArray
 from ._validation import positive, real
 from .gait import step_length
 from .model import TOE, BipedParams
-from .simulation import REC_DQ, REC_PHASE, REC_Q, REC_T, StepResult
+from .simulation import StepResult
 
 __all__ = [
     "ETA",
@@ -266,9 +266,8 @@ def metabolic_cost(
     if rec.ndim != 2 or rec.shape[0] < 2:
         raise ValueError("metabolic cost needs the step's record: simulate with SimOptions(record=True)")
     eta, omega_max = positive("eta", eta), positive("omega_max", omega_max)
-    t = rec[:, REC_T]
-    phases = rec[:, REC_PHASE].astype(np.int64)
-    q, dq = rec[:, REC_Q : REC_Q + 8], rec[:, REC_DQ : REC_DQ + 8]
+    t, phases = step.times, step.phases
+    q, dq = step.field("q"), step.field("dq")
     offset = _frame_offset(phases, params)
     m, g = params.total_mass, params.g
 

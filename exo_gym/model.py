@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._validation import positive, real
+from .kernels.layout import MODEL
 
 __all__ = ["FLAT", "HEEL", "JOINTS", "PHASES", "TOE", "BipedParams", "HumanGains"]
 
@@ -36,11 +37,6 @@ JOINTS = ("stance_ankle", "stance_knee", "hip", "swing_knee", "swing_ankle")
 PHASES = ("heel", "flat", "toe")
 HEEL, FLAT, TOE = 0, 1, 2
 
-# Layout of the packed model vector the compiled kernels read (see BipedParams.pack).
-P_G, P_SLOPE, P_LA, P_LS, P_LT, P_LF, P_M = range(7)
-P_B = 7  # 6 entries
-P_D = 13  # 36 entries, row-major
-P_SIZE = 49
 
 
 @dataclass(frozen=True)
@@ -151,15 +147,10 @@ class BipedParams:
         return b, D
 
     def pack(self) -> NDArray[np.float64]:
-        """The float64 vector (P_SIZE,) the compiled kernels read."""
-        p = np.zeros(P_SIZE)
-        p[P_G], p[P_SLOPE] = self.g, self.slope
-        p[P_LA], p[P_LS], p[P_LT], p[P_LF] = self.la, self.ls, self.lt, self.lf
-        p[P_M] = self.total_mass
+        """The float64 vector (49,) the compiled kernels read (:data:`~exo_gym.kernels.layout.MODEL`)."""
         b, D = self.chain()
-        p[P_B : P_B + 6] = b
-        p[P_D : P_D + 36] = D.ravel()
-        return p
+        return MODEL.pack(g=self.g, slope=self.slope, la=self.la, ls=self.ls, lt=self.lt, lf=self.lf,
+                          m=self.total_mass, b=b, d=D)
 
 
 def _gain_array(name: str, value: object) -> NDArray[np.float64]:

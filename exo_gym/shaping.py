@@ -51,24 +51,20 @@ import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .dynamics import _JIT, cholesky_factor_from, cholesky_factor_into
-from .model import FLAT, P_D, P_G, P_LF, TOE, BipedParams, _gain_array
+from .kernels import JIT
+from .kernels.layout import EXO_PAR, N_EXO_PAR, P_D, P_G, P_LF, X_BETA, X_DS, X_FIRST
+from .kernels.linalg import cholesky_factor_from, cholesky_factor_into
+from .model import FLAT, TOE, BipedParams, _gain_array
 
 __all__ = ["INERTIA_KINDS", "ShapingParams", "scale_matrix"]
 
 #: How the shaped inertia is built from the five factors k: "K1" (eq. 12) or "K2" (eq. 13).
 INERTIA_KINDS = ("K1", "K2")
 
-# layout of one phase's row of the packed controller settings (exo_par)
-X_DS = 0  # 25 entries: the 5 x 5 scale matrix of M4 minus 1, row-major
-X_BETA = 25  # 6 entries: b(mu) - b
-X_FIRST = 31  # the first joint row of M4 that is scaled (5 = none): the scaled entries lie in [first:, first:]
-N_EXO_PAR = 32
-
 InertiaKind = Literal["K1", "K2"]
 
 # the law's kernels may fuse multiply-adds (FMA): it halves the latency of the serial solves
-_JIT_LAW = dict(_JIT, fastmath={"contract"})
+_JIT_LAW = dict(JIT, fastmath={"contract"})
 
 
 def scale_matrix(k: ArrayLike, kind: InertiaKind = "K1") -> NDArray[np.float64]:
@@ -139,17 +135,15 @@ class ShapingParams:
         return scale_matrix(self.k[phase], self.inertia)
 
     def pack(self, params: BipedParams) -> NDArray[np.float64]:
-        """The (3, N_EXO_PAR) settings the compiled law reads: per phase the scale matrix minus 1, beta
-        and the first scaled row."""
+        """The (3, 32) settings the compiled law reads, one :data:`~exo_gym.kernels.layout.EXO_PAR` row
+        per phase: the scale matrix minus 1, beta and the first scaled row."""
         contrib = _body_b(params)  # (7, 6)
         out = np.zeros((3, N_EXO_PAR))
         for ph in range(3):
             ds = self.scale(ph) - 1.0
-            out[ph, X_DS : X_DS + 25] = ds.ravel()
             rows = np.flatnonzero(np.any(ds != 0.0, axis=1))
-            out[ph, X_FIRST] = rows[0] if rows.size else 5
             mu_body = np.array([1.0, *self.mu[ph][:2], *self.mu[ph][1:]])  # foot, shank, thigh, hip, ...
-            out[ph, X_BETA : X_BETA + 6] = (mu_body - 1.0) @ contrib
+            out[ph] = EXO_PAR.pack(ds=ds, beta=(mu_body - 1.0) @ contrib, first=rows[0] if rows.size else 5)
         return out
 
 
@@ -162,7 +156,7 @@ def _body_b(params: BipedParams) -> NDArray[np.float64]:
 # compiled law
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def make_shaping_workspace():
     """Scratch of the law: (Mt (6, 6), vectors V (8, 6), 5 x 5 blocks B (4, 5, 5), M~ (8, 8))."""
     return np.empty((6, 6)), np.empty((8, 6)), np.empty((4, 5, 5)), np.empty((8, 8))
@@ -345,7 +339,7 @@ def shaping_law_into(phase, ep, q, dq, p, M, trig, Mr, rr, u, Mt, V, B):
     return 0, e2 + l0 * l0 + l1 * l1
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def shaped_inertia_is_pd(M, ep, ph, A):
     """True when the full closed-loop inertia M~ (8, 8) of the settings ``ep[ph]`` is positive
     definite (the paper's eig > 0); ``A`` (8, 8) scratch."""

@@ -45,7 +45,8 @@ from .memo import Memo
 from .metabolic import MetabolicCost, metabolic_cost
 from .model import BipedParams, HumanGains
 from .shaping import ShapingParams
-from .simulation import NOT_PD, Exo, SimOptions, StepResult, reduced_to_state, simulate_step, state_to_reduced
+from .kernels.outcomes import NOT_PD
+from .simulation import Exo, SimOptions, StepResult, reduced_to_state, simulate_step, state_to_reduced
 from .strategies import Strategy, get_strategy
 
 __all__ = ["MAX_STEPS", "METHODS", "SATURATION", "SCORING", "ScoringPolicy", "TrialResult", "evaluate", "passive_trial"]
@@ -226,7 +227,7 @@ def _series(step: StepResult | None) -> dict[str, NDArray[np.float64]]:
         return {"t": np.zeros(0), "phase": np.zeros(0), "tau_h": np.zeros((0, 5)), "u": np.zeros((0, 5)),
                 "q": np.zeros((0, 8)), "dq": np.zeros((0, 8))}
     s = step.states
-    return {"t": step.times.copy(), "phase": step.record[:, 1].copy(), "tau_h": step.tau_h.copy(),
+    return {"t": step.times.copy(), "phase": step.field("phase").copy(), "tau_h": step.tau_h.copy(),
             "u": step.u.copy(), "q": s[:, :8].copy(), "dq": s[:, 8:].copy()}
 
 

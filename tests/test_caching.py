@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from exo_gym.caching import numba_cache_dir, user_cache_dir, writable_dir
+from exo_gym.caching import KERNEL_SOURCES, kernel_fingerprint, numba_cache_dir, user_cache_dir, writable_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "exo_gym"
@@ -70,7 +70,7 @@ def test_kernels_are_cached_in_our_folder_not_the_package(tmp_path, variable):
         variable, tmp_path / "exo_gym" / "numba"
     )
     assert child["warnings"] == []
-    assert Path(child["cache_dir"]) == expected
+    assert Path(child["cache_dir"]) == expected / kernel_fingerprint()  # one folder per version of the kernels
     assert any(p.name.startswith("dynamics.mass_matrix") for p in _numba_files(expected))
     assert _numba_files(PACKAGE) == before
 
@@ -95,3 +95,31 @@ def test_writable_dir(tmp_path):
     assert not writable_dir(tmp_path / "f" / "sub")
     assert not writable_dir(tmp_path / ("x" * 300))
     assert not writable_dir(None)
+
+
+def _copy_kernel_sources(dest: Path) -> None:
+    for entry in KERNEL_SOURCES:
+        src = PACKAGE / entry
+        files = src.glob("*.py") if src.is_dir() else [src]
+        for f in files:
+            target = dest / f.relative_to(PACKAGE)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(f.read_bytes())
+
+
+def test_kernel_fingerprint_follows_every_kernel_source(tmp_path):
+    """numba does not see a change in another file (a layout offset, a called kernel): the folder name does."""
+    _copy_kernel_sources(tmp_path)
+    base = kernel_fingerprint(tmp_path)
+    assert base == kernel_fingerprint(PACKAGE) and len(base) == 12
+    (tmp_path / "README.md").write_text("not a kernel source")
+    assert kernel_fingerprint(tmp_path) == base
+    for rel in ("kernels/layout.py", "dynamics.py", "shaping.py"):
+        f = tmp_path / rel
+        original = f.read_bytes()
+        f.write_bytes(original + b"\n# edited\n")
+        assert kernel_fingerprint(tmp_path) != base, rel
+        f.write_bytes(original)
+    assert kernel_fingerprint(tmp_path) == base
+    (tmp_path / "kernels" / "new_kernel.py").write_text("X = 1\n")
+    assert kernel_fingerprint(tmp_path) != base
