@@ -40,7 +40,7 @@ def test_kernel_offsets_are_plain_ints_from_the_layouts():
 
 def test_no_module_writes_an_offset_of_its_own():
     """The layouts are the only place offsets are defined, and nothing reads record columns by number."""
-    offset_def = re.compile(r"^(P|X|Q|O|S|REC)_[A-Z_]+\s*(,|=)", re.M)
+    offset_def = re.compile(r"^(P|X|Q|O|S|REC)_[A-Z_]+\s*(,|=)", re.MULTILINE)
     raw_column = re.compile(r"\.record\[:,\s*\d")
     for path in PACKAGE.rglob("*.py"):
         text = path.read_text()
