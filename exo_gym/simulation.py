@@ -288,7 +288,17 @@ def simulate_step(
     return _run_kernel(x, p, gains.pack(), mode, np.zeros((3, 1)), options.pack(params), max_record, exo)
 
 
-def _run_kernel(x, p, g, mode, exo_par, opts, max_record, callback=None) -> StepResult:
+def _run_kernel(
+    x: NDArray[np.float64],
+    p: NDArray[np.float64],
+    g: NDArray[np.float64],
+    mode: int,
+    exo_par: NDArray[np.float64],
+    opts: NDArray[np.float64],
+    max_record: int,
+    callback: ExoTorque | None = None,
+) -> StepResult:
+    """Run :func:`~exo_gym.kernels.step.step_kernel` on the packed vectors and unpack its outputs by name."""
     with exo_callback(callback):
         out = step_kernel(x[2:8].copy(), x[10:16].copy(), p, g, mode, exo_par, opts, int(max_record))
     code, t, t_phase, quad, x_pre, x_post, impulse, rec, stats = out
