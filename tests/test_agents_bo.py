@@ -102,3 +102,28 @@ def test_skopt_gets_the_fast_settings_and_keeps_its_gp_otherwise():
     assert all(m.n_restarts_optimizer == 0 and hasattr(m, "kernel_") for m in models)
     with pytest.raises(ValueError, match="gp_restarts"):
         agents.make("bo", gp_restarts=-1)
+
+
+def test_skopt_warm_start_fits_each_gp_from_the_previous_one():
+    pytest.importorskip("skopt")
+    from skopt.learning.gaussian_process.kernels import WhiteKernel
+
+    from agents.benchmark.config import WARM_BO
+
+    warm = agents.make("bo", n_initial_points=3, **WARM_BO)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        res = agents.run(warm, gym.make(TOY_ID, dim=3), budget=10, seed=0, on_error="raise")
+    models = warm.optimizer.models
+    assert res.completed and len(models) == 10 - 3 + 1 and warm.options["gp_warm_start"] is True
+    # the next fit starts from the last fitted kernel, with its noise level put back
+    last, start = models[-1], warm.optimizer.base_estimator_.kernel
+    np.testing.assert_allclose(start.k1.theta, last.kernel_.k1.theta)
+    assert isinstance(start.k2, WhiteKernel) and start.k2.noise_level == pytest.approx(last.noise_)
+    for prev, m in zip(models, models[1:]):
+        # one noise term (skopt did not add a second), and the fit ended no lower than where it started
+        assert repr(m.kernel_).count("WhiteKernel") == 1 and m.n_restarts_optimizer == 0
+        theta0 = np.append(prev.kernel_.k1.theta, np.log(prev.noise_))
+        assert m.log_marginal_likelihood(theta0) <= m.log_marginal_likelihood_value_ + 1e-6
+    with pytest.raises(ValueError, match="gp_warm_start"):
+        agents.make("bo", gp_warm_start="yes")

@@ -96,6 +96,11 @@ class BenchConfig:
 FAST_BO: dict[str, Any] = {"acq_optimizer": "sampling", "gp_restarts": 0,
                            "options": {"acq_optimizer_kwargs": {"n_points": 5000}}}
 
+#: ``bo`` with skopt's defaults except the GP's hyperparameter fit: it starts from the previous tell's
+#: fitted kernel and is not restarted (``gp_warm_start``, ``gp_restarts=0``); acquisition as skopt's
+#: default (gp_hedge, L-BFGS from the best of 10000 candidates).
+WARM_BO: dict[str, Any] = {"gp_restarts": 0, "gp_warm_start": True}
+
 #: ``quick``: the README's main job, a few minutes on a 2-core machine (see the README for the figure).
 #: ``paper``: §IV-C: every strategy 2-8, six runs per agent and strategy, CMA-ES and BO as in the paper,
 #: random search as the baseline the normalised score needs.

@@ -1,10 +1,9 @@
-"""``python -m agents.benchmark.skopt_compare``: ``bo``'s fast skopt settings against skopt's defaults.
+"""``python -m agents.benchmark.skopt_compare``: ``bo``'s faster skopt settings against skopt's defaults.
 
-For every strategy and seed it runs ``bo`` twice on the same env and seed, once with skopt's defaults and
-once with :data:`~.config.FAST_BO`, alternating which goes
-first, and prints per run the best feasible torque reduction and the optimiser's own time per
-evaluation (ask + tell, measured by :func:`agents.run`): its median over the GP-driven evaluations and
-over the last 10. One process, one thread per process is up to the caller (``OMP_NUM_THREADS=1``).
+For every strategy and seed it runs ``bo`` once per variant on the same env and seed (skopt's defaults,
+:data:`~.config.FAST_BO`, :data:`~.config.WARM_BO`), reversing the order on every other seed, and
+prints per run the best feasible torque reduction and the optimiser's own time per evaluation (ask +
+tell, measured by :func:`agents.run`): its median over the GP-driven evaluations and over the last 10. One process, one thread per process is up to the caller (``OMP_NUM_THREADS=1``).
 """
 
 from __future__ import annotations
@@ -20,10 +19,10 @@ from typing import Any
 
 from exo_gym.command_line import positive_int
 
-from .config import ENV_ID, FAST_BO, PRESETS, arg_type, parse_seeds, parse_strategies
+from .config import ENV_ID, FAST_BO, PRESETS, WARM_BO, arg_type, parse_list, parse_seeds, parse_strategies
 
-#: The two settings compared: skopt's defaults and the fast ones.
-VARIANTS: dict[str, Mapping[str, Any]] = {"default": {}, "fast": FAST_BO}
+#: The settings compared: skopt's defaults, the fast ones, and the warm-started GP fit.
+VARIANTS: dict[str, Mapping[str, Any]] = {"default": {}, "fast": FAST_BO, "warm": WARM_BO}
 
 
 def run_one(strategy: str, seed: int, budget: int, kwargs: Mapping[str, Any]) -> dict[str, Any]:
@@ -51,12 +50,17 @@ def run_one(strategy: str, seed: int, budget: int, kwargs: Mapping[str, Any]) ->
             "sim_time": sum(e.eval_time for e in result.history)}
 
 
-def compare(strategies: Sequence[str], seeds: Sequence[int], budget: int) -> list[dict[str, Any]]:
-    """Every (strategy, seed) with both :data:`VARIANTS`, the order alternating with the seed."""
+def compare(strategies: Sequence[str], seeds: Sequence[int], budget: int,
+            variants: Sequence[str] = tuple(VARIANTS)) -> list[dict[str, Any]]:
+    """Every (strategy, seed) with each of ``variants`` (names in :data:`VARIANTS`), the order
+    reversed on every other seed."""
+    unknown = [v for v in variants if v not in VARIANTS]
+    if unknown:
+        raise ValueError(f"unknown variants {unknown}; known: {list(VARIANTS)}")
     rows = []
     for s in strategies:
         for k, seed in enumerate(seeds):
-            names = list(VARIANTS) if k % 2 == 0 else list(VARIANTS)[::-1]
+            names = list(variants) if k % 2 == 0 else list(variants)[::-1]
             for name in names:
                 row = run_one(s, seed, budget, VARIANTS[name]) | {"variant": name}
                 rows.append(row)
@@ -86,10 +90,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--strategies", type=arg_type(parse_strategies, "strategies"), default=("3", "6"))
     ap.add_argument("--seeds", type=arg_type(parse_seeds, "seeds"), default=(0, 1, 2))
     ap.add_argument("--budget", type=positive_int, default=PRESETS["paper"].budget)
+    ap.add_argument("--variants", type=arg_type(parse_list, "variants"), default=tuple(VARIANTS),
+                    help=f"comma-separated, of {', '.join(VARIANTS)} (default: all)")
     ap.add_argument("--json", default=None, help="also write the rows to this JSON file")
     args = ap.parse_args(argv)
-    print(f"load average before: {os.getloadavg()[0]:.2f}; settings {json.dumps(VARIANTS)}", flush=True)
-    rows = compare(args.strategies, args.seeds, args.budget)
+    unknown = [v for v in args.variants if v not in VARIANTS]
+    if unknown:
+        ap.error(f"unknown variants {unknown}; known: {', '.join(VARIANTS)}")
+    chosen = {v: VARIANTS[v] for v in args.variants}
+    print(f"load average before: {os.getloadavg()[0]:.2f}; settings {json.dumps(chosen)}", flush=True)
+    rows = compare(args.strategies, args.seeds, args.budget, args.variants)
     print("\n".join(summary(rows)))
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     if args.json:
