@@ -6,7 +6,9 @@ scikit-learn 1.9) the path this agent uses works without warnings and is tested:
 ``initial_point_generator="random"``, ``ask(n_points, strategy="cl_min"|"cl_mean"|"cl_max")`` and
 ``tell``. Nothing else of the library (``gp_minimize``, ``BayesSearchCV``, plots, other estimators) is
 used. Its GP is refitted on every tell (cubic in the number of points; ``ask(n)`` refits once per extra
-point for the constant liar), so it gets slow in high dimension: see ``bo-optuna``.
+point for the constant liar), so it gets slow in high dimension: see ``bo-optuna``. The GP is skopt's
+own, with one addition that changes no proposal: it remembers its prediction on the candidate set,
+which gp_hedge's three acquisitions would otherwise each compute again.
 """
 
 from __future__ import annotations
@@ -24,6 +26,48 @@ from .common.start_point import initial_point, x0_option
 ACQ_FUNCS = ("gp_hedge", "EI")
 ACQ_OPTIMIZERS = ("lbfgs", "sampling")
 BATCH_STRATEGIES = ("cl_min", "cl_mean", "cl_max")
+
+
+_MEMO_GP: type | None = None
+
+
+def _memo_gp_class() -> type:
+    """skopt's ``GaussianProcessRegressor``, remembering its last prediction on a many-row array.
+
+    Each tell, skopt draws ``n_points`` candidates (10000) and evaluates every acquisition of the gp_hedge
+    portfolio (EI, PI, LCB) on them; each asks the same fitted GP for the mean and std of the same array,
+    and at 150 points that prediction takes ~0.6 s. The second and third get the first's result (a copy;
+    kept only while the array is unchanged and the GP is not refitted), so the proposals are exactly
+    skopt's. One-row predictions (the L-BFGS refinement) are not kept."""
+    global _MEMO_GP
+    if _MEMO_GP is None:
+        from skopt.learning import GaussianProcessRegressor
+
+        class MemoGaussianProcessRegressor(GaussianProcessRegressor):
+            def fit(self, X: Any, y: Any) -> Any:
+                self._memo = None
+                return super().fit(X, y)
+
+            def predict(self, X: Any, return_std: bool = False, return_cov: bool = False,
+                        return_mean_grad: bool = False, return_std_grad: bool = False) -> Any:
+                flags = (return_std, return_cov, return_mean_grad, return_std_grad)
+                memo = getattr(self, "_memo", None)
+                many = isinstance(X, np.ndarray) and X.ndim == 2 and X.shape[0] > 1
+                if many and memo is not None and memo[1] == flags and memo[0].shape == X.shape \
+                        and np.array_equal(memo[0], X):
+                    return _copy_prediction(memo[2])
+                out = super().predict(X, return_std=return_std, return_cov=return_cov,
+                                      return_mean_grad=return_mean_grad, return_std_grad=return_std_grad)
+                if many:
+                    self._memo = (X.copy(), flags, _copy_prediction(out))
+                return out
+
+        _MEMO_GP = MemoGaussianProcessRegressor
+    return _MEMO_GP
+
+
+def _copy_prediction(out: Any) -> Any:
+    return tuple(np.array(a, copy=True) for a in out) if isinstance(out, tuple) else np.array(out, copy=True)
 
 
 class SkoptBO(Agent):
@@ -150,6 +194,10 @@ class SkoptBO(Agent):
             random_state=self.seed,
             **self.skopt_options,
         )
+        # the same GP, remembering its prediction on the candidate set (swapped in after construction, so
+        # skopt draws the GP's random_state from its own generator exactly as for "GP")
+        gp = self.optimizer.base_estimator_
+        self.optimizer.base_estimator_ = _memo_gp_class()(**gp.get_params(deep=False))
         self._first = initial_point(self.x0, low, high)
         self._best: tuple[float, np.ndarray] | None = None
         self.tell_times: list[float] = []
@@ -161,8 +209,9 @@ class SkoptBO(Agent):
         with warnings.catch_warnings():
             # skopt warns when it proposes a point it has already evaluated (a converged GP): harmless.
             warnings.filterwarnings("ignore", message="The objective has been evaluated at point")
-            xs = self.optimizer.ask(n) if n == 1 else self.optimizer.ask(n, strategy=self.batch_strategy)
-        xs = [xs] if n == 1 else xs
+            # ask() for one point: skopt's ask(1) would refit a copy of the GP and tell it a lie, twice
+            # the work of the tell, and propose from the copy's random stream
+            xs = [self.optimizer.ask()] if n == 1 else self.optimizer.ask(n, strategy=self.batch_strategy)
         return [np.asarray(x, dtype=float) for x in xs]
 
     def _tell(self, actions: list[np.ndarray], rewards: list[float], infos: list[dict[str, Any]]) -> None:

@@ -127,3 +127,39 @@ def test_skopt_warm_start_fits_each_gp_from_the_previous_one():
         assert m.log_marginal_likelihood(theta0) <= m.log_marginal_likelihood_value_ + 1e-6
     with pytest.raises(ValueError, match="gp_warm_start"):
         agents.make("bo", gp_warm_start="yes")
+
+
+def test_skopt_memo_gp_proposes_exactly_what_skopt_proposes(monkeypatch):
+    """The GP that remembers its candidate prediction changes no proposal: a plain skopt Optimizer, asked
+    for one point at a time and told the same values, asks the same points; and the candidates are
+    predicted once per tell, not thrice."""
+    skopt = pytest.importorskip("skopt")
+    from skopt.learning import GaussianProcessRegressor
+
+    n_points = 2000
+    calls: list[int] = []
+    plain_predict = GaussianProcessRegressor.predict
+
+    def counting(self, X, *args, **kwargs):
+        if getattr(X, "shape", (0,))[0] == n_points:
+            calls.append(1)
+        return plain_predict(self, X, *args, **kwargs)
+
+    monkeypatch.setattr(GaussianProcessRegressor, "predict", counting)
+    agent = agents.make("bo", n_initial_points=3, x0=False, reward_floor=None,
+                        options={"acq_optimizer_kwargs": {"n_points": n_points}})
+    res = agents.run(agent, gym.make(TOY_ID, dim=2), budget=8, seed=3, on_error="raise")
+    assert res.completed
+    n_gp_tells = len(agent.optimizer.models)
+    assert n_gp_tells == 8 - 3 + 1 and len(calls) == n_gp_tells  # gp_hedge's 3 acquisitions, 1 prediction
+    calls.clear()
+    space = gym.make(TOY_ID, dim=2).action_space
+    plain = skopt.Optimizer([(float(lo), float(hi)) for lo, hi in zip(space.low, space.high)], base_estimator="GP",
+                            acq_func="gp_hedge", acq_optimizer="lbfgs", n_initial_points=3,
+                            initial_point_generator="random", random_state=3,
+                            acq_optimizer_kwargs={"n_points": n_points})
+    monkeypatch.setattr(GaussianProcessRegressor, "predict", plain_predict)
+    for x_told, y_told, e in zip(agent.optimizer.Xi, agent.optimizer.yi, res.history, strict=True):
+        # the env evaluates float32 actions; the agent told skopt what was evaluated
+        np.testing.assert_array_equal(np.asarray(plain.ask(), dtype=e.action.dtype), e.action)
+        plain.tell(x_told, y_told)
