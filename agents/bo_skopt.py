@@ -103,7 +103,7 @@ class SkoptBO(Agent):
     """
 
     name = "bo"
-    version = "1"
+    version = "2"  # 2: ask() for one point (1 asked ask(1): a refitted copy), the memo GP
     library = "skopt"
 
     def __init__(
