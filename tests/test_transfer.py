@@ -283,6 +283,25 @@ def test_an_interrupt_marks_the_run_interrupted_and_leaves_its_jobs_to_resume(tm
     store.close()
 
 
+def test_transfer_takes_the_folders_bench_lock_and_marks_dead_runs(tmp_path):
+    """One bench of any track per folder: a held lock stops the transfer before it touches the store, and a
+    'running' invocation left by a killed process is marked interrupted by the next run."""
+    from agents.benchmark.lock import BenchLockedError, bench_lock
+    from agents.benchmark.store import DB_NAME, Store
+
+    config = _config(context_agents=(), criteria=("mean",))
+    with bench_lock(tmp_path), pytest.raises(BenchLockedError, match=f"another exo-gym bench is using {tmp_path}"):
+        run_transfer(config, tmp_path, workers=1, progress=False)
+    assert not (tmp_path / DB_NAME).exists()
+    with Store(tmp_path) as s:  # a dead invocation: started, never finished
+        s.start_run(command="killed", preset=None, config={}, versions={}, env_spec={}, git_commit=None,
+                    host="elsewhere", python="3")
+    summary = run_transfer(config, tmp_path, workers=1, progress=False)
+    assert summary["status"] == "done", summary["failed"]
+    with Store(tmp_path, create=False, read_only=True) as s:
+        assert [r["status"] for r in s.runs()] == ["interrupted", "done"]
+
+
 def test_config_bad_input():
     with pytest.raises(ValueError, match="budget"):
         _config(budget=1)

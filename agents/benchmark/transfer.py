@@ -45,7 +45,7 @@ import numpy as np
 from exo_gym._validation import integer
 
 from .config import ENV_ID
-from .store import Store, StoreError, dumps
+from .store import Store, StoreError, dumps, store_file
 from .transfer_tasks import CRITERIA, CVAR_ALPHA, TaskSetEnv, TaskSpec, aggregate, suite
 
 __all__ = ["TRANSFER_PRESETS", "TRANSFER_SCHEMA_VERSION", "TransferConfig", "TransferStore", "run_transfer"]
@@ -472,11 +472,23 @@ def run_transfer(config: TransferConfig, out: str | os.PathLike[str], *, workers
     :return: ``n_jobs_run``, ``failed`` (key, error), ``status`` ("done" or "incomplete"), ``wall_time`` [s]
     :raises KeyboardInterrupt: SIGINT (or SIGTERM via the CLI): the run is marked ``interrupted``; its
         unfinished jobs stay pending and resume by replay (another error marks it ``failed``)
+    :raises StoreError: the store is unusable; :class:`~.lock.BenchLockedError` when another bench (of any
+        track) holds the folder
     """
-    from .runner import env_spec, git_commit, package_versions
+    from .lock import bench_lock
 
     t_start = time.perf_counter()
-    store = TransferStore(out)
+    path = store_file(out, create=True)
+    with bench_lock(path.parent):
+        store = TransferStore(path)
+        store.store.mark_stale_runs()  # we hold the folder's lock: a 'running' invocation is a dead one
+        return _run_transfer_locked(config, store, workers, scheduler, progress, command, t_start)
+
+
+def _run_transfer_locked(config: TransferConfig, store: TransferStore, workers: int | None, scheduler: Any,
+                         progress: bool, command: str, t_start: float) -> dict[str, Any]:
+    from .runner import env_spec, git_commit, package_versions
+
     run_id = store.store.start_run(
         command=command, preset=f"transfer:{config.preset}", config={"track": "transfer", **config.as_dict()},
         versions=package_versions(), env_spec=_env_spec(config.env_id, env_spec), git_commit=git_commit(),
