@@ -8,10 +8,11 @@ numba invalidates a cached kernel only when its own source file changes, and it 
 modules' integers (the layouts' offsets) and functions into it (its documented cache limits), so an
 edit of :mod:`exo_gym.kernels.layout` or of :mod:`exo_gym.dynamics` would leave stale machine code in
 the cache. The fingerprint (:func:`kernel_fingerprint`, a hash of every kernel source file) names the
-folder, so changed kernel sources never load code compiled from the old ones. numba's own default would write into the
-installed package's ``__pycache__``, which outlives a ``pip uninstall`` and then shadows the next
-install, so the package never caches there: when no folder of ours is writable, kernels are compiled
-in every process instead, with one :class:`CacheWarning`.
+folder, so changed kernel sources never load code compiled from the old ones.
+
+numba's own default would write into the installed package's ``__pycache__``, which outlives a
+``pip uninstall`` and then shadows the next install, so the package never caches there: when no
+folder of ours is writable, kernels are compiled in every process instead, with one :class:`CacheWarning`.
 """
 
 from __future__ import annotations

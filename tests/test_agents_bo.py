@@ -163,3 +163,14 @@ def test_skopt_memo_gp_proposes_exactly_what_skopt_proposes(monkeypatch):
         # the env evaluates float32 actions; the agent told skopt what was evaluated
         np.testing.assert_array_equal(np.asarray(plain.ask(), dtype=e.action.dtype), e.action)
         plain.tell(x_told, y_told)
+
+
+def test_skopt_compare_variants_are_checked_before_anything_runs(capsys):
+    from agents.benchmark.skopt_compare import VARIANTS, compare, main, parse_variants
+
+    assert parse_variants("default,warm") == ("default", "warm") and set(VARIANTS) == {"default", "fast", "warm"}
+    with pytest.raises(ValueError, match=r"unknown variants \['hot'\]"):
+        compare(("3",), (0,), 5, ("default", "hot"))
+    with pytest.raises(SystemExit):
+        main(["--variants", "default,hot", "--budget", "5"])
+    assert "unknown variants ['hot']" in capsys.readouterr().err

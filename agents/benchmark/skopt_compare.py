@@ -3,7 +3,8 @@
 For every strategy and seed it runs ``bo`` once per variant on the same env and seed (skopt's defaults,
 :data:`~.config.FAST_BO`, :data:`~.config.WARM_BO`), reversing the order on every other seed, and
 prints per run the best feasible torque reduction and the optimiser's own time per evaluation (ask +
-tell, measured by :func:`agents.run`): its median over the GP-driven evaluations and over the last 10. One process, one thread per process is up to the caller (``OMP_NUM_THREADS=1``).
+tell, measured by :func:`agents.run`): its median over the GP-driven evaluations and over the last 10.
+One process, one thread per process is up to the caller (``OMP_NUM_THREADS=1``).
 """
 
 from __future__ import annotations
@@ -50,13 +51,20 @@ def run_one(strategy: str, seed: int, budget: int, kwargs: Mapping[str, Any]) ->
             "sim_time": sum(e.eval_time for e in result.history)}
 
 
+def parse_variants(text: str | Sequence[str]) -> tuple[str, ...]:
+    """``"default,warm"`` (or a sequence of names) -> the names, each one of :data:`VARIANTS`."""
+    names = parse_list(text) if isinstance(text, str) else tuple(text)
+    unknown = [v for v in names if v not in VARIANTS]
+    if unknown:
+        raise ValueError(f"unknown variants {unknown}; known: {', '.join(VARIANTS)}")
+    return names
+
+
 def compare(strategies: Sequence[str], seeds: Sequence[int], budget: int,
             variants: Sequence[str] = tuple(VARIANTS)) -> list[dict[str, Any]]:
     """Every (strategy, seed) with each of ``variants`` (names in :data:`VARIANTS`), the order
     reversed on every other seed."""
-    unknown = [v for v in variants if v not in VARIANTS]
-    if unknown:
-        raise ValueError(f"unknown variants {unknown}; known: {list(VARIANTS)}")
+    variants = parse_variants(variants)
     rows = []
     for s in strategies:
         for k, seed in enumerate(seeds):
@@ -90,13 +98,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--strategies", type=arg_type(parse_strategies, "strategies"), default=("3", "6"))
     ap.add_argument("--seeds", type=arg_type(parse_seeds, "seeds"), default=(0, 1, 2))
     ap.add_argument("--budget", type=positive_int, default=PRESETS["paper"].budget)
-    ap.add_argument("--variants", type=arg_type(parse_list, "variants"), default=tuple(VARIANTS),
+    ap.add_argument("--variants", type=arg_type(parse_variants, "variants"), default=tuple(VARIANTS),
                     help=f"comma-separated, of {', '.join(VARIANTS)} (default: all)")
     ap.add_argument("--json", default=None, help="also write the rows to this JSON file")
     args = ap.parse_args(argv)
-    unknown = [v for v in args.variants if v not in VARIANTS]
-    if unknown:
-        ap.error(f"unknown variants {unknown}; known: {', '.join(VARIANTS)}")
     chosen = {v: VARIANTS[v] for v in args.variants}
     print(f"load average before: {os.getloadavg()[0]:.2f}; settings {json.dumps(chosen)}", flush=True)
     rows = compare(args.strategies, args.seeds, args.budget, args.variants)
