@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from exo_gym._validation import positive
+from exo_gym.validation import positive
 
 from .cmaes import CMAES
 from .common.base import feasible_of

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from exo_gym._validation import integer, positive, real
+from exo_gym.validation import integer, positive, real
 
 from .common.base import Agent, feasible_of, require
 

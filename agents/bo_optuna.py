@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from exo_gym._validation import integer
+from exo_gym.validation import integer
 
 from .common.base import Agent, feasible_of, require
 from .common.start_point import initial_point, x0_option

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from exo_gym._validation import integer, real
+from exo_gym.validation import integer, real
 
 from .common.base import Agent, feasible_of, require
 from .common.start_point import initial_point, x0_option

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from exo_gym._validation import integer, positive, real_array
+from exo_gym.validation import integer, positive, real_array
 
 from .common.base import Agent, feasible_of, require
 

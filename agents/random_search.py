@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from exo_gym._validation import integer
+from exo_gym.validation import integer
 
 from .common.base import Agent, feasible_of
 

@@ -23,7 +23,7 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
-from exo_gym._validation import positive
+from exo_gym.validation import positive
 
 from .common.base import Agent, require
 

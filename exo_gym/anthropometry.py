@@ -41,8 +41,8 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ._validation import integer, real
 from .model import BipedParams
+from .validation import integer, real
 
 __all__ = [
     "ANKLE_HEIGHT",

@@ -23,6 +23,8 @@ import tempfile
 import warnings
 from pathlib import Path
 
+from .errors import ExoGymWarning
+
 __all__ = [
     "CacheWarning",
     "configure_numba_cache",
@@ -38,7 +40,7 @@ _PACKAGE = Path(__file__).resolve().parent
 KERNEL_SOURCES = ("model.py", "dynamics.py", "contact.py", "shaping.py", "kernels")
 
 
-class CacheWarning(UserWarning):
+class CacheWarning(ExoGymWarning):
     """A cache folder is not usable; exo_gym goes on without that disk cache."""
 
 

@@ -12,7 +12,6 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from numpy.typing import NDArray
 
-from ._validation import boolean, integer, one_of, real, real_array, real_pair
 from .dynamics import points
 from .experiment import Experiment
 from .gait import GaitNotFoundError, nominal_gait
@@ -22,6 +21,7 @@ from .strategies import Strategy, get_strategy
 from .tasks import FEATURES, SPLITS, feature_vector, get_task, observable_features, suite
 from .tasks import Task as WalkingTask
 from .trial import MAX_STEPS, METHODS, SATURATION, TrialResult, evaluate
+from .validation import boolean, integer, one_of, real, real_array, real_pair
 
 __all__ = ["MAX_NOISE", "TASK_RANGES", "EnergyShapingEnv", "Task", "noisy_cost"]
 

@@ -25,9 +25,9 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import one_of, real, show
 from .measurement import KINDS, MeasurementModel, MeasurementState, measure, predicted_std
 from .trial import TrialResult
+from .validation import one_of, real, show
 
 __all__ = ["DEFAULT_EVALUATION_TIME", "Experiment"]
 

@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 from .caching import CacheWarning, user_cache_dir, writable_dir
 from .cost import step_cost
 from .dynamics import points
+from .errors import ExoGymError
 from .memo import Memo
 from .model import BipedParams, HumanGains
 from .simulation import (
@@ -69,7 +70,7 @@ REFERENCE_POST_IMPACT = np.array(
 PRECISE = SimOptions(rtol=1e-10, atol=1e-11, record=False)
 
 
-class GaitNotFoundError(RuntimeError):
+class GaitNotFoundError(ExoGymError, RuntimeError):
     """No periodic gait was found for these parameters (the biped fell, or Newton did not converge)."""
 
 

@@ -46,7 +46,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from ._validation import positive, real
+from .validation import positive, real
 
 __all__ = [
     "ESTIMATORS",

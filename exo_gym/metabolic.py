@@ -43,10 +43,10 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validation import positive, real
 from .gait import step_length
 from .model import TOE, BipedParams
 from .simulation import StepResult
+from .validation import positive, real
 
 __all__ = [
     "ETA",

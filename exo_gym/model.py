@@ -26,8 +26,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from ._validation import positive, real
 from .kernels.layout import MODEL
+from .validation import positive, real
 
 __all__ = ["FLAT", "HEEL", "JOINTS", "PHASES", "TOE", "BipedParams", "HumanGains"]
 

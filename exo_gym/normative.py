@@ -60,10 +60,10 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.interpolate import CubicSpline
 
-from ._validation import positive, real
 from .model import FLAT, HEEL, PHASES, TOE, BipedParams
 from .shaping import ShapingParams
 from .simulation import shaping_torque
+from .validation import positive, real
 
 __all__ = [
     "GaitData",

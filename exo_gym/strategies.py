@@ -33,9 +33,9 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validation import real_array, show
 from .model import PHASES
 from .shaping import INERTIA_KINDS, ShapingParams
+from .validation import real_array, show
 
 __all__ = [
     "K_BOUNDS",

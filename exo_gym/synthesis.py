@@ -28,10 +28,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ._validation import positive
+from .errors import ExoGymError
 from .gait import step_length
 from .model import BipedParams, HumanGains
 from .simulation import SimOptions, reduced_to_state, simulate_step, state_to_reduced
+from .validation import positive
 
 __all__ = [
     "CONTINUATION",
@@ -56,7 +57,7 @@ N_R = 12
 _KP, _KD, _SP = 0, 5, 10  # column offsets in HumanGains.pack()
 
 
-class SynthesisError(RuntimeError):
+class SynthesisError(ExoGymError, RuntimeError):
     """No stable periodic gait was found for the task (the message says why)."""
 
 

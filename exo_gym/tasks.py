@@ -29,10 +29,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ._validation import real
 from .anthropometry import DE_LEVA
 from .gait import MODEL_VERSION, GaitNotFoundError, NominalGait, nominal_gait
 from .model import BipedParams, HumanGains
+from .validation import real
 
 __all__ = [
     "FEATURES",

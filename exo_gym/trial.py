@@ -37,17 +37,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validation import boolean, integer, one_of, real, real_array
 from .cost import step_cost
 from .dynamics import mass_matrix
 from .gait import krylov_jacobian, nominal_gait, poincare_jacobian, step_length
+from .kernels.outcomes import NOT_PD
 from .memo import Memo
 from .metabolic import MetabolicCost, metabolic_cost
 from .model import BipedParams, HumanGains
 from .shaping import ShapingParams
-from .kernels.outcomes import NOT_PD
 from .simulation import Exo, SimOptions, StepResult, reduced_to_state, simulate_step, state_to_reduced
 from .strategies import Strategy, get_strategy
+from .validation import boolean, integer, one_of, real, real_array
 
 __all__ = ["MAX_STEPS", "METHODS", "SATURATION", "SCORING", "ScoringPolicy", "TrialResult", "evaluate", "passive_trial"]
 

@@ -1,4 +1,4 @@
-"""Agents' options go through the shared checks (:mod:`exo_gym._validation`): a wrong kind is a
+"""Agents' options go through the shared checks (:mod:`exo_gym.validation`): a wrong kind is a
 TypeError and a wrong value a ValueError, each naming the option; the ``x0`` start point of the BO agents."""
 
 from __future__ import annotations

@@ -6,10 +6,10 @@ import pytest
 
 from exo_gym import BipedParams, HumanGains, SimOptions, simulate_step
 from exo_gym.dynamics import christoffel_matrix, coriolis_vector, gravity, mass_matrix, mass_matrix_derivative
-from exo_gym.model import FLAT, HEEL, TOE
-from exo_gym.shaping import ShapingParams, scale_matrix
 from exo_gym.kernels.layout import N_DYN, N_Y, NZ
 from exo_gym.kernels.rhs import EXO_SHAPING, make_workspace, rhs_into
+from exo_gym.model import FLAT, HEEL, TOE
+from exo_gym.shaping import ShapingParams, scale_matrix
 from exo_gym.simulation import shaping_torque
 
 P = BipedParams()

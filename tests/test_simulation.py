@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from exo_gym.model import FLAT, HEEL, TOE, BipedParams, HumanGains
 from exo_gym.kernels.layout import N_Y
 from exo_gym.kernels.rhs import make_workspace, rhs_into
+from exo_gym.model import FLAT, HEEL, TOE, BipedParams, HumanGains
 from exo_gym.simulation import RECORD_COLUMNS, SimOptions, simulate_step, walk
 
 PRECISE = SimOptions(rtol=1e-10, atol=1e-11)

@@ -6,7 +6,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from exo_gym._validation import boolean, integer, one_of, positive, real, real_array, real_pair
+from exo_gym.validation import boolean, integer, one_of, positive, real, real_array, real_pair
 
 REALS = [3, 2.5, np.float16(0.5), np.float32(0.1), np.float64(0.2), np.int8(-3), np.uint64(7), np.array(0.25),
          Fraction(1, 4)]

@@ -25,7 +25,16 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from .config import PRESETS, BenchConfig, arg_type, given_flags, parse_list, parse_seeds, parse_strategies, parse_targets
+from .config import (
+    PRESETS,
+    BenchConfig,
+    arg_type,
+    given_flags,
+    parse_list,
+    parse_seeds,
+    parse_strategies,
+    parse_targets,
+)
 from .hil import add_hil_arguments, hil_config_from_args, wants_hil
 
 #: The tracks of exo-gym bench.

@@ -48,6 +48,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from exo_gym.errors import ExoGymError, ExoGymWarning
+
 from .config import BenchConfig, CellSpec
 from .lock import bench_lock
 from .schedule import expected_cost, longest_first
@@ -62,7 +64,7 @@ _VERSIONED = (
 )
 
 
-class ReplayMismatchError(RuntimeError):
+class ReplayMismatchError(ExoGymError, RuntimeError):
     """On resume, the fresh agent asked another action than the stored run did (not deterministic)."""
 
 
@@ -422,7 +424,7 @@ def _run_locked(config: BenchConfig, store: Store, out, workers, scheduler, prog
     )
 
 
-class MixedVersionsWarning(UserWarning):
+class MixedVersionsWarning(ExoGymWarning):
     """A store resumed by another exo_gym version than the one that wrote its earlier trials."""
 
 

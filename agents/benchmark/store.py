@@ -42,6 +42,8 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from exo_gym.errors import ExoGymError
+
 __all__ = ["DB_NAME", "SCHEMA", "SCHEMA_VERSION", "Store", "StoreError", "StoreWriteError", "store_file"]
 
 SCHEMA = "exo_gym.benchmark"
@@ -90,7 +92,7 @@ EVAL_COLUMNS = (
 _JSON_EVAL = ("action", "params", "info")
 
 
-class StoreError(RuntimeError):
+class StoreError(ExoGymError, RuntimeError):
     """The file is not a readable exo_gym benchmark store (foreign, corrupt, or of another schema version).
 
     The file is left exactly as it was."""

@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from exo_gym._validation import integer
+from exo_gym.validation import integer
 
 from .config import ENV_ID
 from .store import Store, StoreError, dumps, store_file

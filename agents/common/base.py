@@ -26,7 +26,8 @@ import gymnasium as gym
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from exo_gym._validation import integer
+from exo_gym.errors import MissingDependencyError
+from exo_gym.validation import integer
 
 if sys.version_info >= (3, 11):
     from typing import Self
@@ -34,10 +35,6 @@ else:  # pragma: no cover - Python 3.10
     from typing_extensions import Self
 
 __all__ = ["Agent", "MissingDependencyError"]
-
-
-class MissingDependencyError(ImportError):
-    """An agent's optional library is not installed (the message says what to pip install)."""
 
 
 def require(module: str, agent: str, pip: str) -> Any:

@@ -25,6 +25,8 @@ from importlib.metadata import EntryPoint, entry_points
 from pathlib import Path
 from typing import Any
 
+from exo_gym.errors import ArgumentError
+
 from .base import Agent
 
 if sys.version_info >= (3, 11):
@@ -53,7 +55,7 @@ Factory = Callable[..., Agent] | str
 _REGISTRY: dict[str, Factory] | None = None  # read on first use
 
 
-class UnknownAgentError(ValueError):
+class UnknownAgentError(ArgumentError):
     """No agent of that name (the message lists the known ones)."""
 
 

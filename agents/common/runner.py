@@ -24,7 +24,8 @@ from typing import Any, Literal
 import gymnasium as gym
 import numpy as np
 
-from exo_gym._validation import integer
+from exo_gym.errors import ExoGymWarning
+from exo_gym.validation import integer
 
 from .base import Agent, feasible_of
 from .callbacks import CallbackLike, TrialSink, as_callbacks
@@ -32,7 +33,7 @@ from .callbacks import CallbackLike, TrialSink, as_callbacks
 __all__ = ["AgentRunWarning", "Evaluation", "RunError", "RunResult", "Runner", "run"]
 
 
-class AgentRunWarning(UserWarning):
+class AgentRunWarning(ExoGymWarning):
     """A run stopped on an exception (the result's ``error`` has the traceback)."""
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from exo_gym._validation import real_array
+from exo_gym.validation import real_array
 
 __all__ = ["initial_point", "x0_option"]
 

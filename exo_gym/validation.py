@@ -1,9 +1,9 @@
 """Checks of user input shared by the env, the trial and the strategies.
 
 Each check takes the argument's name (as the user wrote it) and its value and returns the value in
-canonical form (``float``, ``int``, ``bool``, a float64 array) or raises: :class:`TypeError` when the
+canonical form (``float``, ``int``, ``bool``, a float64 array) or raises: :class:`~exo_gym.errors.ArgumentTypeError` (a :class:`TypeError`) when the
 value is of the wrong kind (a string, a bool where a number is due, a complex number, a dict, a
-generator, a datetime or structured array, ...), :class:`ValueError` when its kind is right but its
+generator, a datetime or structured array, ...), :class:`~exo_gym.errors.ArgumentError` (a :class:`ValueError`) when its kind is right but its
 value is not (NaN, out of range, wrong shape, too large for a float). The messages start with the
 argument's name.
 
@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from .errors import ArgumentError, ArgumentTypeError
 
 __all__ = ["boolean", "integer", "one_of", "positive", "real", "real_array", "real_pair", "show"]
 
@@ -60,16 +62,16 @@ def _scalar(name: str, value: Any) -> float:
     if isinstance(value, np.ndarray) and value.ndim == 0:
         if value.dtype.kind not in "iuf":
             kind = _KINDS.get(value.dtype.kind, value.dtype)
-            raise TypeError(f"{name} must be a real number, got a 0-d array of {kind}")
+            raise ArgumentTypeError(f"{name} must be a real number, got a 0-d array of {kind}")
         value = value[()]
     if not _is_real(value):
-        raise TypeError(
+        raise ArgumentTypeError(
             f"{name} must be a real number (int or float of any numpy kind), got {type(value).__name__} {show(value)}"
         )
     try:
         return float(value)
     except OverflowError:
-        raise ValueError(f"{name} is too large to be a float: {show(value)}") from None
+        raise ArgumentError(f"{name} is too large to be a float: {show(value)}") from None
 
 
 def real(
@@ -84,11 +86,11 @@ def real(
     """A finite real number as ``float``, optionally within ``[low, high]`` (ends open on request)."""
     out = _scalar(name, value)
     if not math.isfinite(out):
-        raise ValueError(f"{name} must be finite, got {out}")
+        raise ArgumentError(f"{name} must be finite, got {out}")
     below = low is not None and (out <= low if low_open else out < low)
     above = high is not None and (out >= high if high_open else out > high)
     if below or above:
-        raise ValueError(f"{name} must be in {_bounds_text(low, high, low_open, high_open)}, got {out:g}")
+        raise ArgumentError(f"{name} must be in {_bounds_text(low, high, low_open, high_open)}, got {out:g}")
     return out
 
 
@@ -96,7 +98,7 @@ def positive(name: str, value: Any, *, zero: bool = False) -> float:
     """A finite real number > 0 (>= 0 with ``zero``) as ``float``."""
     out = _scalar(name, value)
     if not math.isfinite(out) or out < 0.0 or (out == 0.0 and not zero):
-        raise ValueError(f"{name} must be a finite {'number >= 0' if zero else 'positive number'}, got {show(value)}")
+        raise ArgumentError(f"{name} must be a finite {'number >= 0' if zero else 'positive number'}, got {show(value)}")
     return out
 
 
@@ -105,18 +107,18 @@ def integer(name: str, value: Any, *, low: int | None = None, high: int | None =
     if isinstance(value, np.ndarray) and value.ndim == 0:
         value = value[()]
     if not isinstance(value, (int, np.integer)) or isinstance(value, (bool, np.bool_, np.timedelta64)):
-        raise TypeError(f"{name} must be an integer, got {type(value).__name__} {show(value)}")
+        raise ArgumentTypeError(f"{name} must be an integer, got {type(value).__name__} {show(value)}")
     out = int(value)
     if (low is not None and out < low) or (high is not None and out > high):
         where = f"in [{low}, {high}]" if low is not None and high is not None else f">= {low}" if high is None else f"<= {high}"
-        raise ValueError(f"{name} must be an integer {where}, got {show(out)}")
+        raise ArgumentError(f"{name} must be an integer {where}, got {show(out)}")
     return out
 
 
 def boolean(name: str, value: Any) -> bool:
     """A bool (Python or ``numpy.bool_``) as ``bool``; strings, ints and None are refused."""
     if not isinstance(value, (bool, np.bool_)):
-        raise TypeError(f"{name} must be True or False, got {type(value).__name__} {show(value)}")
+        raise ArgumentTypeError(f"{name} must be True or False, got {type(value).__name__} {show(value)}")
     return bool(value)
 
 
@@ -125,7 +127,7 @@ def one_of(name: str, value: Any, choices: Sequence[Any]) -> Any:
     for choice in choices:
         if isinstance(value, type(choice)) and isinstance(choice, bool) == isinstance(value, bool) and value == choice:
             return choice
-    raise ValueError(f"{name} must be one of {list(choices)}, got {show(value)}")
+    raise ArgumentError(f"{name} must be one of {list(choices)}, got {show(value)}")
 
 
 def real_pair(name: str, value: Any, low: float, high: float) -> tuple[float, float]:
@@ -135,13 +137,13 @@ def real_pair(name: str, value: Any, low: float, high: float) -> tuple[float, fl
     elif isinstance(value, (tuple, list)):
         items = list(value) if len(value) == 2 else None
     else:
-        raise TypeError(f"{name} must be a (low, high) pair of numbers, got {type(value).__name__} {show(value)}")
+        raise ArgumentTypeError(f"{name} must be a (low, high) pair of numbers, got {type(value).__name__} {show(value)}")
     if items is None:
-        raise ValueError(f"{name} must be a (low, high) pair of two numbers, got {show(value)}")
+        raise ArgumentError(f"{name} must be a (low, high) pair of two numbers, got {show(value)}")
     a = real(f"{name}[0]", items[0], low=low, high=high)
     b = real(f"{name}[1]", items[1], low=low, high=high)
     if a > b:
-        raise ValueError(f"{name} must have low <= high, got {(a, b)}")
+        raise ArgumentError(f"{name} must have low <= high, got {(a, b)}")
     return a, b
 
 
@@ -149,7 +151,7 @@ def _nested(name: str, value: Any, depth: int) -> Any:
     """A nested list/tuple of real numbers (or real arrays) as nested lists of floats."""
     if isinstance(value, (list, tuple)):
         if depth >= _MAX_NDIM:
-            raise ValueError(f"{name} is nested too deeply for an array")
+            raise ArgumentError(f"{name} is nested too deeply for an array")
         return [_nested(f"{name}[{i}]", v, depth + 1) for i, v in enumerate(value)]
     if isinstance(value, np.ndarray) and value.ndim > 0:
         return _array(name, value).tolist()
@@ -159,21 +161,21 @@ def _nested(name: str, value: Any, depth: int) -> Any:
 def _array(name: str, value: Any) -> NDArray[np.float64]:
     """A float64 array of any array-like of real numbers (no shape or finiteness check)."""
     if isinstance(value, (str, bytes, bytearray)):
-        raise TypeError(f"{name} must be an array of real numbers, got a {type(value).__name__} {show(value)}")
+        raise ArgumentTypeError(f"{name} must be an array of real numbers, got a {type(value).__name__} {show(value)}")
     if isinstance(value, (list, tuple)):
         nested = _nested(name, value, 0)
         try:
             return np.asarray(nested, dtype=np.float64)
         except ValueError:
-            raise ValueError(f"{name} is ragged (its rows differ in length): {show(value)}") from None
+            raise ArgumentError(f"{name} is ragged (its rows differ in length): {show(value)}") from None
     if _is_real(value):
         return np.asarray(_scalar(name, value), dtype=np.float64)
     if not isinstance(value, np.ndarray) and not (hasattr(value, "__array__") or hasattr(value, "__array_interface__")):
-        raise TypeError(f"{name} must be an array of real numbers (ndarray, list or tuple), got {type(value).__name__}")
+        raise ArgumentTypeError(f"{name} must be an array of real numbers (ndarray, list or tuple), got {type(value).__name__}")
     arr = np.asarray(value)
     if arr.dtype.kind not in "iuf":
         kind = _KINDS.get(arr.dtype.kind, arr.dtype)
-        raise TypeError(f"{name} must hold real numbers, got an array of {kind} (dtype {arr.dtype})")
+        raise ArgumentTypeError(f"{name} must hold real numbers, got an array of {kind} (dtype {arr.dtype})")
     with np.errstate(over="ignore"):  # a long double beyond float64 becomes inf, refused by the finite check
         return arr.astype(np.float64)
 
@@ -188,8 +190,8 @@ def real_array(
         if arr.ndim == 0 and shape == (1,):
             arr = arr.reshape(1)
         if arr.shape != shape:
-            raise ValueError(f"{name} must have shape {shape}, got shape {arr.shape}")
+            raise ArgumentError(f"{name} must have shape {shape}, got shape {arr.shape}")
     if finite and not np.all(np.isfinite(arr)):
         bad = np.flatnonzero(~np.isfinite(arr.ravel()))
-        raise ValueError(f"{name} must be finite, got non-finite entries at flat indices {bad.tolist()[:10]}")
+        raise ArgumentError(f"{name} must be finite, got non-finite entries at flat indices {bad.tolist()[:10]}")
     return arr

@@ -1,0 +1,39 @@
+"""The package's exceptions and warnings: one base class for each, as Gymnasium's ``error.Error``.
+
+Every error that exo_gym or its ``agents`` raise on purpose derives from :class:`ExoGymError`, so a
+caller can catch the package's errors in one ``except`` clause; the concrete classes also derive from
+the built-in exception a caller would expect (:class:`ValueError` for a bad value, :class:`TypeError`
+for a value of the wrong kind, :class:`ImportError` for a missing optional library), so existing
+``except ValueError`` code keeps working. The command line maps :class:`ExoGymError` to exit status 2
+with a one-line message.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "ArgumentError",
+    "ArgumentTypeError",
+    "ExoGymError",
+    "ExoGymWarning",
+    "MissingDependencyError",
+]
+
+
+class ExoGymError(Exception):
+    """Base class of every error exo_gym raises on purpose."""
+
+
+class ArgumentError(ExoGymError, ValueError):
+    """An argument has the right kind but a value the package cannot use (NaN, out of range, a bad shape)."""
+
+
+class ArgumentTypeError(ExoGymError, TypeError):
+    """An argument is of the wrong kind (a string where a number is due, a bool, a dict, ...)."""
+
+
+class MissingDependencyError(ExoGymError, ImportError):
+    """An optional library that a feature needs is not installed; the message says what to install."""
+
+
+class ExoGymWarning(UserWarning):
+    """Base class of every warning exo_gym issues."""
