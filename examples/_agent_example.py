@@ -16,7 +16,7 @@ def run_example(name: str, doc: str, budget: int, **make_kwargs: Any) -> tuple[a
 
     ``--env`` takes any registered id, or "module:id" to import the module that registers it first
     (default ``exo_gym/EnergyShaping-v0`` with ``strategy=3``)."""
-    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    parser = argparse.ArgumentParser(description=doc.strip().split("\n\n")[1])
     parser.add_argument("--env", default="exo_gym/EnergyShaping-v0", help="env id, or module:id")
     parser.add_argument("--strategy", type=int, default=3, help="energy-shaping strategy (Table II)")
     parser.add_argument("--budget", type=int, default=budget, help="number of walking trials")

@@ -1,6 +1,10 @@
-"""Bayesian optimisation (scikit-optimize GP) with the paper's Algorithm 2 on the energy-shaping env.
+"""
+Agent: bo
+=========
 
-Run: python examples/agent_bo.py [--env ID] [--strategy N] [--budget N] [--seed S]   (the trials' time plus about 10 s)
+Bayesian optimisation (scikit-optimize GP) with the paper's Algorithm 2 on the energy-shaping env.
+
+Run: ``python examples/agent_bo.py [--env ID] [--strategy N] [--budget N] [--seed S]``
 """
 
 from _agent_example import run_example

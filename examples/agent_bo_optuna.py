@@ -1,6 +1,10 @@
-"""Bayesian optimisation (Optuna GPSampler) on the energy-shaping env.
+"""
+Agent: bo_optuna
+================
 
-Run: python examples/agent_bo_optuna.py [--env ID] [--strategy N] [--budget N] [--seed S]   (the trials' time plus about 5 s)
+Bayesian optimisation (Optuna GPSampler) on the energy-shaping env.
+
+Run: ``python examples/agent_bo_optuna.py [--env ID] [--strategy N] [--budget N] [--seed S]``
 """
 
 from _agent_example import run_example

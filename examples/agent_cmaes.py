@@ -1,6 +1,10 @@
-"""CMA-ES (pycma) with the paper's Algorithm 1 on the energy-shaping env.
+"""
+Agent: cmaes
+============
 
-Run: python examples/agent_cmaes.py [--env ID] [--strategy N] [--budget N] [--seed S]   (the trials' time plus a second)
+CMA-ES (pycma) with the paper's Algorithm 1 on the energy-shaping env.
+
+Run: ``python examples/agent_cmaes.py [--env ID] [--strategy N] [--budget N] [--seed S]``
 """
 
 from _agent_example import run_example

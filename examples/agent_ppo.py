@@ -1,6 +1,10 @@
-"""PPO (stable-baselines3) on the one-step energy-shaping env: one episode = one trial.
+"""
+Agent: ppo
+==========
 
-Run: python examples/agent_ppo.py [--env ID] [--strategy N] [--budget N] [--seed S]   (the trials' time plus about 5 s)
+PPO (stable-baselines3) on the one-step energy-shaping env: one episode = one trial.
+
+Run: ``python examples/agent_ppo.py [--env ID] [--strategy N] [--budget N] [--seed S]``
 """
 
 from _agent_example import run_example

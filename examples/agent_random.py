@@ -1,6 +1,10 @@
-"""Uniform random search (the baseline) on the energy-shaping env.
+"""
+Agent: random
+=============
 
-Run: python examples/agent_random.py [--env ID] [--strategy N] [--budget N] [--seed S]   (the trials' time)
+Uniform random search (the baseline) on the energy-shaping env.
+
+Run: ``python examples/agent_random.py [--env ID] [--strategy N] [--budget N] [--seed S]``
 """
 
 from _agent_example import run_example

@@ -1,6 +1,10 @@
-"""SAC (stable-baselines3) on the one-step energy-shaping env: one episode = one trial.
+"""
+Agent: sac
+==========
 
-Run: python examples/agent_sac.py [--env ID] [--strategy N] [--budget N] [--seed S]   (the trials' time plus about 5 s)
+SAC (stable-baselines3) on the one-step energy-shaping env: one episode = one trial.
+
+Run: ``python examples/agent_sac.py [--env ID] [--strategy N] [--budget N] [--seed S]``
 """
 
 from _agent_example import run_example

@@ -1,6 +1,10 @@
-"""TD3 (stable-baselines3) on the one-step energy-shaping env: one episode = one trial.
+"""
+Agent: td3
+==========
 
-Run: python examples/agent_td3.py [--env ID] [--strategy N] [--budget N] [--seed S]   (the trials' time plus about 5 s)
+TD3 (stable-baselines3) on the one-step energy-shaping env: one episode = one trial.
+
+Run: ``python examples/agent_td3.py [--env ID] [--strategy N] [--budget N] [--seed S]``
 """
 
 from _agent_example import run_example

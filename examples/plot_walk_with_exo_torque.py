@@ -1,11 +1,18 @@
-"""Walk the nominal gait with a hand-written exoskeleton torque and compare the human's effort.
+"""
+Walk with a hand-written exoskeleton torque
+===========================================
 
-Run: python examples/walk_with_exo_torque.py [--steps N] [--stiffness K]   (about 2 s after the first compile)
+Walk the nominal gait with a hand-written exoskeleton torque and compare the human's effort: a small
+virtual spring at the stance knee during flat foot, against walking without the exoskeleton. The
+figure shows the human's stance-knee torque over the last step of each walk.
+
+Run: ``python examples/plot_walk_with_exo_torque.py [--steps N] [--stiffness K]``
 """
 
 import argparse
 from functools import partial
 
+import matplotlib.pyplot as plt
 import numpy as np
 
 from exo_gym import JOINTS, BipedParams, SimOptions, nominal_gait, walk
@@ -20,7 +27,7 @@ def knee_assist(q: np.ndarray, dq: np.ndarray, phase: str, stiffness: float = 60
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description="Walk the nominal gait with a hand-written exoskeleton torque.")
     parser.add_argument("--steps", type=int, default=10, help="walking steps per walk (default 10)")
     parser.add_argument("--stiffness", type=float, default=60.0,
                         help="the knee spring's stiffness [N m/rad] (default 60)")
@@ -31,6 +38,7 @@ def main() -> None:
     gait = nominal_gait(params)
     print("passive gait:", gait.summary())
     options = SimOptions(u_max=50.0)
+    fig, ax = plt.subplots(figsize=(6, 3.5))
     for name, exo in (("passive", None), ("knee assist", partial(knee_assist, stiffness=args.stiffness))):
         w = walk(gait.state, args.steps, params, exo=exo, options=options)
         last = w.steps[-1]
@@ -43,6 +51,11 @@ def main() -> None:
             f"max |u| {last.u_abs_max.max():5.1f} N m, per joint "
             + ", ".join(f"{j} {c:.1e}" for j, c in zip(JOINTS, cost))
         )
+        ax.plot(last.times - last.times[0], last.tau_h[:, JOINTS.index("stance_knee")], label=name)
+    ax.set(xlabel="time in the last step [s]", ylabel="human stance-knee torque [N m]")
+    ax.legend()
+    fig.tight_layout()
+    plt.show()
 
 
 if __name__ == "__main__":

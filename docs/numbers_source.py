@@ -1,0 +1,187 @@
+"""The one source of every figure the documentation quotes.
+
+Two kinds of number, never typed into a page:
+
+- **constants of the code** (model parameters, gains, default options, task counts): read from the
+  package when the docs build (:func:`code_numbers`, :func:`write_generated`), so they follow the code;
+- **measured figures** (how long the Quickstart lines take, what the quick benchmark printed): written
+  to ``docs/_numbers.json`` by the command that measured them. ``.ci/run`` records them with
+  ``python docs/numbers_source.py record KEY VALUE`` (and ``record-file KEY FILE`` for an output block).
+
+``tests/test_readme.py`` checks that every number quoted in ``README.md`` matches this file, and the
+pages use MyST substitutions (``{{ key }}``) from :func:`substitutions`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from pathlib import Path
+from typing import Any
+
+DOCS = Path(__file__).resolve().parent
+NUMBERS = DOCS / "_numbers.json"
+
+#: What each measured key is and which command writes it (the docs say "not measured yet" without it).
+MEASURED = {
+    "quickstart_line1_s": "wall seconds of Quickstart line 1 in a fresh venv (.ci/run)",
+    "quickstart_line2_s": "wall seconds of Quickstart line 2, the whole test suite (.ci/run)",
+    "quickstart_tests": "pytest's closing line of Quickstart line 2 (.ci/run)",
+    "quickstart_load": "the load average when .ci/run started (/proc/loadavg)",
+    "quickstart_date": "the UTC date of that .ci/run",
+    "quick_report": "what `exo-gym report results` printed after line 1 (.ci/run)",
+}
+
+
+def measured() -> dict[str, Any]:
+    """The measured figures in ``docs/_numbers.json`` (an empty dict before the first record)."""
+    if not NUMBERS.exists():
+        return {}
+    return json.loads(NUMBERS.read_text(encoding="utf-8"))
+
+
+def record(key: str, value: Any) -> None:
+    """Store one measured figure under ``key`` (one of :data:`MEASURED`)."""
+    if key not in MEASURED:
+        raise SystemExit(f"numbers_source: unknown key {key!r}; known: {', '.join(MEASURED)}")
+    numbers = measured()
+    numbers[key] = value
+    NUMBERS.write_text(json.dumps(numbers, indent=2, sort_keys=True, ensure_ascii=False) + "\n", encoding="utf-8")
+
+
+def _g(x: float) -> str:
+    return f"{x:g}"
+
+
+def code_numbers() -> dict[str, str]:
+    """Constants read from the package, formatted as the pages print them."""
+    from exo_gym import BipedParams, SimOptions, trial
+    from exo_gym import env as env_module
+    from exo_gym.measurement import MeasurementModel
+    from exo_gym.strategies import STRATEGIES
+    from exo_gym.tasks import HELD_OUT_FRACTION, SUITES, suite
+
+    p = BipedParams()
+    o = SimOptions()
+    m = MeasurementModel()
+    numbers = {
+        "total_mass": _g(round(p.total_mass if hasattr(p, "total_mass") else
+                               2 * (p.foot_mass + p.shank_mass + p.thigh_mass) + p.hip_mass, 4)),
+        "leg_length": _g(p.ls + p.lt),
+        "slope": _g(p.slope),
+        "lf": _g(p.lf),
+        "t_max": _g(o.t_max),
+        "knee_max": _g(o.knee_max),
+        "rtol": _g(o.rtol),
+        "env_u_max": _g(env_module.SATURATION),
+        "settle_tol": _g(trial.SETTLE_TOL),
+        "fixed_point_tol": _g(trial.FIXED_POINT_TOL),
+        "krylov_tol": _g(trial.KRYLOV_TOL),
+        "max_newton": _g(trial.MAX_NEWTON),
+        "max_steps": _g(trial.MAX_STEPS),
+        "max_noise": _g(env_module.MAX_NOISE),
+        "tau": _g(m.tau),
+        "breath_period": _g(m.breath_period),
+        "breath_noise": _g(m.breath_noise),
+        "stride_noise": _g(m.stride_noise),
+        "settle_time": _g(m.settle_time),
+        "held_out_pct": _g(100 * HELD_OUT_FRACTION),
+        "n_strategies": str(len(STRATEGIES)),
+        "dim_s6": str(STRATEGIES["6"].dim if "6" in STRATEGIES else STRATEGIES[6].dim),
+    }
+    for name in SUITES:
+        numbers[f"n_tasks_{name}"] = str(len(suite(name)))
+    return numbers
+
+
+def substitutions() -> dict[str, str]:
+    """Every ``{{ key }}`` of the pages: the code's constants and the measured figures (or "not measured
+    yet" for a figure no command has recorded)."""
+    subs = code_numbers()
+    numbers = measured()
+    for key in MEASURED:
+        value = numbers.get(key)
+        subs[key] = "(not measured yet)" if value is None else str(value)
+    return subs
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+def write_generated(folder: Path) -> None:
+    """Write the tables the pages include (``{include}``) from the code: bodies, human gains, strategies,
+    suites, and the quick benchmark's recorded output."""
+    import numpy as np
+
+    from exo_gym import BipedParams, HumanGains, JOINTS
+    from exo_gym.strategies import STRATEGIES
+    from exo_gym.tasks import SUITES, suite
+
+    folder.mkdir(parents=True, exist_ok=True)
+    p = BipedParams()
+    bodies = [
+        ["stance foot, swing foot", f"{p.foot_mass:g} kg", f"heel→ankle `la` = {p.la:g} m, heel→toe `lf` = {p.lf:g} m",
+         f"{p.foot_inertia:g}"],
+        ["shank (each)", f"{p.shank_mass:g} kg", f"`ls` = {p.ls:g} m", f"{p.shank_inertia:g} kg·m²"],
+        ["thigh (each)", f"{p.thigh_mass:g} kg", f"`lt` = {p.lt:g} m", f"{p.thigh_inertia:g} kg·m²"],
+        ["hip / upper body (point mass)", f"{p.hip_mass:g} kg", "—", "0"],
+    ]
+    _write(folder / "bodies.md", _table(["body", "mass", "length", "inertia about its COM"], bodies))
+
+    def gains_rows(g: HumanGains, phase: int) -> list[list[str]]:
+        kp, kd, sp = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (g.kp, g.kd, g.setpoint))
+        return [[j, f"{kp[phase % len(kp)][i]:g}", f"{kd[phase % len(kd)][i]:g}", f"{sp[phase % len(sp)][i]:g}"]
+                for i, j in enumerate(JOINTS)]
+
+    _write(folder / "gains.md", _table(["joint", "Kp [N·m/rad]", "Kd [N·m·s/rad]", "set-point θ̄ [rad]"],
+                                        gains_rows(HumanGains(), 0)))
+    strategies = []
+    for key, s in STRATEGIES.items():
+        names = ", ".join(f"`{n}`" for n in s.names[:6]) + (", …" if len(s.names) > 6 else "")
+        strategies.append([str(key), str(s.dim), names or "(none: fixed, hand-tuned)"])
+    _write(folder / "strategies.md", _table(["strategy", "parameters", "names"], strategies))
+    suites = [[f"`{name}`", str(len(suite(name))), str(len(suite(name, "held-out")))] for name in SUITES]
+    _write(folder / "suites.md", _table(["suite", "tasks", "held out"], suites))
+    report = measured().get("quick_report")
+    _write(folder / "quick_report.txt", report if report else "(not measured yet: run .ci/run)\n")
+
+
+def _write(path: Path, text: str) -> None:
+    if not path.exists() or path.read_text(encoding="utf-8") != text:  # unchanged files keep Sphinx's cache
+        path.write_text(text, encoding="utf-8")
+
+
+NUMBER = re.compile(r"(?<![\w.])[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="action", required=True)
+    r = sub.add_parser("record", help="store one measured figure")
+    r.add_argument("key", choices=sorted(MEASURED))
+    r.add_argument("value")
+    f = sub.add_parser("record-file", help="store a file's text (an output block) as one figure")
+    f.add_argument("key", choices=sorted(MEASURED))
+    f.add_argument("file", type=Path)
+    sub.add_parser("show", help="print the measured figures")
+    args = parser.parse_args(argv)
+    if args.action == "record":
+        value: Any = args.value
+        if NUMBER.fullmatch(value):
+            value = float(value) if any(c in value for c in ".e") else int(value)
+        record(args.key, value)
+    elif args.action == "record-file":
+        record(args.key, args.file.read_text(encoding="utf-8"))
+    else:
+        json.dump(measured(), sys.stdout, indent=2, ensure_ascii=False)
+        print()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
