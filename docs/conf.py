@@ -9,6 +9,7 @@ constants read from the code at build time, and measured figures from ``docs/_nu
 from __future__ import annotations
 
 import logging
+import re
 import sys
 from pathlib import Path
 
@@ -49,7 +50,7 @@ numbers_source.write_generated(DOCS / "_generated")
 
 # Internal links: every cross-reference must resolve, except into third-party packages (no intersphinx
 # offline: their names are left as text).
-nitpicky = False  # True once the docstrings' cross-references resolve (see DOCSTRING_REPORT)
+nitpicky = True  # unresolved references are errors on the pages; inside docstrings see DOCSTRING_REPORT
 nitpick_ignore_regex = [
     (r"py:.*", r"(numpy|np|gymnasium|gym|pandas|pd|scipy|cma|skopt|optuna|torch|botorch|stable_baselines3|"
                r"sklearn|distributed|dask|matplotlib|h5py|numba|argparse|pathlib|collections|typing|"
@@ -110,12 +111,15 @@ DOCSTRING_REPORT = "docstring-warnings.txt"
 class _DocstringWarnings(logging.Filter):
     def __init__(self) -> None:
         super().__init__()
-        self.lines: list[str] = []
+        self.lines: dict[str, None] = {}  # in order, once (the filter sits on several handlers)
 
     def filter(self, record: logging.LogRecord) -> bool:
         where = str(getattr(record, "location", "") or "")
-        if record.levelno >= logging.WARNING and (".py:docstring of" in where or "<autosummary>" in where):
-            self.lines.append(f"{where}: {record.getMessage()}")
+        # autosummary parses each member's first sentence with no source: docutils then says ":1: (WARNING/2)"
+        sourceless = not where and re.match(r":\d+: \(\w+/\d\)", record.getMessage()) is not None
+        if record.levelno >= logging.WARNING and (sourceless or any(s in where for s in (
+                ".py:docstring of", "<autosummary>", "/_autosummary/"))):
+            self.lines[f"{where}: {record.getMessage()}"] = None
             return False
         return True
 
