@@ -59,6 +59,8 @@ nitpick_ignore_regex = [
     (r"py:.*", r"(optional|callable|array-like|array_like|ndarray|NDArray|Self|Any|Callable|Iterable|"
                r"Iterator|Sequence|Mapping|Generator|Path|Literal|TypeVar|ParamSpec|Protocol|Union|T)"),
     (r"py:class", r"(int|float|str|bool|bytes|dict|list|tuple|set|object|None|type|function|ModuleType)"),
+    (r"py:.*", r".*\._\w+"),  # private names (a public class's private base) have no page
+    (r"py:.*", r"(.*\.)?[A-Z]"),  # type variables (T, V)
 ]
 
 # API reference: generated from the docstrings by autosummary (recursive), so a renamed module follows.
@@ -111,9 +113,11 @@ DOCSTRING_REPORT = "docstring-warnings.txt"
 class _DocstringWarnings(logging.Filter):
     def __init__(self) -> None:
         super().__init__()
-        self.lines: dict[str, None] = {}  # in order, once (the filter sits on several handlers)
+        self.lines: dict[str, None] = {}  # in order, once
+        self.locate = lambda record: None  # set in setup(): the location as "path:line"
 
     def filter(self, record: logging.LogRecord) -> bool:
+        self.locate(record)
         where = str(getattr(record, "location", "") or "")
         # autosummary parses each member's first sentence with no source: docutils then says ":1: (WARNING/2)"
         sourceless = not where and re.match(r":\d+: \(\w+/\d\)", record.getMessage()) is not None
@@ -137,5 +141,12 @@ _FILTER = _DocstringWarnings()
 def setup(app) -> None:
     app.connect("autodoc-process-docstring", _escape_bars)
     app.connect("build-finished", _write_docstring_report)
+    # first on the warning handler (before Sphinx counts or raises), with the location made "path:line" as
+    # Sphinx's own translator does
+    from sphinx.util.logging import SphinxLogRecordTranslator, WarningLogRecordTranslator, WarningStreamHandler
+
+    where = WarningLogRecordTranslator(app)
+    _FILTER.locate = lambda record: SphinxLogRecordTranslator.filter(where, record)
     for handler in logging.getLogger("sphinx").handlers:
-        handler.filters.insert(0, _FILTER)
+        if isinstance(handler, WarningStreamHandler):
+            handler.filters.insert(0, _FILTER)

@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text(encoding="utf-8")
 MAX_LINES = 200
 #: A figure the README quotes: its value, then ``<!-- number: KEY -->`` naming its key in docs/_numbers.json.
-MARKED = re.compile(r"(\S+?)<!-- number: (\w+) -->")
+MARKED = re.compile(r"([-+]?\d(?:[\d.:eE-]*\d)?)<!-- number: (\w+) -->")
 
 
 def quickstart(text: str) -> list[str]:
@@ -53,6 +53,11 @@ def test_quickstart_is_the_docs_install():
     lines = quickstart(README)
     assert len(lines) == 2, lines  # .ci/run runs exactly two lines
     assert quickstart((ROOT / "docs" / "getting-started.md").read_text(encoding="utf-8")) == lines
+
+
+def test_marker_takes_the_figure_before_it():
+    assert MARKED.findall("(2026-12-21<!-- number: date -->, took 1038<!-- number: t --> s") == [
+        ("2026-12-21", "date"), ("1038", "t")]
 
 
 def test_quoted_figures_match_their_source():
