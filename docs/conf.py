@@ -18,13 +18,13 @@ ROOT = DOCS.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(DOCS))
 
-import numbers_source  # noqa: E402  (docs/numbers_source.py)
+import numbers_source
 
-import exo_gym  # noqa: E402
+import exo_gym
 
 project = "exo_gym"
 author = "exo_gym developers"
-copyright = "exo_gym developers, MIT licence"  # noqa: A001 (Sphinx's name)
+copyright = "exo_gym developers, MIT licence"
 release = exo_gym.__version__
 version = release
 
@@ -52,12 +52,12 @@ numbers_source.write_generated(DOCS / "_generated")
 # offline: their names are left as text).
 nitpicky = True  # unresolved references are errors on the pages; inside docstrings see DOCSTRING_REPORT
 nitpick_ignore_regex = [
-    (r"py:.*", r"(numpy|np|gymnasium|gym|pandas|pd|scipy|cma|skopt|optuna|torch|botorch|stable_baselines3|"
-               r"sklearn|distributed|dask|matplotlib|h5py|numba|argparse|pathlib|collections|typing|"
-               r"typing_extensions|concurrent|sqlite3|logging|threading|multiprocessing|os|io|enum|abc|"
-               r"dataclasses|types|datetime|tqdm)(\..*)?"),
-    (r"py:.*", r"(optional|callable|array-like|array_like|ndarray|NDArray|Self|Any|Callable|Iterable|"
-               r"Iterator|Sequence|Mapping|Generator|Path|Literal|TypeVar|ParamSpec|Protocol|Union|T)"),
+    (r"py:.*", (r"(numpy|np|gymnasium|gym|pandas|pd|scipy|cma|skopt|optuna|torch|botorch|stable_baselines3|"
+                r"sklearn|distributed|dask|matplotlib|h5py|numba|argparse|pathlib|collections|typing|"
+                r"typing_extensions|concurrent|sqlite3|logging|threading|multiprocessing|os|io|enum|abc|"
+                r"dataclasses|types|datetime|tqdm)(\..*)?")),
+    (r"py:.*", (r"(optional|callable|array-like|array_like|ndarray|NDArray|Self|Any|Callable|Iterable|"
+                r"Iterator|Sequence|Mapping|Generator|Path|Literal|TypeVar|ParamSpec|Protocol|Union|T)")),
     (r"py:class", r"(int|float|str|bool|bytes|dict|list|tuple|set|object|None|type|function|ModuleType)"),
     (r"py:.*", r".*\._\w+"),  # private names (a public class's private base) have no page
     (r"py:.*", r"(.*\.)?[A-Z]"),  # type variables (T, V)

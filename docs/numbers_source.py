@@ -60,16 +60,15 @@ def code_numbers() -> dict[str, str]:
     from exo_gym import BipedParams, SimOptions, trial
     from exo_gym import env as env_module
     from exo_gym.measurement import MeasurementModel
-    from exo_gym.strategies import STRATEGIES
+    from exo_gym.strategies import STRATEGIES, get_strategy
     from exo_gym.tasks import HELD_OUT_FRACTION, SUITES, suite
 
     p = BipedParams()
     o = SimOptions()
     m = MeasurementModel()
     numbers = {
-        "total_mass": _g(round(p.total_mass if hasattr(p, "total_mass") else
-                               2 * (p.foot_mass + p.shank_mass + p.thigh_mass) + p.hip_mass, 4)),
-        "leg_length": _g(p.ls + p.lt),
+        "total_mass": _g(round(p.total_mass, 6)),
+        "leg_length": _g(round(p.leg_length, 6)),
         "slope": _g(p.slope),
         "lf": _g(p.lf),
         "t_max": _g(o.t_max),
@@ -89,7 +88,7 @@ def code_numbers() -> dict[str, str]:
         "settle_time": _g(m.settle_time),
         "held_out_pct": _g(100 * HELD_OUT_FRACTION),
         "n_strategies": str(len(STRATEGIES)),
-        "dim_s6": str(STRATEGIES["6"].dim if "6" in STRATEGIES else STRATEGIES[6].dim),
+        "dim_s6": str(get_strategy(6).dim),
     }
     for name in SUITES:
         numbers[f"n_tasks_{name}"] = str(len(suite(name)))
@@ -103,7 +102,9 @@ def substitutions() -> dict[str, str]:
     numbers = measured()
     for key in MEASURED:
         value = numbers.get(key)
-        subs[key] = "(not measured yet)" if value is None else str(value)
+        subs[key] = "not measured yet" if value is None else str(value)
+        if key.endswith("_s"):  # with its unit, or the words alone
+            subs[key[:-2]] = "not measured yet" if value is None else f"{value} s"
     return subs
 
 
@@ -118,7 +119,7 @@ def write_generated(folder: Path) -> None:
     suites, and the quick benchmark's recorded output."""
     import numpy as np
 
-    from exo_gym import BipedParams, HumanGains, JOINTS
+    from exo_gym import JOINTS, BipedParams, HumanGains
     from exo_gym.strategies import STRATEGIES
     from exo_gym.tasks import SUITES, suite
 

@@ -35,7 +35,7 @@ def _page_id(path: Path) -> str:
 
 
 def _has_python(path: Path) -> bool:
-    return re.search(r"^```python\s*$", path.read_text(encoding="utf-8"), re.M) is not None
+    return re.search(r"^```python\s*$", path.read_text(encoding="utf-8"), re.MULTILINE) is not None
 
 
 @pytest.mark.parametrize("page", [p for p in PAGES if _has_python(p)], ids=_page_id)
@@ -77,9 +77,9 @@ FIGURE = re.compile(r"(?<![\w.{])\d+(?:\.\d+)?\s?(?:s|ms|min|h|%|N·m|N m|kg|m|m
 
 def prose(text: str) -> str:
     """``text`` without fenced code blocks, inline code, HTML comments, links' targets and substitutions."""
-    text = re.sub(r"^(```|~~~).*?^\1\s*$", "", text, flags=re.M | re.S)
+    text = re.sub(r"^(```|~~~).*?^\1\s*$", "", text, flags=re.MULTILINE | re.DOTALL)
     text = re.sub(r"`[^`\n]*`", "", text)
-    text = re.sub(r"<!--.*?-->", "", text, flags=re.S)
+    text = re.sub(r"<!--.*?-->", "", text, flags=re.DOTALL)
     text = re.sub(r"\]\([^)]*\)", "]", text)
     return re.sub(r"\{\{[^}]*\}\}", "", text)
 

@@ -27,7 +27,7 @@ MARKED = re.compile(r"([-+]?\d(?:[\d.:eE-]*\d)?)<!-- number: (\w+) -->")
 
 def quickstart(text: str) -> list[str]:
     """The lines of the first ``bash`` block after the Quickstart heading (what .ci/run runs)."""
-    match = re.search(r"^#+ (?:Quickstart|Install)\s*$.*?^```bash\n(.*?)^```", text, re.M | re.S)
+    match = re.search(r"^#+ (?:Quickstart|Install)\s*$.*?^```bash\n(.*?)^```", text, re.MULTILINE | re.DOTALL)
     assert match, "no bash block after a Quickstart / Install heading"
     return match.group(1).splitlines()
 
@@ -38,15 +38,15 @@ def test_readme_is_short():
 
 
 def test_readme_has_no_history():
-    issues = re.findall(r"\b(?:issues?|PR|pull request)\s*#?\d+|(?<![\w&])#\d+\b", README, re.I)
+    issues = re.findall(r"\b(?:issues?|PR|pull request)\s*#?\d+|(?<![\w&])#\d+\b", README, re.IGNORECASE)
     assert not issues, f"issue numbers in README.md (history goes to CHANGELOG.md): {issues}"
     commits = [w for w in re.findall(r"\b[0-9a-f]{7,40}\b", README) if re.search(r"\d", w) and re.search(r"[a-f]", w)]
     assert not commits, f"commit ids in README.md: {commits}"
-    assert not re.search(r"\bbefore (?:issue|commit|the release)\b", README, re.I)
+    assert not re.search(r"\bbefore (?:issue|commit|the release)\b", README, re.IGNORECASE)
 
 
 def test_history_checks_catch_history():
-    assert re.findall(r"\b(?:issues?|PR|pull request)\s*#?\d+|(?<![\w&])#\d+\b", "see issue 16 and #5", re.I)
+    assert re.findall(r"\b(?:issues?|PR|pull request)\s*#?\d+|(?<![\w&])#\d+\b", "see issue 16 and #5", re.IGNORECASE)
 
 
 def test_quickstart_is_the_docs_install():
@@ -73,7 +73,7 @@ def test_quoted_figures_match_their_source():
 
 
 def test_quoted_output_is_the_recorded_output():
-    match = re.search(r"In the last CI run it printed:\n\n```text\n(.*?)```", README, re.S)
+    match = re.search(r"In the last CI run it printed:\n\n```text\n(.*?)```", README, re.DOTALL)
     assert match, "README.md shows no benchmark output"
     assert match.group(1) == numbers_source().measured().get("quick_report"), (
         "the README's benchmark output is not what .ci/run recorded (docs/_numbers.json quick_report)")
@@ -101,6 +101,6 @@ def test_editable_install_from_the_clones_parent_folder(tmp_path):
                    check=True, timeout=300, env=env, cwd=tmp_path)
     check = ("import exo_gym, gymnasium as gym; print(exo_gym.__file__); "
              "gym.spec('exo_gym/EnergyShaping-v0')")
-    out = subprocess.run([python, "-c", check], cwd=tmp_path, capture_output=True, text=True, timeout=300, env=env)
+    out = subprocess.run([python, "-c", check], check=False, cwd=tmp_path, capture_output=True, text=True, timeout=300, env=env)
     assert out.returncode == 0, out.stderr
     assert Path(out.stdout.strip()).resolve() == (clone / "exo_gym" / "__init__.py").resolve(), out.stdout
