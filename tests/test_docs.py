@@ -38,7 +38,12 @@ def _has_python(path: Path) -> bool:
     return re.search(r"^```python\s*$", path.read_text(encoding="utf-8"), re.MULTILINE) is not None
 
 
-@pytest.mark.parametrize("page", [p for p in PAGES if _has_python(p)], ids=_page_id)
+#: Pages whose blocks take more than a few seconds, with why: in the slow set only.
+SLOW_PAGES = {"docs/tutorials/rl-baseline.md": "imports torch and stable-baselines3 and trains PPO"}
+
+
+@pytest.mark.parametrize("page", [pytest.param(p, marks=pytest.mark.slow) if _page_id(p) in SLOW_PAGES else p
+                                  for p in PAGES if _has_python(p)], ids=_page_id)
 def test_code_blocks_run(page, monkeypatch, tmp_path):
     monkeypatch.chdir(tmp_path)  # a block that writes files writes them here
     document = Sybil(parsers=[PythonCodeBlockParser(), SkipParser()]).parse(page)
