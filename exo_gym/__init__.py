@@ -1,11 +1,12 @@
 """exo_gym: a benchmark of exoskeleton energy-shaping control on a simulated 8-DOF human biped.
 
-The data flow is one-way: :mod:`~exo_gym.model` (parameters) -> :mod:`~exo_gym.dynamics`,
-:mod:`~exo_gym.contact` (compiled terms) -> :mod:`~exo_gym.shaping` (law 10) ->
-:mod:`~exo_gym.simulation` (hybrid step, walk) -> :mod:`~exo_gym.gait` (Poincaré fixed point and
-stability) -> :mod:`~exo_gym.strategies`, :mod:`~exo_gym.trial` (one trial, its cost and feasibility)
--> :mod:`~exo_gym.env` (the Gymnasium environment). :class:`~exo_gym.biped.Biped` is the model's
-Python API.
+The data flow is one-way: :mod:`~exo_gym.kernels` (the compiled core, importing nothing else of the
+package) -> :mod:`~exo_gym.model` (parameters), :mod:`~exo_gym.dynamics`, :mod:`~exo_gym.contact`
+(the compiled terms' public face), :mod:`~exo_gym.shaping` (law 10) -> :mod:`~exo_gym.simulation`
+(hybrid step, walk) -> :mod:`~exo_gym.limit_cycle` (the Poincaré map's fixed point and Jacobian) ->
+:mod:`~exo_gym.gait` (the nominal gait) -> :mod:`~exo_gym.strategies`, :mod:`~exo_gym.trial` (one
+trial, its cost and feasibility) -> :mod:`~exo_gym.env` (the Gymnasium environment).
+:class:`~exo_gym.biped.Biped` is the model's Python API; :mod:`~exo_gym.caching` holds every cache.
 
 Importing the package registers the environments: ``exo_gym/EnergyShaping-v0`` (strategy as a kwarg,
 default 6) and ``exo_gym/EnergyShaping-S2-v0`` .. ``-S8-v0`` (one per strategy of Table II). In a
@@ -14,15 +15,19 @@ fresh interpreter, ``gym.make("exo_gym:exo_gym/EnergyShaping-v0")`` imports the 
 
 import gymnasium as _gym
 
-from ._version import __version__
-from .biped import Biped
-from .gait import NominalGait, nominal_gait
-from .memo import clear_memos
-from .model import JOINTS, PHASES, BipedParams, HumanGains
-from .shaping import ShapingParams
-from .simulation import SimOptions, StepResult, WalkResult, simulate_step, walk
-from .strategies import STRATEGIES, Strategy, get_strategy
-from .trial import TrialResult, evaluate
+from . import caching as _caching
+
+_caching.configure_numba_cache()  # before any kernel is decorated: numba picks its cache folder then
+
+from ._version import __version__  # noqa: E402
+from .biped import Biped  # noqa: E402
+from .caching import clear_memos  # noqa: E402
+from .gait import NominalGait, nominal_gait  # noqa: E402
+from .model import JOINTS, PHASES, BipedParams, HumanGains  # noqa: E402
+from .shaping import ShapingParams  # noqa: E402
+from .simulation import SimOptions, StepResult, WalkResult, simulate_step, walk  # noqa: E402
+from .strategies import STRATEGIES, Strategy, get_strategy  # noqa: E402
+from .trial import TrialResult, evaluate  # noqa: E402
 
 __all__ = [
     "ENV_IDS",

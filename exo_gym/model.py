@@ -27,17 +27,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .kernels.layout import MODEL
+from .kernels.phases import FLAT, HEEL, PHASES, TOE
 from .validation import positive, real
 
 __all__ = ["FLAT", "HEEL", "JOINTS", "PHASES", "TOE", "BipedParams", "HumanGains"]
 
 #: The five actuated joints, in the order of q[3:8].
 JOINTS = ("stance_ankle", "stance_knee", "hip", "swing_knee", "swing_ankle")
-#: Contact phases of one step, in the order they occur.
-PHASES = ("heel", "flat", "toe")
-HEEL, FLAT, TOE = 0, 1, 2
-
-
 
 @dataclass(frozen=True)
 class BipedParams:

@@ -28,7 +28,8 @@ import gymnasium as gym
 import numpy as np
 
 from .command_line import positive_int
-from .gait import nominal_gait, poincare_jacobian
+from .gait import nominal_gait
+from .limit_cycle import poincare_jacobian
 from .simulation import SimOptions, simulate_step, walk
 from .strategies import TABLE_III, get_strategy
 from .trial import METHODS, SATURATION, TrialResult, evaluate

@@ -9,8 +9,8 @@ import numpy as np
 
 from .cost import step_cost
 from .env import Task as ScaledTask
-from .gait import PRECISE, state_to_reduced
-from .simulation import simulate_step
+from .limit_cycle import PRECISE
+from .simulation import simulate_step, state_to_reduced
 from .strategies import TABLE_III, get_strategy
 from .tasks import KINDS, Task, failed_tasks, suite
 from .trial import evaluate

@@ -6,7 +6,7 @@ every accepted step), walks from the nominal gait or a given state, scores the c
 (:mod:`exo_gym.cost`) of the converged step and checks stability with the Poincaré map. With
 ``method="newton"`` (the default) the walk stops once the step-to-step map is in its linear regime
 and Newton's method finds the limit cycle, whose step is scored; stability comes from an Arnoldi
-basis of the Jacobian there (:func:`exo_gym.gait.krylov_jacobian`). ``method="fixed"`` walks
+basis of the Jacobian there (:func:`exo_gym.limit_cycle.krylov_jacobian`). ``method="fixed"`` walks
 ``n_steps`` steps (10, as in the paper), scores the last and takes a one-sided finite-difference
 Jacobian (12 extra steps). Either way a trial that would fall within ``n_steps`` falls. It never
 raises for a bad outcome: a fall, an unstable gait, an indefinite ``M~`` or a saturated actuator
@@ -39,9 +39,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from .cost import step_cost
 from .dynamics import mass_matrix
-from .gait import krylov_jacobian, nominal_gait, poincare_jacobian, step_length
+from .caching import Memo
+from .gait import nominal_gait, step_length
 from .kernels.outcomes import NOT_PD
-from .memo import Memo
+from .limit_cycle import broyden_update, fixed_point, krylov_jacobian, poincare_jacobian
 from .metabolic import MetabolicCost, metabolic_cost
 from .model import BipedParams, HumanGains
 from .shaping import ShapingParams
@@ -125,7 +126,7 @@ class TrialResult:
     :param period: last step's duration [s]; ``speed`` [m/s]; ``step_length`` [m]
     :param eigenvalues: of the Poincaré Jacobian (12,), complex, by decreasing modulus (NaN if not run).
         ``"fixed"``: all 12, one-sided differences at the start of the scored step. ``"newton"``: the
-        Ritz values of an Arnoldi basis (:func:`~exo_gym.gait.krylov_jacobian`) at the start of the
+        Ritz values of an Arnoldi basis (:func:`~exo_gym.limit_cycle.krylov_jacobian`) at the start of the
         scored step, the limit cycle (or step ``n_steps``'s start when the trial was walked as
         "fixed"); entries the basis does not resolve are NaN
     :param max_abs_eigenvalue: max |eigenvalue| over the resolved ones (NaN if not run)
@@ -301,13 +302,6 @@ def _full_check(step: _Stepper, w: _Walk, x: NDArray[np.float64], last: StepResu
             w.perturbed_fell = True
 
 
-def _broyden(J: NDArray[np.float64], s: NDArray[np.float64], y: NDArray[np.float64], w: NDArray[np.float64]
-             ) -> NDArray[np.float64]:
-    """Broyden's update of J (12, 12) so that J s = y, least change in the scaled coordinates r / w."""
-    ws = s / w**2
-    return J + np.outer(y - J @ s, ws) / float(s @ ws)
-
-
 def _walk(x0: NDArray[np.float64], params: BipedParams, gains: HumanGains, exo: Exo, fast: SimOptions,
           recorded: SimOptions, n_steps: int, stability: bool, method: str, jacobian0: NDArray[np.float64]
           ) -> _Walk:
@@ -318,7 +312,7 @@ def _walk(x0: NDArray[np.float64], params: BipedParams, gains: HumanGains, exo: 
     then Newton (Broyden) steps ``x <- x + (I - J)^-1 (P(x) - x)``, each a recorded step, from
     ``J = jacobian0`` (the passive gait's, (12, 12)) updated with the transient's secants, until the
     residual is below :data:`FIXED_POINT_TOL`: that step is the limit cycle's and is scored, and the
-    eigenvalues are an Arnoldi basis's at its start (:func:`~exo_gym.gait.krylov_jacobian`). An
+    eigenvalues are an Arnoldi basis's at its start (:func:`~exo_gym.limit_cycle.krylov_jacobian`). An
     unstable limit cycle, or a Newton step that falls or does not converge, hands over to "fixed"
     walking of the remaining steps, so a trial that would fall within ``n_steps`` still falls."""
     step = _Stepper(params, gains, exo, fast, recorded)
@@ -364,36 +358,34 @@ def _walk(x0: NDArray[np.float64], params: BipedParams, gains: HumanGains, exo: 
                 w.perturbed_fell = w.eigenvalues is None
         return done()
 
-    # the transient has settled at x (step i, image P(x)): Newton to the limit cycle
+    # the transient has settled at x (step i, image P(x)): Newton (Broyden) to the limit cycle, each
+    # correction a recorded step, from the passive gait's Jacobian updated with the last secants
     scale = np.maximum(1.0, np.abs(r))
     J = jacobian0
     for k in range(max(0, len(history) - 4), len(history) - 2):  # the last secants, nearest the cycle
-        J = _broyden(J, history[k + 1] - history[k], history[k + 2] - history[k + 1], scale)
-    rk, F = r, image - r
-    for _ in range(MAX_NEWTON):
-        try:
-            d = np.linalg.solve(np.eye(12) - J, F)
-        except np.linalg.LinAlgError:
-            break
-        if not np.all(np.isfinite(d)):
-            break
-        sc = step(reduced_to_state(rk + d), record=True)
-        if not sc.ok:
-            break
-        F_new = state_to_reduced(sc.state_post) - rk - d
-        J = _broyden(J, d, F_new - F + d, scale)
-        before, rk, F = _residual(rk, rk + F), rk + d, F_new
-        now = _residual(rk, rk + F)
-        if now > 2.0 * before:
-            break  # diverging: no limit cycle near (the walk may still converge elsewhere, or fall)
-        if now < FIXED_POINT_TOL:
-            eig = krylov(reduced_to_state(rk), rk + F) if stability else None
-            if eig is not None and np.nanmax(np.abs(eig)) >= 1.0:
-                break  # an unstable limit cycle: the walk itself decides (it may fall)
-            w.last, w.residual, w.converged = sc, now, True
-            w.eigenvalues, w.perturbed_fell = eig, stability and eig is None
-            return done()
-    return hand_over()
+        J = broyden_update(J, history[k + 1] - history[k], history[k + 2] - history[k + 1], scale)
+
+    def corrected(r: NDArray[np.float64]) -> tuple[NDArray[np.float64] | None, StepResult]:
+        sc = step(reduced_to_state(r), record=True)
+        return (state_to_reduced(sc.state_post) if sc.ok else None), sc
+
+    found: list[NDArray[np.complex128] | None] = []
+
+    def stable(r: NDArray[np.float64], F: NDArray[np.float64]) -> bool:
+        """The limit cycle is scored unless it is unstable (then the walk itself decides: it may fall)."""
+        eig = krylov(reduced_to_state(r), r + F) if stability else None
+        found.append(eig)
+        return eig is None or np.nanmax(np.abs(eig)) < 1.0
+
+    # a correction that doubles the residual diverges: no limit cycle near (the walk may still
+    # converge elsewhere, or fall)
+    sol = fixed_point(r, image - r, corrected, update="broyden", jacobian=J, weights=scale, tol=FIXED_POINT_TOL,
+                      max_iter=MAX_NEWTON, residual=lambda r, F: _residual(r, r + F), max_growth=2.0, accept=stable)
+    if not sol.converged:
+        return hand_over()
+    w.last, w.residual, w.converged = sol.payload, sol.residual, True
+    w.eigenvalues, w.perturbed_fell = found[-1], stability and found[-1] is None
+    return done()
 
 
 _PASSIVE: Memo[tuple[NDArray[np.float64], float, MetabolicCost]] = Memo("passive trial")

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-from exo_gym.caching import KERNEL_SOURCES, kernel_fingerprint, numba_cache_dir, user_cache_dir, writable_dir
+from exo_gym.caching import KERNELS, kernel_fingerprint, numba_cache_dir, user_cache_dir, writable_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "exo_gym"
@@ -97,29 +98,33 @@ def test_writable_dir(tmp_path):
     assert not writable_dir(None)
 
 
-def _copy_kernel_sources(dest: Path) -> None:
-    for entry in KERNEL_SOURCES:
-        src = PACKAGE / entry
-        files = src.glob("*.py") if src.is_dir() else [src]
-        for f in files:
-            target = dest / f.relative_to(PACKAGE)
-            target.parent.mkdir(parents=True, exist_ok=True)
-            target.write_bytes(f.read_bytes())
-
-
 def test_kernel_fingerprint_follows_every_kernel_source(tmp_path):
-    """numba does not see a change in another file (a layout offset, a called kernel): the folder name does."""
-    _copy_kernel_sources(tmp_path)
-    base = kernel_fingerprint(tmp_path)
-    assert base == kernel_fingerprint(PACKAGE) and len(base) == 12
-    (tmp_path / "README.md").write_text("not a kernel source")
-    assert kernel_fingerprint(tmp_path) == base
-    for rel in ("kernels/layout.py", "dynamics.py", "shaping.py"):
-        f = tmp_path / rel
+    """numba does not see a change in another file (a layout offset, a called kernel): the folder name
+    does, for every file of the kernels package found by walking it (one added later included)."""
+    copy = tmp_path / "kernels"
+    shutil.copytree(KERNELS, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    base = kernel_fingerprint(copy)
+    assert base == kernel_fingerprint(KERNELS) and len(base) == 12
+    (copy / "README.md").write_text("not a kernel source")
+    assert kernel_fingerprint(copy) == base
+    for rel in ("layout.py", "dynamics.py", "shaping.py", "phases.py"):
+        f = copy / rel
         original = f.read_bytes()
         f.write_bytes(original + b"\n# edited\n")
-        assert kernel_fingerprint(tmp_path) != base, rel
+        assert kernel_fingerprint(copy) != base, rel
         f.write_bytes(original)
-    assert kernel_fingerprint(tmp_path) == base
-    (tmp_path / "kernels" / "new_kernel.py").write_text("X = 1\n")
-    assert kernel_fingerprint(tmp_path) != base
+    assert kernel_fingerprint(copy) == base
+    (copy / "new_kernel.py").write_text("X = 1\n")
+    assert kernel_fingerprint(copy) != base
+    (copy / "new_kernel.py").unlink()
+    (copy / "sub").mkdir()
+    (copy / "sub" / "deeper.py").write_text("X = 1\n")
+    assert kernel_fingerprint(copy) != base
+
+
+def test_kernel_fingerprint_follows_numbas_version(tmp_path, monkeypatch):
+    import exo_gym.caching as caching
+
+    base = kernel_fingerprint()
+    monkeypatch.setattr(caching, "version", lambda name: "0.0.0")
+    assert kernel_fingerprint() != base

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from exo_gym import gait as gait_mod
-from exo_gym.gait import nominal_gait, poincare_jacobian, poincare_map
+from exo_gym.gait import nominal_gait
+from exo_gym.limit_cycle import poincare_jacobian, poincare_map
 from exo_gym.model import BipedParams, HumanGains
 
 

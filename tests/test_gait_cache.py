@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import os
 import warnings
 
 import numpy as np
 import pytest
 
+import exo_gym.caching as caching
 import exo_gym.gait as gait_mod
 from exo_gym.caching import CacheWarning
 from exo_gym.gait import nominal_gait
@@ -17,7 +19,7 @@ def cache(tmp_path, monkeypatch, gait):
     """A cache folder holding one good entry for the default gait; counts the fixed-point solves."""
     monkeypatch.setenv("EXO_GYM_CACHE", str(tmp_path))
     monkeypatch.setattr(gait_mod, "_MEMORY", {})
-    monkeypatch.setattr(gait_mod, "_WARNED", set())
+    monkeypatch.setattr(gait_mod.STORE, "_warned", set())
     solves = []
     real = gait_mod.find_fixed_point
 
@@ -71,7 +73,7 @@ def test_damaged_entry_is_recomputed_and_overwritten(cache, gait, damage):
     g = nominal_gait()
     assert solves == [1]
     assert np.allclose(g.state, gait.state, atol=1e-9)
-    assert gait_mod._load_entry(path, _key(path)) is not None  # overwritten with a good entry
+    assert gait_mod.STORE.load(_key(path)) is not None  # overwritten with a good entry
     gait_mod._MEMORY.clear()
     nominal_gait()
     assert solves == [1]  # and that entry is used next time
@@ -85,10 +87,10 @@ def test_plausible_but_wrong_state_is_recomputed(cache, gait, resign):
     d = _entry(path)
     d["state"] = d["state"] * 1.3
     if resign:
-        d["checksum"] = gait_mod._checksum(_key(path), d["state"], d["jacobian"], float(d["residual"]))
+        d["checksum"] = caching._checksum(_key(path), [d["state"], d["jacobian"], d["residual"]])
     with open(path, "wb") as f:
         np.savez(f, **d)
-    assert (gait_mod._load_entry(path, _key(path)) is not None) == resign
+    assert (gait_mod.STORE.load(_key(path)) is not None) == resign
     g = nominal_gait()
     assert solves == [1]
     assert np.allclose(g.state, gait.state, atol=1e-9)
@@ -100,11 +102,11 @@ def test_wrong_shapes_or_keys_are_rejected(cache):
     d = _entry(path)
     with open(path, "wb") as f:
         np.savez(f, **dict(d, jacobian=d["jacobian"][:6]))
-    assert gait_mod._load_entry(path, _key(path)) is None
+    assert gait_mod.STORE.load(_key(path)) is None
     with open(path, "wb") as f:
         np.savez(f, state=d["state"], jacobian=d["jacobian"], residual=d["residual"])  # no checksum
-    assert gait_mod._load_entry(path, _key(path)) is None
-    assert gait_mod._load_entry(path.with_name("missing.npz"), _key(path)) is None
+    assert gait_mod.STORE.load(_key(path)) is None
+    assert gait_mod.STORE.load("missing") is None
 
 
 def test_the_step_check_accepts_the_fixed_point_only(gait):
@@ -125,7 +127,7 @@ def test_unusable_cache_folder_warns_once_and_caches_in_memory(tmp_path, monkeyp
         folder = tmp_path / "a-file" / "cache"
     monkeypatch.setenv("EXO_GYM_CACHE", str(folder))
     monkeypatch.setattr(gait_mod, "_MEMORY", {})
-    monkeypatch.setattr(gait_mod, "_WARNED", set())
+    monkeypatch.setattr(gait_mod.STORE, "_warned", set())
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         g1 = nominal_gait()
@@ -154,10 +156,34 @@ def test_failed_write_leaves_no_temporary_file(cache, monkeypatch, fail_at):
             real_savez(f, state=arrays["state"])  # some bytes reach the temporary file first
             fail()
 
-        monkeypatch.setattr(gait_mod.np, "savez", half_then_fail)
+        monkeypatch.setattr(caching.np, "savez", half_then_fail)
     else:
-        monkeypatch.setattr(gait_mod.os, "replace", fail)
+        monkeypatch.setattr(caching.os, "replace", fail)
     with pytest.warns(CacheWarning, match="No space left"):
         g = nominal_gait()
     assert g.stable
     assert list(path.parent.iterdir()) == []
+
+
+@pytest.mark.parametrize("kind", ["fifo", "folder"])
+def test_an_entry_that_is_not_a_regular_file_is_refused_without_blocking(cache, gait, kind):
+    """A FIFO would block a reading open() forever: it is refused (one warning) and replaced by a good entry."""
+    path, solves = cache
+    path.unlink()
+    if kind == "fifo":
+        os.mkfifo(path)
+    else:
+        path.mkdir()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        g = nominal_gait()
+        gait_mod._MEMORY.clear()
+        nominal_gait()
+    assert solves == ([1] if kind == "fifo" else [1, 1])  # a folder cannot be replaced: solved each time
+    assert np.array_equal(g.state, gait.state)
+    messages = [str(w.message) for w in caught if w.category is CacheWarning]
+    if kind == "fifo":
+        assert len(messages) == 1 and "not a regular file" in messages[0] and str(path) in messages[0]
+        assert path.is_file() and gait_mod.STORE.load(_key(path)) is not None  # overwritten with a good entry
+    else:
+        assert len(messages) == 2 and "not a regular file" in messages[0] and "cannot write" in messages[1]

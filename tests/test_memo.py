@@ -1,4 +1,4 @@
-"""The one memoisation layer (exo_gym.memo): computed once per key, cleared together."""
+"""The one memoisation layer (exo_gym.caching.Memo): computed once per key, cleared together."""
 
 from __future__ import annotations
 
@@ -6,18 +6,18 @@ import numpy as np
 import pytest
 
 import exo_gym
-from exo_gym import memo as memo_mod
+from exo_gym import caching
 from exo_gym.trial import passive_trial
 
 
 @pytest.fixture
 def registry(monkeypatch):
     """A copy of the registry, so memos made here do not outlive the test."""
-    monkeypatch.setattr(memo_mod, "_REGISTRY", dict(memo_mod._REGISTRY))
+    monkeypatch.setattr(caching, "_REGISTRY", dict(caching._REGISTRY))
 
 
 def test_a_value_is_computed_once_per_key_and_a_failure_stores_nothing(registry):
-    m = memo_mod.Memo("test values")
+    m = caching.Memo("test values")
     calls = []
 
     def compute(v):
@@ -38,15 +38,15 @@ def test_a_value_is_computed_once_per_key_and_a_failure_stores_nothing(registry)
 
 
 def test_names_are_unique_and_listed(registry):
-    m = memo_mod.Memo("test unique")
-    assert memo_mod.memos()["test unique"] is m
+    m = caching.Memo("test unique")
+    assert caching.memos()["test unique"] is m
     with pytest.raises(ValueError, match="test unique"):
-        memo_mod.Memo("test unique")
+        caching.Memo("test unique")
 
 
 def test_the_gait_and_passive_trial_memos_clear_together_and_recompute_the_same():
     first = passive_trial(n_steps=4)
-    held = memo_mod.memos()
+    held = caching.memos()
     assert len(held["nominal gait"]) >= 1 and len(held["passive trial"]) >= 1
     exo_gym.clear_memos()
     assert all(len(m) == 0 for m in held.values())

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from exo_gym.biped import Biped
-from exo_gym.gait import MODEL_VERSION, PRECISE, step_length
+from exo_gym.gait import MODEL_VERSION, step_length
+from exo_gym.limit_cycle import PRECISE
 from exo_gym.model import FLAT, HEEL, TOE, BipedParams, HumanGains
 from exo_gym.simulation import SimOptions, simulate_step, state_to_reduced
 from exo_gym.synthesis import (

@@ -13,7 +13,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from exo_gym.gait import PRECISE, find_fixed_point, krylov_jacobian, nominal_gait, poincare_jacobian
+from exo_gym.gait import find_fixed_point, nominal_gait
+from exo_gym.limit_cycle import PRECISE, krylov_jacobian, poincare_jacobian
 from exo_gym.simulation import SimOptions, simulate_step, state_to_reduced
 from exo_gym.strategies import TABLE_III, get_strategy
 from exo_gym.trial import SATURATION, evaluate

@@ -5,10 +5,9 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from ..contact import embed, ground_height
-from ..dynamics import points
-from ..model import FLAT, HEEL, TOE
 from . import JIT
+from .contact import embed, ground_height
+from .dynamics import points
 from .layout import (
     N_DYN,
     NZ,
@@ -26,6 +25,7 @@ from .layout import (
     REC_U,
 )
 from .outcomes import HIP_LOW, KNEE_FOLD, NONFINITE, OK
+from .phases import FLAT, HEEL, TOE
 
 __all__ = ["check", "crossed", "event_at", "write_row"]
 

@@ -13,8 +13,6 @@ import numba as nb
 import numpy as np
 from scipy.integrate import RK45
 
-from ..model import FLAT, TOE
-from ..shaping import shaped_inertia_is_pd
 from . import JIT
 from .events import check, crossed, event_at, write_row
 from .layout import (
@@ -35,7 +33,9 @@ from .layout import (
     S_UREQ,
 )
 from .outcomes import NOT_PD, OK, STEP_UNDERFLOW, SWING_BELOW, TIMEOUT
+from .phases import FLAT, TOE
 from .rhs import EXO_SHAPING, rhs_into
+from .shaping import shaped_inertia_is_pd
 
 # rows 1..5: the stages' A; row 6: the weights B (the first-same-as-last stage is y_new)
 RK_AB = np.zeros((7, 6))

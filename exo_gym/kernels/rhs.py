@@ -11,13 +11,13 @@ from contextlib import contextmanager
 import numba as nb
 import numpy as np
 
-from ..dynamics import dynamics_into
-from ..model import FLAT, PHASES, TOE
-from ..shaping import make_shaping_workspace, shaping_law_into
 from . import JIT
+from .dynamics import dynamics_into
 from .layout import N_Y, NZ, P_LF, P_SLOPE, Q_RES, Q_SAT, Q_TH, Q_U
 from .linalg import cholesky_factor_into, cholesky_solve_factored
 from .outcomes import NONFINITE, NOT_PD, OK
+from .phases import FLAT, PHASES, TOE
+from .shaping import make_shaping_workspace, shaping_law_into
 
 __all__ = ["EXO_CALLBACK", "EXO_NONE", "EXO_SHAPING", "exo_callback", "make_workspace", "rhs_into"]
 

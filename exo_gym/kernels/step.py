@@ -5,14 +5,14 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from ..contact import embed, foot_flat_impact, heel_strike_impact, relabel
-from ..dynamics import points
-from ..model import FLAT, HEEL, TOE
 from . import JIT
+from .contact import embed, foot_flat_impact, heel_strike_impact, relabel
+from .dynamics import points
 from .events import check, write_row
 from .integrator import integrate_phase
 from .layout import N_DYN, N_QUAD, N_REC, N_STATS, N_Y, NZ, O_RECORD, O_UMAX, P_SLOPE, Q_RES
 from .outcomes import BACKWARD, OK
+from .phases import FLAT, HEEL, TOE
 from .rhs import make_workspace, rhs_into
 
 __all__ = ["step_kernel"]
