@@ -19,9 +19,9 @@ before any kernel is decorated (the kernels cache when ``numba.config.CACHE_DIR`
 numba trusts its cache files: a truncated or garbled index raises ``EOFError`` / ``UnpicklingError`` in
 every later process, and garbled machine code can kill it (SIGILL). So the folder carries a manifest
 (``manifest.json``: each file's size, SHA-256 and inode), written atomically when a process that cached
-there exits and merged with what other processes wrote, under a lock (``<fingerprint>.lock``). Before
-numba may read the folder, :func:`prepare_kernel_cache` checks it against the manifest; a folder that
-does not match (a damaged, missing, unexpected or unreadable file, a missing or unreadable manifest, a
+there exits (:meth:`KernelCache.record`) and merged with what other processes wrote, under a lock
+(``<fingerprint>.lock``). Before numba may read the folder, :func:`prepare_kernel_cache` checks it
+against the manifest; a folder that does not match (a damaged, missing, unexpected or unreadable file, a missing or unreadable manifest, a
 folder that is a file) is moved aside to ``<fingerprint>.damaged-<n>`` (kept for inspection, never
 deleted) with one :class:`CacheWarning`, and the kernels are compiled afresh. Processes compiling into
 the folder at the same time hold a shared lock on ``<fingerprint>.users`` for their lifetime; a check
@@ -64,6 +64,7 @@ from .errors import ExoGymWarning
 __all__ = [
     "ArrayStore",
     "CacheWarning",
+    "KernelCache",
     "Memo",
     "clear_memos",
     "configure_numba_cache",
@@ -73,7 +74,6 @@ __all__ = [
     "memos",
     "numba_cache_dir",
     "prepare_kernel_cache",
-    "record_kernel_cache",
     "user_cache_dir",
     "writable_dir",
 ]
@@ -271,16 +271,6 @@ def _set_aside(folder: Path) -> Path:
             n += 1
 
 
-class _Session:
-    """This process's use of a kernel cache folder: its lock files and what it found there at the start."""
-
-    def __init__(self, folder: Path, users: int, seen: dict[str, tuple[int, int, int]]) -> None:
-        self.folder, self.users, self.seen = folder, users, seen
-
-
-_SESSION: _Session | None = None
-
-
 @contextlib.contextmanager
 def _locked(path: Path) -> Iterator[None]:
     """An exclusive lock on ``path`` (created if needed), held inside the block."""
@@ -292,24 +282,64 @@ def _locked(path: Path) -> Iterator[None]:
         os.close(fd)  # releases the lock
 
 
-def _stat_key(st: os.stat_result) -> tuple[int, int, int]:
-    return st.st_ino, st.st_size, st.st_mtime_ns
+class KernelCache:
+    """A process's use of a kernel cache folder (from :func:`prepare_kernel_cache`): it holds a shared lock
+    on ``<folder>.users`` until :meth:`close`, and remembers what the folder held when it was checked."""
+
+    def __init__(self, folder: Path, users: int, seen: dict[str, int]) -> None:
+        self.folder, self._users, self._seen = folder, users, seen
+
+    def __repr__(self) -> str:
+        return f"KernelCache({str(self.folder)!r})"
+
+    def record(self) -> None:
+        """Merge the files added to the folder since it was checked into its manifest (atomically, under the
+        folder's lock, so concurrent processes lose no entry). A file present at the check and unchanged
+        since, or changed in place (not by numba, which replaces its files by a rename), keeps its entry,
+        so damage done meanwhile is still found by the next check."""
+        folder = self.folder
+        with contextlib.suppress(OSError), _locked(folder.with_name(folder.name + ".lock")):
+            if folder.is_symlink() or not folder.is_dir():
+                return
+            try:
+                files = _read_manifest(folder) or {}
+            except ValueError:
+                return  # the next check moves the folder aside; never launder a bad manifest
+            changed = False
+            for rel, st in _cache_files(folder):
+                if ".tmp." in rel or not stat.S_ISREG(st.st_mode):
+                    continue  # numba's half-written temporaries; anything odd is the next check's
+                if rel in files and self._seen.get(rel) == st.st_ino:
+                    continue  # the file checked at the start, unchanged or changed in place (numba renames)
+                try:
+                    files[rel] = list(_file_digest(folder / rel))
+                except OSError:
+                    continue
+                changed = True
+            if changed or not (folder / MANIFEST).exists():
+                blob = json.dumps({"numba": version("numba"), "files": files}, indent=0, sort_keys=True).encode()
+                _atomic_write(folder / MANIFEST, lambda f: f.write(blob))
+
+    def close(self) -> None:
+        """Release the shared lock (others checking the folder then know this process is done with it)."""
+        if self._users >= 0:
+            os.close(self._users)
+            self._users = -1
 
 
-def prepare_kernel_cache(folder: Path) -> bool:
-    """Make ``folder`` safe for numba to read and write: check it (:func:`inspect_kernel_cache`), move it
-    aside with one :class:`CacheWarning` if it fails, create it, and take this process's shared lock on it.
-    Returns whether the folder is usable (False: not writable, after one :class:`CacheWarning`)."""
-    global _SESSION
+def prepare_kernel_cache(folder: Path) -> KernelCache | None:
+    """Make ``folder`` safe for numba to read and write: check it (:func:`inspect_kernel_cache`, trusting
+    files being added by live processes), move it aside with one :class:`CacheWarning` if it fails,
+    create it, and take a shared lock on it. None (after one :class:`CacheWarning`) when it is not writable."""
     if not writable_dir(folder.parent):
         _warn(f"numba's cache folder {folder} is not writable; compiled kernels are not cached "
               "(set EXO_GYM_CACHE or NUMBA_CACHE_DIR to a writable folder)")
-        return False
+        return None
     try:
         users = os.open(folder.with_name(folder.name + ".users"), os.O_RDWR | os.O_CREAT, 0o644)
     except OSError as e:
         _warn(f"numba's cache folder {folder}: no lock file ({e}); compiled kernels are not cached")
-        return False
+        return None
     with _locked(folder.with_name(folder.name + ".lock")):
         try:
             fcntl.flock(users, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -325,44 +355,13 @@ def prepare_kernel_cache(folder: Path) -> bool:
         if not writable_dir(folder):
             os.close(users)
             _warn(f"numba's cache folder {folder} is not writable; compiled kernels are not cached")
-            return False
-        seen = {rel: _stat_key(st) for rel, st in _cache_files(folder)}
-    if _SESSION is not None:
-        os.close(_SESSION.users)
-    _SESSION = _Session(folder, users, seen)
-    return True
+            return None
+        seen = {rel: st.st_ino for rel, st in _cache_files(folder)}
+    return KernelCache(folder, users, seen)
 
 
-def record_kernel_cache() -> None:
-    """Merge what this process's kernels added to their cache folder into its manifest (atomically, under
-    the folder's lock). Runs when the process exits; a file present when the process started and unchanged
-    since keeps its entry, so damage done meanwhile is still found by the next check."""
-    session = _SESSION
-    if session is None:
-        return
-    folder = session.folder
-    with contextlib.suppress(OSError), _locked(folder.with_name(folder.name + ".lock")):
-        if not folder.is_dir() or folder.is_symlink():
-            return
-        try:
-            files = _read_manifest(folder) or {}
-        except ValueError:
-            return  # the next check moves the folder aside; never launder a bad manifest
-        changed = False
-        for rel, st in _cache_files(folder):
-            if ".tmp." in rel or not stat.S_ISREG(st.st_mode):
-                continue  # numba's half-written temporaries; anything odd is the next check's
-            entry = files.get(rel)
-            if entry is not None and (session.seen.get(rel) == _stat_key(st) or st.st_ino == entry[2]):
-                continue  # unchanged, or changed in place (not by numba, which renames): keep the entry
-            try:
-                files[rel] = list(_file_digest(folder / rel))
-            except OSError:
-                continue
-            changed = True
-        if changed or not (folder / MANIFEST).exists():
-            blob = json.dumps({"numba": version("numba"), "files": files}, indent=0, sort_keys=True).encode()
-            _atomic_write(folder / MANIFEST, lambda f: f.write(blob))
+#: This process's kernel cache (set by :func:`configure_numba_cache`), recorded when the process exits.
+_ACTIVE: KernelCache | None = None
 
 
 def configure_numba_cache() -> bool:
@@ -373,18 +372,24 @@ def configure_numba_cache() -> bool:
     the package folder."""
     from numba.core import config
 
+    global _ACTIVE
+    if _ACTIVE is not None:
+        _ACTIVE.close()
+        _ACTIVE = None
     path = kernel_cache_dir()
     if path is None:
         _warn("numba's cache folder (no home folder) is not writable; compiled kernels are not cached "
               "(set EXO_GYM_CACHE or NUMBA_CACHE_DIR to a writable folder)")
-        usable = False
     else:
-        usable = prepare_kernel_cache(path)
-    config.CACHE_DIR = str(path) if usable else ""
-    return usable
+        _ACTIVE = prepare_kernel_cache(path)
+    config.CACHE_DIR = str(path) if _ACTIVE is not None else ""
+    return _ACTIVE is not None
 
 
-atexit.register(record_kernel_cache)
+@atexit.register
+def _record_at_exit() -> None:
+    if _ACTIVE is not None:
+        _ACTIVE.record()
 
 
 # ---------------------------------------------------------------------------------------------------
