@@ -19,15 +19,15 @@ from . import caching as _caching
 
 _caching.configure_numba_cache()  # before any kernel is decorated: numba picks its cache folder then
 
-from ._version import __version__  # noqa: E402
-from .biped import Biped  # noqa: E402
-from .caching import clear_memos  # noqa: E402
-from .gait import NominalGait, nominal_gait  # noqa: E402
-from .model import JOINTS, PHASES, BipedParams, HumanGains  # noqa: E402
-from .shaping import ShapingParams  # noqa: E402
-from .simulation import SimOptions, StepResult, WalkResult, simulate_step, walk  # noqa: E402
-from .strategies import STRATEGIES, Strategy, get_strategy  # noqa: E402
-from .trial import TrialResult, evaluate  # noqa: E402
+from ._version import __version__
+from .biped import Biped
+from .caching import clear_memos
+from .gait import NominalGait, nominal_gait
+from .model import JOINTS, PHASES, BipedParams, HumanGains
+from .shaping import ShapingParams
+from .simulation import SimOptions, StepResult, WalkResult, simulate_step, walk
+from .strategies import STRATEGIES, Strategy, get_strategy
+from .trial import TrialResult, evaluate
 
 __all__ = [
     "ENV_IDS",

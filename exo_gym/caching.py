@@ -340,23 +340,26 @@ def prepare_kernel_cache(folder: Path) -> KernelCache | None:
     except OSError as e:
         _warn(f"numba's cache folder {folder}: no lock file ({e}); compiled kernels are not cached")
         return None
-    with _locked(folder.with_name(folder.name + ".lock")):
-        try:
-            fcntl.flock(users, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            alone = True
-        except BlockingIOError:
-            alone = False
-        problem = inspect_kernel_cache(folder, alone)
-        if problem is not None:
-            aside = _set_aside(folder)
-            _warn(f"numba's cache folder {folder} is damaged ({problem}); moved aside to {aside}, "
-                  "the kernels are compiled afresh")
-        fcntl.flock(users, fcntl.LOCK_SH)  # from LOCK_EX when alone: others may join from here on
-        if not writable_dir(folder):
-            os.close(users)
-            _warn(f"numba's cache folder {folder} is not writable; compiled kernels are not cached")
-            return None
-        seen = {rel: st.st_ino for rel, st in _cache_files(folder)}
+    try:
+        with _locked(folder.with_name(folder.name + ".lock")):
+            try:
+                fcntl.flock(users, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                alone = True
+            except BlockingIOError:
+                alone = False
+            problem = inspect_kernel_cache(folder, alone)
+            if problem is not None:
+                aside = _set_aside(folder)
+                _warn(f"numba's cache folder {folder} is damaged ({problem}); moved aside to {aside}, "
+                      "the kernels are compiled afresh")
+            fcntl.flock(users, fcntl.LOCK_SH)  # from LOCK_EX when alone: others may join from here on
+            if not writable_dir(folder):
+                raise OSError("not a writable folder")
+            seen = {rel: st.st_ino for rel, st in _cache_files(folder)}
+    except OSError as e:  # no locks on this file system, a folder that cannot be moved or created...
+        os.close(users)
+        _warn(f"numba's cache folder {folder}: {e}; compiled kernels are not cached")
+        return None
     return KernelCache(folder, users, seen)
 
 

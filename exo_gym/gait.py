@@ -23,7 +23,7 @@ from .caching import ArrayStore, Memo
 from .cost import step_cost
 from .dynamics import points
 from .errors import ExoGymError
-from .limit_cycle import PRECISE, _reduced_map, fixed_point, poincare_jacobian
+from .limit_cycle import PRECISE, fixed_point, poincare_jacobian, reduced_map
 from .model import BipedParams, HumanGains
 from .simulation import Exo, SimOptions, StepResult, reduced_to_state, simulate_step, state_to_reduced
 
@@ -73,7 +73,8 @@ def find_fixed_point(
     """Newton's method on P(x) - x = 0 in the 12 free coordinates.
 
     Walks ``settle_steps`` steps first (a stable gait converges toward x*), then iterates Newton with
-    the central-difference Jacobian. Returns (x* (16,), dP/dx at x* (12, 12), ||P(x*) - x*||_inf).
+    the central-difference Jacobian (:func:`~exo_gym.limit_cycle.fixed_point`, ``update="newton"``,
+    steps damped to 0.2 rad in the angles). Returns (x* (16,), dP/dx at x* (12, 12), ||P(x*) - x*||_inf).
     :raises GaitNotFoundError: when a step fails or Newton does not reach ``tol``.
     """
     x = np.asarray(guess, dtype=np.float64)
@@ -84,7 +85,7 @@ def find_fixed_point(
         x = res.state_post
 
     def step(r: NDArray[np.float64]) -> tuple[NDArray[np.float64] | None, None]:
-        f = _reduced_map(r, params, gains, exo, options)
+        f = reduced_map(r, params, gains, exo, options)
         return (f if np.all(np.isfinite(f)) else None), None
 
     r = state_to_reduced(x)

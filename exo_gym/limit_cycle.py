@@ -37,6 +37,7 @@ __all__ = [
     "krylov_jacobian",
     "poincare_jacobian",
     "poincare_map",
+    "reduced_map",
 ]
 
 #: Integrator settings of the fixed-point solve (tight, so that ||P(x*) - x*|| < 1e-8 is meaningful).
@@ -54,7 +55,14 @@ def poincare_map(
     return simulate_step(state, params, gains, exo, options).state_post
 
 
-def _reduced_map(r, params, gains, exo, options):
+def reduced_map(
+    r: NDArray[np.float64],
+    params: BipedParams | None = None,
+    gains: HumanGains | None = None,
+    exo: Exo = None,
+    options: SimOptions = PRECISE,
+) -> NDArray[np.float64]:
+    """P in the free coordinates: (12,) -> (12,), NaNs when the step fails."""
     x = poincare_map(reduced_to_state(r), params, gains, exo, options)
     return np.concatenate([x[2:8], x[10:16]])  # NaNs pass through (state_to_reduced rejects them)
 
@@ -78,14 +86,14 @@ def poincare_jacobian(
     r0 = state_to_reduced(state)
     J = np.empty((12, 12))
     if not central and image is None:
-        image = _reduced_map(r0, params, gains, exo, options)
+        image = reduced_map(r0, params, gains, exo, options)
     for i in range(12):
         h = eps * max(1.0, abs(r0[i]))
         e = np.zeros(12)
         e[i] = h
-        fp = _reduced_map(r0 + e, params, gains, exo, options)
+        fp = reduced_map(r0 + e, params, gains, exo, options)
         if central:
-            fm = _reduced_map(r0 - e, params, gains, exo, options)
+            fm = reduced_map(r0 - e, params, gains, exo, options)
             J[:, i] = (fp - fm) / (2 * h)
         else:
             J[:, i] = (fp - image) / h
@@ -267,7 +275,7 @@ def krylov_jacobian(
     m = 0
     h_last = 0.0
     while m < max_dim:
-        f = _reduced_map(r0 + eps * w * V[:, m], params, gains, exo, options)
+        f = reduced_map(r0 + eps * w * V[:, m], params, gains, exo, options)
         if not np.all(np.isfinite(f)):
             return KrylovJacobian(V[:, :m], H[:m, :m], math.inf, w, m + 1, True)
         u = (f - f0) / (eps * w)

@@ -37,9 +37,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .caching import Memo
 from .cost import step_cost
 from .dynamics import mass_matrix
-from .caching import Memo
 from .gait import nominal_gait, step_length
 from .kernels.outcomes import NOT_PD
 from .limit_cycle import broyden_update, fixed_point, krylov_jacobian, poincare_jacobian

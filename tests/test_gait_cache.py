@@ -8,8 +8,8 @@ import warnings
 import numpy as np
 import pytest
 
-import exo_gym.caching as caching
 import exo_gym.gait as gait_mod
+from exo_gym import caching
 from exo_gym.caching import CacheWarning
 from exo_gym.gait import nominal_gait
 

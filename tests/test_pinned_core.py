@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exo_gym import BipedParams, evaluate, nominal_gait
+from exo_gym import BipedParams, clear_memos, evaluate, nominal_gait
 
 PINS = json.loads((Path(__file__).with_name("pinned_core.json")).read_text())
 
@@ -26,6 +26,14 @@ TRIALS = {
                      0.9, 0.95, 0.9, 1.0, 1.05, 1.1, 0.95, 1.0,
                      1.05, 0.95, 0.9, 1.1, 0.95, 1.0, 1.05, 0.9]),
 }
+
+
+@pytest.fixture(autouse=True)
+def _fresh_memos():
+    """Each pin from a cold process state: the passive-trial memo's key omits the gait search's guess,
+    so a trial of a task with a guess (test_tasks) leaves a passive trial that a later default trial
+    would reuse (a pre-existing order dependence, the same on the tree these pins were recorded on)."""
+    clear_memos()
 
 
 def _floats(values: list[str]) -> np.ndarray:

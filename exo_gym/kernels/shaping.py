@@ -34,7 +34,7 @@ def make_shaping_workspace():
 @nb.njit(**_JIT_LAW)
 def shaped_terms_into(q, dq, p, trig, ep, ph, first, V, B):
     """V[0] (6,) = rows 2..7 of (C~ - C) q' + (N~ - N) with the settings ``ep[ph]``, from the trig
-    values of :func:`dynamics_into` (``trig[0]`` cos alpha, ``trig[1]`` sin alpha, ``trig[2]`` alpha').
+    values of :func:`~exo_gym.kernels.dynamics.dynamics_into` (``trig[0]`` cos alpha, ``trig[1]`` sin alpha, ``trig[2]`` alpha').
     The rows of px, py are 0. ``first`` (``ep[ph, X_FIRST]``): the joint rows above it have no
     inertia shaping. Scratch: V[7], the 5 x 5 blocks B (0 dM/dt of the joint block, segment indices
     1..5 -> 0..4; 1 G; 2 F; 3 D_kl sin(alpha_k - alpha_l))."""
@@ -124,7 +124,7 @@ def shaping_law_into(phase, ep, q, dq, p, M, trig, Mr, rr, u, Mt, V, B):
     """Law (10) in ``phase``: fill u (5,); factor Mr (the reduced open-loop inertia, in place).
 
     ``rr`` (6,) holds ``-E^T (C q' + N + M E' z')``, the reduced forces before any torque, ``Mr`` the
-    reduced inertia (both as built by :func:`exo_gym.simulation.rhs_into`). Returns
+    reduced inertia (both as built by :func:`~exo_gym.kernels.rhs.rhs_into`). Returns
     ``(status, residual^2)``: status 0 = ok, 1 = M~ (reduced) not positive definite, 2 = Mr not
     positive definite. ``ep`` (3, N_EXO_PAR) from :meth:`ShapingParams.pack`; Mt, V, B scratch from
     :func:`make_shaping_workspace`."""
