@@ -44,7 +44,6 @@ from __future__ import annotations
 
 import atexit
 import contextlib
-import fcntl
 import hashlib
 import json
 import os
@@ -60,6 +59,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import ExoGymWarning
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: no locks, so every check assumes other processes may be writing
+    fcntl = None
 
 __all__ = [
     "ArrayStore",
@@ -204,7 +208,8 @@ def _read_manifest(folder: Path) -> dict[str, list] | None:
         data = json.loads(path.read_bytes())
         files = data["files"]
         ok = data["numba"] == version("numba") and all(
-            isinstance(k, str) and isinstance(v, list) and len(v) == 3 for k, v in files.items()
+            isinstance(k, str) and not k.startswith("/") and ".." not in k.split("/")
+            and isinstance(v, list) and len(v) == 3 for k, v in files.items()
         )
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
         raise ValueError(f"the manifest is unreadable ({type(e).__name__})") from e
@@ -276,7 +281,8 @@ def _locked(path: Path) -> Iterator[None]:
     """An exclusive lock on ``path`` (created if needed), held inside the block."""
     fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX)
+        if fcntl is not None:
+            fcntl.flock(fd, fcntl.LOCK_EX)
         yield
     finally:
         os.close(fd)  # releases the lock
@@ -343,6 +349,8 @@ def prepare_kernel_cache(folder: Path) -> KernelCache | None:
     try:
         with _locked(folder.with_name(folder.name + ".lock")):
             try:
+                if fcntl is None:
+                    raise BlockingIOError
                 fcntl.flock(users, fcntl.LOCK_EX | fcntl.LOCK_NB)
                 alone = True
             except BlockingIOError:
@@ -352,7 +360,8 @@ def prepare_kernel_cache(folder: Path) -> KernelCache | None:
                 aside = _set_aside(folder)
                 _warn(f"numba's cache folder {folder} is damaged ({problem}); moved aside to {aside}, "
                       "the kernels are compiled afresh")
-            fcntl.flock(users, fcntl.LOCK_SH)  # from LOCK_EX when alone: others may join from here on
+            if fcntl is not None:
+                fcntl.flock(users, fcntl.LOCK_SH)  # from LOCK_EX when alone: others may join from here on
             if not writable_dir(folder):
                 raise OSError("not a writable folder")
             seen = {rel: st.st_ino for rel, st in _cache_files(folder)}

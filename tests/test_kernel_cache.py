@@ -90,6 +90,12 @@ def _garbled_manifest(folder: Path) -> None:
     (folder / MANIFEST).write_bytes(b'{"numba": "x", "files": {')
 
 
+def _escaping_manifest(folder: Path) -> None:  # an entry outside the folder is never read
+    manifest = json.loads((folder / MANIFEST).read_text())
+    manifest["files"]["../../outside.nbc"] = [1, "0" * 64, 1]
+    (folder / MANIFEST).write_text(json.dumps(manifest))
+
+
 def _fifo(folder: Path) -> None:
     f = _files(folder, ".nbi")[0]
     f.unlink()
@@ -117,6 +123,7 @@ DAMAGE = {
     "unlisted": (_unlisted, "not in the manifest"),
     "no-manifest": (_no_manifest, "no manifest"),
     "garbled-manifest": (_garbled_manifest, "manifest is unreadable"),
+    "escaping-manifest": (_escaping_manifest, "manifest is malformed"),
     "fifo": (_fifo, "not a regular file"),
     "symlink": (_symlink, "not a regular file"),
     "folder-is-a-file": (_folder_is_a_file, "not a folder"),
