@@ -21,12 +21,14 @@ every later process, and garbled machine code can kill it (SIGILL). So the folde
 (``manifest.json``: each file's size, SHA-256 and inode), written atomically when a process that cached
 there exits (:meth:`KernelCache.record`) and merged with what other processes wrote, under a lock
 (``<fingerprint>.lock``). Before numba may read the folder, :func:`prepare_kernel_cache` checks it
-against the manifest; a folder that does not match (a damaged, missing, unexpected or unreadable file, a missing or unreadable manifest, a
-folder that is a file) is moved aside to ``<fingerprint>.damaged-<n>`` (kept for inspection, never
-deleted) with one :class:`CacheWarning`, and the kernels are compiled afresh. Processes compiling into
-the folder at the same time hold a shared lock on ``<fingerprint>.users`` for their lifetime; a check
-that cannot take it exclusively knows that others are writing, and then trusts the files they are
-adding (numba writes each file whole, by a rename) instead of calling them unexpected.
+against the manifest (about 0.1 s for the whole cache); a folder that does not match (a damaged,
+missing, unexpected or unreadable file, a missing, unreadable or malformed manifest, a folder that is
+a file) is moved aside to ``<fingerprint>.damaged-<n>`` (kept for inspection, never deleted) with one
+:class:`CacheWarning`, and the kernels are compiled afresh. Processes using the folder hold a shared
+lock on ``<fingerprint>.users`` for their lifetime; a check that cannot take it exclusively knows that
+others are writing, and then trusts the files they are adding (numba writes each file whole, by a
+rename) instead of calling them unexpected. Files of a process killed before it recorded them are
+unexpected to the next process that finds itself alone: that one rebuilds the cache.
 
 **Gaits.** :class:`ArrayStore` keeps float64 arrays per key, one ``.npz`` each, checksummed over
 content and key and written atomically; an entry that is missing, unreadable, not a regular file (a
