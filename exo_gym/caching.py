@@ -21,7 +21,7 @@ every later process, and garbled machine code can kill it (SIGILL). So the folde
 (``manifest.json``: each file's size, SHA-256 and inode), written atomically when a process that cached
 there exits (:meth:`KernelCache.record`) and merged with what other processes wrote, under a lock
 (``<fingerprint>.lock``). Before numba may read the folder, :func:`prepare_kernel_cache` checks it
-against the manifest (about 0.1 s for the whole cache); a folder that does not match (a damaged,
+against the manifest (hashing it: 13 ms for 5 MB here); a folder that does not match (a damaged,
 missing, unexpected or unreadable file, a missing, unreadable or malformed manifest, a folder that is
 a file) is moved aside to ``<fingerprint>.damaged-<n>`` (kept for inspection, never deleted) with one
 :class:`CacheWarning`, and the kernels are compiled afresh. Processes using the folder hold a shared
