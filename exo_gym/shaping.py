@@ -1,5 +1,8 @@
 """The exoskeleton's energy-shaping control law (paper eq. 10) and its shaping parameters.
 
+This module holds the parameters (:class:`ShapingParams`, packed for the kernels by
+:meth:`ShapingParams.pack`); the law itself is compiled in :mod:`exo_gym.kernels.shaping`.
+
 The desired closed loop keeps the unactuated blocks of the mass matrix and shapes the actuated one,
 ``M~ = [[M1, M2], [M2^T, M~4]]``, and replaces the gravity by the gradient of a shaped potential
 ``V~``. The law
