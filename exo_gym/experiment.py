@@ -5,9 +5,10 @@ the measured normalised cost) and what the benchmark needs to judge true progres
 ``true_reduction``), and keeps the simulated experiment clock. The measurement itself is
 :mod:`exo_gym.measurement`.
 
-* ``measurement=None`` (default): the reward is the trial's noise-free score, as without this module;
+* no measurement (default): the reward is the trial's noise-free score, as without this module;
   ``experiment_time`` is the simulated walking time of the trial (its completed steps times the step
-  period), ``evaluation_time`` is 0.
+  period), ``evaluation_time`` is 0; with :class:`~exo_gym.measurement.LogNormalCost` the same, but a
+  feasible trial's cost is measured with that noise (the reward and ``measured_cost``).
 * ``"metabolic"``: the objective is the metabolic cost of the scored step over the passive gait's
   (``exo_gym.metabolic``), measured by respirometry; ``"torque"``: the paper's torque cost (11) over the
   passive gait's, measured per stride. Each trial takes ``evaluation_time`` s of experiment (default
@@ -25,9 +26,10 @@ from typing import Any
 
 import numpy as np
 
-from .measurement import KINDS, MeasurementModel, MeasurementState, measure, predicted_std
+from .errors import ArgumentError, ArgumentTypeError
+from .measurement import LogNormalCost, MeasurementModel, MeasurementState, measure, predicted_std
 from .trial import TrialResult
-from .validation import one_of, real, show
+from .validation import real, show
 
 __all__ = ["DEFAULT_EVALUATION_TIME", "Experiment"]
 
@@ -36,51 +38,53 @@ DEFAULT_EVALUATION_TIME = {"metabolic": 120.0, "torque": 20.0}
 
 
 class Experiment:
-    """The measurement settings, the next trial's evaluation time and the participant's state.
+    """The measurement, the next trial's evaluation time and the participant's state.
 
-    :param measurement: None, "metabolic" or "torque"
-    :param evaluation_time: seconds of walking per trial (default :data:`DEFAULT_EVALUATION_TIME`)
-    :param options: :class:`~exo_gym.measurement.MeasurementModel` fields to change (``estimator``,
-        ``breath_noise``, ``tau``, ``adaptation``, ...); ``kind`` and ``stride_time`` are set here
+    :param model: None (the noise-free model), a :class:`~exo_gym.measurement.MeasurementModel` (timed:
+        respirometry or torques; its ``stride_time`` is set from each trial's task) or a
+        :class:`~exo_gym.measurement.LogNormalCost` (untimed cost noise)
+    :param evaluation_time: seconds of walking per trial, a timed model's only (default
+        :data:`DEFAULT_EVALUATION_TIME`), in [the model's minimum with a stride of ``max_stride``,
+        :data:`~exo_gym.measurement.MAX_EVALUATION_TIME`]
+    :param max_stride: the longest stride [s] of the tasks the trials may walk (two nominal step periods),
+        against which every evaluation time is checked when it is given
+    :raises ArgumentError: an evaluation time out of bounds, or given without a timed model
     """
 
     def __init__(
         self,
-        measurement: str | None = None,
+        model: MeasurementModel | LogNormalCost | None = None,
         evaluation_time: float | None = None,
-        options: Mapping[str, Any] | None = None,
+        max_stride: float = 2 * 2.0,
     ) -> None:
-        if measurement is not None:
-            measurement = one_of("measurement", measurement, KINDS)
-        if options is not None and not isinstance(options, Mapping):
-            raise TypeError(f"measurement_options must be a dict of MeasurementModel fields, got {show(options)}")
-        options = dict(options or {})
-        if measurement is None and (options or evaluation_time is not None):
-            raise ValueError("evaluation_time and measurement_options need measurement='metabolic' or 'torque'")
-        reserved = {"kind", "stride_time"} & set(options)
-        if reserved:
-            raise ValueError(f"measurement_options {sorted(reserved)} are set by the env")
-        self.kind = measurement
-        self.model: MeasurementModel | None = None
-        if measurement is not None:
-            try:
-                self.model = MeasurementModel(kind=measurement, **options)
-            except TypeError as exc:
-                raise ValueError(f"measurement_options: {exc}") from exc
-        self.evaluation_time = 0.0 if measurement is None else DEFAULT_EVALUATION_TIME[measurement]
+        if model is not None and not isinstance(model, (MeasurementModel, LogNormalCost)):
+            raise ArgumentTypeError(f"model must be a MeasurementModel, a LogNormalCost or None, got {type(model).__name__}")
+        self.model = model
+        self.max_stride = float(max_stride)
+        self.timed = isinstance(model, MeasurementModel)
+        #: the measurement's kind ("metabolic", "torque"), None when untimed
+        self.kind = model.kind if isinstance(model, MeasurementModel) else None
+        self.evaluation_time = DEFAULT_EVALUATION_TIME[self.kind] if self.kind is not None else 0.0
         if evaluation_time is not None:
-            self.evaluation_time = self._checked_time(evaluation_time)
+            self.evaluation_time = self.checked_time(evaluation_time)
+        elif self.timed:
+            self.evaluation_time = self.checked_time(self.evaluation_time)  # the default vs the task's stride
         self.state = MeasurementState()
         self._next_time: float | None = None
 
-    def _checked_time(self, seconds: Any) -> float:
-        if self.model is None:
-            raise ValueError("evaluation_time needs measurement='metabolic' or 'torque'")
-        return real("evaluation_time", seconds, low=self.model.min_duration)
+    def checked_time(self, seconds: Any) -> float:
+        """``seconds`` as a float if it is a usable evaluation time (see ``evaluation_time``).
+
+        :raises ArgumentError: out of bounds, or no timed measurement; :class:`ArgumentTypeError`: not a real
+        """
+        if not isinstance(self.model, MeasurementModel):
+            raise ArgumentError("evaluation_time needs a timed measurement ('metabolic' or 'torque'), got "
+                                f"{'none' if self.model is None else show(self.model)}")
+        return self.model.check_duration("evaluation_time", seconds, self.max_stride)
 
     def set_evaluation_time(self, seconds: float) -> None:
         """Evaluate the next trial (only) for ``seconds`` s instead of ``evaluation_time``."""
-        self._next_time = self._checked_time(seconds)
+        self._next_time = self.checked_time(seconds)
 
     def new_participant(self) -> None:
         """A fresh participant: at the passive level, never walked in the device."""
@@ -89,32 +93,44 @@ class Experiment:
 
     def restore(self, info: Mapping[str, Any]) -> None:
         """Set the participant's state to the one after a stored trial (``info`` of that trial)."""
-        self.state = MeasurementState(float(info["participant_level"]), float(info["participant_exposure"]))
+        if not isinstance(info, Mapping):
+            raise ArgumentTypeError(f"info must be a trial's info dict, got {type(info).__name__} {show(info)}")
+        try:
+            level, exposure = info["participant_level"], info["participant_exposure"]
+        except KeyError as exc:
+            raise ArgumentError(f"info has no {exc} (not a trial's info of this env)") from None
+        self.state = MeasurementState(real("participant_level", level, low=0.0),
+                                      real("participant_exposure", exposure, low=0.0))
         self._next_time = None
 
     def observe(self, r: TrialResult, stride_time: float, rng: np.random.Generator) -> tuple[float, dict[str, Any]]:
-        """The reward the experimenter sees and the experiment's info keys for trial ``r``.
+        """The reward the experimenter sees and the experiment's info keys for trial ``r`` (``measured_cost``
+        and those of :meth:`_info`).
 
         :param r: the trial's noise-free result
         :param stride_time: the nominal stride (two steps) of the task [s]
         :param rng: the env's ``np_random``
         """
         duration, self._next_time = (self._next_time or self.evaluation_time), None
-        if self.model is None:
+        if not isinstance(self.model, MeasurementModel):
             period = r.period if math.isfinite(r.period) and r.period > 0 else stride_time / 2
-            return float(r.score), self._info("none", 0.0, r.steps_completed * period, r.score, r.reduction, 0.0)
+            info = self._info("none", 0.0, r.steps_completed * period, r.score, r.reduction, 0.0)
+            if self.model is None or not r.feasible:
+                return float(r.score), {"measured_cost": _cost(r.cost), **info}
+            measured = self.model.measure(r.cost, rng)
+            return -measured / r.passive_cost, {"measured_cost": _cost(measured), **info}
         model = self.model.replace(stride_time=stride_time)
         true_level = self._true_level(r)
         if true_level is None:  # infeasible: the penalty is seen, the participant walks passively meanwhile
             self.state = measure(model, 1.0, self.state, duration, rng).state
-            return float(r.score), self._info(self.kind, duration, duration, r.score, _finite(r.reduction), 0.0)
+            return float(r.score), {"measured_cost": _cost(r.cost),
+                                    **self._info(self.kind, duration, duration, r.score, _finite(r.reduction), 0.0)}
         m = measure(model, true_level, self.state, duration, rng)
         self.state = m.state
         info = self._info(self.kind, duration, duration, -true_level, 1.0 - true_level, predicted_std(model, duration))
         info["measured_level"] = m.estimate
         passive = r.passive_cost if self.kind == "torque" else r.passive_metabolic.per_kg_m
-        info["measured_cost"] = float(m.estimate * passive)
-        return -m.estimate, info
+        return -m.estimate, {"measured_cost": float(m.estimate * passive), **info}
 
     def _true_level(self, r: TrialResult) -> float | None:
         if not r.feasible:
@@ -141,3 +157,8 @@ class Experiment:
 
 def _finite(x: float) -> float:
     return float(x) if math.isfinite(x) else -math.inf
+
+
+def _cost(x: float) -> float:
+    """A measured cost for the info: ``inf`` when it was not measured (the trial fell)."""
+    return float(x) if math.isfinite(x) else math.inf

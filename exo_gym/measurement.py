@@ -35,48 +35,85 @@ an hour of training; the default ``adaptation_time = 1800 s`` is our assumption 
 
 The noise figures (``breath_noise = 0.2``, ``stride_noise = 0.05``) are our assumptions, of the order
 of breath-by-breath and stride-to-stride variability, and are parameters: the checks test the model
-against whatever is configured.
+against whatever is configured. An instrument does not read a negative cost: an estimate below 0 (a
+Gaussian tail, likelier with large noises) is reported as 0, so a measured reward is never positive.
+
+**Log-normal cost noise** (:class:`LogNormalCost`, ``"lognormal"``): an untimed measurement of the
+torque cost (11) with multiplicative log-normal noise of relative std ``rel_std``; the measured cost
+stays positive, so the reward stays negative.
+
+:func:`measurement_model` makes a model from a name and its options, the one place a user's
+measurement settings are checked; :data:`MAX_EVALUATION_TIME` bounds an evaluation.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, fields, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .validation import positive, real
+from .errors import ArgumentError, ArgumentTypeError
+from .validation import one_of, real, show
 
 __all__ = [
     "ESTIMATORS",
     "KINDS",
+    "MAX_EVALUATION_TIME",
+    "MAX_NOISE",
+    "NAMES",
+    "LogNormalCost",
     "Measurement",
     "MeasurementModel",
     "MeasurementState",
     "measure",
+    "measurement_model",
     "predicted_std",
 ]
 
+#: The timed measurements of :class:`MeasurementModel`.
 KINDS = ("metabolic", "torque")
+#: Every measurement's name (:func:`measurement_model`).
+NAMES = (*KINDS, "lognormal")
 ESTIMATORS = ("first_order", "last")
+#: The longest evaluation of one trial [s]: an hour of walking (Zhang et al. 2017 used 2 min).
+MAX_EVALUATION_TIME = 3600.0
+#: :class:`LogNormalCost`'s ``rel_std`` lies in [0, MAX_NOISE): a relative std of 50 % or more is no measurement.
+MAX_NOISE = 0.5
+#: The bounds of :class:`MeasurementModel`'s numeric fields: name -> (low, high) (closed).
+BOUNDS = {
+    "tau": (1.0, 600.0),
+    "breath_period": (0.5, 20.0),
+    "breath_noise": (0.0, 2.0),
+    "stride_time": (0.2, 5.0),
+    "stride_noise": (0.0, 2.0),
+    "settle_time": (0.0, 600.0),
+    "adaptation": (0.0, 10.0),
+    "adaptation_time": (1.0, 86400.0),
+}
 
 
 @dataclass(frozen=True)
 class MeasurementModel:
-    """The measurement's settings (all times in s, noises in units of the passive level).
+    """A timed measurement's settings (all times in s, noises in units of the passive level), each
+    bounded to what the model can mean (:data:`BOUNDS`, closed intervals):
 
     :param kind: "metabolic" (respirometry) or "torque" (joint torques)
     :param estimator: respirometry's estimator, "first_order" or "last"
-    :param tau: time constant of the body's first-order metabolic response [s]
-    :param breath_period: time between breaths [s] (about 20 breaths/min while walking)
-    :param breath_noise: std of one breath's sample
-    :param window: the "last" estimator's averaging window [s] (at most half the evaluation; None: the half)
-    :param stride_time: time of one stride [s] (the env passes two nominal step periods)
-    :param stride_noise: std of one stride's torque cost
-    :param settle_time: torque samples discarded after a change of condition [s]
-    :param adaptation: extra relative cost of a participant new to the device (0: off)
-    :param adaptation_time: time constant of getting used to the device [s]
+    :param tau: time constant of the body's first-order metabolic response [s], in [1, 600]
+    :param breath_period: time between breaths [s] (about 20 breaths/min while walking), in [0.5, 20]
+    :param breath_noise: std of one breath's sample, in [0, 2]
+    :param window: the "last" estimator's averaging window [s] (at most half the evaluation; None: the
+        half), in [``breath_period``, :data:`MAX_EVALUATION_TIME`] (at least one breath)
+    :param stride_time: time of one stride [s], in [0.2, 5] (the env sets two nominal step periods)
+    :param stride_noise: std of one stride's torque cost, in [0, 2]
+    :param settle_time: torque samples discarded after a change of condition [s], in [0, 600]
+    :param adaptation: extra relative cost of a participant new to the device (0: off), in [0, 10]
+    :param adaptation_time: time constant of getting used to the device [s], in [1, 86400]
+    :raises ArgumentError: a value out of its bounds; :class:`ArgumentTypeError` one of the wrong kind
     """
 
     kind: str = "metabolic"
@@ -92,16 +129,12 @@ class MeasurementModel:
     adaptation_time: float = 1800.0
 
     def __post_init__(self) -> None:
-        if self.kind not in KINDS:
-            raise ValueError(f"kind must be one of {KINDS}, got {self.kind!r}")
-        if self.estimator not in ESTIMATORS:
-            raise ValueError(f"estimator must be one of {ESTIMATORS}, got {self.estimator!r}")
+        object.__setattr__(self, "kind", one_of("kind", self.kind, KINDS))
+        object.__setattr__(self, "estimator", one_of("estimator", self.estimator, ESTIMATORS))
+        for name, (low, high) in BOUNDS.items():
+            object.__setattr__(self, name, real(name, getattr(self, name), low=low, high=high))
         if self.window is not None:
-            positive("window", self.window)
-        for name in ("tau", "breath_period", "stride_time", "adaptation_time"):
-            positive(name, getattr(self, name))
-        for name in ("breath_noise", "stride_noise", "settle_time", "adaptation"):
-            positive(name, getattr(self, name), zero=True)
+            object.__setattr__(self, "window", real("window", self.window, low=self.breath_period, high=MAX_EVALUATION_TIME))
 
     def replace(self, **changes: object) -> MeasurementModel:
         return replace(self, **changes)
@@ -112,6 +145,69 @@ class MeasurementModel:
         if self.kind == "metabolic":
             return 2 * self.breath_period
         return self.settle_time + self.stride_time
+
+    def check_duration(self, name: str, seconds: object, stride_time: float | None = None) -> float:
+        """``seconds`` as a float if it is a usable evaluation time of this model, in [:attr:`min_duration`,
+        :data:`MAX_EVALUATION_TIME`] (with a stride of ``stride_time`` s, the task's, for torques).
+
+        :raises ArgumentError: out of bounds (naming ``name``); :class:`ArgumentTypeError` not a real
+        """
+        model = self if stride_time is None else self.replace(stride_time=stride_time)
+        return real(name, seconds, low=model.min_duration, high=MAX_EVALUATION_TIME)
+
+
+@dataclass(frozen=True)
+class LogNormalCost:
+    """An untimed measurement of the torque cost with multiplicative log-normal noise.
+
+    :param rel_std: the relative standard deviation of a measured cost, in [0, :data:`MAX_NOISE`)
+    :raises ArgumentError: out of bounds; :class:`ArgumentTypeError` not a real
+    """
+
+    rel_std: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "rel_std", real("rel_std", self.rel_std, low=0.0, high=MAX_NOISE, high_open=True))
+
+    def measure(self, cost: float, rng: np.random.Generator) -> float:
+        """One measurement of ``cost`` > 0: ``cost * exp(s z - s^2 / 2)``, ``s^2 = log(1 + rel_std^2)``,
+        z ~ N(0, 1) (mean ``cost``, relative std ``rel_std``); never negative."""
+        s2 = math.log1p(self.rel_std * self.rel_std)
+        return float(cost * math.exp(math.sqrt(s2) * rng.standard_normal() - 0.5 * s2))
+
+
+def measurement_model(
+    measurement: MeasurementModel | LogNormalCost | str | None, options: Mapping[str, Any] | None = None
+) -> MeasurementModel | LogNormalCost | None:
+    """A measurement model from a model, or from a name of :data:`NAMES` and the model's fields.
+
+    :param measurement: None (no measurement), a :class:`MeasurementModel` or :class:`LogNormalCost`, or
+        ``"metabolic"``, ``"torque"`` (a :class:`MeasurementModel` of that kind) or ``"lognormal"``
+    :param options: with a name only: the model's fields to change (``breath_noise``, ``estimator``,
+        ``rel_std``, ...; ``kind`` is the name's)
+    :raises ArgumentError: an unknown name or field, or options without a name; a field's own error
+    :raises ArgumentTypeError: a measurement or options of the wrong kind
+    """
+    if options is not None and not isinstance(options, Mapping):
+        raise ArgumentTypeError(f"measurement_options must be a dict of the measurement's fields, got "
+                                f"{type(options).__name__} {show(options)}")
+    options = dict(options or {})
+    if measurement is None or isinstance(measurement, (MeasurementModel, LogNormalCost)):
+        if options:
+            raise ArgumentError("measurement_options need measurement= given by name ('metabolic', 'torque' or "
+                                "'lognormal'); a model object has its fields already")
+        return measurement
+    if not isinstance(measurement, str):
+        raise ArgumentTypeError(f"measurement must be None, a name of {list(NAMES)}, a MeasurementModel or a "
+                                f"LogNormalCost, got {type(measurement).__name__} {show(measurement)}")
+    name = one_of("measurement", measurement, NAMES)
+    cls = LogNormalCost if name == "lognormal" else MeasurementModel
+    known = {f.name for f in fields(cls)} - {"kind"}
+    unknown = [k for k in options if k not in known]
+    if unknown:
+        raise ArgumentError(f"measurement_options: unknown field(s) {', '.join(map(show, unknown))} of a {name} "
+                            f"measurement; known: {sorted(known)}")
+    return LogNormalCost(**options) if name == "lognormal" else MeasurementModel(kind=name, **options)
 
 
 @dataclass(frozen=True)
@@ -130,7 +226,7 @@ class MeasurementState:
 class Measurement:
     """One evaluation's outcome.
 
-    :param estimate: the estimated level (the measured normalised cost)
+    :param estimate: the estimated level (the measured normalised cost), never below 0
     :param std: the estimator's predicted noise std at this duration (steady state)
     :param true_level: the participant's true level during the evaluation (adaptation included)
     :param duration: evaluation time [s]
@@ -148,13 +244,13 @@ class Measurement:
 
 def _check(model: MeasurementModel, level: float, state: MeasurementState, duration: float) -> float:
     if not isinstance(model, MeasurementModel):
-        raise TypeError(f"model must be a MeasurementModel, got {type(model).__name__}")
+        raise ArgumentTypeError(f"model must be a MeasurementModel, got {type(model).__name__}")
     if not isinstance(state, MeasurementState):
-        raise TypeError(f"state must be a MeasurementState, got {type(state).__name__}")
-    real("true_level", level)
-    duration = positive("duration", duration)
+        raise ArgumentTypeError(f"state must be a MeasurementState, got {type(state).__name__}")
+    real("true_level", level, low=0.0)
+    duration = real("duration", duration, low=0.0, low_open=True, high=MAX_EVALUATION_TIME)
     if duration < model.min_duration:
-        raise ValueError(f"duration must be at least {model.min_duration:g} s for a {model.kind} estimate, got {duration!r}")
+        raise ArgumentError(f"duration must be at least {model.min_duration:g} s for a {model.kind} estimate, got {duration!r}")
     return duration
 
 
@@ -207,13 +303,13 @@ def measure(
     """
     duration = _check(model, true_level, state, duration)
     if not isinstance(rng, np.random.Generator):
-        raise TypeError(f"rng must be a numpy Generator, got {type(rng).__name__}")
+        raise ArgumentTypeError(f"rng must be a numpy Generator, got {type(rng).__name__}")
     y = float(true_level) * (1.0 + model.adaptation * math.exp(-(state.exposure + duration / 2) / model.adaptation_time))
     after = MeasurementState(level=y, exposure=state.exposure + duration)
     if model.kind == "torque":
         n = _stride_count(model, duration)
         samples = y + model.stride_noise * rng.standard_normal(n)
-        return Measurement(float(np.mean(samples)), predicted_std(model, duration), y, duration, n, after)
+        return Measurement(max(0.0, float(np.mean(samples))), predicted_std(model, duration), y, duration, n, after)
     t = _breath_times(model, duration)
     body = y + (state.level - y) * np.exp(-t / model.tau)
     samples = body + model.breath_noise * rng.standard_normal(t.size)
@@ -224,4 +320,4 @@ def measure(
     else:
         coef, *_ = np.linalg.lstsq(_fit_design(model, t), samples, rcond=None)
         estimate, n = float(coef[0]), int(t.size)
-    return Measurement(estimate, predicted_std(model, duration), y, duration, n, after)
+    return Measurement(max(0.0, estimate), predicted_std(model, duration), y, duration, n, after)

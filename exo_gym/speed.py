@@ -31,7 +31,8 @@ from .command_line import positive_int
 from .gait import nominal_gait, poincare_jacobian
 from .simulation import SimOptions, simulate_step, walk
 from .strategies import TABLE_III, get_strategy
-from .trial import METHODS, SATURATION, TrialResult, evaluate
+from .trial import TrialResult, evaluate
+from .trial_config import METHODS, SATURATION, TrialConfig
 
 #: Simulated time of the MuJoCo reference [s]: a trial's 10 steps of the passive gait (period 0.556 s),
 #: rounded as in issue 16.
@@ -101,7 +102,7 @@ def env_vs_mujoco(repeat: int, seed: int = 0) -> dict[str, float]:
     """Median wall time [s] of one strategy-3 env trial per trial method and of the MuJoCo run
     (``"mujoco"``, NaN without mujoco), interleaved in one loop; ``"steps <method>"`` the median of
     the trial's simulated steps."""
-    envs = {m: gym.make("exo_gym/EnergyShaping-S3-v0", trial_method=m) for m in METHODS}
+    envs = {m: gym.make("exo_gym/EnergyShaping-S3-v0", trial=TrialConfig(method=m)) for m in METHODS}
     rng = np.random.default_rng(seed)
     a0 = next(iter(envs.values())).unwrapped.params_to_action(get_strategy(3).default)
     actions = [np.clip(a0 + rng.uniform(-ACTION_MAGNITUDE, ACTION_MAGNITUDE, a0.shape), -1, 1) for _ in range(repeat)]
@@ -138,15 +139,15 @@ FOUR_POINTS = (
 def four_points(repeat: int) -> list[tuple[str, str, float, float, TrialResult]]:
     """Issue 16's four points by method and rtol (1e-6, 1e-4): (point, "method rtol", median wall
     time [s], its reduction minus the newton rtol-1e-6 reduction, the result), timed interleaved."""
-    variants = {f"{m} {rt:g}": (m, SimOptions(rtol=rt, atol=rt / 10, u_max=SATURATION)) for m in METHODS
-                for rt in (1e-6, 1e-4)}
+    variants = {f"{m} {rt:g}": TrialConfig(method=m, options=SimOptions(rtol=rt, atol=rt / 10, u_max=SATURATION))
+                for m in METHODS for rt in (1e-6, 1e-4)}
     rows = []
     for label, name, xs in FOUR_POINTS:
-        results = {k: evaluate(name, xs, method=m, options=o) for k, (m, o) in variants.items()}
+        results = {k: evaluate(name, xs, config=c) for k, c in variants.items()}
         times: dict[str, list[float]] = {k: [] for k in variants}
         for _ in range(repeat):
-            for k, (m, o) in variants.items():
-                times[k].append(_median_time(lambda n=name, v=xs, m=m, o=o: evaluate(n, v, method=m, options=o), 1))
+            for k, c in variants.items():
+                times[k].append(_median_time(lambda n=name, v=xs, c=c: evaluate(n, v, config=c), 1))
         best = results["newton 1e-06"].reduction
         rows += [(label, k, statistics.median(times[k]), r.reduction - best, r) for k, r in results.items()]
     return rows
@@ -184,11 +185,12 @@ def run(args: argparse.Namespace) -> int:
     probes = (("strategy 1 (hand-tuned)", "1", None), ("strategy 6 at 1 (u = 0)", "6", None),
               ("strategy 6 at Table III (CMA-ES)", "6", TABLE_III["cmaes"]))
     for label, name, xs in probes:
-        results = {m: evaluate(name, xs, method=m) for m in METHODS}  # also the warm-up
+        configs = {m: TrialConfig(method=m) for m in METHODS}
+        results = {m: evaluate(name, xs, config=configs[m]) for m in METHODS}  # also the warm-up
         times: dict[str, list[float]] = {m: [] for m in METHODS}
         for _ in range(max(3, args.repeat // 5)):  # the two methods interleaved
             for m in METHODS:
-                times[m].append(_median_time(lambda n=name, v=xs, m=m: evaluate(n, v, method=m), 1))
+                times[m].append(_median_time(lambda n=name, v=xs, c=configs[m]: evaluate(n, v, config=c), 1))
         for m in METHODS:
             shaped[f"{label}, {m}"] = (statistics.median(times[m]), results[m])
     versus = env_vs_mujoco(args.repeat)

@@ -30,14 +30,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .anthropometry import DE_LEVA
+from .errors import ArgumentError, ArgumentTypeError
 from .gait import MODEL_VERSION, GaitNotFoundError, NominalGait, nominal_gait
 from .model import BipedParams, HumanGains
-from .validation import real
+from .validation import boolean, real, real_array, show
 
 __all__ = [
     "FEATURES",
     "FEATURE_BOUNDS",
     "KINDS",
+    "SCALED_RANGES",
     "SPLITS",
     "SUITES",
     "Task",
@@ -58,6 +60,13 @@ SPLITS = ("train", "held-out")
 HELD_OUT_FRACTION = 0.25
 #: Seed of the train / held-out permutations (mixed with the suite's name).
 SPLIT_SEED = 15
+#: The range of each variable of a scaled copy of MODEL.md's biped (:meth:`Task.scaled`).
+SCALED_RANGES: Mapping[str, tuple[float, float]] = MappingProxyType(
+    {"slope": (0.08, 0.105), "mass_scale": (0.7, 1.4), "leg_scale": (0.85, 1.15)}
+)
+#: Bounds of a task's gait figures that are not features: step length [m] and max |Poincare eigenvalue|
+#: (a nominal gait is stable: below 1).
+STEP_LENGTH_MAX = 3.0
 
 #: The observable features of a task, in observation order, and bounds that hold for every shipped
 #: task (and for the scaled legacy tasks): name -> (low, high, unit, meaning).
@@ -123,8 +132,14 @@ def feature_vector(features: Mapping[str, float]) -> NDArray[np.float32]:
 class Task:
     """One walking task (SI units; compare tasks by ``name``).
 
+    Every field is checked here (the error names the task and the field): ``speed`` in (0, 3] m/s and
+    ``period`` in (0, 2] s (:data:`FEATURE_BOUNDS`), ``step_length`` in (0, :data:`STEP_LENGTH_MAX`] m,
+    ``max_abs_eig`` in [0, 1) (a nominal gait is stable), ``state`` 16 finite reals with the stance
+    heel at rest at the origin, and every feature within :data:`FEATURE_BOUNDS`.
+
     :param name: unique name, e.g. ``"slope+0.150"``
-    :param kind: ``"paper"``, ``"slopes"``, ``"speeds"``, ``"subjects"``, ``"impaired"`` or a user's own
+    :param kind: ``"paper"``, ``"slopes"``, ``"speeds"``, ``"subjects"``, ``"impaired"``, ``"scaled"``
+        (:meth:`scaled`) or a user's own
     :param subject: the subject's name (``"model"`` for MODEL.md's biped)
     :param params: the bodies and the slope [rad, positive downhill]
     :param gains: the human PD of this task (per contact phase)
@@ -132,7 +147,8 @@ class Task:
     :param speed: its speed [m/s]; ``period`` [s]; ``step_length`` [m]; ``max_abs_eig`` its largest
         |Poincaré eigenvalue|
     :param meta: what else is known (``sex``, ``height`` [m], ``mass`` [kg], ``weak_joint``,
-        ``weak_factor``, ``speed_factor``, ``setpoint_change`` [rad])
+        ``weak_factor``, ``speed_factor``, ``setpoint_change`` [rad], ``mass_scale``, ``leg_scale``)
+    :raises ArgumentTypeError: a field of the wrong kind; :class:`ArgumentError`: a field out of bounds
     """
 
     name: str
@@ -149,22 +165,81 @@ class Task:
 
     def __post_init__(self) -> None:
         for name in ("name", "kind", "subject"):
-            if not isinstance(getattr(self, name), str) or not getattr(self, name):
-                raise ValueError(f"task {name} must be a non-empty string, got {getattr(self, name)!r}")
+            value = getattr(self, name)
+            if not isinstance(value, str):
+                raise ArgumentTypeError(f"task {name} must be a string, got {type(value).__name__} {show(value)}")
+            if not value.strip():
+                raise ArgumentError(f"task {name} must be a non-empty string, got {value!r}")
+        where = f"task {self.name!r}"
         if not isinstance(self.params, BipedParams):
-            raise TypeError(f"task {self.name!r}: params must be a BipedParams, got {type(self.params).__name__}")
+            raise ArgumentTypeError(f"{where}: params must be a BipedParams, got {type(self.params).__name__}")
         if not isinstance(self.gains, HumanGains):
-            raise TypeError(f"task {self.name!r}: gains must be a HumanGains, got {type(self.gains).__name__}")
-        state = np.array(self.state, dtype=np.float64)
-        if state.shape != (16,) or not np.all(np.isfinite(state)):
-            raise ValueError(f"task {self.name!r}: state must be 16 finite numbers, got shape {state.shape}")
+            raise ArgumentTypeError(f"{where}: gains must be a HumanGains, got {type(self.gains).__name__}")
+        state = real_array(f"{where}: state", self.state, (16,))
+        if np.any(state[[0, 1, 8, 9]] != 0.0):
+            raise ArgumentError(f"{where}: state[0, 1, 8, 9] (the stance heel's position and velocity) must be 0, "
+                                f"got {state[[0, 1, 8, 9]].tolist()}")
         state.setflags(write=False)
         object.__setattr__(self, "state", state)
-        for name in ("speed", "period", "step_length", "max_abs_eig"):
-            object.__setattr__(self, name, real(f"task {self.name!r}: {name}", getattr(self, name)))
-        if self.period <= 0:
-            raise ValueError(f"task {self.name!r}: period must be > 0 s, got {self.period}")
+        bounds = {"speed": (0.0, FEATURE_BOUNDS["speed"][1], True), "period": (0.0, FEATURE_BOUNDS["period"][1], True),
+                  "step_length": (0.0, STEP_LENGTH_MAX, True)}
+        for name, (lo, hi, lo_open) in bounds.items():
+            object.__setattr__(self, name, real(f"{where}: {name}", getattr(self, name), low=lo, high=hi, low_open=lo_open))
+        object.__setattr__(self, "max_abs_eig",
+                           real(f"{where}: max_abs_eig", self.max_abs_eig, low=0.0, high=1.0, high_open=True))
+        if not isinstance(self.meta, Mapping):
+            raise ArgumentTypeError(f"{where}: meta must be a mapping (dict), got {type(self.meta).__name__} {show(self.meta)}")
+        bad_keys = [k for k in self.meta if not isinstance(k, str)]
+        if bad_keys:
+            raise ArgumentTypeError(f"{where}: meta keys must be strings, got {show(bad_keys)}")
         object.__setattr__(self, "meta", MappingProxyType(dict(self.meta)))
+        try:
+            features = self.features()
+        except (TypeError, ValueError) as exc:
+            raise ArgumentError(f"{where}: meta: {exc}") from None
+        for name, value in features.items():
+            lo, hi, unit, _ = FEATURE_BOUNDS[name]
+            if not lo <= value <= hi:
+                raise ArgumentError(f"{where}: feature {name} = {value:g} {unit} is outside [{lo:g}, {hi:g}] (FEATURE_BOUNDS)")
+
+    @classmethod
+    def scaled(cls, slope: float = 0.095, mass_scale: float = 1.0, leg_scale: float = 1.0, *,
+               name: str | None = None) -> Task:
+        """A scaled copy of MODEL.md's biped on a slope, its passive nominal gait found (and cached).
+
+        Scaling is geometric (masses by ``mass_scale``, lengths by ``leg_scale``, inertias by both) and
+        the human's PD gains follow dynamic similarity (``Kp`` by ``mass_scale * leg_scale``, ``Kd`` by
+        ``mass_scale * leg_scale**1.5``), so a scaled subject walks the same gait in dimensionless
+        terms. Its gait is searched from the reference cycle (:attr:`guess` is None).
+
+        :param slope: [rad], in :data:`SCALED_RANGES` (0.08 to 0.105); ``mass_scale`` in 0.7 to 1.4;
+            ``leg_scale`` in 0.85 to 1.15
+        :param name: default ``"scaled(slope=..., mass_scale=..., leg_scale=...)"``
+        :raises ArgumentError: a value outside its range, or no passive gait (naming the task)
+        """
+        values = {"slope": slope, "mass_scale": mass_scale, "leg_scale": leg_scale}
+        for key, value in values.items():
+            lo, hi = SCALED_RANGES[key]
+            values[key] = real(key, value, low=lo, high=hi)
+        slope, mass_scale, leg_scale = values["slope"], values["mass_scale"], values["leg_scale"]
+        if name is None:
+            name = f"scaled(slope={slope}, mass_scale={mass_scale}, leg_scale={leg_scale})"
+        params = BipedParams().scaled(mass_scale, leg_scale).replace(slope=slope)
+        base = HumanGains()
+        gains = HumanGains(kp=base.kp * mass_scale * leg_scale, kd=base.kd * mass_scale * leg_scale**1.5,
+                           setpoint=base.setpoint)
+        try:
+            gait = nominal_gait(params, gains)
+        except GaitNotFoundError as exc:
+            raise ArgumentError(f"task {name!r}: no passive walking gait: {exc}") from None
+        return cls(name, "scaled", "model", params, gains, gait.state, gait.speed, gait.period, gait.step_length,
+                   gait.max_abs_eigenvalue, {"mass_scale": mass_scale, "leg_scale": leg_scale})
+
+    @property
+    def guess(self) -> NDArray[np.float64] | None:
+        """Where the search for this task's nominal gait starts: its state, or None (the reference
+        cycle's post-impact state) for a scaled copy, whose state was found from there."""
+        return None if self.kind == "scaled" else self.state
 
     @property
     def slope(self) -> float:
@@ -176,8 +251,14 @@ class Task:
         return observable_features(self.params, self.speed, self.period, self.meta)
 
     def gait(self) -> NominalGait:
-        """The passive nominal gait, searched from the shipped state (cached in memory and on disk)."""
-        return nominal_gait(self.params, self.gains, guess=self.state)
+        """The passive nominal gait, searched from :attr:`guess` (cached in memory and on disk).
+
+        :raises GaitNotFoundError: naming the task, when its state does not walk to a gait
+        """
+        try:
+            return nominal_gait(self.params, self.gains, guess=self.guess)
+        except GaitNotFoundError as exc:
+            raise GaitNotFoundError(f"task {self.name!r}: no passive walking gait from its state: {exc}") from None
 
     def __repr__(self) -> str:
         return (
@@ -206,9 +287,10 @@ class Task:
                 step_length=record["step_length"], max_abs_eig=record["max_abs_eig"], meta=record.get("meta", {}),
             )
         except KeyError as exc:
-            raise ValueError(f"task {name!r}: missing field {exc}") from None
+            raise ArgumentError(f"task {name!r}: missing field {exc}") from None
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"task {name!r}: {exc}") from None
+            message = str(exc)
+            raise ArgumentError(message if message.startswith(f"task {name!r}") else f"task {name!r}: {message}") from None
 
     @classmethod
     def from_biped(
@@ -271,41 +353,52 @@ def failed_tasks() -> list[Mapping[str, str]]:
     return list(_shipped()[1])
 
 
-def get_task(name: str) -> Task:
-    """A shipped task by name.
+def get_task(name: str | Task) -> Task:
+    """A task by name: a shipped task, a task of a built-in suite or of a registered suite (a Task is
+    returned as it is).
 
-    :raises ValueError: for an unknown name (with the closest names) or a task that failed to build
+    :raises ArgumentError: for an unknown name (with the closest names) or a task that failed to build
+    :raises ArgumentTypeError: for a name that is not a string
     """
     if isinstance(name, Task):
         return name
     if not isinstance(name, str):
-        raise TypeError(f"task name must be a string, got {type(name).__name__}")
+        raise ArgumentTypeError(f"task must be an exo_gym.tasks.Task or a task name, got {type(name).__name__} {show(name)}")
     tasks, failed = _shipped()
     if name in tasks:
         return tasks[name]
+    if name in _USER_TASKS:
+        return _USER_TASKS[name]
+    if name in _SCALED_TASKS:
+        return _scaled_task(name)
     for r in failed:
         if r.get("name") == name:
-            raise ValueError(f"task {name!r} has no walking gait (the synthesis failed: {r.get('reason')})")
-    close = difflib.get_close_matches(name, list(tasks), n=3)
+            raise ArgumentError(f"task {name!r} has no walking gait (the synthesis failed: {r.get('reason')})")
+    known = [*tasks, *_USER_TASKS, *_SCALED_TASKS]
+    close = difflib.get_close_matches(name, known, n=3)
     hint = f"; did you mean {', '.join(map(repr, close))}?" if close else f"; e.g. {next(iter(tasks))!r}"
-    raise ValueError(f"unknown task {name!r}{hint}")
+    raise ArgumentError(f"unknown task {name!r}{hint}")
 
 
 def at_slope(slope: float, *, subject: str = "model", tol: float = 5e-4) -> Task:
     """The shipped task of ``subject`` at this slope [rad] and its nominal speed (a ``"paper"`` or
     ``"slopes"`` task for the model, a ``"subjects"`` task otherwise).
 
-    :raises ValueError: when no shipped gait exists within ``tol`` of the slope (with the range there is)
+    :param tol: the largest distance [rad] from ``slope`` to the task's, a finite real >= 0
+    :raises ArgumentError: when no shipped gait exists within ``tol`` of the slope (with the range there is)
     """
     slope = real("slope", slope)
+    tol = real("tol", tol, low=0.0)
+    if not isinstance(subject, str):
+        raise ArgumentTypeError(f"subject must be a string, got {type(subject).__name__} {show(subject)}")
     tasks = [t for t in _shipped()[0].values()
              if t.subject == subject and t.kind in ("paper", "slopes", "subjects")]
     if not tasks:
-        raise ValueError(f"no shipped task for subject {subject!r}")
+        raise ArgumentError(f"no shipped task for subject {subject!r}")
     best = min(tasks, key=lambda t: abs(t.slope - slope))
     if abs(best.slope - slope) > tol:
         lo, hi = min(t.slope for t in tasks), max(t.slope for t in tasks)
-        raise ValueError(
+        raise ArgumentError(
             f"no shipped gait at slope {slope:+.4f} rad for subject {subject!r}: shipped slopes span "
             f"[{lo:+.3f}, {hi:+.3f}] rad, nearest {best.slope:+.4f} ({best.name!r})"
         )
@@ -317,10 +410,31 @@ def at_slope(slope: float, *, subject: str = "model", tol: float = 5e-4) -> Task
 
 @dataclass(frozen=True)
 class _Suite:
-    tasks: tuple[Task, ...]
+    """A suite: its task names in order and the held-out ones."""
+
+    names: tuple[str, ...]
     held_out: frozenset[str]
 
 
+def _scaled_name(slope: float, leg_scale: float = 1.0) -> str:
+    return f"slope{slope:.3f}" + ("" if leg_scale == 1.0 else f"-leg{leg_scale:.2f}")
+
+
+#: The named scaled copies of the built-in suites ``today`` and ``today-slopes``: name -> (slope, mass_scale,
+#: leg_scale); each is made (its gait found) on first use.
+_SCALED_TASKS: Mapping[str, tuple[float, float, float]] = MappingProxyType({
+    _scaled_name(slope, leg): (slope, 1.0, leg)
+    for slope, leg in ((0.08, 1.0), (0.09, 1.0), (0.095, 1.0), (0.1, 1.0), (0.105, 1.0), (0.095, 0.85), (0.095, 1.15))
+})
+
+
+@functools.cache
+def _scaled_task(name: str) -> Task:
+    slope, mass_scale, leg_scale = _SCALED_TASKS[name]
+    return Task.scaled(slope, mass_scale, leg_scale, name=name)
+
+
+_USER_TASKS: dict[str, Task] = {}
 _USER_SUITES: dict[str, _Suite] = {}
 
 
@@ -333,16 +447,30 @@ def _seeded_held_out(name: str, names: Sequence[str], fraction: float) -> frozen
     return frozenset(ordered[i] for i in rng.permutation(n)[:k])
 
 
+def _split(train: Sequence[str], held_out: Sequence[str]) -> _Suite:
+    return _Suite((*train, *held_out), frozenset(held_out))
+
+
 @functools.lru_cache(maxsize=1)
 def _builtin() -> Mapping[str, _Suite]:
+    """The built-in suites: each kind of shipped task, ``"all"``, and the transfer track's small suites
+    (``slopes-quick``: shipped tasks from uphill to downhill, small enough for a quick run; ``today``,
+    ``today-slopes``: scaled copies over the narrow range of :data:`SCALED_RANGES`; their held-out tasks
+    lie inside the training range)."""
     tasks = list(_shipped()[0].values())
     suites: dict[str, _Suite] = {}
     for kind in KINDS:
-        members = tuple(t for t in tasks if t.kind == kind)
-        suites[kind] = _Suite(members, _seeded_held_out(kind, [t.name for t in members], HELD_OUT_FRACTION))
+        members = tuple(t.name for t in tasks if t.kind == kind)
+        suites[kind] = _Suite(members, _seeded_held_out(kind, members, HELD_OUT_FRACTION))
     # "all": every shipped task; a task held out of its kind's suite is held out here too
     held = frozenset().union(*(s.held_out for s in suites.values()))
-    suites["all"] = _Suite(tuple(tasks), held)
+    suites["all"] = _Suite(tuple(t.name for t in tasks), held)
+    suites["slopes-quick"] = _split(("slope-0.050", "slope+0.000", "slope+0.100", "slope+0.150"),
+                                    ("slope+0.050", "slope+0.120"))
+    suites["today"] = _split((_scaled_name(0.08), _scaled_name(0.095), _scaled_name(0.105), _scaled_name(0.095, 0.85)),
+                             (_scaled_name(0.09), _scaled_name(0.1), _scaled_name(0.095, 1.15)))
+    suites["today-slopes"] = _split((_scaled_name(0.08), _scaled_name(0.095), _scaled_name(0.105)),
+                                    (_scaled_name(0.09), _scaled_name(0.1)))
     return MappingProxyType(suites)
 
 
@@ -357,19 +485,23 @@ def __getattr__(name: str) -> Any:  # SUITES stays current as users register sui
 
 
 def suite(name: str, split: str | None = None) -> list[Task]:
-    """The tasks of a suite, or of its ``"train"`` or ``"held-out"`` split (a fixed, seeded split).
+    """The tasks of a suite, or of its ``"train"`` or ``"held-out"`` split (a fixed split).
 
-    :raises ValueError: for an unknown suite or split
+    :raises ArgumentError: for an unknown suite or split; :class:`ArgumentTypeError` for a name that is
+        not a string
     """
+    if not isinstance(name, str):
+        raise ArgumentTypeError(f"suite name must be a string, got {type(name).__name__} {show(name)}")
     suites = _suites()
     if name not in suites:
-        raise ValueError(f"unknown suite {name!r}; known: {tuple(suites)}")
+        close = difflib.get_close_matches(name, list(suites), n=3)
+        hint = f"; did you mean {', '.join(map(repr, close))}?" if close else ""
+        raise ArgumentError(f"unknown suite {name!r}{hint}; known: {', '.join(suites)}")
     if split is not None and split not in SPLITS:
-        raise ValueError(f"split must be None, 'train' or 'held-out', got {split!r}")
+        raise ArgumentError(f"split must be None, 'train' or 'held-out', got {show(split)}")
     s = suites[name]
-    if split is None:
-        return list(s.tasks)
-    return [t for t in s.tasks if (t.name in s.held_out) == (split == "held-out")]
+    names = s.names if split is None else [n for n in s.names if (n in s.held_out) == (split == "held-out")]
+    return [get_task(n) for n in names]
 
 
 def register_suite(
@@ -378,36 +510,64 @@ def register_suite(
     held_out: float | Iterable[str] = HELD_OUT_FRACTION,
     overwrite: bool = False,
 ) -> list[Task]:
-    """Register a suite of tasks (or shipped task names).
+    """Register a suite of tasks (:class:`Task` objects or the names of known tasks); its tasks are then
+    known by name (:func:`get_task`, ``gym.make(..., task=name)``).
 
-    :param held_out: the share held out (a seeded split like the built-in suites') or the names of
-        the held-out tasks
-    :param overwrite: replace a user suite of the same name (built-in suites cannot be replaced)
-    :raises ValueError: for a duplicate or empty suite, duplicate task names, unknown held-out names
+    :param name: a new suite name (not a built-in suite's, and not a registered one's without ``overwrite``)
+    :param tasks: a list (or other iterable, not a string) of tasks or task names, with unique names
+    :param held_out: the share held out, a real in [0, 1) (a seeded split like the built-in suites'), or
+        the names of the held-out tasks; the train split must keep at least one task
+    :param overwrite: True to replace a user suite of the same name (built-in suites cannot be replaced)
+    :raises ArgumentTypeError: an argument of the wrong kind (a string for ``tasks``, None for ``held_out``)
+    :raises ArgumentError: a taken or empty name, no tasks, duplicate task names, unknown held-out names,
+        an empty train split, or a task name taken by another task
     """
-    if not isinstance(name, str) or not name:
-        raise ValueError(f"suite name must be a non-empty string, got {name!r}")
-    if name in _builtin() or (name in _USER_SUITES and not overwrite):
-        raise ValueError(f"suite {name!r} already exists" + ("" if name in _builtin() else "; pass overwrite=True"))
-    members = tuple(get_task(t) if isinstance(t, str) else t for t in tasks)
+    if not isinstance(name, str):
+        raise ArgumentTypeError(f"suite name must be a string, got {type(name).__name__} {show(name)}")
+    if not name.strip():
+        raise ArgumentError(f"suite name must be a non-empty string, got {name!r}")
+    overwrite = boolean("overwrite", overwrite)
+    if name in _builtin():
+        raise ArgumentError(f"suite {name!r} is a built-in suite and cannot be replaced")
+    if name in _USER_SUITES and not overwrite:
+        raise ArgumentError(f"suite {name!r} already exists; pass overwrite=True")
+    if isinstance(tasks, (str, bytes, Mapping)) or not isinstance(tasks, Iterable):
+        raise ArgumentTypeError(f"tasks must be a list of Task objects or task names, got {type(tasks).__name__} {show(tasks)}")
+    members = []
+    for t in tasks:
+        if not isinstance(t, (Task, str)):
+            raise ArgumentTypeError(f"suite {name!r}: tasks must be Task objects or task names, got {type(t).__name__} {show(t)}")
+        members.append(t if isinstance(t, Task) else get_task(t))
     if not members:
-        raise ValueError(f"suite {name!r} has no tasks")
-    for t in members:
-        if not isinstance(t, Task):
-            raise TypeError(f"suite {name!r}: tasks must be Task or task names, got {type(t).__name__}")
+        raise ArgumentError(f"suite {name!r} has no tasks")
     names = [t.name for t in members]
     if len(set(names)) != len(names):
-        raise ValueError(f"suite {name!r}: duplicate task names {sorted({n for n in names if names.count(n) > 1})}")
-    if isinstance(held_out, (int, float)) and not isinstance(held_out, bool):
-        if not 0.0 <= held_out < 1.0:
-            raise ValueError(f"held_out must be a share in [0, 1) or task names, got {held_out!r}")
-        held = _seeded_held_out(name, names, float(held_out))
+        raise ArgumentError(f"suite {name!r}: duplicate task names {sorted({n for n in names if names.count(n) > 1})}")
+    for t in members:
+        try:
+            known = get_task(t.name)
+        except ArgumentError:
+            continue
+        if known is not t and not (overwrite and _USER_TASKS.get(t.name) is known):
+            raise ArgumentError(f"suite {name!r}: task name {t.name!r} is taken by another task")
+    if isinstance(held_out, (int, float, np.integer, np.floating)) and not isinstance(held_out, (bool, np.bool_)):
+        held = _seeded_held_out(name, names, real("held_out", held_out, low=0.0, high=1.0, high_open=True))
+    elif isinstance(held_out, (str, bytes, Mapping)) or not isinstance(held_out, Iterable):
+        raise ArgumentTypeError(f"held_out must be a share in [0, 1) or a list of task names, got "
+                                f"{type(held_out).__name__} {show(held_out)}")
     else:
         held = frozenset(held_out)
+        bad = [h for h in held if not isinstance(h, str)]
+        if bad:
+            raise ArgumentTypeError(f"held_out names must be strings, got {show(bad)}")
         unknown = held - set(names)
         if unknown:
-            raise ValueError(f"suite {name!r}: held-out names not in the suite: {sorted(unknown)}")
-    _USER_SUITES[name] = _Suite(members, held)
+            raise ArgumentError(f"suite {name!r}: held-out names not in the suite: {sorted(unknown)}")
+    if held >= set(names):
+        raise ArgumentError(f"suite {name!r}: every task is held out; the train split needs at least one")
+    shipped = _shipped()[0]
+    _USER_TASKS.update({t.name: t for t in members if t.name not in shipped and t.name not in _SCALED_TASKS})
+    _USER_SUITES[name] = _Suite(tuple(names), held)
     return list(members)
 
 

@@ -8,7 +8,6 @@ import argparse
 import numpy as np
 
 from .cost import step_cost
-from .env import Task as ScaledTask
 from .gait import PRECISE, state_to_reduced
 from .simulation import simulate_step
 from .strategies import TABLE_III, get_strategy
@@ -70,7 +69,7 @@ def spread(suite_name: str = "subjects", strategy: int = 6, point: str = "cmaes"
              f"{'task':<28}{'subject':<9}{'feasible':<10}{'reduction':>10}"]
     red = []
     for t in suite(suite_name):
-        r = evaluate(s, x, params=t.params, gains=t.gains, guess=t.state)
+        r = evaluate(s, x, task=t)
         row = f"{t.name:<28}{t.subject:<9}{str(r.feasible):<10}"
         if r.feasible:
             red.append(100 * r.reduction)
@@ -84,10 +83,9 @@ def spread(suite_name: str = "subjects", strategy: int = 6, point: str = "cmaes"
                      f"mean {a.mean():.1f} %, sd {a.std(ddof=1) if len(a) > 1 else 0.0:.1f} points")
     else:
         lines.append(f"feasible on 0/{n}")
-    lines.append("the same point on scaled copies of the model (env.Task(slope, mass_scale, leg_scale)):")
+    lines.append("the same point on scaled copies of the model (Task.scaled(slope, mass_scale, leg_scale)):")
     for mass, leg in ((0.7, 1.0), (1.0, 1.0), (1.4, 1.0), (1.0, 0.85), (1.0, 1.15)):
-        t = ScaledTask(0.095, mass, leg)
-        r = evaluate(s, x, params=t.params, gains=t.gains)
+        r = evaluate(s, x, task=Task.scaled(0.095, mass, leg))
         what = f"{100 * r.reduction:.3f} %" if r.feasible else f"infeasible ({r.reason})"
         lines.append(f"  mass_scale {mass:<5} leg_scale {leg:<5} {what}")
     return "\n".join(lines)

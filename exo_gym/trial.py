@@ -39,6 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .cost import step_cost
 from .dynamics import mass_matrix
+from .errors import ArgumentError, ArgumentTypeError
 from .gait import krylov_jacobian, nominal_gait, poincare_jacobian, step_length
 from .kernels.outcomes import NOT_PD
 from .memo import Memo
@@ -47,9 +48,11 @@ from .model import BipedParams, HumanGains
 from .shaping import ShapingParams
 from .simulation import Exo, SimOptions, StepResult, reduced_to_state, simulate_step, state_to_reduced
 from .strategies import Strategy, get_strategy
-from .validation import boolean, integer, one_of, real, real_array
+from .tasks import Task
+from .trial_config import METHODS, SATURATION, TrialConfig
+from .validation import one_of, real_array, show
 
-__all__ = ["MAX_STEPS", "METHODS", "SATURATION", "SCORING", "ScoringPolicy", "TrialResult", "evaluate", "passive_trial"]
+__all__ = ["DEFAULT_CONFIG", "SCORING", "ScoringPolicy", "TrialResult", "evaluate", "passive_trial"]
 
 @dataclass(frozen=True)
 class ScoringPolicy:
@@ -92,14 +95,6 @@ class ScoringPolicy:
 #: The scoring policy of every trial.
 SCORING = ScoringPolicy()
 
-#: The paper's exoskeleton torque bound per joint [N m].
-SATURATION = 50.0
-#: The most steps one trial may walk (``n_steps``): ten times the paper's 10 (a trial's time grows with its steps).
-MAX_STEPS = 100
-#: How a trial finds the step it scores (``evaluate(method=...)``): ``"newton"`` (default) walks until
-#: the step-to-step map is in its linear regime, then corrects to the limit cycle by Newton's method;
-#: ``"fixed"`` walks exactly ``n_steps`` steps and scores the last (the method before issue 16).
-METHODS = ("newton", "fixed")
 #: ``"newton"``: the transient ends when ``max_i |P(x)_i - x_i| / max(1, |x_i|)`` (free coordinates) is below this.
 SETTLE_TOL = 0.05
 #: ``"newton"``: the scored step is the limit cycle's when its start returns to within this (same norm).
@@ -429,56 +424,55 @@ def passive_trial(
     return total, per_joint.copy(), metabolic
 
 
+#: The paper's trial protocol (the default of :func:`evaluate`).
+DEFAULT_CONFIG = TrialConfig()
+
+
 def evaluate(
     strategy: Strategy | str | int,
     x: ArrayLike | None = None,
     *,
+    task: Task | None = None,
     params: BipedParams | None = None,
     gains: HumanGains | None = None,
     start: ArrayLike | None = None,
-    n_steps: int = 10,
-    u_max: float = SATURATION,
-    max_saturation_share: float = 0.0,
-    stability: bool = True,
-    options: SimOptions | None = None,
     guess: ArrayLike | None = None,
-    method: str = "newton",
+    config: TrialConfig = DEFAULT_CONFIG,
 ) -> TrialResult:
     """Run one trial of ``strategy`` at parameters ``x`` (physical units, :attr:`Strategy.names`).
 
     :param strategy: a :class:`Strategy`, or a registered name / Table II number
     :param x: the free parameters (default: the strategy's default, no shaping)
-    :param params, gains: the task (default :class:`BipedParams`, :class:`HumanGains`)
+    :param task: the task (:class:`exo_gym.tasks.Task`: its bodies, gains and gait search start); or
+        give ``params``, ``gains`` (default :class:`BipedParams`, :class:`HumanGains`) and ``guess``
     :param start: post-impact state (16,) to walk from (default: the task's nominal gait)
-    :param n_steps: steps a trial stands for: ``"fixed"`` walks them all and scores the last;
-        ``"newton"`` walks at most these before it corrects to the limit cycle (a fall or an instability
-        within them is found either way)
-    :param u_max: actuator saturation per joint [N m] (the paper: 50)
-    :param max_saturation_share: allowed share of the scored step spent saturated (the paper's
-        |u| < sat: 0); more is infeasible
-    :param stability: run the Poincaré stability check (``"fixed"``: 12 extra steps; ``"newton"``: the
-        Arnoldi basis its Newton correction needs anyway, plus one or two steps at the limit cycle)
-    :param method: ``"newton"`` or ``"fixed"`` (:data:`METHODS`)
-    :param options: integrator options (``u_max`` and ``record`` are set here)
-    :param guess: where the search for the task's nominal gait starts (16,) (a shipped task's state;
-        default the reference cycle's post-impact state)
-    :raises ValueError: for invalid values (shape, NaN, out of bounds, unknown strategy), TypeError for
-        arguments of the wrong kind (a string or bool for a number, ...); never for a bad outcome
+    :param guess: where the search for the nominal gait of ``params`` / ``gains`` starts (16,)
+        (default the reference cycle's post-impact state)
+    :param config: the trial's protocol (:class:`~exo_gym.trial_config.TrialConfig`: method, steps,
+        saturation, stability check, integrator options), checked when it was made
+    :raises ArgumentError: for invalid values (shape, NaN, out of bounds, unknown strategy, ``task``
+        with ``params``, ``gains`` or ``guess``); :class:`ArgumentTypeError` for arguments of the wrong
+        kind (a string or bool for a number, ...); never for a bad outcome
     """
     t_start = time.perf_counter()
     strategy = get_strategy(strategy)
     x = strategy.default if x is None else strategy.check(x)
     shaping = strategy.to_shaping(x)
+    if not isinstance(config, TrialConfig):
+        raise ArgumentTypeError(f"config must be an exo_gym.trial_config.TrialConfig, got {type(config).__name__} {show(config)}")
+    if task is not None:
+        if not isinstance(task, Task):
+            raise ArgumentTypeError(f"task must be an exo_gym.tasks.Task, got {type(task).__name__} {show(task)}")
+        given = [n for n, v in (("params", params), ("gains", gains), ("guess", guess)) if v is not None]
+        if given:
+            raise ArgumentError(f"give either task= or {'/'.join(given)}=, not both (the task has its own)")
+        params, gains, guess = task.params, task.gains, task.guess
     params = BipedParams() if params is None else params
     gains = HumanGains() if gains is None else gains
-    n_steps = integer("n_steps", n_steps, low=1, high=MAX_STEPS)
-    u_max = real("u_max", u_max, low=0.0, low_open=True)
-    max_saturation_share = real("max_saturation_share", max_saturation_share, low=0.0, high=1.0)
-    stability = boolean("stability", stability)
-    method = one_of("method", method, METHODS)
-    base = SimOptions() if options is None else options
-    fast = dataclasses.replace(base, u_max=float(u_max), record=False)
-    recorded = dataclasses.replace(base, u_max=float(u_max), record=True)
+    n_steps, u_max, method = config.n_steps, config.u_max, config.method
+    max_saturation_share, stability = config.max_saturation_share, config.stability
+    fast = dataclasses.replace(config.options, u_max=u_max, record=False)
+    recorded = dataclasses.replace(config.options, u_max=u_max, record=True)
     passive, passive_joint, passive_metabolic = passive_trial(params, gains, n_steps, fast, guess, method)
     x0 = nominal_gait(params, gains, guess=guess).state if start is None else real_array("start", start, finite=False)
     state_to_reduced(x0)  # validates the start state (shape, finite)

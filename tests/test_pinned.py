@@ -16,21 +16,23 @@ import numpy as np
 import pytest
 
 import exo_gym
+from exo_gym.measurement import LogNormalCost
 from exo_gym.tasks import get_task
 from exo_gym.trial import evaluate
+from exo_gym.trial_config import TrialConfig
 
 PINNED = json.loads((Path(__file__).parent / "data" / "pinned_episodes.json").read_text())
 
 CASES = {
     "s3": dict(strategy=3),
-    "s6": dict(strategy=6, n_steps=4),
-    "noise": dict(strategy=3, noise=0.1),
-    "metabolic": dict(strategy=3, measurement="metabolic", evaluation_time=60.0, n_steps=4),
+    "s6": dict(strategy=6, trial=TrialConfig(n_steps=4)),
+    "noise": dict(strategy=3, measurement=LogNormalCost(0.1)),
+    "metabolic": dict(strategy=3, measurement="metabolic", evaluation_time=60.0, trial=TrialConfig(n_steps=4)),
     "torque": dict(strategy=3, measurement="torque", measurement_options={"stride_noise": 0.1}),
-    "task": dict(strategy=3, task="slope+0.100", n_steps=4),
-    "scaled": dict(strategy=3, slope=0.09, mass_scale=1.2, n_steps=4),
-    "dist": dict(strategy=3, task_distribution="slopes", n_steps=4, stability=False),
-    "uniform": dict(strategy=6, task_distribution="uniform", n_steps=3, stability=False, trial_method="fixed"),
+    "task": dict(strategy=3, task="slope+0.100", trial={"n_steps": 4}),
+    "scaled": dict(strategy=3, slope=0.09, mass_scale=1.2, trial=TrialConfig(n_steps=4)),
+    "dist": dict(strategy=3, task_distribution="slopes", trial=TrialConfig(n_steps=4, stability=False)),
+    "uniform": dict(strategy=6, task_distribution="uniform", trial=TrialConfig(method="fixed", n_steps=3, stability=False)),
 }
 
 
@@ -61,9 +63,9 @@ def test_evaluate_results_are_unchanged():
     x3 = [0.95, 0.9, 1.0, 0.95]
     got = {
         "s3": evaluate(3, x3),
-        "s6_fixed": evaluate(6, exo_gym.get_strategy(6).default * 0.98 + 0.02, n_steps=4, method="fixed"),
-        "task": evaluate(3, x3, params=t.params, gains=t.gains, guess=t.state, n_steps=5, u_max=40.0),
-        "sat": evaluate(1, u_max=15.0, max_saturation_share=1.0, stability=False),
+        "s6_fixed": evaluate(6, exo_gym.get_strategy(6).default * 0.98 + 0.02, config=TrialConfig(method="fixed", n_steps=4)),
+        "task": evaluate(3, x3, task=t, config=TrialConfig(n_steps=5, u_max=40.0)),
+        "sat": evaluate(1, config=TrialConfig(u_max=15.0, max_saturation_share=1.0, stability=False)),
     }
     for name, r in got.items():
         assert _plain(r.as_info()) == PINNED["evaluate"][name], name

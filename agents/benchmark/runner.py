@@ -49,6 +49,7 @@ import gymnasium as gym
 import numpy as np
 
 from exo_gym.errors import ExoGymError, ExoGymWarning
+from exo_gym.protocols import ExperimentEnv
 
 from .config import BenchConfig, CellSpec
 from .lock import bench_lock
@@ -103,9 +104,8 @@ class ReplayEnv(gym.Wrapper):
                     "another --out folder"
                 )
             self.n_replayed += 1
-            restore = getattr(self.env.unwrapped, "restore_experiment", None)
-            if restore is not None and "participant_level" in row["info"]:
-                restore(row["info"])  # the participant's state after the stored trial (human-in-the-loop)
+            if isinstance(self.env.unwrapped, ExperimentEnv) and "participant_level" in row["info"]:
+                self.env.unwrapped.restore_experiment(row["info"])  # the participant's state after the stored trial (human-in-the-loop)
             return self._obs, float(row["reward"]), True, False, dict(row["info"])
         self.n_live += 1
         return self.env.step(action)
@@ -270,9 +270,10 @@ def warm_worker(parent_pid: int | None = None) -> None:
         _sigterm_when_orphaned(parent_pid)
     from exo_gym.strategies import get_strategy
     from exo_gym.trial import evaluate
+    from exo_gym.trial_config import TrialConfig
 
     s = get_strategy(3)
-    evaluate(s, s.default, n_steps=1, stability=False)
+    evaluate(s, s.default, config=TrialConfig(n_steps=1, stability=False))
 
 
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h

@@ -1,6 +1,6 @@
 """``exo-gym bench --track transfer``: is one parameter set task-invariant? (issue 13)
 
-For each strategy and seed, on a suite's train/held-out split (:mod:`.transfer_tasks`):
+For each strategy and seed, on a suite's train/held-out split (:func:`exo_gym.tasks.suite`):
 
 1. ``optimum``: CMA-ES on every task (``budget`` trials): the per-task optimum, the oracle.
 2. ``matrix``: each task's optimum walked on every task (one trial per pair).
@@ -42,11 +42,12 @@ from typing import Any
 
 import numpy as np
 
+from exo_gym.tasks import Task, suite
 from exo_gym.validation import integer
 
 from .config import ENV_ID
 from .store import Store, StoreError, dumps, store_file
-from .transfer_tasks import CRITERIA, CVAR_ALPHA, TaskSetEnv, TaskSpec, aggregate, suite
+from .transfer_tasks import CRITERIA, CVAR_ALPHA, TaskSetEnv, aggregate
 
 __all__ = ["TRANSFER_PRESETS", "TRANSFER_SCHEMA_VERSION", "TransferConfig", "TransferStore", "run_transfer"]
 
@@ -72,7 +73,7 @@ _ADAPT_SEED = 1000  # adaptation runs use other seeds than the oracle's run on t
 class TransferConfig:
     """The transfer benchmark's settings.
 
-    :param suite: a suite name of :func:`.transfer_tasks.suite`
+    :param suite: a suite name of :func:`exo_gym.tasks.suite`
     :param strategies: Table II strategy names
     :param seeds: seeds (each repeats every job)
     :param budget: trials of each per-task CMA-ES run, and candidates of each one-set run
@@ -118,11 +119,11 @@ class TransferConfig:
         self.train, self.held_out  # noqa: B018  (validates the suite)
 
     @property
-    def train(self) -> list[TaskSpec]:
+    def train(self) -> list[Task]:
         return suite(self.suite, "train")
 
     @property
-    def held_out(self) -> list[TaskSpec]:
+    def held_out(self) -> list[Task]:
         return suite(self.suite, "held-out")
 
     def as_dict(self) -> dict[str, Any]:
@@ -263,20 +264,20 @@ def phase1_jobs(config: TransferConfig) -> list[Job]:
         for seed in config.seeds:
             for t in train + held:
                 jobs.append(Job(f"optimum|s{s}|seed{seed}|{t.name}", 1, "optimum", "cmaes", s, seed, t.name,
-                                {**common, "tasks": [t.as_dict()], "mode": "sample", "agent": "cmaes",
+                                {**common, "tasks": [t.name], "mode": "sample", "agent": "cmaes",
                                  "agent_kwargs": {"sigma0": _COLD_SIGMA}, "budget": config.budget}))
             for c in config.criteria:
                 alpha = {"alpha": config.cvar_alpha} if c == "cvar" else {}
                 jobs.append(Job(f"oneset|s{s}|seed{seed}|{c}", 1, "oneset", f"oneset-{c}", s, seed, None,
-                                {**common, "tasks": [t.as_dict() for t in train], "mode": "all", "criterion": c,
+                                {**common, "tasks": [t.name for t in train], "mode": "all", "criterion": c,
                                  **alpha, "agent": "cmaes", "agent_kwargs": {"sigma0": _COLD_SIGMA},
                                  "budget": config.budget}))
             for a in config.context_agents:
                 jobs.append(Job(f"context|s{s}|seed{seed}|{a}", 1, "context", a, s, seed, None,
-                                {**common, "tasks": [t.as_dict() for t in train], "mode": "sample", "agent": a,
+                                {**common, "tasks": [t.name for t in train], "mode": "sample", "agent": a,
                                  "agent_kwargs": dict(config.agent_kwargs.get(a, {})),
                                  "budget": config.budget * len(train),
-                                 "recommend_for": [t.as_dict() for t in train + held]}))
+                                 "recommend_for": [t.name for t in train + held]}))
     return jobs
 
 
@@ -297,21 +298,21 @@ def phase2_jobs(config: TransferConfig, results: Mapping[str, Any]) -> list[Job]
                 if key in results:
                     a = results[key]["recommendation"]
                     jobs.append(Job(f"matrix|s{s}|seed{seed}|{t.name}", 2, "eval", "matrix", s, seed, t.name,
-                                    {**common, "walks": [(u.as_dict(), a) for u in tasks]}))
+                                    {**common, "walks": [(u.name, a) for u in tasks]}))
             for c in config.criteria:
                 key = f"oneset|s{s}|seed{seed}|{c}"
                 if key in results:
                     a = results[key]["recommendation"]
                     starts[f"oneset-{c}"] = {t.name: a for t in held}
                     jobs.append(Job(f"heldout|s{s}|seed{seed}|oneset-{c}", 2, "eval", f"oneset-{c}", s, seed, None,
-                                    {**common, "walks": [(u.as_dict(), a) for u in tasks]}))
+                                    {**common, "walks": [(u.name, a) for u in tasks]}))
             for ag in config.context_agents:
                 key = f"context|s{s}|seed{seed}|{ag}"
                 if key in results:
                     rec = results[key]["recommend_for"]
                     starts[ag] = {t.name: rec[t.name] for t in held}
                     jobs.append(Job(f"heldout|s{s}|seed{seed}|{ag}", 2, "eval", ag, s, seed, None,
-                                    {**common, "walks": [(u.as_dict(), rec[u.name]) for u in tasks]}))
+                                    {**common, "walks": [(u.name, rec[u.name]) for u in tasks]}))
             for t in held:
                 runs = {"cold": None} | {m: v[t.name] for m, v in starts.items()
                                          if config.adapt_from is None or m in config.adapt_from}
@@ -319,7 +320,7 @@ def phase2_jobs(config: TransferConfig, results: Mapping[str, Any]) -> list[Job]
                     for m, x0 in runs.items():
                         suffix = "" if agent == "cmaes" else f"|{agent}"  # cmaes keeps its keys of older stores
                         jobs.append(Job(f"adapt|s{s}|seed{seed}|{t.name}|{m}{suffix}", 2, "adapt", m, s, seed, t.name,
-                                        {**common, "tasks": [t.as_dict()], "mode": "sample", "agent": agent,
+                                        {**common, "tasks": [t.name], "mode": "sample", "agent": agent,
                                          "agent_kwargs": _adapt_kwargs(agent, x0), "budget": config.adapt_budget,
                                          "seed": _ADAPT_SEED + seed}))
     return jobs
@@ -331,10 +332,6 @@ def _adapt_kwargs(agent: str, x0: Sequence[float] | None) -> dict[str, Any]:
     if agent == "cmaes":
         return {"sigma0": _COLD_SIGMA if x0 is None else _WARM_SIGMA} | start
     return {"n_startup_trials": _BO_STARTUP} | start
-
-
-def _task(d: Mapping[str, Any]) -> TaskSpec:
-    return TaskSpec(d["name"], d["env_kwargs"])
 
 
 def _row(task: str, action: Any, reward: float, info: Mapping[str, Any], eval_time: float) -> dict[str, Any]:
@@ -409,13 +406,12 @@ def _run_walks(job: Job, job_id: int, out: _Sink, prior: list[dict]) -> dict:
     for idx, (task, action) in enumerate(spec["walks"]):
         if idx in done:
             continue
-        t = _task(task)
-        env = gym.make(spec["env_id"], strategy=job.strategy, **dict(spec["env_kwargs"]), **dict(t.env_kwargs))
+        env = gym.make(spec["env_id"], strategy=job.strategy, **dict(spec["env_kwargs"]), task=task)
         env.reset(seed=job.seed)
         t1 = time.perf_counter()
         _, reward, _, _, info = env.step(np.asarray(action, dtype=np.float32))
         env.close()
-        out.write(job_id, idx, _row(t.name, action, reward, info, time.perf_counter() - t1))
+        out.write(job_id, idx, _row(task, action, reward, info, time.perf_counter() - t1))
     return {"n": len(spec["walks"])}
 
 
@@ -426,8 +422,7 @@ def _run_agent(job: Job, job_id: int, out: _Sink, prior: list[dict]) -> dict:
 
     spec = job.spec
     seed = int(spec.get("seed", job.seed))
-    tasks = [_task(t) for t in spec["tasks"]]
-    base = TaskSetEnv(tasks, spec["mode"], spec.get("criterion", "mean"), env_id=spec["env_id"],
+    base = TaskSetEnv(spec["tasks"], spec["mode"], spec.get("criterion", "mean"), env_id=spec["env_id"],
                       alpha=float(spec.get("alpha", CVAR_ALPHA)), env_kwargs={"strategy": job.strategy, **dict(spec["env_kwargs"])})
     kwargs = dict(spec["agent_kwargs"])
     if "x0" in kwargs:
@@ -451,11 +446,11 @@ def _run_agent(job: Job, job_id: int, out: _Sink, prior: list[dict]) -> dict:
     if "recommend_for" in spec:
         out["recommend_for"] = {}
         for t in spec["recommend_for"]:
-            task_env = TaskSetEnv([_task(t)], "sample", env_id=spec["env_id"],
+            task_env = TaskSetEnv([t], "sample", env_id=spec["env_id"],
                                   env_kwargs={"strategy": job.strategy, **dict(spec["env_kwargs"])})
             obs = task_env.obs_of(0)
             task_env.close()
-            out["recommend_for"][t["name"]] = [float(x) for x in agent.recommend(obs)]
+            out["recommend_for"][t] = [float(x) for x in agent.recommend(obs)]
     base.close()
     return out
 

@@ -126,7 +126,7 @@ def load_transfer(directory: str | os.PathLike[str]) -> TransferResults:
         store.close()
     if not any(j["status"] == "done" for j in jobs) or config is None:
         raise ValueError(f"{directory} holds no finished transfer job: run exo-gym bench --track transfer first")
-    from .transfer_tasks import suite
+    from exo_gym.tasks import suite
 
     train = [t.name for t in suite(config["suite"], "train")]
     held = [t.name for t in suite(config["suite"], "held-out")]

@@ -1,8 +1,8 @@
-"""Tasks of the transfer benchmark: named suites with a train/held-out split, and the env over a task set.
+"""The transfer benchmark's objectives over a set of tasks, and the env over a task set.
 
-:func:`suite` is the one place that knows where tasks come from: a suite of ``exo_gym.tasks`` (its
-fixed train / held-out split, each task selected by ``gym.make(..., task=name)``), or one of
-:data:`LOCAL_SUITES`.
+The tasks and their train / held-out splits are :mod:`exo_gym.tasks`' suites (one registry:
+:func:`exo_gym.tasks.suite`, :func:`exo_gym.tasks.register_suite`); here a task is named, and each
+env selects it by ``gym.make(..., task=name)``.
 
 :class:`TaskSetEnv` is one env over several tasks: ``mode="all"`` walks one action on every task (one
 "episode" of an optimiser that wants one set for all; its reward is the mean, the worst case or the CVaR over the tasks),
@@ -14,94 +14,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 
-__all__ = ["CRITERIA", "CVAR_ALPHA", "LOCAL_SUITES", "SPLITS", "TaskSetEnv", "TaskSpec", "register_suite", "suite", "suite_names"]
-
-SPLITS = ("train", "held-out")
-
-
-@dataclass(frozen=True)
-class TaskSpec:
-    """One task: a unique name and the ``gym.make`` keyword arguments that select it."""
-
-    name: str
-    env_kwargs: Mapping[str, Any] = field(default_factory=dict)
-
-    def as_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "env_kwargs": dict(self.env_kwargs)}
-
-
-def _today(slope: float, leg_scale: float = 1.0) -> TaskSpec:
-    name = f"slope{slope:.3f}" + ("" if leg_scale == 1.0 else f"-leg{leg_scale:.2f}")
-    return TaskSpec(name, {"slope": slope, "leg_scale": leg_scale})
-
-
-def _shipped(name: str) -> TaskSpec:
-    return TaskSpec(name, {"task": name})
-
-
-#: Suites besides exo_gym.tasks' (name -> (train, held-out)); held-out tasks lie inside the training range.
-#: ``slopes-quick``: shipped tasks from uphill to downhill, small enough for the README's quick run;
-#: ``today``, ``today-slopes``: the narrow range of the env's own slope / leg_scale kwargs (0.08-0.105 rad).
-LOCAL_SUITES: dict[str, tuple[tuple[TaskSpec, ...], tuple[TaskSpec, ...]]] = {
-    "slopes-quick": (
-        tuple(map(_shipped, ("slope-0.050", "slope+0.000", "slope+0.100", "slope+0.150"))),
-        tuple(map(_shipped, ("slope+0.050", "slope+0.120"))),
-    ),
-    "today": (
-        (_today(0.08), _today(0.095), _today(0.105), _today(0.095, 0.85)),
-        (_today(0.09), _today(0.1), _today(0.095, 1.15)),
-    ),
-    "today-slopes": ((_today(0.08), _today(0.095), _today(0.105)), (_today(0.09), _today(0.1))),
-}
-
-
-def register_suite(name: str, train: Sequence[TaskSpec], held_out: Sequence[TaskSpec], *, overwrite: bool = False) -> None:
-    """Add a suite (e.g. of a test env). Task names must be unique and both splits non-empty.
-
-    :raises ValueError: bad name, empty split, duplicate task names, or a taken name without ``overwrite``
-    """
-    if not isinstance(name, str) or not name.strip():
-        raise ValueError(f"a suite name must be a non-empty string, got {name!r}")
-    if name in LOCAL_SUITES and not overwrite:
-        raise ValueError(f"suite {name!r} exists; pass overwrite=True")
-    train, held_out = tuple(train), tuple(held_out)
-    if not train or not held_out:
-        raise ValueError(f"suite {name!r} needs at least one train and one held-out task")
-    if not all(isinstance(t, TaskSpec) for t in train + held_out):
-        raise TypeError("suite tasks must be TaskSpec objects")
-    names = [t.name for t in train + held_out]
-    if len(set(names)) != len(names):
-        raise ValueError(f"suite {name!r} has duplicate task names: {names}")
-    LOCAL_SUITES[name] = (train, held_out)
-
-
-def suite_names() -> list[str]:
-    """The suites :func:`suite` knows: ``exo_gym.tasks.SUITES``, then the local ones."""
-    from exo_gym import tasks
-
-    return list(dict.fromkeys([*tasks.SUITES, *LOCAL_SUITES]))
-
-
-def suite(name: str, split: str) -> list[TaskSpec]:
-    """The tasks of suite ``name``'s ``split`` ("train" or "held-out").
-
-    :raises ValueError: unknown suite or split
-    """
-    if split not in SPLITS:
-        raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
-    from exo_gym import tasks
-
-    if name in tasks.SUITES:
-        return [TaskSpec(t.name, {"task": t.name}) for t in tasks.suite(name, split)]
-    if name not in LOCAL_SUITES:
-        raise ValueError(f"unknown suite {name!r}; known suites: {', '.join(suite_names())}")
-    return list(LOCAL_SUITES[name][SPLITS.index(split)])
+__all__ = ["CRITERIA", "CVAR_ALPHA", "TaskSetEnv", "aggregate"]
 
 
 #: The set-for-all objectives of :func:`aggregate`.
@@ -138,9 +56,9 @@ def aggregate(rewards: Sequence[float], criterion: str, alpha: float = CVAR_ALPH
 
 
 class TaskSetEnv(gym.Env):
-    """One one-step env over a set of tasks (each a ``gym.make(env_id, **kwargs, **task.env_kwargs)``).
+    """One one-step env over a set of tasks (each a ``gym.make(env_id, task=name, **env_kwargs)``).
 
-    :param tasks: the tasks (at least one)
+    :param tasks: the tasks' names (at least one; :func:`exo_gym.tasks.get_task` knows them, or the env does)
     :param mode: "all": ``step`` walks the action on every task, reward = ``aggregate(..., criterion)``,
         ``info["trials"]`` = number of tasks, ``info["per_task"]`` has each task's reward, feasibility,
         reduction and reason, ``feasible`` is True only if every task walked feasibly, ``reduction`` is the
@@ -154,7 +72,7 @@ class TaskSetEnv(gym.Env):
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "autoreset_mode": gym.vector.AutoresetMode.SAME_STEP}
 
-    def __init__(self, tasks: Sequence[TaskSpec], mode: str, criterion: str = "mean", *, env_id: str,
+    def __init__(self, tasks: Sequence[str], mode: str, criterion: str = "mean", *, env_id: str,
                  alpha: float = CVAR_ALPHA, env_kwargs: Mapping[str, Any] | None = None,
                  make: Callable[..., gym.Env] = gym.make) -> None:
         if mode not in ("all", "sample"):
@@ -164,12 +82,12 @@ class TaskSetEnv(gym.Env):
         if not self.tasks:
             raise ValueError("TaskSetEnv needs at least one task")
         self.mode, self.criterion, self.alpha = mode, criterion, float(alpha)
-        self.envs = [make(env_id, **dict(env_kwargs or {}), **dict(t.env_kwargs)) for t in self.tasks]
+        self.envs = [make(env_id, **dict(env_kwargs or {}), task=t) for t in self.tasks]
         self.action_space = self.envs[0].action_space
         self.observation_space = self.envs[0].observation_space
         for t, e in zip(self.tasks, self.envs):
             if e.action_space != self.action_space or e.observation_space != self.observation_space:
-                raise ValueError(f"task {t.name!r} has other spaces than task {self.tasks[0].name!r}")
+                raise ValueError(f"task {t!r} has other spaces than task {self.tasks[0]!r}")
         self.current = 0
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -181,13 +99,13 @@ class TaskSetEnv(gym.Env):
             o, _ = e.reset(seed=None if seed is None else seed + i)
             if i == self.current:
                 obs = o
-        return obs, {"task_name": self.tasks[self.current].name}
+        return obs, {"task_name": self.tasks[self.current]}
 
     def step(self, action):
         if self.mode == "sample":
             env = self.envs[self.current]
             obs, reward, term, trunc, info = env.step(action)
-            info = dict(info, task_name=self.tasks[self.current].name, trials=1)
+            info = dict(info, task_name=self.tasks[self.current], trials=1)
             return obs, float(reward), term, trunc, info
         per_task, rewards = {}, []
         first: dict[str, Any] = {}
@@ -197,7 +115,7 @@ class TaskSetEnv(gym.Env):
             first = first or dict(info)
             red = info.get("reduction", 0.0)
             feasible = bool(info.get("feasible", True))
-            per_task[t.name] = {"reward": float(r), "feasible": feasible,
+            per_task[t] = {"reward": float(r), "feasible": feasible,
                                 "reduction": float(red) if feasible and math.isfinite(red) else 0.0,
                                 "reason": str(info.get("reason", ""))}
             rewards.append(float(r))

@@ -76,6 +76,9 @@ class Agent(ABC):
         #: Set by ``_tell``: the last told evaluation's converged gait should become the warm start
         #: of the following trials (Algorithms 1 and 2 of the paper); the runner passes it to the env.
         self.warm_start_commit = False
+        #: The evaluation time [s] this agent wants for its next trial (adaptive sampling), or None for the
+        #: env's; the runner passes it to an :class:`exo_gym.protocols.ExperimentEnv` with a timed measurement.
+        self.next_evaluation_time: float | None = None
         self._pending: list[np.ndarray] = []
         self.n_told = 0
 
@@ -129,6 +132,9 @@ class Agent(ABC):
         self.observation_space = observation_space
         self.observation = None if observation is None else np.asarray(observation)
         self.warm_start_commit = False
+        #: The evaluation time [s] this agent wants for its next trial (adaptive sampling), or None for the
+        #: env's; the runner passes it to an :class:`exo_gym.protocols.ExperimentEnv` with a timed measurement.
+        self.next_evaluation_time: float | None = None
         self._pending = []
         self.n_told = 0
         with limit_threads(self.threads):

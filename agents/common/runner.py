@@ -25,6 +25,8 @@ import gymnasium as gym
 import numpy as np
 
 from exo_gym.errors import ExoGymWarning
+from exo_gym.measurement import MeasurementModel
+from exo_gym.protocols import ExperimentEnv
 from exo_gym.validation import integer
 
 from .base import Agent, feasible_of
@@ -354,10 +356,9 @@ class Runner:
             t0 = time.perf_counter()
             # adaptive sampling: the agent's evaluation time of this trial, if the env measures
             # (on the noise-free model every evaluation is exact, so there is no time to choose)
-            seconds = getattr(self.agent, "next_evaluation_time", None)
-            set_time = getattr(unwrapped, "set_evaluation_time", None)
-            if seconds is not None and set_time is not None and getattr(unwrapped, "measurement", None):
-                _guard("env", "set_evaluation_time", len(self.history), set_time, seconds)
+            seconds = self.agent.next_evaluation_time
+            if seconds is not None and isinstance(unwrapped, ExperimentEnv) and isinstance(unwrapped.measurement, MeasurementModel):
+                _guard("env", "set_evaluation_time", len(self.history), unwrapped.set_evaluation_time, seconds)
             _, reward, term, trunc, info = _guard("env", "step", len(self.history), env.step, a)
             if not (term or trunc):
                 raise _one_step_error(len(self.history))
@@ -412,11 +413,11 @@ class Runner:
     def _commit_warm_start(self) -> None:
         if not self.agent.warm_start_commit:
             return
-        hook = None if self.vector else getattr(self.env.unwrapped, "commit_warm_start", None)
-        if hook is None:
+        env = None if self.vector else self.env.unwrapped
+        if not isinstance(env, ExperimentEnv):
             if not self._warned_commit:
                 self._warned_commit = True
-                where = "a vector env" if self.vector else f"{type(self.env.unwrapped).__name__} has no commit_warm_start()"
+                where = "a vector env" if self.vector else f"{type(env).__name__} is not an exo_gym.protocols.ExperimentEnv"
                 warnings.warn(
                     f"agent {self.agent.name!r} asks for warm-start updates (Algorithm 1/2 rule) but {where}; "
                     "the env's own warm_start setting decides",
@@ -424,7 +425,7 @@ class Runner:
                     stacklevel=4,
                 )
             return
-        _guard("env", "commit_warm_start", len(self.history), hook)
+        _guard("env", "commit_warm_start", len(self.history), env.commit_warm_start)
         self._commits.append(len(self.history) - 1)
 
 
