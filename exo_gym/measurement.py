@@ -83,9 +83,8 @@ ESTIMATORS = ("first_order", "last")
 MAX_EVALUATION_TIME = 3600.0
 #: :class:`LogNormalCost`'s ``rel_std`` lies in [0, MAX_NOISE): a relative std of 50 % or more is no measurement.
 MAX_NOISE = 0.5
-#: The bounds of :class:`MeasurementModel`'s numeric fields: name -> (low, high) (closed).
+#: The bounds of :class:`MeasurementModel`'s numeric fields but ``tau``: name -> (low, high) (closed).
 BOUNDS = {
-    "tau": (1.0, 600.0),
     "breath_period": (0.5, 20.0),
     "breath_noise": (0.0, 2.0),
     "stride_time": (0.2, 5.0),
@@ -103,7 +102,8 @@ class MeasurementModel:
 
     :param kind: "metabolic" (respirometry) or "torque" (joint torques)
     :param estimator: respirometry's estimator, "first_order" or "last"
-    :param tau: time constant of the body's first-order metabolic response [s], in [1, 600]
+    :param tau: time constant of the body's first-order metabolic response [s], in (0, 600]; with the
+        "first_order" estimator at least ``breath_period`` (the fit needs the response to span a breath)
     :param breath_period: time between breaths [s] (about 20 breaths/min while walking), in [0.5, 20]
     :param breath_noise: std of one breath's sample, in [0, 2]
     :param window: the "last" estimator's averaging window [s] (at most half the evaluation; None: the
@@ -133,6 +133,8 @@ class MeasurementModel:
         object.__setattr__(self, "estimator", one_of("estimator", self.estimator, ESTIMATORS))
         for name, (low, high) in BOUNDS.items():
             object.__setattr__(self, name, real(name, getattr(self, name), low=low, high=high))
+        low = self.breath_period if self.estimator == "first_order" else 0.0
+        object.__setattr__(self, "tau", real("tau", self.tau, low=low, low_open=low == 0.0, high=600.0))
         if self.window is not None:
             object.__setattr__(self, "window", real("window", self.window, low=self.breath_period, high=MAX_EVALUATION_TIME))
 
@@ -184,7 +186,7 @@ def measurement_model(
     :param measurement: None (no measurement), a :class:`MeasurementModel` or :class:`LogNormalCost`, or
         ``"metabolic"``, ``"torque"`` (a :class:`MeasurementModel` of that kind) or ``"lognormal"``
     :param options: with a name only: the model's fields to change (``breath_noise``, ``estimator``,
-        ``rel_std``, ...; ``kind`` is the name's)
+        ``rel_std``, ...; not ``kind``, the name's, nor ``stride_time``, the task's)
     :raises ArgumentError: an unknown name or field, or options without a name; a field's own error
     :raises ArgumentTypeError: a measurement or options of the wrong kind
     """
@@ -202,7 +204,11 @@ def measurement_model(
                                 f"LogNormalCost, got {type(measurement).__name__} {show(measurement)}")
     name = one_of("measurement", measurement, NAMES)
     cls = LogNormalCost if name == "lognormal" else MeasurementModel
-    known = {f.name for f in fields(cls)} - {"kind"}
+    reserved = [k for k in ("kind", "stride_time") if k in options]
+    if reserved:
+        raise ArgumentError(f"measurement_options {reserved} are set by the env ('kind' is the measurement's name, "
+                            "'stride_time' the task's two nominal step periods)")
+    known = {f.name for f in fields(cls)} - {"kind", "stride_time"}
     unknown = [k for k in options if k not in known]
     if unknown:
         raise ArgumentError(f"measurement_options: unknown field(s) {', '.join(map(show, unknown))} of a {name} "

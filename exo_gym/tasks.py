@@ -235,6 +235,11 @@ class Task:
         return cls(name, "scaled", "model", params, gains, gait.state, gait.speed, gait.period, gait.step_length,
                    gait.max_abs_eigenvalue, {"mass_scale": mass_scale, "leg_scale": leg_scale})
 
+    def __reduce__(self) -> tuple[type[Task], tuple[Any, ...]]:
+        """Pickled by its fields (``meta`` is a read-only mapping, which cannot be pickled itself)."""
+        return (type(self), (self.name, self.kind, self.subject, self.params, self.gains, np.array(self.state),
+                             self.speed, self.period, self.step_length, self.max_abs_eig, dict(self.meta)))
+
     @property
     def guess(self) -> NDArray[np.float64] | None:
         """Where the search for this task's nominal gait starts: its state, or None (the reference

@@ -78,7 +78,12 @@ class TrialConfig:
         unknown = [k for k in value if k not in known]
         if unknown:
             raise ArgumentError(f"{name}: unknown field(s) {', '.join(map(show, unknown))}; known: {sorted(known)}")
-        return cls(**value)
+        try:
+            return cls(**value)
+        except ArgumentTypeError as exc:
+            raise ArgumentTypeError(f"{name}: {exc}") from None
+        except ArgumentError as exc:
+            raise ArgumentError(f"{name}: {exc}") from None
 
     def replace(self, **changes: Any) -> TrialConfig:
         """A copy with some fields changed (checked again)."""

@@ -71,8 +71,8 @@ def test_without_a_time_hook_the_agent_still_runs():
 
 @pytest.mark.slow
 def test_on_the_real_env_the_times_reach_the_measurement():
-    env = gym.make("exo_gym/EnergyShaping-S3-v0", measurement="metabolic", evaluation_time=60.0, n_steps=4,
-                   stability=False)
+    env = gym.make("exo_gym/EnergyShaping-S3-v0", measurement="metabolic", evaluation_time=60.0,
+                   trial={"n_steps": 4, "stability": False})
     res = agents.run(agents.make("adaptive-cmaes", popsize=4, base_time=30.0, extend_time=90.0), env, budget=10,
                      seed=0, on_error="raise")
     times = [e.info["experiment_time"] for e in res.history]

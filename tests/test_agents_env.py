@@ -38,7 +38,7 @@ def test_agent_improves_on_the_passive_gait(name):
 
 def test_cmaes_on_the_real_env_is_reproducible():
     def history():
-        env = gym.make("exo_gym/EnergyShaping-S3-v0", n_steps=3, stability=False)
+        env = gym.make("exo_gym/EnergyShaping-S3-v0", trial={"n_steps": 3, "stability": False})
         res = agents.run(agents.make("cmaes", popsize=4), env, budget=8, seed=3)
         return [(h.reward, tuple(np.round(h.action, 12))) for h in res.history]
 
@@ -46,7 +46,7 @@ def test_cmaes_on_the_real_env_is_reproducible():
 
 
 def test_algorithm1_commits_warm_starts_on_the_real_env():
-    env = gym.make("exo_gym/EnergyShaping-S3-v0", n_steps=3)
+    env = gym.make("exo_gym/EnergyShaping-S3-v0", trial={"n_steps": 3})
     res = agents.run(agents.make("cmaes", popsize=4, algorithm1=True), env, budget=10, seed=0)
     assert res.error is None
     assert res.warm_start_commits  # stable generation means were found and became the new start

@@ -18,7 +18,7 @@ from agents.benchmark.store import Store
 from exo_gym.strategies import get_strategy
 
 ROOT = Path(__file__).resolve().parents[1]
-FAST_ENV = {"n_steps": 2, "stability": False}
+FAST_ENV = {"trial": {"n_steps": 2, "stability": False}}
 BUDGET = 6
 
 

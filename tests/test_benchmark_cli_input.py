@@ -44,7 +44,7 @@ def test_bad_arguments_are_argparse_errors_naming_the_flag_and_the_token(argv, f
 @pytest.mark.parametrize(
     "flag, value, bad, hint",
     [("--agent-kwargs", {"cmaes": {"popsiz": 8}}, "'popsiz'", "'popsize'"),
-     ("--env-kwargs", {"n_step": 2}, "'n_step'", "'n_steps'")],
+     ("--env-kwargs", {"trail": {"n_steps": 2}}, "'trail'", "'trial'")],
 )
 def test_setting_typos_are_refused_before_anything_runs(tmp_path, capsys, flag, value, bad, hint):
     out = tmp_path / "out"

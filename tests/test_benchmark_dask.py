@@ -12,7 +12,7 @@ from agents.benchmark.store import Store
 
 distributed = pytest.importorskip("distributed")
 
-FAST_ENV = {"n_steps": 2, "stability": False}
+FAST_ENV = {"trial": {"n_steps": 2, "stability": False}}
 
 
 @pytest.mark.slow

@@ -16,7 +16,7 @@ from agents.benchmark.hil import HilConfig, HilRun, hil_section, load_hil_runs, 
 from agents.benchmark.runner import ReplayEnv
 from agents.benchmark.store import Store
 
-FAST_ENV = {"n_steps": 2, "stability": False}
+FAST_ENV = {"trial": {"n_steps": 2, "stability": False}}
 
 
 def test_cells_per_agent_and_evaluation_time():

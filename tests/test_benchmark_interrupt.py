@@ -56,7 +56,7 @@ def test_a_signal_stops_the_workers_at_once_and_marks_the_run_interrupted(tmp_pa
     out = tmp_path / "out"
     # one cell of 2000 trials of 6 steps (about a minute of work), so a worker left running is caught
     cmd = [*CLI, "bench", "--agents", "random", "--strategies", "3", "--seeds", "1", "--budget", "2000", "--workers",
-           "1", "--env-kwargs", json.dumps({"n_steps": 6, "stability": False}), "--out", str(out), "--no-progress"]
+           "1", "--env-kwargs", json.dumps({"trial": {"n_steps": 6, "stability": False}}), "--out", str(out), "--no-progress"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 180

@@ -28,7 +28,7 @@ from agents.benchmark.runner import run_benchmark, run_cell
 from agents.benchmark.store import Store, StoreError
 
 ROOT = Path(__file__).resolve().parents[1]
-ENV = {"n_steps": 4, "stability": False}
+ENV = {"trial": {"n_steps": 4, "stability": False}}
 BUDGET = 40
 CONFIG = BenchConfig(agents=("random", "cmaes"), strategies=("3",), seeds=(0,), budget=BUDGET, env_kwargs=ENV)
 

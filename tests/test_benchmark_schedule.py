@@ -83,7 +83,7 @@ def test_measured_costs_take_only_done_runs_of_the_same_settings():
             "env_kwargs": {}}
     cells = [base | {"wall_time": 10.0}, base | {"wall_time": 30.0}, base | {"wall_time": 20.0},
              base | {"wall_time": 99.0, "status": "failed"}, base | {"wall_time": 99.0, "budget": 40},
-             base | {"wall_time": 99.0, "agent_kwargs": {}}, base | {"wall_time": 99.0, "env_kwargs": {"n_steps": 2}}]
+             base | {"wall_time": 99.0, "agent_kwargs": {}}, base | {"wall_time": 99.0, "env_kwargs": {"trial": {"n_steps": 2}}}]
     assert measured_costs(cells, config) == {("bo", "3"): 20.0}
 
 

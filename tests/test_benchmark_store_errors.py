@@ -23,7 +23,7 @@ from agents.benchmark.store import DB_NAME, Store, StoreWriteError
 
 ROOT = Path(__file__).resolve().parents[1]
 FAST = ["--agents", "random", "--strategies", "3", "--seeds", "1", "--workers", "1", "--no-progress",
-        "--env-kwargs", json.dumps({"n_steps": 1, "stability": False})]
+        "--env-kwargs", json.dumps({"trial": {"n_steps": 1, "stability": False}})]
 CLI = [sys.executable, "-m", "agents.benchmark.cli"]
 
 

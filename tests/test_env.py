@@ -14,12 +14,16 @@ from gymnasium.vector import AutoresetMode
 
 import exo_gym
 from exo_gym.env import EnergyShapingEnv
+from exo_gym.measurement import LogNormalCost
 from exo_gym.tasks import FEATURES
+from exo_gym.trial_config import TrialConfig
+
+FAST = TrialConfig(n_steps=2, stability=False)
 
 
 @pytest.mark.parametrize("env_id", exo_gym.ENV_IDS)
 def test_check_env_passes_for_every_registered_id(env_id):
-    env = gym.make(env_id, n_steps=2, stability=False, render_mode="rgb_array")
+    env = gym.make(env_id, trial=FAST, render_mode="rgb_array")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env.unwrapped)
@@ -29,7 +33,7 @@ def test_check_env_passes_for_every_registered_id(env_id):
 
 def test_sb3_check_env():
     sb3_env_checker = pytest.importorskip("stable_baselines3.common.env_checker", reason="stable-baselines3 not installed")
-    env = EnergyShapingEnv(strategy=3, n_steps=2, stability=False)
+    env = EnergyShapingEnv(strategy=3, trial=FAST)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         sb3_env_checker.check_env(env, warn=True)
@@ -65,7 +69,7 @@ def test_reward_is_minus_normalised_cost():
 
 def test_seeded_determinism_including_noise():
     def run():
-        env = gym.make("exo_gym/EnergyShaping-S4-v0", noise=0.05)
+        env = gym.make("exo_gym/EnergyShaping-S4-v0", measurement=LogNormalCost(0.05))
         env.reset(seed=123)
         out = env.step(np.full(4 + 1, 0.1, dtype=np.float32))
         return out[1], out[4]
@@ -89,7 +93,7 @@ def test_bad_actions_get_clear_errors_or_a_documented_clip():
 def test_bad_kwargs():
     with pytest.raises(ValueError, match="has no free parameters"):
         EnergyShapingEnv(strategy=1)
-    with pytest.raises(ValueError, match="slope must be a number in"):
+    with pytest.raises(ValueError, match=r"slope must be in \[0.08, 0.105\]"):
         EnergyShapingEnv(slope=0.3)
     with pytest.raises(ValueError, match="unknown task variable"):
         EnergyShapingEnv(task_distribution={"gravity": (9, 10)})
@@ -112,7 +116,7 @@ def test_task_distribution_samples_from_np_random():
 
 
 def test_warm_start_uses_the_last_feasible_state():
-    env = gym.make("exo_gym/EnergyShaping-S3-v0", warm_start=True, n_steps=3)
+    env = gym.make("exo_gym/EnergyShaping-S3-v0", warm_start=True, trial=TrialConfig(n_steps=3))
     env.reset(seed=0)
     a = env.unwrapped.params_to_action([0.95, 0.9, 1.0, 0.95])
     env.step(a)
@@ -125,7 +129,7 @@ def test_warm_start_uses_the_last_feasible_state():
 
 
 def test_pickle_round_trip():
-    env = gym.make("exo_gym/EnergyShaping-S3-v0", n_steps=2)
+    env = gym.make("exo_gym/EnergyShaping-S3-v0", trial=TrialConfig(n_steps=2))
     env.reset(seed=0)
     clone = pickle.loads(pickle.dumps(env))
     a = np.zeros(4, dtype=np.float32)
@@ -135,7 +139,7 @@ def test_pickle_round_trip():
 
 
 def test_render_rgb_array():
-    env = gym.make("exo_gym/EnergyShaping-S3-v0", render_mode="rgb_array", n_steps=2)
+    env = gym.make("exo_gym/EnergyShaping-S3-v0", render_mode="rgb_array", trial=TrialConfig(n_steps=2))
     env.reset(seed=0)
     env.step(np.zeros(4, dtype=np.float32))
     frame = env.render()
@@ -156,7 +160,7 @@ def test_make_vec_same_step(mode, context):
     if context:
         vector_kwargs["context"] = context  # workers started fresh: the env must import and unpickle there
     envs = gym.make_vec("exo_gym/EnergyShaping-S3-v0", num_envs=2, vectorization_mode=mode,
-                        vector_kwargs=vector_kwargs, n_steps=2, stability=False)
+                        vector_kwargs=vector_kwargs, trial=FAST)
     try:
         obs, _ = envs.reset(seed=0)
         assert obs.shape == (2, len(FEATURES))
@@ -172,7 +176,7 @@ def test_make_vec_same_step(mode, context):
 @pytest.mark.slow
 def test_fresh_interpreter_make_without_import():
     code = (
-        "import gymnasium as gym; env = gym.make('exo_gym:exo_gym/EnergyShaping-v0', n_steps=2, stability=False); "
+        "import gymnasium as gym; env = gym.make('exo_gym:exo_gym/EnergyShaping-v0', trial={'n_steps': 2, 'stability': False}); "
         "o, _ = env.reset(seed=0); r = env.step(env.action_space.sample())[1]; print(env.action_space.shape, r)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=False)

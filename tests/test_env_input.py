@@ -16,11 +16,13 @@ import pytest
 
 import exo_gym  # noqa: F401  (registers the ids)
 from exo_gym import env as env_module
-from exo_gym.env import MAX_NOISE, EnergyShapingEnv, noisy_cost
-from exo_gym.trial import MAX_STEPS, evaluate
+from exo_gym.env import EnergyShapingEnv
+from exo_gym.measurement import MAX_NOISE, LogNormalCost
+from exo_gym.trial import evaluate
+from exo_gym.trial_config import MAX_STEPS, TrialConfig
 
 D = 2  # strategy 2: the cheapest env (2 parameters)
-FAST = {"n_steps": 2, "stability": False}
+FAST = {"trial": TrialConfig(n_steps=2, stability=False)}
 
 
 def _position(rng: np.random.Generator) -> int:
@@ -155,8 +157,8 @@ def test_a_number_is_an_action_when_the_strategy_has_one_parameter():
 #: Every constructor argument with values that must be refused at construction (gym.make).
 BAD_KWARGS: dict[str, list[Any]] = {
     "strategy": [1, 0, 9, "9", 3.0, True, None, [3], {"a": 1}, 10**400],
-    "slope": ["0.095", True, None, math.nan, math.inf, 0.3, -0.095, 10**400, 1j, [0.095]],
-    "mass_scale": ["1", np.bool_(True), None, math.nan, 0.0, 2.0, 10**400, np.complex64(1)],
+    "slope": ["0.095", True, math.nan, math.inf, 0.3, -0.095, 10**400, 1j, [0.095]],
+    "mass_scale": ["1", np.bool_(True), math.nan, 0.0, 2.0, 10**400, np.complex64(1)],
     "leg_scale": ["1.0", True, math.inf, 0.5, 10**400, np.datetime64(1, "s")],
     "task": ["no-such-task", "", 3, True, ["paper"], {"name": "paper"}],
     "task_distribution": [
@@ -165,17 +167,18 @@ BAD_KWARGS: dict[str, list[Any]] = {
         {"slope": (0.0, 0.09)}, {"slope": ("0.08", 0.09)}, {"slope": (math.nan, 0.09)}, {"mass_scale": (1, 10**400)},
         {"leg_scale": None}, np.array([0.08, 0.1]),
     ],
-    "n_steps": [0, -1, MAX_STEPS + 1, 10**6, 10**400, 2.5, 10.0, "10", True, None, np.float64(3)],
-    "u_max": [0, -50, math.nan, math.inf, "50", True, None, 1j, 10**400],
-    "max_saturation_share": [-0.1, 1.5, 2.0, math.nan, "0.5", True, None, 10**400],
-    "noise": [-0.1, MAX_NOISE, 0.7, 1.0, math.nan, math.inf, "0.1", True, np.bool_(False), None, 1j, 10**400],
+    "trial": [
+        "fast", 3, True, [("n_steps", 2)], {"n_step": 2}, {"n_steps": 0}, {"n_steps": MAX_STEPS + 1},
+        {"n_steps": 2.5}, {"n_steps": "10"}, {"n_steps": 10**400}, {"u_max": 0}, {"u_max": math.nan},
+        {"u_max": math.inf}, {"u_max": "50"}, {"u_max": 1j}, {"max_saturation_share": 1.5},
+        {"max_saturation_share": math.nan}, {"stability": "False"}, {"stability": 0}, {"method": "Newton"},
+        {"method": "fixed "}, {"method": None}, {"options": {"rtol": 1e-6}}, {1: 2},
+    ],
     "warm_start": ["no", "False", "True", 0, 1, None, np.int64(1), [True]],
-    "stability": ["False", "no", 0, 1.0, None, np.array([True, False])],
     "render_mode": ["video", "rgb", "", 1, True, ["human"], "HUMAN"],
-    "measurement": ["metabolics", "", 1, True, ["torque"], {"torque": 1}, "TORQUE"],
+    "measurement": ["metabolics", "", 1, True, ["torque"], {"torque": 1}, "TORQUE", "none", LogNormalCost],
     "evaluation_time": [60, 60.0, -1, math.nan, "60", True],  # without a measurement, any value is refused
     "measurement_options": [{"tau": 40}, "tau=40", [("tau", 40)], 1],
-    "trial_method": ["Newton", "", "fixed ", 1, True, None, ["fixed"]],
 }
 
 
@@ -194,7 +197,7 @@ def _gymnasium_reads_it_first(name: str, value: Any) -> bool:
 def test_bad_constructor_calls_fail_at_construction_with_the_argument_named(make):
     calls = _bad_calls()
     arguments = set(inspect.signature(EnergyShapingEnv).parameters)
-    assert len(calls) >= 72 and set(BAD_KWARGS) == arguments  # every argument, a new one too
+    assert len(calls) >= 90 and set(BAD_KWARGS) == arguments  # every argument, a new one too
     other, accepted, unnamed = [], [], []
     for name, value in calls:
         if make == "gym.make" and _gymnasium_reads_it_first(name, value):
@@ -218,16 +221,20 @@ def test_bad_constructor_calls_fail_at_construction_with_the_argument_named(make
 
 def test_good_but_odd_constructor_values_are_accepted():
     e = gym.make(
-        "exo_gym/EnergyShaping-v0", strategy=np.int64(3), noise=np.float32(0.1), n_steps=np.int16(3),
-        u_max=np.float32(40), max_saturation_share=np.float16(0.5), warm_start=np.bool_(True),
-        stability=np.bool_(False), mass_scale=np.float32(1.0), leg_scale=np.int64(1), render_mode=np.str_("rgb_array"),
+        "exo_gym/EnergyShaping-v0", strategy=np.int64(3), measurement=LogNormalCost(np.float32(0.1)),
+        trial={"n_steps": np.int16(3), "u_max": np.float32(40), "max_saturation_share": np.float16(0.5),
+               "stability": np.bool_(False)},
+        warm_start=np.bool_(True), render_mode=np.str_("rgb_array"),
         task_distribution={"slope": np.array([0.09, 0.1]), "mass_scale": [np.float32(0.9), 1]},
     ).unwrapped
-    assert e.strategy.name == "3" and e.noise == pytest.approx(0.1) and type(e.noise) is float
-    assert e.n_steps == 3 and type(e.n_steps) is int and e.u_max == 40.0 and e.max_saturation_share == 0.5
-    assert e.warm_start is True and e.stability is False and e.render_mode == "rgb_array"
+    rel_std = e.measurement.rel_std
+    assert e.strategy.name == "3" and rel_std == pytest.approx(0.1) and type(rel_std) is float
+    t = e.trial
+    assert t.n_steps == 3 and type(t.n_steps) is int and t.u_max == 40.0 and t.max_saturation_share == 0.5
+    assert e.warm_start is True and t.stability is False and e.render_mode == "rgb_array"
     assert e.task_ranges == {"slope": (0.09, 0.1), "mass_scale": (pytest.approx(0.9), 1.0)}
-    assert EnergyShapingEnv(strategy=2, task_distribution="uniform", n_steps=MAX_STEPS).n_steps == MAX_STEPS
+    scaled = EnergyShapingEnv(strategy=2, mass_scale=np.float32(1.0), leg_scale=np.int64(1), trial={"n_steps": MAX_STEPS})
+    assert scaled.trial.n_steps == MAX_STEPS and scaled.task.name == "scaled(slope=0.095, mass_scale=1.0, leg_scale=1.0)"
 
 
 def test_reset_seed_must_be_a_non_negative_integer(env):
@@ -240,7 +247,8 @@ def test_reset_seed_must_be_a_non_negative_integer(env):
 def test_noisy_cost_is_log_normal_positive_with_the_given_mean_and_relative_std():
     rng = np.random.default_rng(0)
     for rel_std in (0.05, 0.2, 0.4999):
-        draws = np.array([noisy_cost(2.0, rel_std, rng) for _ in range(100_000)])
+        model = LogNormalCost(rel_std)
+        draws = np.array([model.measure(2.0, rng) for _ in range(100_000)])
         assert draws.min() > 0.0
         assert draws.mean() == pytest.approx(2.0, rel=3 * rel_std / math.sqrt(draws.size) + 1e-3)
         assert draws.std() / draws.mean() == pytest.approx(rel_std, rel=0.03)
@@ -250,11 +258,11 @@ def test_noisy_cost_is_log_normal_positive_with_the_given_mean_and_relative_std(
 
 
 def test_noise_never_gives_a_positive_reward_at_the_largest_allowed_noise(monkeypatch):
-    trial = evaluate(2, n_steps=2, stability=False)  # one real feasible trial, replayed for speed
+    trial = evaluate(2, config=FAST["trial"])  # one real feasible trial, replayed for speed
     assert trial.feasible
     monkeypatch.setattr(env_module, "evaluate", lambda *args, **kwargs: trial)
     noise = np.nextafter(MAX_NOISE, 0.0)
-    e = gym.make("exo_gym/EnergyShaping-S2-v0", noise=noise, **FAST)
+    e = gym.make("exo_gym/EnergyShaping-S2-v0", measurement=LogNormalCost(noise), **FAST)
     rewards, measured = [], []
     for seed in range(200):
         e.reset(seed=seed)
@@ -279,6 +287,8 @@ def test_evaluate_refuses_parameters_and_start_states_that_are_not_real_numbers(
     with pytest.raises(TypeError, match="^start must hold real numbers"):
         evaluate(2, start=np.array(["0"] * 16))
     with pytest.raises(TypeError, match="^stability must be True or False"):
-        evaluate(2, stability="False")
+        TrialConfig(stability="False")
     with pytest.raises(ValueError, match=r"^n_steps must be an integer in \[1, 100\]"):
-        evaluate(2, n_steps=MAX_STEPS + 1)
+        TrialConfig(n_steps=MAX_STEPS + 1)
+    with pytest.raises(TypeError, match="^config must be an exo_gym.trial_config.TrialConfig"):
+        evaluate(2, config={"n_steps": 2})

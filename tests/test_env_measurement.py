@@ -10,6 +10,7 @@ from gymnasium.utils.env_checker import check_env
 
 import exo_gym  # noqa: F401
 from exo_gym.env import EnergyShapingEnv
+from exo_gym.measurement import LogNormalCost
 
 X = np.array([0.95, 0.9, 1.0, 0.95])  # a feasible strategy-3 point
 
@@ -94,7 +95,8 @@ def test_restore_experiment_puts_the_participant_back():
 
 
 def test_check_env_with_a_measurement():
-    env = make(n_steps=2, stability=False, measurement="metabolic", evaluation_time=30.0, render_mode="rgb_array")
+    env = make(trial={"n_steps": 2, "stability": False}, measurement="metabolic", evaluation_time=30.0,
+               render_mode="rgb_array")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env.unwrapped)
@@ -105,8 +107,9 @@ def test_check_env_with_a_measurement():
     ("kwargs", "match"),
     [
         ({"measurement": "vo2"}, "measurement must be"),
-        ({"measurement": "metabolic", "noise": 0.05}, "noise and measurement"),
-        ({"evaluation_time": 60.0}, "need measurement="),
+        ({"measurement": LogNormalCost(0.05), "measurement_options": {"rel_std": 0.1}}, "a model object has its fields"),
+        ({"evaluation_time": 60.0}, "evaluation_time needs a timed measurement"),
+        ({"measurement": "lognormal", "evaluation_time": 60.0}, "evaluation_time needs a timed measurement"),
         ({"measurement": "metabolic", "evaluation_time": 2.0}, "evaluation_time must be"),
         ({"measurement": "torque", "evaluation_time": float("nan")}, "evaluation_time must be"),
         ({"measurement": "metabolic", "measurement_options": {"tau": -1.0}}, "tau"),

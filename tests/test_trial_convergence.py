@@ -16,7 +16,8 @@ import pytest
 from exo_gym.gait import PRECISE, find_fixed_point, krylov_jacobian, nominal_gait, poincare_jacobian
 from exo_gym.simulation import SimOptions, simulate_step, state_to_reduced
 from exo_gym.strategies import TABLE_III, get_strategy
-from exo_gym.trial import SATURATION, evaluate
+from exo_gym.trial import evaluate
+from exo_gym.trial_config import SATURATION, TrialConfig
 
 
 def _unit_point(strategy: int, scale: float) -> np.ndarray:
@@ -62,7 +63,7 @@ def _reference(strategy: int, x: np.ndarray | None) -> dict[str, float]:
 def test_limit_cycle_figures_are_within_1e_4_and_no_farther_from_the_fixed_point(strategy, x):
     ref = _reference(strategy, x)
     new = evaluate(strategy, x)
-    old = evaluate(strategy, x, method="fixed")
+    old = evaluate(strategy, x, config=TrialConfig(method="fixed"))
     assert new.feasible and old.feasible, (new.reason, old.reason)
     assert new.converged and new.fixed_point_residual < 1e-6
     assert new.steps_walked < old.steps_walked == 22
@@ -84,7 +85,7 @@ BOUNDARY = [1.0, 1.1, 1.2, 1.3, 1.5, 1.7, 1.8]
 def test_arnoldi_certificate_agrees_with_the_full_jacobian_near_the_stability_boundary(t):
     x = 1.0 + t * np.array([0.1, 0.1, 0.1, -0.1])
     new = evaluate(3, x)
-    old = evaluate(3, x, method="fixed")
+    old = evaluate(3, x, config=TrialConfig(method="fixed"))
     assert new.outcome == old.outcome and new.feasible == old.feasible
     if new.converged:  # eigenvalues at the limit cycle: the full central-difference Jacobian there
         options = SimOptions(u_max=SATURATION, record=False)

@@ -114,7 +114,7 @@ def _add_bench_parser(subparsers) -> None:
                    help="results folder (created; its store is resumed if it exists). One bench at a time per "
                    "folder: a second one exits saying which process holds it")
     p.add_argument("--env-kwargs", type=_json_dict, default=None,
-                   help='JSON keyword arguments of gym.make, e.g. \'{"n_steps": 6}\' (checked against the env '
+                   help='JSON keyword arguments of gym.make, e.g. \'{"trial": {"n_steps": 6}}\' (checked against the env '
                    'before anything runs)')
     p.add_argument("--agent-kwargs", type=_json_dict, default=None,
                    help='JSON {agent: {kwarg: value}}, e.g. \'{"cmaes": {"popsize": 8}}\' (checked against each '

@@ -42,7 +42,7 @@ class BenchConfig:
     :param seeds: the seeds of the repeated runs (the paper: six per agent and strategy)
     :param budget: walking trials per run
     :param agent_kwargs: per agent name, the keyword arguments of ``agents.make``
-    :param env_kwargs: keyword arguments of ``gym.make`` (``n_steps``, ``stability``, ...)
+    :param env_kwargs: keyword arguments of ``gym.make`` (``trial``, ``measurement``, ...)
     :param preset: the preset this came from, if any (provenance)
     """
 

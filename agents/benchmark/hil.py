@@ -101,7 +101,7 @@ HIL_PRESETS: dict[str, HilConfig] = {
         agents=("cmaes", "bo", "adaptive-cmaes"), strategies=("3",), seeds=(0, 1), budget=30,
         agent_kwargs={"cmaes": {"popsize": 6}, "adaptive-cmaes": {"popsize": 6},
                       "bo": {"n_initial_points": 6, "acq_func": "EI", "acq_optimizer": "sampling"}},
-        env_kwargs={"n_steps": 6}, measurement="metabolic", evaluation_times=(60.0, 120.0), minutes=30.0,
+        env_kwargs={"trial": {"n_steps": 6}}, measurement="metabolic", evaluation_times=(60.0, 120.0), minutes=30.0,
         reference_budget=100, preset="hil-quick",
     ),
     "paper": HilConfig(
