@@ -88,7 +88,7 @@ def test_bad_names_and_splits_raise_clear_errors() -> None:
         suite("slopes", "test")
     with pytest.raises(ValueError, match="unknown task"):
         EnergyShapingEnv(strategy=3, task="no-such-task")
-    with pytest.raises(ValueError, match="either task= or slope"):
+    with pytest.raises(ValueError, match="task= and slope= conflict"):
         EnergyShapingEnv(strategy=3, task="paper", slope=0.09)
     with pytest.raises(ValueError, match="unknown suite"):
         EnergyShapingEnv(strategy=3, task_distribution=("walking", "train"))
@@ -159,7 +159,7 @@ def test_env_with_a_task_name_and_a_task() -> None:
 def test_env_checker_passes_on_a_shipped_subject() -> None:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        check_env(gym.make("exo_gym/EnergyShaping-v0", strategy=3, task="subject-WBDS01", n_steps=2).unwrapped)
+        check_env(gym.make("exo_gym/EnergyShaping-v0", strategy=3, task="subject-WBDS01", trial={"n_steps": 2}).unwrapped)
     assert not [str(w.message) for w in caught if "gymnasium" in (w.filename or "")]
 
 
@@ -170,7 +170,7 @@ def test_identity_action_scores_minus_one_on_a_sample_of_each_suite(kind: str) -
         pytest.skip(f"no shipped tasks of kind {kind!r} in exo_gym/data/tasks.json")
     s = get_strategy(6)
     for t in sample:
-        r = evaluate(s, s.default, params=t.params, gains=t.gains, guess=t.state)
+        r = evaluate(s, s.default, task=t)
         assert r.feasible, (t.name, r.reason)
         assert r.score == pytest.approx(-1.0, abs=1e-6), t.name
         assert r.period == pytest.approx(t.period, rel=1e-4)
@@ -209,6 +209,7 @@ def test_task_distribution_over_a_suite_split() -> None:
 
 def test_register_suite(monkeypatch) -> None:
     monkeypatch.setattr(tasks, "_USER_SUITES", {})
+    monkeypatch.setattr(tasks, "_USER_TASKS", {})
     names = [t.name for t in suite("slopes")[:4]]
     register_suite("mine", names, held_out=[names[0]])
     assert "mine" in tasks.SUITES
@@ -216,7 +217,7 @@ def test_register_suite(monkeypatch) -> None:
     assert [t.name for t in suite("mine", "train")] == names[1:]
     with pytest.raises(ValueError, match="already exists"):
         register_suite("mine", names)
-    with pytest.raises(ValueError, match="already exists"):
+    with pytest.raises(ValueError, match="built-in suite"):
         register_suite("slopes", names)
     with pytest.raises(ValueError, match="duplicate task names"):
         register_suite("dup", [names[0], names[0]])
@@ -234,7 +235,7 @@ def test_a_fixed_shaping_point_gives_different_reductions_across_subjects() -> N
     s, x = get_strategy(6), TABLE_III["cmaes"]
     red = []
     for t in subjects[:5]:
-        r = evaluate(s, x, params=t.params, gains=t.gains, guess=t.state)
+        r = evaluate(s, x, task=t)
         if r.feasible:
             red.append(r.reduction)
     scaled = []

@@ -10,13 +10,14 @@ import pytest
 import agents
 from agents.benchmark.transfer import TransferConfig, TransferStore, run_transfer
 from agents.benchmark.transfer_report import load_transfer, write_transfer_report
-from agents.benchmark.transfer_tasks import TaskSetEnv, TaskSpec, aggregate, register_suite, suite
-from tests.toy_env import ToyEnv
+from agents.benchmark.transfer_tasks import TaskSetEnv, aggregate
+from exo_gym.tasks import register_suite, suite
+from tests.toy_env import TOY_HELD_OUT as HELD
+from tests.toy_env import TOY_TRAIN as TRAIN
+from tests.toy_env import ToyEnv, toy_task
 
 TOY = "tests.toy_env:exo_gym_test/Toy-v0"
-TRAIN = [TaskSpec(f"t{v}", {"task": v}) for v in (-0.5, 0.0, 0.5)]
-HELD = [TaskSpec("t0.25", {"task": 0.25}), TaskSpec("t-0.25", {"task": -0.25})]
-register_suite("toy-test", TRAIN, HELD, overwrite=True)
+TRAIN_NAMES = [t.name for t in TRAIN]
 
 
 def _config(**kw) -> TransferConfig:
@@ -41,29 +42,30 @@ def test_suite_split_is_disjoint_and_named():
         train, held = suite(name, "train"), suite(name, "held-out")
         names = [t.name for t in train + held]
         assert train and held and len(set(names)) == len(names)
-    assert [t.env_kwargs["slope"] for t in suite("today-slopes", "held-out")] == [0.09, 0.1]
+    assert [t.slope for t in suite("today-slopes", "held-out")] == [0.09, 0.1]
+    assert [t.name for t in suite("today", "train")] == ["slope0.080", "slope0.095", "slope0.105", "slope0.095-leg0.85"]
 
 
-def test_shipped_suites_come_from_exo_gym_tasks_with_their_split():
+def test_the_transfer_suites_are_suites_of_exo_gym_tasks():
     from exo_gym import tasks
 
-    for name in ("slopes", "impaired"):
-        for split in ("train", "held-out"):
-            assert suite(name, split) == [TaskSpec(t.name, {"task": t.name}) for t in tasks.suite(name, split)]
     quick = suite("slopes-quick", "train") + suite("slopes-quick", "held-out")
-    slopes = [tasks.get_task(t.env_kwargs["task"]).slope for t in quick]
+    assert all(tasks.get_task(t.name) is t and t.kind == "slopes" for t in quick)
+    slopes = [t.slope for t in quick]
     assert min(slopes) < 0 < max(slopes)  # uphill and downhill
+    scaled = tasks.get_task("slope0.095-leg1.15")
+    assert scaled.kind == "scaled" and scaled.meta["leg_scale"] == 1.15 and scaled.slope == 0.095
 
 
 def test_suite_bad_input():
     with pytest.raises(ValueError, match="unknown suite 'nope'"):
         suite("nope", "train")
-    with pytest.raises(ValueError, match="split must be one of"):
+    with pytest.raises(ValueError, match="split must be None, 'train' or 'held-out'"):
         suite("today", "test")
     with pytest.raises(ValueError, match="duplicate task names"):
-        register_suite("dup", [TaskSpec("a")], [TaskSpec("a")])
-    with pytest.raises(ValueError, match="exists"):
-        register_suite("today", [TaskSpec("a")], [TaskSpec("b")])
+        register_suite("dup", [toy_task(1.0, "a"), toy_task(1.0, "a")])
+    with pytest.raises(ValueError, match="built-in suite"):
+        register_suite("today", [toy_task(1.0, "a"), toy_task(2.0, "b")])
 
 
 def test_aggregate():
@@ -92,7 +94,7 @@ def test_aggregate():
 
 
 def test_taskset_all_walks_every_task():
-    env = TaskSetEnv(TRAIN, "all", "worst", env_id=TOY)
+    env = TaskSetEnv(TRAIN_NAMES, "all", "worst", env_id=TOY)
     env.reset(seed=0)
     a = np.full(4, 0.2, dtype=np.float32)
     _, reward, term, _, info = env.step(a)
@@ -106,16 +108,16 @@ def test_taskset_all_walks_every_task():
 
 
 def test_taskset_sample_observes_the_task():
-    env = TaskSetEnv(TRAIN, "sample", env_id=TOY)
+    env = TaskSetEnv(TRAIN_NAMES, "sample", env_id=TOY)
     seen = set()
     for k in range(30):
         obs, info = env.reset(seed=k)
         task = next(t for t in TRAIN if t.name == info["task_name"])
-        assert obs[1] == pytest.approx(-0.2 + task.env_kwargs["task"])
+        assert obs[1] == pytest.approx(-0.2 + task.meta["toy"])
         seen.add(task.name)
     assert seen == {t.name for t in TRAIN}
     with pytest.raises(ValueError, match="mode"):
-        TaskSetEnv(TRAIN, "some", env_id=TOY)
+        TaskSetEnv(TRAIN_NAMES, "some", env_id=TOY)
 
 
 # -- the benchmark's numbers -------------------------------------------------------------------------------
@@ -373,8 +375,7 @@ def test_recommend_obs_is_backwards_compatible():
 @pytest.mark.slow
 def test_contextual_bo_maps_the_task_to_its_optimum():
     pytest.importorskip("botorch")
-    tasks = [TaskSpec("lo", {"task": -0.8, "dim": 1}), TaskSpec("hi", {"task": 0.8, "dim": 1})]
-    env = TaskSetEnv(tasks, "sample", env_id=TOY)
+    env = TaskSetEnv(["lo", "hi"], "sample", env_id=TOY, env_kwargs={"dim": 1})
     agent = agents.make("cbo", seed=0, n_initial_points=6)
     agents.run(agent, env, budget=24, seed=0)
     lo, hi = (agent.recommend(env.obs_of(i))[0] for i in range(2))

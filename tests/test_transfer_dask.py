@@ -6,15 +6,13 @@ import sqlite3
 
 import pytest
 
+import tests.toy_env  # noqa: F401  (registers the toy suites)
 from agents.benchmark.transfer import TransferConfig, TransferStore, run_transfer
 from agents.benchmark.transfer_report import load_transfer
-from agents.benchmark.transfer_tasks import TaskSpec, register_suite
 
 distributed = pytest.importorskip("distributed")
 
 TOY = "tests.toy_env:exo_gym_test/Toy-v0"
-register_suite("toy-dask", [TaskSpec(f"t{v}", {"task": v}) for v in (-0.5, 0.5)], [TaskSpec("t0.0", {"task": 0.0})],
-               overwrite=True)
 CONFIG = TransferConfig(suite="toy-dask", strategies=("3",), seeds=(0,), budget=6, adapt_budget=6, context_agents=(),
                         criteria=("mean", "cvar"), env_id=TOY)
 

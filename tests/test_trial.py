@@ -8,6 +8,7 @@ import pytest
 from exo_gym.strategies import get_strategy
 from exo_gym.strategy_search import one_plus_one
 from exo_gym.trial import evaluate, passive_trial
+from exo_gym.trial_config import TrialConfig
 
 
 def test_identity_parameters_give_zero_torque_and_the_passive_cost():
@@ -41,7 +42,7 @@ def test_hand_tuned_strategy_reduces_human_torque():
     # law or the cost
     assert r.converged and r.method == "newton"
     assert r.reduction == pytest.approx(0.0985795, rel=1e-6)
-    assert evaluate(1, method="fixed").reduction == pytest.approx(0.0982631, rel=1e-6)
+    assert evaluate(1, config=TrialConfig(method="fixed")).reduction == pytest.approx(0.0982631, rel=1e-6)
     assert r.reduction == pytest.approx(1 - r.cost / r.passive_cost)
     per = r.reduction_per_joint
     assert np.sum((1 - per) * r.passive_cost_per_joint) == pytest.approx(r.cost)
@@ -58,7 +59,7 @@ def test_infeasible_trials_are_graded_results_not_exceptions():
         "fell": evaluate(4, [0.4] * 5),
         "not_positive_definite": evaluate(7, [0.75, 0.75, 0.75, 1.0]),
         "fell_early": evaluate(4, [1.6] * 5),
-        "saturated": evaluate(1, u_max=15.0),
+        "saturated": evaluate(1, config=TrialConfig(u_max=15.0)),
     }
     scores = []
     for key, r in cases.items():
@@ -73,11 +74,11 @@ def test_infeasible_trials_are_graded_results_not_exceptions():
     assert cases["fell"].score > cases["fell_early"].score
     assert cases["saturated"].score > cases["fell"].score > cases["not_positive_definite"].score
     # more saturation is worse
-    assert evaluate(1, u_max=10.0).score < cases["saturated"].score
+    assert evaluate(1, config=TrialConfig(u_max=10.0)).score < cases["saturated"].score
 
 
 def test_saturation_allowance():
-    r = evaluate(1, u_max=15.0, max_saturation_share=1.0)
+    r = evaluate(1, config=TrialConfig(u_max=15.0, max_saturation_share=1.0))
     assert r.feasible and r.saturation_share > 0 and r.max_abs_u.max() <= 15.0 + 1e-9
     assert np.max(r.max_request_u) > 15.0
 
@@ -88,13 +89,13 @@ def test_bad_input_raises_clear_errors():
     with pytest.raises(ValueError, match="out of bounds"):
         evaluate(3, [1.0, 1.0, 1.0, 2.0])
     with pytest.raises(ValueError, match="n_steps"):
-        evaluate(3, n_steps=0)
+        TrialConfig(n_steps=0)
     with pytest.raises(ValueError, match="unknown strategy"):
         evaluate(42)
     with pytest.raises(ValueError, match="state must have shape"):
         evaluate(3, start=np.zeros(3))
     with pytest.raises(ValueError, match="method"):
-        evaluate(3, method="Newton")
+        TrialConfig(method="Newton")
 
 
 def test_newton_trial_is_the_limit_cycle_and_falls_like_the_fixed_one():
@@ -102,19 +103,19 @@ def test_newton_trial_is_the_limit_cycle_and_falls_like_the_fixed_one():
     2e-3 away at this slowly converging point), in fewer steps; a short trial that cannot settle is
     walked as "fixed", step for step."""
     x = [1.1, 1.1, 1.1, 0.9]
-    new, old = evaluate(3, x), evaluate(3, x, method="fixed")
+    new, old = evaluate(3, x), evaluate(3, x, config=TrialConfig(method="fixed"))
     assert new.converged and new.fixed_point_residual < 1e-6 < old.fixed_point_residual
     assert not old.converged and new.steps_walked < old.steps_walked == 22
     # one step from the passive gait is far from settled (residual 0.22 > SETTLE_TOL): scored as is,
     # the same single recorded step as "fixed" walks
-    short_new, short_old = evaluate(3, x, n_steps=1, stability=False), evaluate(3, x, n_steps=1, stability=False, method="fixed")
+    short_new, short_old = evaluate(3, x, config=TrialConfig(n_steps=1, stability=False)), evaluate(3, x, config=TrialConfig(n_steps=1, stability=False, method="fixed"))
     assert not short_new.converged and short_new.steps_walked == short_old.steps_walked == 1
     assert short_new.cost == short_old.cost and short_new.period == short_old.period
 
 
 def test_warm_start_from_a_converged_state():
     first = evaluate(1)
-    again = evaluate(1, start=first.final_state, n_steps=3)
+    again = evaluate(1, start=first.final_state, config=TrialConfig(n_steps=3))
     assert again.feasible
     assert again.cost == pytest.approx(first.cost, rel=2e-3)  # already converged
 

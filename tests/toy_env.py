@@ -9,11 +9,16 @@ penalty ``-1.5 - |a - a*|``. Most uniform random points in 4-D are worse than pa
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode
+
+from exo_gym.tasks import Task, get_task, register_suite
 
 TOY_ID = "exo_gym_test/Toy-v0"
 #: Reward of the best action of the 4-D toy task.
@@ -30,8 +35,13 @@ class ToyEnv(gym.Env):
     :param interrupt_at: raise KeyboardInterrupt at the step with this 0-based index (runner tests)
     :param sleep: seconds to sleep per step (timing tests)
     :param task: a task variable (transfer tests): shifts the optimum by ``0.2 task`` in every coordinate
-        and is observed as ``obs[1] = -0.2 + task``
+        and is observed as ``obs[1] = -0.2 + task``; or the name of a :func:`toy_task` (registered in a
+        suite), whose ``meta["toy"]`` is that variable
+
+    It implements :class:`exo_gym.protocols.ExperimentEnv` without a measurement.
     """
+
+    measurement = None
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}
     PASSIVE_COST = 2.0
@@ -44,7 +54,7 @@ class ToyEnv(gym.Env):
         noise: float = 0.0,
         interrupt_at: int | None = None,
         sleep: float = 0.0,
-        task: float = 0.0,
+        task: float | str = 0.0,
     ) -> None:
         if int(dim) < 1:
             raise ValueError(f"dim must be >= 1, got {dim!r}")
@@ -56,7 +66,7 @@ class ToyEnv(gym.Env):
         self.sleep = float(sleep)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (self.dim,), np.float32)
         self.observation_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
-        self.task = float(task)
+        self.task = float(get_task(task).meta["toy"]) if isinstance(task, str) else float(task)
         self.target = 0.3 * np.array([(-1.0) ** i for i in range(self.dim)]) + 0.2 * self.task
         self.n_steps = 0
         self.warm_state: np.ndarray | None = None
@@ -122,6 +132,12 @@ class ToyEnv(gym.Env):
         reward, info = self.evaluate_params(self.action_to_params(action))
         return self._obs(), reward, True, False, info
 
+    def set_evaluation_time(self, seconds: float) -> None:
+        raise ValueError("the toy has no timed measurement")
+
+    def restore_experiment(self, info: Mapping[str, Any]) -> None:
+        """Nothing to restore: the toy has no participant."""
+
     def commit_warm_start(self) -> None:
         """Make the last stable trial's "converged state" the start of the following trials."""
         if self._last_stable is not None:
@@ -131,3 +147,19 @@ class ToyEnv(gym.Env):
 
 if TOY_ID not in gym.registry:
     gym.register(id=TOY_ID, entry_point=ToyEnv)
+
+
+@functools.cache
+def toy_task(value: float, name: str | None = None) -> Task:
+    """A task for the toy env (transfer tests): the shipped ``paper`` task renamed, its toy variable in
+    ``meta["toy"]`` (the toy env reads it when given the task's name)."""
+    return dataclasses.replace(get_task("paper"), name=name or f"t{value}", kind="toy", meta={"toy": value})
+
+
+# The toy suites of the transfer tests, registered here so that the track's spawned workers (which import
+# this module through the env id "tests.toy_env:exo_gym_test/Toy-v0") know their tasks by name too.
+TOY_TRAIN = [toy_task(v) for v in (-0.5, 0.0, 0.5)]
+TOY_HELD_OUT = [toy_task(0.25), toy_task(-0.25)]
+register_suite("toy-test", TOY_TRAIN + TOY_HELD_OUT, held_out=[t.name for t in TOY_HELD_OUT], overwrite=True)
+register_suite("toy-dask", [toy_task(v) for v in (-0.5, 0.5, 0.0)], held_out=["t0.0"], overwrite=True)
+register_suite("toy-lo-hi", [toy_task(-0.8, "lo"), toy_task(0.8, "hi")], held_out=0.0, overwrite=True)
