@@ -200,7 +200,8 @@ class Task:
         for name, value in features.items():
             lo, hi, unit, _ = FEATURE_BOUNDS[name]
             if not lo <= value <= hi:
-                raise ArgumentError(f"{where}: feature {name} = {value:g} {unit} is outside [{lo:g}, {hi:g}] (FEATURE_BOUNDS)")
+                raise ArgumentError(f"{where}: feature {name} = {value:g} {unit} (of its params, gait figures and meta) "
+                                    f"is outside [{lo:g}, {hi:g}] (FEATURE_BOUNDS)")
 
     @classmethod
     def scaled(cls, slope: float = 0.095, mass_scale: float = 1.0, leg_scale: float = 1.0, *,

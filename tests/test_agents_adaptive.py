@@ -12,6 +12,7 @@ import pytest
 
 import agents
 import exo_gym  # noqa: F401
+from exo_gym.measurement import MeasurementModel
 from tests.toy_env import TOY_ID, ToyEnv
 
 
@@ -23,7 +24,7 @@ class TimedToy(ToyEnv):
         self.times: list[float] = []
         self._next = 10.0
 
-    measurement = "torque"  # a measuring env: agents.run passes the agent's evaluation times only to those
+    measurement = MeasurementModel(kind="torque")  # a timed measurement: agents.run passes the agent's times only to those
 
     def set_evaluation_time(self, seconds: float) -> None:
         self._next = float(seconds)
