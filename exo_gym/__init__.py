@@ -3,9 +3,11 @@
 The data flow is one-way: :mod:`~exo_gym.model` (parameters) -> :mod:`~exo_gym.dynamics`,
 :mod:`~exo_gym.contact` (compiled terms) -> :mod:`~exo_gym.shaping` (law 10) ->
 :mod:`~exo_gym.simulation` (hybrid step, walk) -> :mod:`~exo_gym.gait` (Poincaré fixed point and
-stability) -> :mod:`~exo_gym.strategies`, :mod:`~exo_gym.trial` (one trial, its cost and feasibility)
--> :mod:`~exo_gym.env` (the Gymnasium environment). :class:`~exo_gym.biped.Biped` is the model's
-Python API.
+stability) -> :mod:`~exo_gym.strategies`, :mod:`~exo_gym.tasks` (the walking tasks and their suites),
+:mod:`~exo_gym.trial_config` (a trial's protocol) -> :mod:`~exo_gym.trial` (one trial, its cost and
+feasibility) -> :mod:`~exo_gym.measurement`, :mod:`~exo_gym.experiment` (what an experiment measures of
+it) -> :mod:`~exo_gym.env` (the Gymnasium environment; its pictures in :mod:`~exo_gym.rendering`, its
+hooks the :mod:`~exo_gym.protocols`). :class:`~exo_gym.biped.Biped` is the model's Python API.
 
 Importing the package registers the environments: ``exo_gym/EnergyShaping-v0`` (strategy as a kwarg,
 default 6) and ``exo_gym/EnergyShaping-S2-v0`` .. ``-S8-v0`` (one per strategy of Table II). In a
@@ -22,7 +24,9 @@ from .model import JOINTS, PHASES, BipedParams, HumanGains
 from .shaping import ShapingParams
 from .simulation import SimOptions, StepResult, WalkResult, simulate_step, walk
 from .strategies import STRATEGIES, Strategy, get_strategy
+from .tasks import Task
 from .trial import TrialResult, evaluate
+from .trial_config import TrialConfig
 
 __all__ = [
     "ENV_IDS",
@@ -37,6 +41,8 @@ __all__ = [
     "SimOptions",
     "StepResult",
     "Strategy",
+    "Task",
+    "TrialConfig",
     "TrialResult",
     "WalkResult",
     "__version__",

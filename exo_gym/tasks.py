@@ -7,10 +7,18 @@ tasks are read from ``exo_gym/data/tasks.json`` (written by ``exo-gym tasks buil
 synthesises each task's controller); a task's gait is found from its shipped state in one or two
 Newton iterations and cached like every nominal gait.
 
-Suites are named lists of tasks, each with a fixed, seeded train / held-out split: ``"paper"``,
-``"slopes"``, ``"speeds"``, ``"subjects"``, ``"impaired"`` (the shipped tasks of each kind) and
-``"all"``; :func:`register_suite` adds a user's own. ``exo-gym tasks`` prints the table of
-every suite; ``--spread`` evaluates one fixed shaping point on every subject.
+:meth:`Task.scaled` makes a scaled copy of MODEL.md's biped on a slope (its gait found from the
+reference cycle); it is a task like the others.
+
+Suites are named lists of tasks, each with a fixed train / held-out split; this module is their one
+registry. Built in: ``"paper"``, ``"slopes"``, ``"speeds"``, ``"subjects"``, ``"impaired"`` (the shipped
+tasks of each kind, a seeded split) and ``"all"``, and the transfer track's small suites
+``"slopes-quick"`` (shipped tasks), ``"today"`` and ``"today-slopes"`` (named scaled copies such as
+``"slope0.080"``, made on first use). :func:`register_suite` adds a user's own (it cannot replace a
+built-in one); :func:`get_task` finds any task of any suite by name, so an env or a benchmark names
+tasks. A suite registered at run time is known in the process that registered it (and in any process
+that imports the module registering it). ``exo-gym tasks`` prints the table of every kind's suite;
+``--spread`` evaluates one fixed shaping point on every subject.
 """
 
 from __future__ import annotations

@@ -3,7 +3,8 @@
 :func:`evaluate` runs a strategy's parameter vector through the shaping law (10): it checks that
 the closed-loop inertia ``M~`` is positive definite at the start (and the simulator checks it at
 every accepted step), walks from the nominal gait or a given state, scores the cost (11)
-(:mod:`exo_gym.cost`) of the converged step and checks stability with the Poincaré map. With
+(:mod:`exo_gym.cost`) of the converged step and checks stability with the Poincaré map, as its
+protocol says (``config``, a :class:`~exo_gym.trial_config.TrialConfig`; default the paper's). With
 ``method="newton"`` (the default) the walk stops once the step-to-step map is in its linear regime
 and Newton's method finds the limit cycle, whose step is scored; stability comes from an Arnoldi
 basis of the Jacobian there (:func:`exo_gym.gait.krylov_jacobian`). ``method="fixed"`` walks
