@@ -183,3 +183,16 @@ def test_no_measurement_makes_a_reward_positive(monkeypatch, measurement):
         env.reset(seed=seed, options={"evaluation_time": measurement.min_duration + 4.0} if timed else None)
         rewards.append(env.step(env.action_space.sample())[1])
     assert max(rewards) <= 0.0 and len(set(rewards)) > 1
+
+
+@pytest.mark.parametrize(
+    ("changes", "name"),
+    [({"evaluation_times": (1e300,)}, "evaluation_times"), ({"evaluation_times": (60.0, 1e9)}, "evaluation_times"),
+     ({"measurement": "torque", "evaluation_times": (5.0,)}, "evaluation_times"),
+     ({"measurement_options": {"breath_noise": 1e300}}, "breath_noise"),
+     ({"measurement_options": {"tau": 1e-300}}, "tau"), ({"measurement_options": {"colour": 1}}, "colour")],
+)
+def test_a_hil_benchmark_checks_its_measurement_when_it_is_configured(changes, name):
+    from agents.benchmark.hil import HIL_PRESETS
+
+    _refused(lambda: HIL_PRESETS["quick"].replace(**changes), name)

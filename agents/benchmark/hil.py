@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from exo_gym.measurement import measurement_model
 from exo_gym.stats import mean_sd
 
 from .config import COMMON_FLAGS, BenchConfig, CellSpec, arg_type, given_flags, parse_list
@@ -66,6 +67,9 @@ class HilConfig(BenchConfig):
             raise ValueError(f"measurement must be 'metabolic' or 'torque', got {self.measurement!r}")
         if not self.evaluation_times or any(not (math.isfinite(t) and t > 0) for t in self.evaluation_times):
             raise ValueError(f"evaluation_times must be positive seconds, got {self.evaluation_times!r}")
+        model = measurement_model(self.measurement, self.measurement_options)  # every option checked, once
+        for t in self.evaluation_times:  # against the model's bounds (each env checks its task's stride too)
+            model.check_duration("evaluation_times", t)
         if not (math.isfinite(self.minutes) and self.minutes > 0):
             raise ValueError(f"minutes must be a positive number, got {self.minutes!r}")
         if isinstance(self.reference_budget, bool) or not isinstance(self.reference_budget, int) or self.reference_budget < 0:
