@@ -35,6 +35,10 @@ __all__ = ["DEFAULT_EVALUATION_TIME", "Experiment"]
 
 #: Default evaluation time per measurement [s].
 DEFAULT_EVALUATION_TIME = {"metabolic": 120.0, "torque": 20.0}
+#: The bounds of a restored participant (:meth:`Experiment.restore`): the cost level over the passive
+#: gait's, and the time walked in the device [s] (about 30 years).
+MAX_LEVEL = 100.0
+MAX_EXPOSURE = 1e9
 
 
 class Experiment:
@@ -92,15 +96,19 @@ class Experiment:
         self._next_time = None
 
     def restore(self, info: Mapping[str, Any]) -> None:
-        """Set the participant's state to the one after a stored trial (``info`` of that trial)."""
+        """Set the participant's state to the one after a stored trial (``info`` of that trial): its
+        ``participant_level`` in [0, :data:`MAX_LEVEL`] and ``participant_exposure`` in [0, :data:`MAX_EXPOSURE`] s.
+
+        :raises ArgumentError: a missing key or a value out of bounds; :class:`ArgumentTypeError`: not a dict
+        """
         if not isinstance(info, Mapping):
             raise ArgumentTypeError(f"info must be a trial's info dict, got {type(info).__name__} {show(info)}")
         try:
             level, exposure = info["participant_level"], info["participant_exposure"]
         except KeyError as exc:
             raise ArgumentError(f"info has no {exc} (not a trial's info of this env)") from None
-        self.state = MeasurementState(real("participant_level", level, low=0.0),
-                                      real("participant_exposure", exposure, low=0.0))
+        self.state = MeasurementState(real("participant_level", level, low=0.0, high=MAX_LEVEL),
+                                      real("participant_exposure", exposure, low=0.0, high=MAX_EXPOSURE))
         self._next_time = None
 
     def observe(self, r: TrialResult, stride_time: float, rng: np.random.Generator) -> tuple[float, dict[str, Any]]:

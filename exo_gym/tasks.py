@@ -511,7 +511,7 @@ def suite(name: str, split: str | None = None) -> list[Task]:
         close = difflib.get_close_matches(name, list(suites), n=3)
         hint = f"; did you mean {', '.join(map(repr, close))}?" if close else ""
         raise ArgumentError(f"unknown suite {name!r}{hint}; known: {', '.join(suites)}")
-    if split is not None and split not in SPLITS:
+    if split is not None and (not isinstance(split, str) or split not in SPLITS):
         raise ArgumentError(f"split must be None, 'train' or 'held-out', got {show(split)}")
     s = suites[name]
     names = s.names if split is None else [n for n in s.names if (n in s.held_out) == (split == "held-out")]

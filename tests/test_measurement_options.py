@@ -196,3 +196,17 @@ def test_a_hil_benchmark_checks_its_measurement_when_it_is_configured(changes, n
     from agents.benchmark.hil import HIL_PRESETS
 
     _refused(lambda: HIL_PRESETS["quick"].replace(**changes), name)
+
+
+@pytest.mark.parametrize(
+    ("info", "name"),
+    [("level", "info"), (None, "info"), ({}, "participant_level"), ({"participant_level": 1.0}, "participant_exposure"),
+     ({"participant_level": -0.1, "participant_exposure": 0.0}, "participant_level"),
+     ({"participant_level": 1e300, "participant_exposure": 0.0}, "participant_level"),
+     ({"participant_level": math.nan, "participant_exposure": 0.0}, "participant_level"),
+     ({"participant_level": 1.0, "participant_exposure": -1.0}, "participant_exposure"),
+     ({"participant_level": 1.0, "participant_exposure": "1"}, "participant_exposure")],
+)
+def test_restore_experiment_checks_the_stored_participant(info, name):
+    env = gym.make(S2, measurement="metabolic", trial=FAST)
+    _refused(lambda: env.unwrapped.restore_experiment(info), name)

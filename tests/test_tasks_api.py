@@ -167,3 +167,8 @@ def test_one_registry_holds_the_transfer_suites():
     assert all(get_task(t.name) is t and t.kind == "scaled" for t in today)
     assert [t.name for t in suite("today", "held-out")] == ["slope0.090", "slope0.100", "slope0.095-leg1.15"]
     assert not hasattr(__import__("agents.benchmark.transfer_tasks", fromlist=["x"]), "register_suite")
+
+
+@pytest.mark.parametrize("split", ["test", "", "Train", 1, True, ["train"], np.array(["train", "held-out"])])
+def test_a_bad_split_is_refused(split):
+    _refused(lambda: suite("all", split), "split")
