@@ -177,6 +177,7 @@ class EnergyShapingEnv(gym.Env):
             trial = TrialConfig.from_mapping("trial", trial)
         self.trial = trial
         self.warm_start = boolean("warm_start", warm_start)
+        model = measurement_model(measurement, measurement_options)
         scaling = {k: v for k, v in (("slope", slope), ("mass_scale", mass_scale), ("leg_scale", leg_scale)) if v is not None}
         if task_distribution is not None:
             given = [*(["task"] if task is not None else []), *scaling]
@@ -203,8 +204,7 @@ class EnergyShapingEnv(gym.Env):
         self._start: NDArray[np.float64] | None = None
         self._last: TrialResult | None = None
         self._needs_reset = True
-        self.experiment = Experiment(measurement_model(measurement, measurement_options), evaluation_time,
-                                     self._max_stride())
+        self.experiment = Experiment(model, evaluation_time, self._max_stride())
 
     def _max_stride(self) -> float:
         """The longest stride [s] of the tasks this env may run (the evaluation times are checked against it)."""
