@@ -22,7 +22,7 @@ from .trial import TrialResult, evaluate
 from .trial_config import TrialConfig
 from .validation import boolean, integer, one_of, real_array, real_pair, show
 
-__all__ = ["EnergyShapingEnv"]
+__all__ = ["RESET_OPTIONS", "EnergyShapingEnv"]
 
 #: Keys ``reset(options=...)`` accepts.
 RESET_OPTIONS = ("evaluation_time",)

@@ -31,7 +31,7 @@ from .measurement import LogNormalCost, MeasurementModel, MeasurementState, meas
 from .trial import TrialResult
 from .validation import real, show
 
-__all__ = ["DEFAULT_EVALUATION_TIME", "Experiment"]
+__all__ = ["DEFAULT_EVALUATION_TIME", "MAX_EXPOSURE", "MAX_LEVEL", "Experiment"]
 
 #: Default evaluation time per measurement [s].
 DEFAULT_EVALUATION_TIME = {"metabolic": 120.0, "torque": 20.0}

@@ -60,6 +60,7 @@ from .errors import ArgumentError, ArgumentTypeError
 from .validation import one_of, real, show
 
 __all__ = [
+    "BOUNDS",
     "ESTIMATORS",
     "KINDS",
     "MAX_EVALUATION_TIME",
