@@ -132,9 +132,7 @@ class Agent(ABC):
         self.observation_space = observation_space
         self.observation = None if observation is None else np.asarray(observation)
         self.warm_start_commit = False
-        #: The evaluation time [s] this agent wants for its next trial (adaptive sampling), or None for the
-        #: env's; the runner passes it to an :class:`exo_gym.protocols.ExperimentEnv` with a timed measurement.
-        self.next_evaluation_time: float | None = None
+        self.next_evaluation_time = None
         self._pending = []
         self.n_told = 0
         with limit_threads(self.threads):
