@@ -286,7 +286,7 @@ class Task:
         :class:`BipedParams` fields but the slope), ``gains`` (``kp``, ``kd``, ``setpoint``, (3, 5) or
         (5,)), ``state`` (16), ``speed``, ``period``, ``step_length``, ``max_abs_eig``, ``meta``.
 
-        :raises ValueError: naming the task and the field that is missing or invalid
+        :raises ArgumentError: naming the task and the field that is missing or invalid
         """
         name = record.get("name", "?") if isinstance(record, Mapping) else "?"
         try:
@@ -320,17 +320,17 @@ class Task:
     ) -> Task:
         """A user's task: finds the passive nominal gait of ``params`` / ``gains`` from ``guess``.
 
-        :raises ValueError: when there is no stable walking gait for this biped near the guess
+        :raises ArgumentError: when there is no stable walking gait for this biped near the guess
         """
         if not isinstance(params, BipedParams):
-            raise TypeError(f"params must be a BipedParams, got {type(params).__name__}")
+            raise ArgumentTypeError(f"params must be a BipedParams, got {type(params).__name__}")
         gains = HumanGains() if gains is None else gains
         try:
             gait = nominal_gait(params, gains, guess=guess)
         except GaitNotFoundError as exc:
-            raise ValueError(f"task {name!r}: no passive walking gait for this biped: {exc}") from None
+            raise ArgumentError(f"task {name!r}: no passive walking gait for this biped: {exc}") from None
         if not gait.stable:
-            raise ValueError(f"task {name!r}: its passive gait is unstable (max |eig| {gait.max_abs_eigenvalue:.3f})")
+            raise ArgumentError(f"task {name!r}: its passive gait is unstable (max |eig| {gait.max_abs_eigenvalue:.3f})")
         meta = {"mass": params.total_mass, **(meta or {})}
         return cls(name, kind, subject, params, gains, gait.state, gait.speed, gait.period, gait.step_length,
                    gait.max_abs_eigenvalue, meta)
