@@ -4,8 +4,11 @@ The data flow is one-way: :mod:`~exo_gym.kernels` (the compiled core, importing 
 package) -> :mod:`~exo_gym.model` (parameters), :mod:`~exo_gym.dynamics`, :mod:`~exo_gym.contact`
 (the compiled terms' public face), :mod:`~exo_gym.shaping` (law 10) -> :mod:`~exo_gym.simulation`
 (hybrid step, walk) -> :mod:`~exo_gym.limit_cycle` (the Poincaré map's fixed point and Jacobian) ->
-:mod:`~exo_gym.gait` (the nominal gait) -> :mod:`~exo_gym.strategies`, :mod:`~exo_gym.trial` (one
-trial, its cost and feasibility) -> :mod:`~exo_gym.env` (the Gymnasium environment).
+:mod:`~exo_gym.gait` (the nominal gait) -> :mod:`~exo_gym.strategies`, :mod:`~exo_gym.tasks` (the
+walking tasks and their suites), :mod:`~exo_gym.trial_config` (a trial's protocol) ->
+:mod:`~exo_gym.trial` (one trial, its cost and feasibility) -> :mod:`~exo_gym.measurement`,
+:mod:`~exo_gym.experiment` (what an experiment measures of it) -> :mod:`~exo_gym.env` (the Gymnasium
+environment; its pictures in :mod:`~exo_gym.rendering`, its hooks the :mod:`~exo_gym.protocols`).
 :class:`~exo_gym.biped.Biped` is the model's Python API; :mod:`~exo_gym.caching` holds every cache.
 
 Importing the package registers the environments: ``exo_gym/EnergyShaping-v0`` (strategy as a kwarg,
@@ -27,7 +30,9 @@ from .model import JOINTS, PHASES, BipedParams, HumanGains
 from .shaping import ShapingParams
 from .simulation import SimOptions, StepResult, WalkResult, simulate_step, walk
 from .strategies import STRATEGIES, Strategy, get_strategy
+from .tasks import Task
 from .trial import TrialResult, evaluate
+from .trial_config import TrialConfig
 
 __all__ = [
     "ENV_IDS",
@@ -42,6 +47,8 @@ __all__ = [
     "SimOptions",
     "StepResult",
     "Strategy",
+    "Task",
+    "TrialConfig",
     "TrialResult",
     "WalkResult",
     "__version__",

@@ -12,6 +12,7 @@ import pytest
 
 import agents
 import exo_gym  # noqa: F401
+from exo_gym.measurement import MeasurementModel
 from tests.toy_env import TOY_ID, ToyEnv
 
 
@@ -23,7 +24,7 @@ class TimedToy(ToyEnv):
         self.times: list[float] = []
         self._next = 10.0
 
-    measurement = "torque"  # a measuring env: agents.run passes the agent's evaluation times only to those
+    measurement = MeasurementModel(kind="torque")  # a timed measurement: agents.run passes the agent's times only to those
 
     def set_evaluation_time(self, seconds: float) -> None:
         self._next = float(seconds)
@@ -71,8 +72,8 @@ def test_without_a_time_hook_the_agent_still_runs():
 
 @pytest.mark.slow
 def test_on_the_real_env_the_times_reach_the_measurement():
-    env = gym.make("exo_gym/EnergyShaping-S3-v0", measurement="metabolic", evaluation_time=60.0, n_steps=4,
-                   stability=False)
+    env = gym.make("exo_gym/EnergyShaping-S3-v0", measurement="metabolic", evaluation_time=60.0,
+                   trial={"n_steps": 4, "stability": False})
     res = agents.run(agents.make("adaptive-cmaes", popsize=4, base_time=30.0, extend_time=90.0), env, budget=10,
                      seed=0, on_error="raise")
     times = [e.info["experiment_time"] for e in res.history]

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exo_gym import BipedParams, clear_memos, evaluate, nominal_gait
+from exo_gym import BipedParams, TrialConfig, clear_memos, evaluate, nominal_gait
 
 PINS = json.loads((Path(__file__).with_name("pinned_core.json")).read_text())
 
@@ -45,7 +45,7 @@ def _floats(values: list[str]) -> np.ndarray:
 def test_trial_results_are_pinned(name: str, method: str) -> None:
     strategy, x = TRIALS[name]
     pin = PINS["trials"][f"{name}-{method}"]
-    r = evaluate(strategy, x, method=method)
+    r = evaluate(strategy, x, config=TrialConfig(method=method))
     assert (r.outcome, r.steps_completed, r.steps_walked, r.converged) == (
         pin["outcome"], pin["steps_completed"], pin["steps_walked"], pin["converged"])
     assert r.score == float(pin["score"])
