@@ -53,7 +53,6 @@ import stat
 import tempfile
 import warnings
 from collections.abc import Callable, Hashable, Iterator, Mapping
-from importlib.metadata import version
 from pathlib import Path
 from typing import Generic, TypeVar
 
@@ -156,9 +155,15 @@ def numba_cache_dir() -> Path | None:
     return None if base is None else base / "numba"
 
 
+def _numba_version() -> str:
+    import numba
+
+    return numba.__version__
+
+
 def kernel_fingerprint(package: Path = KERNELS) -> str:
     """12 hex digits of the SHA-256 of numba's version and every ``*.py`` under ``package`` (path order)."""
-    digest = hashlib.sha256(f"numba {version('numba')}".encode() + b"\0")
+    digest = hashlib.sha256(f"numba {_numba_version()}".encode() + b"\0")
     for f in sorted(package.rglob("*.py")):
         digest.update(f.relative_to(package).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
     return digest.hexdigest()[:12]
@@ -209,7 +214,7 @@ def _read_manifest(folder: Path) -> dict[str, list] | None:
     try:
         data = json.loads(path.read_bytes())
         files = data["files"]
-        ok = data["numba"] == version("numba") and all(
+        ok = data["numba"] == _numba_version() and all(
             isinstance(k, str) and not k.startswith("/") and ".." not in k.split("/")
             and isinstance(v, list) and len(v) == 3 for k, v in files.items()
         )
@@ -325,7 +330,7 @@ class KernelCache:
                     continue
                 changed = True
             if changed or not (folder / MANIFEST).exists():
-                blob = json.dumps({"numba": version("numba"), "files": files}, indent=0, sort_keys=True).encode()
+                blob = json.dumps({"numba": _numba_version(), "files": files}, indent=0, sort_keys=True).encode()
                 _atomic_write(folder / MANIFEST, lambda f: f.write(blob))
 
     def close(self) -> None:

@@ -126,5 +126,5 @@ def test_kernel_fingerprint_follows_numbas_version(tmp_path, monkeypatch):
     import exo_gym.caching as caching
 
     base = kernel_fingerprint()
-    monkeypatch.setattr(caching, "version", lambda name: "0.0.0")
+    monkeypatch.setattr(caching, "_numba_version", lambda: "0.0.0")
     assert kernel_fingerprint() != base
