@@ -401,7 +401,8 @@ def passive_trial(
     gains = HumanGains() if gains is None else gains
     options = SimOptions(u_max=SATURATION) if options is None else options
     method = one_of("method", method, METHODS)
-    key = (params, gains.key(), n_steps, options, method)
+    start = None if guess is None else np.asarray(guess, dtype=np.float64).tobytes()
+    key = (params, gains.key(), n_steps, options, method, start)  # the search's start changes the gait's last digits
 
     def walk_passive() -> tuple[NDArray[np.float64], float, MetabolicCost]:
         fast = dataclasses.replace(options, record=False)

@@ -59,3 +59,19 @@ def test_the_passive_trial_returns_a_copy_of_what_it_holds():
     total, per_joint, _ = passive_trial(n_steps=4)
     per_joint[:] = 0.0
     assert passive_trial(n_steps=4)[1].sum() == pytest.approx(total, rel=1e-12)
+
+
+def test_a_passive_trial_searched_from_another_start_is_its_own_entry():
+    """The search's start changes the gait's last digits, so it is part of the key: a trial after one
+    with a guess scores what a fresh process would (the order of calls does not matter)."""
+    from exo_gym.gait import REFERENCE_POST_IMPACT
+
+    exo_gym.clear_memos()
+    fresh = passive_trial(n_steps=4)
+    exo_gym.clear_memos()
+    guess = REFERENCE_POST_IMPACT.copy()
+    guess[2] += 1e-7  # a joint angle (the heel's position and velocity stay at the origin)
+    passive_trial(n_steps=4, guess=guess)
+    after = passive_trial(n_steps=4)
+    assert len(caching.memos()["passive trial"]) == 2
+    assert after[0] == fresh[0] and np.array_equal(after[1], fresh[1])
