@@ -3,10 +3,11 @@
 :func:`evaluate` runs a strategy's parameter vector through the shaping law (10): it checks that
 the closed-loop inertia ``M~`` is positive definite at the start (and the simulator checks it at
 every accepted step), walks from the nominal gait or a given state, scores the cost (11)
-(:mod:`exo_gym.cost`) of the converged step and checks stability with the Poincaré map. With
+(:mod:`exo_gym.cost`) of the converged step and checks stability with the Poincaré map, as its
+protocol says (``config``, a :class:`~exo_gym.trial_config.TrialConfig`; default the paper's). With
 ``method="newton"`` (the default) the walk stops once the step-to-step map is in its linear regime
 and Newton's method finds the limit cycle, whose step is scored; stability comes from an Arnoldi
-basis of the Jacobian there (:func:`exo_gym.gait.krylov_jacobian`). ``method="fixed"`` walks
+basis of the Jacobian there (:func:`exo_gym.limit_cycle.krylov_jacobian`). ``method="fixed"`` walks
 ``n_steps`` steps (10, as in the paper), scores the last and takes a one-sided finite-difference
 Jacobian (12 extra steps). Either way a trial that would fall within ``n_steps`` falls. It never
 raises for a bad outcome: a fall, an unstable gait, an indefinite ``M~`` or a saturated actuator
@@ -37,19 +38,23 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .caching import Memo
 from .cost import step_cost
 from .dynamics import mass_matrix
-from .gait import krylov_jacobian, nominal_gait, poincare_jacobian, step_length
+from .errors import ArgumentError, ArgumentTypeError
+from .gait import nominal_gait, step_length
 from .kernels.outcomes import NOT_PD
-from .memo import Memo
+from .limit_cycle import broyden_update, fixed_point, krylov_jacobian, poincare_jacobian
 from .metabolic import MetabolicCost, metabolic_cost
 from .model import BipedParams, HumanGains
 from .shaping import ShapingParams
 from .simulation import Exo, SimOptions, StepResult, reduced_to_state, simulate_step, state_to_reduced
 from .strategies import Strategy, get_strategy
-from .validation import boolean, integer, one_of, real, real_array
+from .tasks import Task
+from .trial_config import METHODS, SATURATION, TrialConfig
+from .validation import one_of, real_array, show
 
-__all__ = ["MAX_STEPS", "METHODS", "SATURATION", "SCORING", "ScoringPolicy", "TrialResult", "evaluate", "passive_trial"]
+__all__ = ["DEFAULT_CONFIG", "SCORING", "ScoringPolicy", "TrialResult", "evaluate", "passive_trial"]
 
 @dataclass(frozen=True)
 class ScoringPolicy:
@@ -92,14 +97,6 @@ class ScoringPolicy:
 #: The scoring policy of every trial.
 SCORING = ScoringPolicy()
 
-#: The paper's exoskeleton torque bound per joint [N m].
-SATURATION = 50.0
-#: The most steps one trial may walk (``n_steps``): ten times the paper's 10 (a trial's time grows with its steps).
-MAX_STEPS = 100
-#: How a trial finds the step it scores (``evaluate(method=...)``): ``"newton"`` (default) walks until
-#: the step-to-step map is in its linear regime, then corrects to the limit cycle by Newton's method;
-#: ``"fixed"`` walks exactly ``n_steps`` steps and scores the last (the method before issue 16).
-METHODS = ("newton", "fixed")
 #: ``"newton"``: the transient ends when ``max_i |P(x)_i - x_i| / max(1, |x_i|)`` (free coordinates) is below this.
 SETTLE_TOL = 0.05
 #: ``"newton"``: the scored step is the limit cycle's when its start returns to within this (same norm).
@@ -125,7 +122,7 @@ class TrialResult:
     :param period: last step's duration [s]; ``speed`` [m/s]; ``step_length`` [m]
     :param eigenvalues: of the Poincaré Jacobian (12,), complex, by decreasing modulus (NaN if not run).
         ``"fixed"``: all 12, one-sided differences at the start of the scored step. ``"newton"``: the
-        Ritz values of an Arnoldi basis (:func:`~exo_gym.gait.krylov_jacobian`) at the start of the
+        Ritz values of an Arnoldi basis (:func:`~exo_gym.limit_cycle.krylov_jacobian`) at the start of the
         scored step, the limit cycle (or step ``n_steps``'s start when the trial was walked as
         "fixed"); entries the basis does not resolve are NaN
     :param max_abs_eigenvalue: max |eigenvalue| over the resolved ones (NaN if not run)
@@ -301,13 +298,6 @@ def _full_check(step: _Stepper, w: _Walk, x: NDArray[np.float64], last: StepResu
             w.perturbed_fell = True
 
 
-def _broyden(J: NDArray[np.float64], s: NDArray[np.float64], y: NDArray[np.float64], w: NDArray[np.float64]
-             ) -> NDArray[np.float64]:
-    """Broyden's update of J (12, 12) so that J s = y, least change in the scaled coordinates r / w."""
-    ws = s / w**2
-    return J + np.outer(y - J @ s, ws) / float(s @ ws)
-
-
 def _walk(x0: NDArray[np.float64], params: BipedParams, gains: HumanGains, exo: Exo, fast: SimOptions,
           recorded: SimOptions, n_steps: int, stability: bool, method: str, jacobian0: NDArray[np.float64]
           ) -> _Walk:
@@ -318,7 +308,7 @@ def _walk(x0: NDArray[np.float64], params: BipedParams, gains: HumanGains, exo: 
     then Newton (Broyden) steps ``x <- x + (I - J)^-1 (P(x) - x)``, each a recorded step, from
     ``J = jacobian0`` (the passive gait's, (12, 12)) updated with the transient's secants, until the
     residual is below :data:`FIXED_POINT_TOL`: that step is the limit cycle's and is scored, and the
-    eigenvalues are an Arnoldi basis's at its start (:func:`~exo_gym.gait.krylov_jacobian`). An
+    eigenvalues are an Arnoldi basis's at its start (:func:`~exo_gym.limit_cycle.krylov_jacobian`). An
     unstable limit cycle, or a Newton step that falls or does not converge, hands over to "fixed"
     walking of the remaining steps, so a trial that would fall within ``n_steps`` still falls."""
     step = _Stepper(params, gains, exo, fast, recorded)
@@ -364,36 +354,34 @@ def _walk(x0: NDArray[np.float64], params: BipedParams, gains: HumanGains, exo: 
                 w.perturbed_fell = w.eigenvalues is None
         return done()
 
-    # the transient has settled at x (step i, image P(x)): Newton to the limit cycle
+    # the transient has settled at x (step i, image P(x)): Newton (Broyden) to the limit cycle, each
+    # correction a recorded step, from the passive gait's Jacobian updated with the last secants
     scale = np.maximum(1.0, np.abs(r))
     J = jacobian0
     for k in range(max(0, len(history) - 4), len(history) - 2):  # the last secants, nearest the cycle
-        J = _broyden(J, history[k + 1] - history[k], history[k + 2] - history[k + 1], scale)
-    rk, F = r, image - r
-    for _ in range(MAX_NEWTON):
-        try:
-            d = np.linalg.solve(np.eye(12) - J, F)
-        except np.linalg.LinAlgError:
-            break
-        if not np.all(np.isfinite(d)):
-            break
-        sc = step(reduced_to_state(rk + d), record=True)
-        if not sc.ok:
-            break
-        F_new = state_to_reduced(sc.state_post) - rk - d
-        J = _broyden(J, d, F_new - F + d, scale)
-        before, rk, F = _residual(rk, rk + F), rk + d, F_new
-        now = _residual(rk, rk + F)
-        if now > 2.0 * before:
-            break  # diverging: no limit cycle near (the walk may still converge elsewhere, or fall)
-        if now < FIXED_POINT_TOL:
-            eig = krylov(reduced_to_state(rk), rk + F) if stability else None
-            if eig is not None and np.nanmax(np.abs(eig)) >= 1.0:
-                break  # an unstable limit cycle: the walk itself decides (it may fall)
-            w.last, w.residual, w.converged = sc, now, True
-            w.eigenvalues, w.perturbed_fell = eig, stability and eig is None
-            return done()
-    return hand_over()
+        J = broyden_update(J, history[k + 1] - history[k], history[k + 2] - history[k + 1], scale)
+
+    def corrected(r: NDArray[np.float64]) -> tuple[NDArray[np.float64] | None, StepResult]:
+        sc = step(reduced_to_state(r), record=True)
+        return (state_to_reduced(sc.state_post) if sc.ok else None), sc
+
+    found: list[NDArray[np.complex128] | None] = []
+
+    def stable(r: NDArray[np.float64], F: NDArray[np.float64]) -> bool:
+        """The limit cycle is scored unless it is unstable (then the walk itself decides: it may fall)."""
+        eig = krylov(reduced_to_state(r), r + F) if stability else None
+        found.append(eig)
+        return eig is None or np.nanmax(np.abs(eig)) < 1.0
+
+    # a correction that doubles the residual diverges: no limit cycle near (the walk may still
+    # converge elsewhere, or fall)
+    sol = fixed_point(r, image - r, corrected, update="broyden", jacobian=J, weights=scale, tol=FIXED_POINT_TOL,
+                      max_iter=MAX_NEWTON, residual=lambda r, F: _residual(r, r + F), max_growth=2.0, accept=stable)
+    if not sol.converged:
+        return hand_over()
+    w.last, w.residual, w.converged = sol.payload, sol.residual, True
+    w.eigenvalues, w.perturbed_fell = found[-1], stability and found[-1] is None
+    return done()
 
 
 _PASSIVE: Memo[tuple[NDArray[np.float64], float, MetabolicCost]] = Memo("passive trial")
@@ -413,7 +401,8 @@ def passive_trial(
     gains = HumanGains() if gains is None else gains
     options = SimOptions(u_max=SATURATION) if options is None else options
     method = one_of("method", method, METHODS)
-    key = (params, gains.key(), n_steps, options, method)
+    start = None if guess is None else np.asarray(guess, dtype=np.float64).tobytes()
+    key = (params, gains.key(), n_steps, options, method, start)  # the search's start changes the gait's last digits
 
     def walk_passive() -> tuple[NDArray[np.float64], float, MetabolicCost]:
         fast = dataclasses.replace(options, record=False)
@@ -429,56 +418,55 @@ def passive_trial(
     return total, per_joint.copy(), metabolic
 
 
+#: The paper's trial protocol (the default of :func:`evaluate`).
+DEFAULT_CONFIG = TrialConfig()
+
+
 def evaluate(
     strategy: Strategy | str | int,
     x: ArrayLike | None = None,
     *,
+    task: Task | None = None,
     params: BipedParams | None = None,
     gains: HumanGains | None = None,
     start: ArrayLike | None = None,
-    n_steps: int = 10,
-    u_max: float = SATURATION,
-    max_saturation_share: float = 0.0,
-    stability: bool = True,
-    options: SimOptions | None = None,
     guess: ArrayLike | None = None,
-    method: str = "newton",
+    config: TrialConfig = DEFAULT_CONFIG,
 ) -> TrialResult:
     """Run one trial of ``strategy`` at parameters ``x`` (physical units, :attr:`Strategy.names`).
 
     :param strategy: a :class:`Strategy`, or a registered name / Table II number
     :param x: the free parameters (default: the strategy's default, no shaping)
-    :param params, gains: the task (default :class:`BipedParams`, :class:`HumanGains`)
+    :param task: the task (:class:`exo_gym.tasks.Task`: its bodies, gains and gait search start); or
+        give ``params``, ``gains`` (default :class:`BipedParams`, :class:`HumanGains`) and ``guess``
     :param start: post-impact state (16,) to walk from (default: the task's nominal gait)
-    :param n_steps: steps a trial stands for: ``"fixed"`` walks them all and scores the last;
-        ``"newton"`` walks at most these before it corrects to the limit cycle (a fall or an instability
-        within them is found either way)
-    :param u_max: actuator saturation per joint [N m] (the paper: 50)
-    :param max_saturation_share: allowed share of the scored step spent saturated (the paper's
-        |u| < sat: 0); more is infeasible
-    :param stability: run the Poincaré stability check (``"fixed"``: 12 extra steps; ``"newton"``: the
-        Arnoldi basis its Newton correction needs anyway, plus one or two steps at the limit cycle)
-    :param method: ``"newton"`` or ``"fixed"`` (:data:`METHODS`)
-    :param options: integrator options (``u_max`` and ``record`` are set here)
-    :param guess: where the search for the task's nominal gait starts (16,) (a shipped task's state;
-        default the reference cycle's post-impact state)
-    :raises ValueError: for invalid values (shape, NaN, out of bounds, unknown strategy), TypeError for
-        arguments of the wrong kind (a string or bool for a number, ...); never for a bad outcome
+    :param guess: where the search for the nominal gait of ``params`` / ``gains`` starts (16,)
+        (default the reference cycle's post-impact state)
+    :param config: the trial's protocol (:class:`~exo_gym.trial_config.TrialConfig`: method, steps,
+        saturation, stability check, integrator options), checked when it was made
+    :raises ArgumentError: for invalid values (shape, NaN, out of bounds, unknown strategy, ``task``
+        with ``params``, ``gains`` or ``guess``); :class:`ArgumentTypeError` for arguments of the wrong
+        kind (a string or bool for a number, ...); never for a bad outcome
     """
     t_start = time.perf_counter()
     strategy = get_strategy(strategy)
     x = strategy.default if x is None else strategy.check(x)
     shaping = strategy.to_shaping(x)
+    if not isinstance(config, TrialConfig):
+        raise ArgumentTypeError(f"config must be an exo_gym.trial_config.TrialConfig, got {type(config).__name__} {show(config)}")
+    if task is not None:
+        if not isinstance(task, Task):
+            raise ArgumentTypeError(f"task must be an exo_gym.tasks.Task, got {type(task).__name__} {show(task)}")
+        given = [n for n, v in (("params", params), ("gains", gains), ("guess", guess)) if v is not None]
+        if given:
+            raise ArgumentError(f"give either task= or {'/'.join(given)}=, not both (the task has its own)")
+        params, gains, guess = task.params, task.gains, task.guess
     params = BipedParams() if params is None else params
     gains = HumanGains() if gains is None else gains
-    n_steps = integer("n_steps", n_steps, low=1, high=MAX_STEPS)
-    u_max = real("u_max", u_max, low=0.0, low_open=True)
-    max_saturation_share = real("max_saturation_share", max_saturation_share, low=0.0, high=1.0)
-    stability = boolean("stability", stability)
-    method = one_of("method", method, METHODS)
-    base = SimOptions() if options is None else options
-    fast = dataclasses.replace(base, u_max=float(u_max), record=False)
-    recorded = dataclasses.replace(base, u_max=float(u_max), record=True)
+    n_steps, u_max, method = config.n_steps, config.u_max, config.method
+    max_saturation_share, stability = config.max_saturation_share, config.stability
+    fast = dataclasses.replace(config.options, u_max=u_max, record=False)
+    recorded = dataclasses.replace(config.options, u_max=u_max, record=True)
     passive, passive_joint, passive_metabolic = passive_trial(params, gains, n_steps, fast, guess, method)
     x0 = nominal_gait(params, gains, guess=guess).state if start is None else real_array("start", start, finite=False)
     state_to_reduced(x0)  # validates the start state (shape, finite)
