@@ -57,11 +57,10 @@ def _g(x: float) -> str:
 
 def code_numbers() -> dict[str, str]:
     """Constants read from the package, formatted as the pages print them."""
-    from exo_gym import BipedParams, SimOptions, trial
-    from exo_gym import env as env_module
-    from exo_gym.measurement import MeasurementModel
+    from exo_gym import BipedParams, SimOptions, trial, trial_config
+    from exo_gym.measurement import MAX_NOISE, MeasurementModel
     from exo_gym.strategies import STRATEGIES, get_strategy
-    from exo_gym.tasks import HELD_OUT_FRACTION, SUITES, suite
+    from exo_gym.tasks import HELD_OUT_FRACTION, KINDS, suite
 
     p = BipedParams()
     o = SimOptions()
@@ -74,13 +73,13 @@ def code_numbers() -> dict[str, str]:
         "t_max": _g(o.t_max),
         "knee_max": _g(o.knee_max),
         "rtol": _g(o.rtol),
-        "env_u_max": _g(env_module.SATURATION),
+        "env_u_max": _g(trial_config.SATURATION),
         "settle_tol": _g(trial.SETTLE_TOL),
         "fixed_point_tol": _g(trial.FIXED_POINT_TOL),
         "krylov_tol": _g(trial.KRYLOV_TOL),
         "max_newton": _g(trial.MAX_NEWTON),
-        "max_steps": _g(trial.MAX_STEPS),
-        "max_noise": _g(env_module.MAX_NOISE),
+        "max_steps": _g(trial_config.MAX_STEPS),
+        "max_noise": _g(MAX_NOISE),
         "tau": _g(m.tau),
         "breath_period": _g(m.breath_period),
         "breath_noise": _g(m.breath_noise),
@@ -90,7 +89,7 @@ def code_numbers() -> dict[str, str]:
         "n_strategies": str(len(STRATEGIES)),
         "dim_s6": str(get_strategy(6).dim),
     }
-    for name in SUITES:
+    for name in (*KINDS, "all"):  # the shipped suites
         numbers[f"n_tasks_{name}"] = str(len(suite(name)))
     return numbers
 
@@ -121,7 +120,7 @@ def write_generated(folder: Path) -> None:
 
     from exo_gym import JOINTS, BipedParams, HumanGains
     from exo_gym.strategies import STRATEGIES
-    from exo_gym.tasks import SUITES, suite
+    from exo_gym.tasks import KINDS, suite
 
     folder.mkdir(parents=True, exist_ok=True)
     p = BipedParams()
@@ -146,7 +145,7 @@ def write_generated(folder: Path) -> None:
         names = ", ".join(f"`{n}`" for n in s.names[:6]) + (", …" if len(s.names) > 6 else "")
         strategies.append([str(key), str(s.dim), names or "(none: fixed, hand-tuned)"])
     _write(folder / "strategies.md", _table(["strategy", "parameters", "names"], strategies))
-    suites = [[f"`{name}`", str(len(suite(name))), str(len(suite(name, "held-out")))] for name in SUITES]
+    suites = [[f"`{name}`", str(len(suite(name))), str(len(suite(name, "held-out")))] for name in (*KINDS, "all")]
     _write(folder / "suites.md", _table(["suite", "tasks", "held out"], suites))
     report = measured().get("quick_report")
     _write(folder / "quick_report.txt", report if report else "(not measured yet: run .ci/run)\n")
