@@ -22,6 +22,14 @@ cost, reduction, feasible, reason, metabolic_cost, passive_metabolic_cost, eval_
 ``cell_spans(cell_id, run_id, started, finished)``
     when a cell ran in an invocation (epoch seconds, in its worker), one row per cell and invocation that
     returned; stores written before the table get it empty (their idle share reads as not recorded).
+``retries(run_id, unit, note, at)``
+    one row per unit rerun because its worker was lost (SIGKILL, out of memory), saying how (:mod:`.executor`).
+``transfer_jobs``, ``transfer_evaluations`` (:data:`TRANSFER_TABLES`, meta ``transfer_schema_version``)
+    the transfer track's units and trials (:mod:`.transfer_store`), created by its first bench.
+
+A store is checked whole when it is opened, before anything is written to it: the marker, the version,
+SQLite's integrity check, and every table and column this exo_gym reads (:meth:`Store._check_tables`); a
+damaged one is refused with :class:`StoreError` and left byte-identical.
 
 Every process opens its own :class:`Store`; writes are short ``BEGIN IMMEDIATE`` transactions and a
 writer waits up to ``timeout`` seconds for another one's lock, so concurrent workers lose nothing. A
@@ -44,7 +52,8 @@ from typing import Any
 
 from exo_gym.errors import ExoGymError
 
-__all__ = ["DB_NAME", "SCHEMA", "SCHEMA_VERSION", "Store", "StoreError", "StoreWriteError", "store_file"]
+__all__ = ["DB_NAME", "SCHEMA", "SCHEMA_VERSION", "TRANSFER_SCHEMA_VERSION", "TRANSFER_TABLES", "Store", "StoreError",
+           "StoreWriteError", "store_file"]
 
 SCHEMA = "exo_gym.benchmark"
 SCHEMA_VERSION = 1
@@ -82,7 +91,40 @@ CREATE TABLE IF NOT EXISTS cell_spans (
     cell_id INTEGER NOT NULL REFERENCES cells (cell_id), run_id INTEGER NOT NULL,
     started REAL NOT NULL, finished REAL NOT NULL
 );
+CREATE TABLE IF NOT EXISTS retries (
+    run_id INTEGER NOT NULL, unit TEXT NOT NULL, note TEXT NOT NULL, at REAL NOT NULL
+);
 """
+#: The transfer track's tables (meta ``transfer_schema_version``), created by its first bench.
+TRANSFER_TABLES = """
+CREATE TABLE IF NOT EXISTS transfer_jobs (
+    job_id INTEGER PRIMARY KEY AUTOINCREMENT, key TEXT NOT NULL UNIQUE, phase INTEGER NOT NULL,
+    kind TEXT NOT NULL, method TEXT NOT NULL, strategy TEXT NOT NULL, seed INTEGER NOT NULL, task TEXT,
+    spec TEXT NOT NULL, status TEXT NOT NULL, result TEXT, error TEXT, wall_time REAL, run_id INTEGER
+);
+CREATE TABLE IF NOT EXISTS transfer_evaluations (
+    job_id INTEGER NOT NULL REFERENCES transfer_jobs (job_id), idx INTEGER NOT NULL, task TEXT,
+    action TEXT NOT NULL, reward REAL NOT NULL, feasible INTEGER NOT NULL, reduction REAL, reason TEXT,
+    trials INTEGER NOT NULL, eval_time REAL, info TEXT NOT NULL, PRIMARY KEY (job_id, idx)
+)
+"""
+TRANSFER_SCHEMA_VERSION = 1
+#: Tables a store may lack (written before them): created empty on the next write, read as empty.
+_OPTIONAL = frozenset({"cell_spans", "retries"})
+#: Columns a store may lack (written before them): added on the next write.
+_ADDED_COLUMNS = {"runs": ("pid", "workers")}
+
+
+def _columns(ddl: str) -> dict[str, set[str]]:
+    """``{table: column names}`` of ``CREATE TABLE`` statements."""
+    conn = sqlite3.connect(":memory:")
+    try:
+        conn.executescript(ddl)
+        tables = [r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
+                  if not r[0].startswith("sqlite_")]
+        return {t: {r[1] for r in conn.execute(f"PRAGMA table_info({t})")} for t in tables}
+    finally:
+        conn.close()
 
 EVAL_COLUMNS = (
     "cell_id", "idx", "agent", "agent_version", "strategy", "seed", "batch", "action", "params", "reward",
@@ -250,6 +292,33 @@ class Store:
         bad = self.conn.execute("PRAGMA quick_check").fetchone()[0]
         if bad != "ok":
             raise StoreError(f"{self.path} fails SQLite's integrity check ({bad}); it was left untouched.")
+        self._check_tables(tables, meta)
+
+    def _check_tables(self, tables: set[str], meta: Mapping[str, str]) -> None:
+        """Every table and column this exo_gym reads is there (a store written before an optional table or
+        column is fine); the transfer tables too once the store holds them.
+
+        :raises StoreError: a table or column is missing, or the transfer tables are of another version
+        """
+        expected = dict(_columns(_TABLES))
+        version = meta.get("transfer_schema_version")
+        if version is not None:
+            if version != str(TRANSFER_SCHEMA_VERSION):
+                raise StoreError(f"{self.path} holds transfer tables of version {version}; this exo_gym reads "
+                                 f"version {TRANSFER_SCHEMA_VERSION}; it was left untouched.")
+            expected |= _columns(TRANSFER_TABLES)
+        for table, columns in expected.items():
+            if table not in tables:
+                if table in _OPTIONAL:
+                    continue
+                raise StoreError(f"{self.path} is a damaged benchmark store: its table {table!r} is missing; it was "
+                                 "left untouched (restore it from a copy, or choose another --out folder).")
+            have = {r[1] for r in self.conn.execute(f"PRAGMA table_info({table})")}
+            missing = sorted(columns - have - set(_ADDED_COLUMNS.get(table, ())))
+            if missing:
+                raise StoreError(f"{self.path} is a damaged benchmark store: table {table!r} lacks the column(s) "
+                                 f"{', '.join(missing)}; it was left untouched (restore it from a copy, or choose "
+                                 "another --out folder).")
 
     def _init_schema(self) -> None:
         self.conn.execute("PRAGMA journal_mode = WAL")
@@ -267,6 +336,15 @@ class Store:
             for name in ("pid", "workers"):  # stores written before the column
                 if name not in columns:
                     self.conn.execute(f"ALTER TABLE runs ADD COLUMN {name} INTEGER")
+
+    def ensure_transfer_tables(self) -> None:
+        """Create the transfer track's tables (and their version mark) if the store has none yet."""
+        with self.transaction():
+            for stmt in TRANSFER_TABLES.split(";"):
+                if stmt.strip():
+                    self.conn.execute(stmt)
+            self.conn.execute("INSERT OR IGNORE INTO meta VALUES ('transfer_schema_version', ?)",
+                              (str(TRANSFER_SCHEMA_VERSION),))
 
     def transaction(self) -> _Transaction:
         """``with store.transaction():`` one ``BEGIN IMMEDIATE`` ... ``COMMIT`` (ROLLBACK on error).
@@ -446,6 +524,27 @@ class Store:
                     r[k] = json.loads(r[k])
             r["feasible"] = bool(r["feasible"])
         return rows
+
+    def trial_counts(self, cell_ids: Iterable[int]) -> dict[int, int]:
+        """``{cell_id: stored trials}`` of the cells that hold any."""
+        ids = [int(c) for c in cell_ids]
+        if not ids:
+            return {}
+        marks = ", ".join("?" * len(ids))
+        return dict(self.conn.execute(
+            f"SELECT cell_id, COUNT(*) FROM evaluations WHERE cell_id IN ({marks}) GROUP BY cell_id", ids).fetchall())
+
+    def note_retry(self, run_id: int, unit: str, note: str) -> None:
+        """Record that ``unit`` was rerun in invocation ``run_id`` because its worker was lost (``note``: how)."""
+        with self.transaction():
+            self.conn.execute("INSERT INTO retries VALUES (?, ?, ?, ?)", (int(run_id), unit, note, time.time()))
+
+    def retries(self) -> list[dict[str, Any]]:
+        """Every recorded rerun after a lost worker; empty for a store older than the table."""
+        tables = {r[0] for r in self.conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        if "retries" not in tables:
+            return []
+        return self._dicts("SELECT * FROM retries ORDER BY at")
 
     def progress(self, cell_ids: Iterable[int]) -> tuple[int, float | None]:
         """(number of stored evaluations, best feasible reduction) over the cells."""

@@ -1,0 +1,304 @@
+"""Run a track's units of work: in this process, in local worker processes, or on a Dask cluster.
+
+One interface, three back-ends (:func:`make_executor` picks one):
+
+* :class:`InProcessExecutor` (``workers=1``, and the tests): each unit runs here, in order; nothing is spawned.
+* :class:`LocalExecutor` (``workers>1``): ``concurrent.futures.ProcessPoolExecutor`` (spawn context; each
+  worker loads the compiled simulator once, :mod:`.worker`). Workers write their trials to the SQLite file
+  themselves. **A lost worker** (SIGKILL, the OOM killer) breaks the pool: the executor replaces it (a new
+  pool), and every unit that was running reruns from the store (its committed trials are replayed, the
+  rest simulated); the unit whose worker died is charged one retry, and fails after ``max_retries``.
+* :class:`DaskExecutor` (``scheduler=``): Dask tasks whose workers send each trial through a
+  ``distributed.Queue`` to this process, the store's only writer. A lost Dask worker's task is rerun by
+  the scheduler itself (its ``distributed.scheduler.allowed-failures``, default 3), then fails with
+  ``KilledWorker``; the rows a rerun sends again are already stored and kept once.
+
+The caller (:mod:`.driver`) gives, per unit, ``call(unit, sink) -> (function, args)``, evaluated at each
+(re)submission so a rerun reads the unit's stored trials afresh; ``sink`` is ``("store", path)`` or
+``("queue", name)``. The function runs in a worker (or here) and returns the unit's outcome dict.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import logging
+import multiprocessing
+import os
+import signal
+import time
+import uuid
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, Generic, TypeVar
+
+from exo_gym.errors import ExoGymError
+
+from .worker import init_worker, run_reported
+
+__all__ = ["MAX_RETRIES", "DaskExecutor", "Executor", "InProcessExecutor", "LocalExecutor", "LostWorker",
+           "SchedulerError", "WorkerLostError", "make_executor"]
+
+logger = logging.getLogger(__name__)
+
+U = TypeVar("U")
+Sink = tuple[str, str]
+Call = Callable[[U, Sink], tuple[Callable[..., dict[str, Any]], tuple]]
+#: Reruns of a unit whose local worker was lost before the unit fails.
+MAX_RETRIES = 2
+
+
+class WorkerLostError(ExoGymError, RuntimeError):
+    """A unit's worker died (SIGKILL, out of memory) more often than the executor reruns it."""
+
+
+class SchedulerError(ExoGymError, ConnectionError):
+    """The Dask scheduler cannot be reached (the message names its address)."""
+
+
+@dataclass(frozen=True)
+class LostWorker(Generic[U]):
+    """A unit whose local worker died: ``retry`` of ``max_retries`` (``retry > max_retries``: it fails)."""
+
+    unit: U
+    key: str
+    pid: int
+    exitcode: int | None
+    retry: int
+    max_retries: int
+
+    def describe(self) -> str:
+        how = f"signal {signal.Signals(-self.exitcode).name}" if self.exitcode and self.exitcode < 0 else (
+            f"exit status {self.exitcode}")
+        if self.retry > self.max_retries:
+            return f"{self.key}: its worker (pid {self.pid}) died ({how}) {self.retry} times: the unit failed"
+        return (f"{self.key}: its worker (pid {self.pid}) died ({how}); worker replaced, the unit reruns from "
+                f"its stored trials (retry {self.retry} of {self.max_retries})")
+
+
+class Executor:
+    """Runs units; see the module docstring. ``workers`` is what the runs table records."""
+
+    workers: int = 1
+
+    def run(self, units: Sequence[U], key: Callable[[U], str], call: Call, store_path: str, *,
+            on_done: Callable[[U, dict[str, Any]], None],
+            on_crash: Callable[[U, BaseException], dict[str, Any]],
+            on_item: Callable[[tuple], None] | None = None,
+            on_tick: Callable[[], None] | None = None,
+            on_lost: Callable[[LostWorker], None] | None = None) -> None:
+        """Run every unit (in the given order: the first ones start first); ``on_done(unit, outcome)`` in this
+        process as each ends (``outcome`` from ``on_crash(unit, exc)`` if it raised or was lost).
+
+        :param key: a unit's unique label (its store key)
+        :param call: ``call(unit, sink) -> (fn, args)``; ``fn(*args)`` runs the unit
+        :param store_path: the SQLite file the workers (or this process) write to
+        :param on_item: a queue message of a Dask worker (``("eval", row)``, ...), handled in order
+        :param on_tick: called every half second or so (a progress bar)
+        :param on_lost: a unit's local worker died (logged in any case)
+        :raises KeyboardInterrupt: SIGINT/SIGTERM (via the command line): the running units are stopped
+        """
+        raise NotImplementedError
+
+
+class InProcessExecutor(Executor):
+    """Each unit in this process, one after the other."""
+
+    workers = 1
+
+    def run(self, units, key, call, store_path, *, on_done, on_crash, on_item=None, on_tick=None, on_lost=None):
+        for unit in units:
+            fn, args = call(unit, ("store", store_path))
+            try:
+                outcome = fn(*args)
+            except ExoGymError as exc:
+                if _stops_everything(exc):
+                    raise
+                outcome = on_crash(unit, exc)
+            except Exception as exc:  # noqa: BLE001  (a crash outside the unit's own error handling)
+                outcome = on_crash(unit, exc)
+            on_done(unit, outcome)
+            if on_tick is not None:
+                on_tick()
+
+
+def _stops_everything(exc: BaseException) -> bool:
+    """A store that refuses writes (disk full, ...) stops the whole bench, not one unit."""
+    from .store import StoreWriteError
+
+    return isinstance(exc, StoreWriteError)
+
+
+class LocalExecutor(Executor):
+    """Units in ``workers`` local processes (spawn), a lost worker replaced (see the module docstring)."""
+
+    def __init__(self, workers: int, max_retries: int = MAX_RETRIES) -> None:
+        self.workers = workers
+        self.max_retries = max_retries
+
+    def run(self, units, key, call, store_path, *, on_done, on_crash, on_item=None, on_tick=None, on_lost=None):
+        queue = list(units)
+        retries: dict[str, int] = {}
+        blind = 0  # pool losses with no unit to blame (a worker dying in its warm-up)
+        ctx = multiprocessing.get_context("spawn")
+        before = set(multiprocessing.active_children())
+        while queue:
+            started = ctx.SimpleQueue()
+            pool = cf.ProcessPoolExecutor(max_workers=max(1, min(self.workers, len(queue))), mp_context=ctx,
+                                          initializer=init_worker, initargs=(os.getpid(), started))
+            running: dict[str, int] = {}  # unit key -> worker pid
+            procs: dict[int, Any] = {}
+            broken = False
+            finished: set[str] = set()
+            try:
+                futures = {pool.submit(run_reported, key(u), *call(u, ("store", store_path))): u for u in queue}
+                pending = set(futures)
+                while pending:
+                    done, pending = cf.wait(pending, timeout=0.5, return_when=cf.FIRST_COMPLETED)
+                    procs.update({p.pid: p for p in multiprocessing.active_children() if p not in before})
+                    while not started.empty():
+                        k, pid = started.get()
+                        running[k] = pid
+                    for fut in done:
+                        unit = futures[fut]
+                        try:
+                            outcome = fut.result()
+                        except cf.process.BrokenProcessPool:
+                            broken = True
+                            continue
+                        except ExoGymError as exc:
+                            if _stops_everything(exc):
+                                raise
+                            outcome = on_crash(unit, exc)
+                        except Exception as exc:  # noqa: BLE001  (a crash outside the unit's own error handling)
+                            outcome = on_crash(unit, exc)
+                        finished.add(key(unit))
+                        running.pop(key(unit), None)
+                        on_done(unit, outcome)
+                    if on_tick is not None:
+                        on_tick()
+            except BaseException:
+                # SIGINT/SIGTERM or a write error: cancel what has not started and stop the running units now
+                pool.shutdown(wait=False, cancel_futures=True)
+                _stop(multiprocessing.active_children(), before)
+                raise
+            pool.shutdown(wait=True)
+            if not broken:
+                return
+            while not started.empty():
+                k, pid = started.get()
+                running[k] = pid
+            queue = [u for u in queue if key(u) not in finished]
+            blamed = False
+            for unit in list(queue):
+                k = key(unit)
+                pid = running.get(k)
+                if pid is None:
+                    continue
+                code = procs[pid].exitcode if pid in procs else None
+                if code == -signal.SIGTERM:
+                    continue  # stopped by the pool when another worker died: rerun, not charged
+                blamed = True
+                retries[k] = retries.get(k, 0) + 1
+                lost = LostWorker(unit, k, pid, code, retries[k], self.max_retries)
+                logger.warning(lost.describe())
+                if on_lost is not None:
+                    on_lost(lost)
+                if retries[k] > self.max_retries:
+                    queue.remove(unit)
+                    on_done(unit, on_crash(unit, WorkerLostError(lost.describe())))
+            if not blamed:
+                blind += 1
+                if blind > self.max_retries:
+                    error = WorkerLostError(f"the worker pool lost a worker {blind} times before any unit started")
+                    for unit in queue:
+                        on_done(unit, on_crash(unit, error))
+                    return
+
+
+def _stop(children: Sequence[Any], before: set) -> None:
+    workers = [p for p in children if p not in before]
+    for proc in workers:
+        proc.terminate()
+    for proc in workers:
+        proc.join(5)
+
+
+class DaskExecutor(Executor):
+    """Units as Dask tasks on ``scheduler`` (an address ``tcp://host:port`` or a ``distributed.Client``)."""
+
+    def __init__(self, scheduler: Any, timeout: float = 20.0) -> None:
+        self.scheduler = scheduler
+        self.timeout = timeout
+        self.workers = 0
+
+    def _client(self) -> tuple[Any, bool]:
+        try:
+            from distributed import Client
+        except ImportError as exc:  # pragma: no cover - the cluster extra
+            raise ExoGymError('--scheduler needs Dask distributed: pip install "exo_gym[cluster]"') from exc
+        if isinstance(self.scheduler, Client):
+            return self.scheduler, False
+        try:
+            return Client(self.scheduler, timeout=self.timeout), True
+        except (OSError, TimeoutError) as exc:
+            raise SchedulerError(f"cannot reach the Dask scheduler {self.scheduler} within {self.timeout:g} s: "
+                                 f"{exc}") from None
+
+    def run(self, units, key, call, store_path, *, on_done, on_crash, on_item=None, on_tick=None, on_lost=None):
+        from distributed import Queue
+
+        from .worker import warm_simulator
+
+        client, own = self._client()
+        futures: dict = {}
+        try:
+            queue = Queue(f"exo-gym-{uuid.uuid4().hex}", client=client)
+            client.run(warm_simulator)
+            self.workers = sum(client.nthreads().values())
+            futures = {  # a higher priority runs first: the units' order
+                client.submit(fn, *args, pure=False, key=f"exo-gym-{key(u)}-{uuid.uuid4().hex[:8]}",
+                              priority=len(units) - k): u
+                for k, u in enumerate(units)
+                for fn, args in [call(u, ("queue", queue.name))]
+            }
+
+            def drain() -> int:
+                items = queue.get(batch=True)
+                for item in items:
+                    if on_item is not None:
+                        on_item(item)
+                return len(items)
+
+            pending = dict(futures)
+            while pending:
+                n = drain()
+                finished = [f for f in pending if f.done()]
+                if finished:
+                    drain()  # a task's puts complete before it returns: its rows are all in the queue now
+                for fut in finished:
+                    unit = pending.pop(fut)
+                    try:
+                        outcome = fut.result()
+                    except Exception as exc:  # noqa: BLE001  (the task raised, or its worker died too often)
+                        outcome = on_crash(unit, exc)
+                    on_done(unit, outcome)
+                if on_tick is not None:
+                    on_tick()
+                if not n and not finished:
+                    time.sleep(0.2)
+        except BaseException:
+            if futures:  # SIGINT/SIGTERM or a write error: the cluster stops the tasks too
+                client.cancel(list(futures))
+            raise
+        finally:
+            if own:
+                client.close()
+
+
+def make_executor(workers: int | None = None, scheduler: Any = None) -> Executor:
+    """The back-end for ``--workers`` / ``--scheduler``: Dask with a scheduler, else in-process for one worker,
+    else local processes (default: the CPU count)."""
+    if scheduler is not None:
+        return DaskExecutor(scheduler)
+    n = workers or os.cpu_count() or 1
+    return InProcessExecutor() if n == 1 else LocalExecutor(n)

@@ -1,0 +1,101 @@
+"""Where a unit's trials go as they end: the SQLite file itself (this process and local workers) or a Dask
+queue that the client drains into the file (Dask workers may be on other machines).
+
+A sink is named by ``("store", path)`` or ``("queue", name)`` (:mod:`.executor`); :func:`cell_sink` and
+:class:`TransferSink` open one in the worker. Trials replayed from the store (index < ``n_prior``) are
+stored already and not sent again.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from exo_gym.errors import ArgumentError
+
+__all__ = ["CellQueueSink", "CellStoreSink", "TransferSink", "cell_sink"]
+
+
+class CellStoreSink:
+    """A cell's rows in the SQLite file (an :class:`agents.TrialSink`)."""
+
+    def __init__(self, path: str, row: Callable[[Any], dict[str, Any]], cell_id: int, n_prior: int) -> None:
+        from .store import Store
+
+        self.store = Store(path, create=False)
+        self.row, self.cell_id, self.n_prior = row, cell_id, n_prior
+
+    def write(self, evaluation: Any) -> None:
+        if evaluation.index >= self.n_prior:
+            self.store.add_evaluation(self.row(evaluation))
+
+    def add_agent_time(self, evaluations: Sequence[Any], seconds: float) -> None:
+        live = [e.index for e in evaluations if e.index >= self.n_prior]
+        if live and seconds > 0:
+            self.store.add_agent_time(self.cell_id, live, seconds / len(evaluations))
+
+    def close(self) -> None:
+        self.store.close()
+
+
+class CellQueueSink:
+    """A cell's rows sent through a Dask queue to the client, the store's only writer (an :class:`agents.TrialSink`)."""
+
+    def __init__(self, name: str, row: Callable[[Any], dict[str, Any]], cell_id: int, n_prior: int) -> None:
+        from distributed import Queue
+
+        self.queue = Queue(name)
+        self.row, self.cell_id, self.n_prior = row, cell_id, n_prior
+
+    def write(self, evaluation: Any) -> None:
+        if evaluation.index >= self.n_prior:
+            self.queue.put(("eval", self.row(evaluation)))
+
+    def add_agent_time(self, evaluations: Sequence[Any], seconds: float) -> None:
+        live = [e.index for e in evaluations if e.index >= self.n_prior]
+        if live and seconds > 0:
+            self.queue.put(("time", self.cell_id, live, seconds / len(evaluations)))
+
+    def close(self) -> None:
+        pass
+
+
+def cell_sink(sink: tuple[str, str], row: Callable[[Any], dict[str, Any]], cell_id: int,
+              n_prior: int) -> CellStoreSink | CellQueueSink:
+    """The sink ``("store", path)`` or ``("queue", name)`` of one cell."""
+    kind, where = sink
+    if kind == "store":
+        return CellStoreSink(where, row, cell_id, n_prior)
+    if kind == "queue":
+        return CellQueueSink(where, row, cell_id, n_prior)
+    raise ArgumentError(f"sink must be ('store', path) or ('queue', name), got {sink!r}")
+
+
+class TransferSink:
+    """A transfer unit's trials: into the SQLite file, or as ``("eval", row)`` messages through a Dask queue."""
+
+    def __init__(self, sink: tuple[str, str]) -> None:
+        kind, where = sink
+        if kind not in ("store", "queue"):
+            raise ArgumentError(f"sink must be ('store', path) or ('queue', name), got {sink!r}")
+        self.store: Any = None
+        self.queue: Any = None
+        if kind == "store":
+            from .store import Store
+            from .transfer_store import TransferStore
+
+            self.store = TransferStore(Store(where, create=False))
+        else:
+            from distributed import Queue
+
+            self.queue = Queue(where)
+
+    def write(self, unit_id: int, idx: int, row: dict[str, Any]) -> None:
+        if self.store is not None:
+            self.store.add_evaluation(unit_id, idx, row)
+        else:
+            self.queue.put(("eval", {**row, "job_id": unit_id, "idx": idx}))
+
+    def close(self) -> None:
+        if self.store is not None:
+            self.store.close()
