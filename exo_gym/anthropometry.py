@@ -34,7 +34,6 @@ for segment masses).
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -55,6 +54,7 @@ __all__ = [
     "TOE_PIVOT",
     "Segment",
     "Subject",
+    "model_comparison",
     "population",
     "subject_params",
 ]
@@ -274,11 +274,7 @@ def population(n: int, seed: int) -> list[Subject]:
     return subjects
 
 
-#: The subcommand's one-line help (``exo-gym --help``).
-HELP = "de Leva's biped at the model's leg length, beside the model"
-
-
-def _model_comparison() -> str:
+def model_comparison() -> str:
     """de Leva's male biped at the model's leg length and mass beside the model (MODEL.md)."""
     model = BipedParams()
     male = DE_LEVA["male"]
@@ -299,23 +295,3 @@ def _model_comparison() -> str:
         t = DE_LEVA[sex]
         lines.append(f"  {sex:<7} thigh {abs(0.5 - t['thigh'].com):.1%}  shank {abs(0.5 - t['shank'].com):.1%}")
     return "\n".join(lines)
-
-
-def add_arguments(ap: argparse.ArgumentParser) -> None:
-    """``exo-gym de-leva`` has no options; sets ``func`` to :func:`run`."""
-    ap.set_defaults(func=run)
-
-
-def run(args: argparse.Namespace) -> int:
-    """Print de Leva's male biped beside the model's; returns the exit status."""
-    print(_model_comparison())
-    return 0
-
-
-if __name__ == "__main__":
-    import sys
-
-    from .command_line import deprecated_entry_point, run_command
-
-    deprecated_entry_point("python -m exo_gym.anthropometry", "exo-gym de-leva")
-    sys.exit(run_command(sys.modules[__name__], "exo-gym de-leva"))

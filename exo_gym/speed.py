@@ -1,4 +1,4 @@
-"""``exo-gym speed``: the simulator's speed (a benchmark, not a test).
+"""The simulator's speed, measured for ``exo-gym speed`` (a benchmark, not a test).
 
 Prints, after warm-up, the median wall time of one gait step, of one full passive trial (10 steps from
 the nominal state plus a one-sided Poincaré stability check, 12 more steps), of trials with the
@@ -14,21 +14,18 @@ rtol (1e-6, 1e-4): time, steps, reduction against the limit cycle's at rtol 1e-6
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import statistics
 import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np
 
-from .command_line import positive_int
-from .gait import nominal_gait, poincare_jacobian
+from .gait import poincare_jacobian
 from .simulation import SimOptions, simulate_step, walk
 from .strategies import TABLE_III, get_strategy
 from .trial import METHODS, SATURATION, TrialResult, evaluate
@@ -39,9 +36,6 @@ MUJOCO_SECONDS = 5.5
 #: The env trial's actions: identity plus a uniform draw of this magnitude per coordinate (action units).
 ACTION_MAGNITUDE = 0.2
 
-#: The subcommand's one-line help (``exo-gym --help``).
-HELP = "the simulator's speed: one step, one trial, a shaped trial"
-
 _FIRST_CALL = (
     "import time; t = time.perf_counter(); import numpy as np; "
     "from exo_gym.simulation import simulate_step; from exo_gym.gait import REFERENCE_POST_IMPACT; "
@@ -49,7 +43,8 @@ _FIRST_CALL = (
 )
 
 
-def _first_call(cache_dir: str) -> float:
+def first_call_time(cache_dir: str) -> float:
+    """Wall time [s] of the first :func:`simulate_step` in a fresh process whose numba cache is ``cache_dir``."""
     env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
     out = subprocess.run([sys.executable, "-c", _FIRST_CALL], env=env, capture_output=True, text=True, check=True)
     return float(out.stdout.strip().splitlines()[-1])
@@ -68,7 +63,8 @@ def trial(state: np.ndarray, options: SimOptions, n_steps: int = 10) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(J))))
 
 
-def _median_time(fn, repeat: int) -> float:
+def median_time(fn: Callable[[], object], repeat: int) -> float:
+    """Median wall time [s] of ``repeat`` calls of ``fn``."""
     times = []
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -146,72 +142,7 @@ def four_points(repeat: int) -> list[tuple[str, str, float, float, TrialResult]]
         times: dict[str, list[float]] = {k: [] for k in variants}
         for _ in range(repeat):
             for k, (m, o) in variants.items():
-                times[k].append(_median_time(lambda n=name, v=xs, m=m, o=o: evaluate(n, v, method=m, options=o), 1))
+                times[k].append(median_time(lambda n=name, v=xs, m=m, o=o: evaluate(n, v, method=m, options=o), 1))
         best = results["newton 1e-06"].reduction
         rows += [(label, k, statistics.median(times[k]), r.reduction - best, r) for k, r in results.items()]
     return rows
-
-
-def add_arguments(ap: argparse.ArgumentParser) -> None:
-    """The options of ``exo-gym speed``; sets ``func`` to :func:`run`."""
-    ap.add_argument("--repeat", type=positive_int, default=30, help="timed repetitions (default 30)")
-    ap.add_argument("--rtol", type=float, default=SimOptions().rtol, help="integrator rtol (default: SimOptions)")
-    ap.add_argument("--no-compile", action="store_true", help="skip the fresh-process compile measurement")
-    ap.set_defaults(func=run)
-
-
-def _line(label: str, text: str) -> None:
-    print(f"{label:<50s}: {text}")
-
-
-def run(args: argparse.Namespace) -> int:
-    """Measure and print the figures; returns the exit status."""
-    opts = SimOptions(rtol=args.rtol, atol=args.rtol / 10, record=False)
-    if not args.no_compile:
-        with tempfile.TemporaryDirectory() as d:
-            cold = _first_call(d)
-            warm = _first_call(d)
-        _line("first call, empty numba cache", f"{cold:8.2f} s  (compile, once)")
-        _line("first call, warm numba cache", f"{warm:8.2f} s  (every later process)")
-    gait = nominal_gait()
-    x = gait.state
-    simulate_step(x, options=opts)  # warm-up
-    trial(x, opts)
-    step = _median_time(lambda: simulate_step(x, options=opts), args.repeat)
-    rec = _median_time(lambda: simulate_step(x, options=SimOptions(rtol=args.rtol, atol=args.rtol / 10)), args.repeat)
-    full = _median_time(lambda: trial(x, opts), max(3, args.repeat // 5))
-    shaped = {}
-    probes = (("strategy 1 (hand-tuned)", "1", None), ("strategy 6 at 1 (u = 0)", "6", None),
-              ("strategy 6 at Table III (CMA-ES)", "6", TABLE_III["cmaes"]))
-    for label, name, xs in probes:
-        results = {m: evaluate(name, xs, method=m) for m in METHODS}  # also the warm-up
-        times: dict[str, list[float]] = {m: [] for m in METHODS}
-        for _ in range(max(3, args.repeat // 5)):  # the two methods interleaved
-            for m in METHODS:
-                times[m].append(_median_time(lambda n=name, v=xs, m=m: evaluate(n, v, method=m), 1))
-        for m in METHODS:
-            shaped[f"{label}, {m}"] = (statistics.median(times[m]), results[m])
-    versus = env_vs_mujoco(args.repeat)
-    points = four_points(max(3, args.repeat // 10))
-    r = simulate_step(x, options=opts)
-    _line("integrator", f"Dormand-Prince 5(4), rtol {opts.rtol:g}, atol {opts.atol:g}")
-    _line("one step", f"{step * 1e3:8.3f} ms median  ({r.n_evals} dynamics evaluations, {step / r.n_evals * 1e9:.0f} ns each)")
-    _line("one step with record", f"{rec * 1e3:8.3f} ms median")
-    _line("one full passive trial (10 + 12 steps)", f"{full * 1e3:8.1f} ms median  (max |eig| {trial(x, opts):.4f})")
-    for label, (t, r) in shaped.items():
-        _line(f"trial, {label}", f"{t * 1e3:8.1f} ms median  ({t / full:.2f} x passive; {r.steps_walked} steps; "
-              f"reduction {r.reduction:.6f}, max |eig| {r.max_abs_eigenvalue:.4f}; {r.reason})")
-    mj = versus["mujoco"]
-    for m in METHODS:
-        t = versus[m]
-        ratio = f"{t / mj:.2f} x MuJoCo" if math.isfinite(mj) else "no MuJoCo"
-        _line(f"env strategy-3 trial, {m}", f"{t * 1e3:8.1f} ms median  ({versus[f'steps {m}']:.0f} steps; {ratio})")
-    if math.isfinite(mj):
-        _line(f"MuJoCo Walker2d-v5, {MUJOCO_SECONDS:g} s of mj_step", f"{mj * 1e3:8.1f} ms median")
-    else:
-        _line("MuJoCo Walker2d-v5", 'not measured (pip install "exo_gym[speed]" brings mujoco)')
-    for label, variant, t, delta, r in points:
-        _line(f"issue 16 point {label}, {variant}", f"{t * 1e3:8.1f} ms median  ({r.steps_walked} steps; reduction "
-              f"{r.reduction:.6f}, {delta:+.1e} from newton 1e-6; residual {r.fixed_point_residual:.0e}; {r.reason})")
-    _line("real-time factor", f"{gait.period / step:8.1f} x  (simulated {gait.period:.4f} s per step)")
-    return 0

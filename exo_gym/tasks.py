@@ -409,13 +409,3 @@ def register_suite(
             raise ValueError(f"suite {name!r}: held-out names not in the suite: {sorted(unknown)}")
     _USER_SUITES[name] = _Suite(members, held)
     return list(members)
-
-
-if __name__ == "__main__":
-    import sys
-
-    from . import tasks_report
-    from .command_line import deprecated_entry_point, run_command
-
-    deprecated_entry_point("python -m exo_gym.tasks", "exo-gym tasks")
-    sys.exit(run_command(tasks_report, "exo-gym tasks"))

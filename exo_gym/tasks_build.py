@@ -1,4 +1,4 @@
-"""Regenerate the shipped task data ``exo_gym/data/tasks.json``: ``exo-gym tasks build``.
+"""Regenerate the shipped task data ``exo_gym/data/tasks.json`` (the library of ``exo-gym tasks build``).
 
 Every task's human controller is synthesised by continuation (:mod:`exo_gym.synthesis`) from today's
 task (slope 0.095 rad, ``HumanGains()``) and its fixed point polished and checked at the precise
@@ -19,9 +19,6 @@ A task the synthesis cannot make walk goes into ``"failed"`` with the reason.
 
 from __future__ import annotations
 
-import argparse
-import json
-import sys
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -30,7 +27,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .command_line import deprecated_entry_point, positive_int, run_command
 from .gait import MODEL_VERSION, GaitNotFoundError, nominal_gait
 from .model import BipedParams, HumanGains
 from .synthesis import (
@@ -45,13 +41,12 @@ from .synthesis import (
     start_solution,
 )
 
-__all__ = ["DEFAULT_OUT", "HELP", "KINDS", "add_arguments", "build", "main", "run"]
+__all__ = ["DEFAULT_OUT", "KINDS", "build", "merge", "sort_document"]
 
 DEFAULT_OUT = Path(__file__).parent / "data" / "tasks.json"
 KINDS = ("paper", "slopes", "speeds", "subjects", "impaired")
+#: The command recorded in the built document.
 COMMAND = "exo-gym tasks build"
-#: The subcommand's one-line help (``exo-gym tasks --help``).
-HELP = "regenerate exo_gym/data/tasks.json (synthesise every task)"
 
 PAPER_SLOPE = 0.095
 SLOPE_RANGE = (-0.06, 0.155)
@@ -326,7 +321,7 @@ def build(kinds: tuple[str, ...] = KINDS, jobs: int = 2, progress: bool = True) 
     }
 
 
-def _sort(doc: dict) -> dict:
+def sort_document(doc: dict) -> dict:
     order = {k: i for i, k in enumerate(KINDS)}
     doc["tasks"].sort(key=lambda d: (order[d["kind"]], d["slope"], d["name"]))
     doc["failed"].sort(key=lambda d: (order[d["kind"]], d["name"]))
@@ -341,36 +336,4 @@ def merge(old: dict, new: dict, kind: str) -> dict:
     seconds = {k: v for k, v in old.get("build_seconds", {}).items() if k != "total"}
     seconds[kind] = new["build_seconds"].get(kind, 0.0)
     doc["build_seconds"] = {**seconds, "total": round(sum(seconds.values()), 1)}
-    return _sort(doc)
-
-
-def add_arguments(ap: argparse.ArgumentParser) -> None:
-    """The options of ``exo-gym tasks build``; sets ``func`` to :func:`run`."""
-    ap.add_argument("--only", choices=KINDS, help="rebuild one kind, keeping the others of an existing --out")
-    ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"output file (default {DEFAULT_OUT})")
-    ap.add_argument("--jobs", type=positive_int, default=2, help="worker processes (default 2)")
-    ap.set_defaults(func=run)
-
-
-def run(args: argparse.Namespace) -> int:
-    """Build the tasks of ``args.only`` (default every kind) into ``args.out``; returns the exit status."""
-    kinds = (args.only,) if args.only else KINDS
-    doc = build(kinds, args.jobs)
-    if args.only and args.out.is_file():
-        doc = merge(json.loads(args.out.read_text()), doc, args.only)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(_sort(doc), indent=1) + "\n")
-    counts = {k: sum(t["kind"] == k for t in doc["tasks"]) for k in KINDS}
-    print(f"wrote {args.out}: {len(doc['tasks'])} tasks {counts}, {len(doc['failed'])} failed")
-    print(f"build seconds per kind: {doc['build_seconds']}")
-    return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``exo-gym tasks build`` on its own argument list; returns the exit status."""
-    return run_command(sys.modules[__name__], "exo-gym tasks build", argv)
-
-
-if __name__ == "__main__":
-    deprecated_entry_point("python -m exo_gym.tasks_build", "exo-gym tasks build")
-    sys.exit(main())
+    return sort_document(doc)

@@ -1,24 +1,23 @@
-"""``exo-gym tasks``: the table of every suite; ``--spread``: one shaping point across subjects;
-``exo-gym tasks build``: regenerate the shipped task data (:mod:`exo_gym.tasks_build`)."""
+"""The tables of ``exo-gym tasks``: every suite's tasks (:func:`table`), and one shaping point across a
+suite's tasks (:func:`spread`)."""
 
 from __future__ import annotations
 
-import argparse
+from collections.abc import Sequence
 
 import numpy as np
 
+from . import tasks as tasks_module
 from .cost import step_cost
 from .env import Task as ScaledTask
+from .errors import ArgumentError
 from .gait import PRECISE, state_to_reduced
 from .simulation import simulate_step
 from .strategies import TABLE_III, get_strategy
 from .tasks import KINDS, Task, failed_tasks, suite
 from .trial import evaluate
 
-__all__ = ["HELP", "add_arguments", "run", "spread", "table"]
-
-#: The subcommand's one-line help (``exo-gym --help``).
-HELP = "task suites: table, --spread, build (regenerate the data)"
+__all__ = ["spread", "table"]
 
 
 def _passive_step(task: Task) -> tuple[float, float]:
@@ -31,13 +30,22 @@ def _passive_step(task: Task) -> tuple[float, float]:
     return cost, resid
 
 
-def table() -> str:
-    """The table of every suite (from the shipped data plus one step per task)."""
+def table(suites: Sequence[str] | None = None) -> str:
+    """The table of the built-in suites ``suites`` (default: every kind, and the summary of suite
+    ``"all"`` and of the failed tasks), from the shipped data plus one step per task.
+
+    :raises ArgumentError: an unknown suite name (the message lists the known ones)
+    """
     head = (f"{'task':<28}{'split':<10}{'subject':<9}{'slope':>8}{'speed':>8}{'period':>8}{'step':>8}"
             f"{'|eig|':>7}{'J pass':>9}{'|P(x)-x|':>10}")
     units = f"{'':<28}{'':<10}{'':<9}{'rad':>8}{'m/s':>8}{'s':>8}{'m':>8}{'':>7}{'':>9}{'':>10}"
+    if suites is not None:
+        known = tasks_module.SUITES
+        unknown = [name for name in suites if name not in known]
+        if unknown:
+            raise ArgumentError(f"unknown suite {', '.join(map(repr, unknown))}; known: {', '.join(known)}")
     lines = []
-    for kind in KINDS:
+    for kind in KINDS if suites is None else suites:
         tasks, held = suite(kind), {t.name for t in suite(kind, "held-out")}
         lines += ["", f"suite {kind!r}: {len(tasks)} tasks ({len(held)} held out)", head, units]
         for t in tasks:
@@ -46,6 +54,8 @@ def table() -> str:
                 f"{t.name:<28}{'held-out' if t.name in held else 'train':<10}{t.subject:<9}{t.slope:+8.3f}"
                 f"{t.speed:8.3f}{t.period:8.3f}{t.step_length:8.3f}{t.max_abs_eig:7.3f}{cost:9.5f}{resid:10.1e}"
             )
+    if suites is not None:
+        return "\n".join(lines[1:])
     every = suite("all")
     slopes = [t.slope for t in every]
     lines += [
@@ -71,7 +81,7 @@ def spread(suite_name: str = "subjects", strategy: int = 6, point: str = "cmaes"
     red = []
     for t in suite(suite_name):
         r = evaluate(s, x, params=t.params, gains=t.gains, guess=t.state)
-        row = f"{t.name:<28}{t.subject:<9}{str(r.feasible):<10}"
+        row = f"{t.name:<28}{t.subject:<9}{r.feasible!s:<10}"
         if r.feasible:
             red.append(100 * r.reduction)
             lines.append(f"{row}{100 * r.reduction:9.1f} %")
@@ -91,21 +101,3 @@ def spread(suite_name: str = "subjects", strategy: int = 6, point: str = "cmaes"
         what = f"{100 * r.reduction:.3f} %" if r.feasible else f"infeasible ({r.reason})"
         lines.append(f"  mass_scale {mass:<5} leg_scale {leg:<5} {what}")
     return "\n".join(lines)
-
-
-def add_arguments(ap: argparse.ArgumentParser) -> None:
-    """The options of ``exo-gym tasks`` and its ``build`` subcommand; sets ``func`` to :func:`run`."""
-    from . import tasks_build
-    from .command_line import parser_kwargs
-
-    ap.add_argument("--spread", action="store_true", help="evaluate Table III's strategy-6 point on every subject")
-    ap.add_argument("--suite", default="subjects", help="the suite for --spread (default subjects)")
-    ap.set_defaults(func=run)
-    build = ap.add_subparsers(title="subcommands", metavar="{build}").add_parser("build", **parser_kwargs(tasks_build))
-    tasks_build.add_arguments(build)
-
-
-def run(args: argparse.Namespace) -> int:
-    """Print the table (or the spread); returns the exit status."""
-    print(spread(args.suite) if args.spread else table())
-    return 0

@@ -1,4 +1,4 @@
-"""``python -m agents.benchmark.skopt_compare``: ``bo``'s faster skopt settings against skopt's defaults.
+"""``bo``'s faster skopt settings against skopt's defaults (the library of ``exo-gym skopt-compare``).
 
 For every strategy and seed it runs ``bo`` once per variant on the same env and seed (skopt's defaults,
 :data:`~.config.FAST_BO`, :data:`~.config.WARM_BO`), reversing the order on every other seed, and
@@ -9,18 +9,13 @@ One process, one thread per process is up to the caller (``OMP_NUM_THREADS=1``).
 
 from __future__ import annotations
 
-import argparse
 import json
-import os
 import statistics
-import sys
 import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from exo_gym.command_line import positive_int
-
-from .config import ENV_ID, FAST_BO, PRESETS, WARM_BO, arg_type, parse_list, parse_seeds, parse_strategies
+from .config import ENV_ID, FAST_BO, WARM_BO, parse_list
 
 #: The settings compared: skopt's defaults, the fast ones, and the warm-started GP fit.
 VARIANTS: dict[str, Mapping[str, Any]] = {"default": {}, "fast": FAST_BO, "warm": WARM_BO}
@@ -91,27 +86,3 @@ def summary(rows: Sequence[Mapping[str, Any]]) -> list[str]:
                 f"{statistics.median(r['agent_time_last10'] for r in mine):.3f} s); run wall median "
                 f"{statistics.median(r['wall'] for r in mine):.1f} s")
     return lines
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m agents.benchmark.skopt_compare", description=__doc__.split("\n")[0])
-    ap.add_argument("--strategies", type=arg_type(parse_strategies, "strategies"), default=("3", "6"))
-    ap.add_argument("--seeds", type=arg_type(parse_seeds, "seeds"), default=(0, 1, 2))
-    ap.add_argument("--budget", type=positive_int, default=PRESETS["paper"].budget)
-    ap.add_argument("--variants", type=arg_type(parse_variants, "variants"), default=tuple(VARIANTS),
-                    help=f"comma-separated, of {', '.join(VARIANTS)} (default: all)")
-    ap.add_argument("--json", default=None, help="also write the rows to this JSON file")
-    args = ap.parse_args(argv)
-    chosen = {v: VARIANTS[v] for v in args.variants}
-    print(f"load average before: {os.getloadavg()[0]:.2f}; settings {json.dumps(chosen)}", flush=True)
-    rows = compare(args.strategies, args.seeds, args.budget, args.variants)
-    print("\n".join(summary(rows)))
-    print(f"load average after: {os.getloadavg()[0]:.2f}")
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as f:
-            json.dump(rows, f, indent=1)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

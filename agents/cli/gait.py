@@ -8,32 +8,27 @@ import time
 
 import numpy as np
 
-from .command_line import positive_int
-from .gait import GaitNotFoundError, nominal_gait
-from .model import JOINTS, PHASES, BipedParams, HumanGains
-from .simulation import walk
+from . import args as cli_args
 
-#: The subcommand's one-line help (``exo-gym --help``).
+NAME = "gait"
 HELP = "the nominal passive gait: period, speed, cost, stability"
 
 
-def _slope(text: str) -> float:
-    try:
-        return BipedParams(slope=float(text)).slope
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(str(e)) from None
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``exo-gym gait``."""
+    from exo_gym.model import BipedParams
 
-
-def add_arguments(ap: argparse.ArgumentParser) -> None:
-    """The options of ``exo-gym gait``; sets ``func`` to :func:`run`."""
-    ap.add_argument("--slope", type=_slope, default=BipedParams().slope, help="ground slope [rad] (default 0.095)")
-    ap.add_argument("--per-phase-gains", action="store_true", help="use the per-phase human PD fit")
-    ap.add_argument("--steps", type=positive_int, default=10, help="steps to walk from the fixed point (default 10)")
-    ap.set_defaults(func=run)
+    parser.add_argument("--slope", type=cli_args.finite_float, default=BipedParams().slope, help="ground slope [rad]")
+    parser.add_argument("--per-phase-gains", action="store_true", help="use the per-phase human PD fit")
+    parser.add_argument("--steps", type=cli_args.positive_int, default=10, help="steps to walk from the fixed point")
 
 
 def run(args: argparse.Namespace) -> int:
     """Find the gait, walk ``args.steps`` steps from it and print the figures; returns the exit status."""
+    from exo_gym.gait import GaitNotFoundError, nominal_gait
+    from exo_gym.model import JOINTS, PHASES, BipedParams, HumanGains
+    from exo_gym.simulation import walk
+
     params = BipedParams(slope=args.slope)
     gains = HumanGains.per_phase() if args.per_phase_gains else HumanGains()
     t0 = time.perf_counter()

@@ -1,0 +1,72 @@
+"""``exo-gym normative``: exoskeleton torques (10) along measured human gait (paper §IV-C3, Fig. 4).
+
+Reads Fukuchi et al. 2018 or Embry et al. 2018 data, maps each stride into the model scaled to the
+subject, applies the shaping law with the given parameters (the paper's Table III strategy-6 points by
+default), and writes fig4.png (ankle and knee torque over the gait cycle, exoskeleton vs human, mean ± sd
+over the strides of each condition) and normative.csv into --out.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from . import args as cli_args
+
+NAME = "normative"
+HELP = "exoskeleton torques along normative gait data (Fig. 4)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``exo-gym normative``."""
+    parser.add_argument("--format", required=True, choices=("fukuchi", "embry"), help="the dataset's format")
+    parser.add_argument("--path", required=True, nargs="+", type=cli_args.existing_path,
+                        help="fukuchi: *ang.txt files or folders of them; embry: InclineExperiment.mat")
+    parser.add_argument("--params", default="table3-cmaes",
+                        help="table3-cmaes, table3-bo, or a JSON file {name: value} of the strategy's parameters")
+    parser.add_argument("--strategy", type=cli_args.strategy_name, default="6",
+                        help="the strategy the parameters belong to")
+    parser.add_argument("--mass", type=cli_args.positive_float_or_pairs, default=None, metavar="KG|ID=KG,...",
+                        help="subject mass [kg]: one number, or ID=kg pairs separated by commas (fukuchi: needed for "
+                             "the human moments, which the files give per kg)")
+    parser.add_argument("--leg-length", type=cli_args.positive_float, default=None,
+                        help="subject leg length [m] (scales the model)")
+    parser.add_argument("--stride-time", type=cli_args.positive_float, default=None,
+                        help="stride duration [s] (fukuchi: required, the files have none; embry: from the data)")
+    parser.add_argument("--subject", default=None, help="embry: subject (default the first)")
+    parser.add_argument("--trial", nargs="*", default=None, help="embry: trials, e.g. s1i10 s1x2i0 s0x8d10 (default all)")
+    parser.add_argument("--out", type=cli_args.out_folder, default="normative", help="output folder")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Compute the torques, write fig4.png and normative.csv, print a summary; returns the exit status."""
+    from exo_gym.errors import ArgumentError
+    from exo_gym.normative_torques import (
+        embry_groups,
+        fukuchi_groups,
+        strategy_params,
+        summary_lines,
+        torque_curves,
+        write_csv,
+        write_figure,
+    )
+    from exo_gym.strategies import get_strategy
+
+    strategy = get_strategy(args.strategy)
+    shaping = strategy.to_shaping(strategy_params(args.params, strategy))
+    if args.format == "fukuchi":
+        if args.stride_time is None:
+            raise ArgumentError("fukuchi files have no stride time: pass --stride-time [s] (about 1.1 s at 1.2 m/s)")
+        groups = fukuchi_groups(args.path, args.mass, args.leg_length)
+    else:
+        if len(args.path) != 1:
+            raise ArgumentError("embry: --path takes the one InclineExperiment.mat file")
+        groups = embry_groups(args.path[0], args.subject, args.trial, args.mass, args.leg_length)
+    curves = torque_curves(groups, shaping, args.stride_time)
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    write_csv(curves, out / "normative.csv")
+    write_figure(curves, out / "fig4.png", args.params)
+    print(f"strategy {strategy.name} at {args.params}; {len(groups)} conditions -> {out / 'fig4.png'}, "
+          f"{out / 'normative.csv'}")
+    print("\n".join(summary_lines(curves)))
+    return 0

@@ -1,0 +1,24 @@
+"""``exo-gym report``: write DIR/report.md and PNG figures from DIR's store.
+
+Temporary adapter over :mod:`agents.benchmark.cli` (the tracks rewrite replaces it)."""
+
+from __future__ import annotations
+
+import argparse
+
+from agents.benchmark import cli as _benchmark_cli
+
+from .bench import _Into
+
+NAME = "report"
+HELP = "write DIR/report.md and PNG figures from DIR's store"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``exo-gym report``."""
+    _benchmark_cli._add_report_parser(_Into(parser))
+
+
+def run(args: argparse.Namespace) -> int:
+    """Write the report; returns the exit status."""
+    return int(args.func(args) or 0)

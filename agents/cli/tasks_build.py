@@ -1,0 +1,42 @@
+"""``exo-gym tasks build``: regenerate the shipped task data ``exo_gym/data/tasks.json``.
+
+Every task's human controller is synthesised by continuation from today's task and its fixed point
+polished and checked at the precise options (:mod:`exo_gym.tasks_build` describes the kinds). A task the
+synthesis cannot make walk goes into ``"failed"`` with the reason. ``--only KIND`` rebuilds one kind and
+keeps the other kinds of an existing ``--out`` file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from . import args as cli_args
+
+NAME = "build"
+HELP = "regenerate exo_gym/data/tasks.json (synthesise every task)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``exo-gym tasks build``."""
+    from exo_gym.tasks_build import DEFAULT_OUT, KINDS
+
+    parser.add_argument("--only", choices=KINDS, help="rebuild one kind, keeping the others of an existing --out")
+    parser.add_argument("--out", type=cli_args.out_file, default=DEFAULT_OUT, help="output file")
+    parser.add_argument("--jobs", type=cli_args.bounded_int(1, 256), default=2, help="worker processes")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Build the tasks of ``args.only`` (default every kind) into ``args.out``; returns the exit status."""
+    from exo_gym.tasks_build import KINDS, build, merge, sort_document
+
+    kinds = (args.only,) if args.only else KINDS
+    doc = build(kinds, args.jobs)
+    if args.only and args.out.is_file():
+        doc = merge(json.loads(args.out.read_text()), doc, args.only)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(sort_document(doc), indent=1) + "\n")
+    counts = {k: sum(t["kind"] == k for t in doc["tasks"]) for k in KINDS}
+    print(f"wrote {args.out}: {len(doc['tasks'])} tasks {counts}, {len(doc['failed'])} failed")
+    print(f"build seconds per kind: {doc['build_seconds']}")
+    return 0

@@ -1,9 +1,0 @@
-"""``python -m exo_gym``: deprecated alias of ``exo-gym gait`` (kept for one release)."""
-
-import sys
-
-from . import gait_cli
-from .command_line import deprecated_entry_point, run_command
-
-deprecated_entry_point("python -m exo_gym", "exo-gym gait")
-sys.exit(run_command(gait_cli, "exo-gym gait"))
