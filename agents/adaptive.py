@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from exo_gym.errors import ArgumentError
 from exo_gym.validation import positive
 
 from .cmaes import CMAES
@@ -47,7 +48,7 @@ class AdaptiveCMAES(CMAES):
 
     def __init__(self, *, base_time: float = 60.0, extend_time: float = 120.0, **kwargs: Any) -> None:
         if kwargs.get("algorithm1"):
-            raise ValueError("adaptive-cmaes does not support algorithm1 (it evaluates candidates more than once)")
+            raise ArgumentError("adaptive-cmaes does not support algorithm1 (it evaluates candidates more than once)")
         base_time, extend_time = positive("base_time [s]", base_time), positive("extend_time [s]", extend_time)
         super().__init__(**kwargs)
         self.base_time = base_time
@@ -64,7 +65,7 @@ class AdaptiveCMAES(CMAES):
 
     def _setup(self, batch_size: int | None) -> None:
         if batch_size not in (None, 1):
-            raise ValueError("adaptive-cmaes decides each evaluation after the last one: use a single env")
+            raise ArgumentError("adaptive-cmaes decides each evaluation after the last one: use a single env")
         super()._setup(None)
         self._threshold = -1.0
         self._first: tuple[np.ndarray, float, float] | None = None  # (action, reward, std) awaiting extension
@@ -74,7 +75,7 @@ class AdaptiveCMAES(CMAES):
 
     def _ask(self, n: int, obs: np.ndarray | None) -> list[np.ndarray]:
         if n != 1:
-            raise ValueError(f"adaptive-cmaes asks one action at a time, got ask({n})")
+            raise ArgumentError(f"adaptive-cmaes asks one action at a time, got ask({n})")
         if self._first is not None:
             self.next_evaluation_time = self.extend_time
             return [self._first[0].copy()]

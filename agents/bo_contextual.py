@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from exo_gym.errors import ArgumentError
 from exo_gym.validation import integer, positive, real
 
 from .common.base import Agent, feasible_of, require
@@ -68,7 +69,7 @@ class ContextualBO(Agent):
         from scipy.stats import qmc
 
         if self.observation is None and self.observation_space is None:
-            raise ValueError("agent 'cbo' needs the observation space or the task's observation")
+            raise ArgumentError("agent 'cbo' needs the observation space or the task's observation")
         self._sobol = qmc.Sobol(self.dim, scramble=True, seed=self._rng())
         self._default_obs = None if self.observation is None else np.asarray(self.observation, dtype=float).reshape(-1)
         self._asked_obs: list[np.ndarray] = []
@@ -128,7 +129,7 @@ class ContextualBO(Agent):
     def _obs_rows(self, n: int, obs: np.ndarray | None) -> list[np.ndarray]:
         if obs is None:
             if self._default_obs is None:
-                raise ValueError("agent 'cbo' needs the trials' observations: ask(n, obs)")
+                raise ArgumentError("agent 'cbo' needs the trials' observations: ask(n, obs)")
             return [self._default_obs.copy() for _ in range(n)]
         return [np.asarray(o, dtype=float).reshape(-1) for o in np.asarray(obs)]
 
@@ -153,7 +154,7 @@ class ContextualBO(Agent):
 
     def _recommend(self) -> np.ndarray:
         if self._default_obs is None:
-            raise ValueError("agent 'cbo' recommends for a task: recommend(obs)")
+            raise ArgumentError("agent 'cbo' recommends for a task: recommend(obs)")
         return self._recommend_for(self._default_obs)
 
     def _recommend_for(self, obs: np.ndarray) -> np.ndarray:

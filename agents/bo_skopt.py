@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from exo_gym.errors import AgentError, ArgumentError
 from exo_gym.validation import integer, real
 
 from .common.base import Agent, feasible_of, require
@@ -128,20 +129,20 @@ class SkoptBO(Agent):
         self.reward_floor = None if reward_floor is None else real("reward_floor", reward_floor)
         n_initial_points = integer("n_initial_points", n_initial_points, low=1)
         if acq_func not in ACQ_FUNCS:
-            raise ValueError(f"acq_func must be one of {ACQ_FUNCS} (the tested ones), got {acq_func!r}")
+            raise ArgumentError(f"acq_func must be one of {ACQ_FUNCS} (the tested ones), got {acq_func!r}")
         if acq_optimizer not in ACQ_OPTIMIZERS:
-            raise ValueError(f"acq_optimizer must be one of {ACQ_OPTIMIZERS}, got {acq_optimizer!r}")
+            raise ArgumentError(f"acq_optimizer must be one of {ACQ_OPTIMIZERS}, got {acq_optimizer!r}")
         batch_size = integer("batch_size", batch_size, low=1)
         if batch_strategy not in BATCH_STRATEGIES:
-            raise ValueError(f"batch_strategy must be one of {BATCH_STRATEGIES}, got {batch_strategy!r}")
+            raise ArgumentError(f"batch_strategy must be one of {BATCH_STRATEGIES}, got {batch_strategy!r}")
         if algorithm2 and batch_size != 1:
-            raise ValueError("bo algorithm2 evaluates one point at a time: batch_size must be 1")
+            raise ArgumentError("bo algorithm2 evaluates one point at a time: batch_size must be 1")
         allowed = {"acq_func_kwargs", "acq_optimizer_kwargs", "n_jobs"}
         if set(options or {}) - allowed:
-            raise ValueError(f"options may only hold {sorted(allowed)}, got {sorted(options)}")
+            raise ArgumentError(f"options may only hold {sorted(allowed)}, got {sorted(options)}")
         self.gp_restarts = None if gp_restarts is None else integer("gp_restarts", gp_restarts, low=0)
         if not isinstance(gp_warm_start, (bool, np.bool_)):
-            raise ValueError(f"gp_warm_start must be True or False, got {gp_warm_start!r}")
+            raise ArgumentError(f"gp_warm_start must be True or False, got {gp_warm_start!r}")
         self.gp_warm_start = bool(gp_warm_start)
         self.n_initial_points = n_initial_points
         self.acq_func = acq_func
@@ -175,7 +176,7 @@ class SkoptBO(Agent):
 
     def _setup(self, batch_size: int | None) -> None:
         if self.algorithm2 and batch_size not in (None, 1):
-            raise ValueError("bo algorithm2 evaluates one point at a time: use a single env")
+            raise ArgumentError("bo algorithm2 evaluates one point at a time: use a single env")
         low, high = self.action_space.low.astype(float), self.action_space.high.astype(float)
         dimensions = [(float(lo), float(hi)) for lo, hi in zip(low, high)]
         estimator: Any = "GP"
@@ -242,7 +243,7 @@ class SkoptBO(Agent):
 
         fitted = model.kernel_
         if not (isinstance(fitted, Sum) and isinstance(fitted.k2, WhiteKernel) and model.noise_ is not None):
-            raise RuntimeError(f"gp_warm_start expects skopt's GP kernel (k + WhiteKernel), got {type(fitted)}")
+            raise AgentError(f"gp_warm_start expects skopt's GP kernel (k + WhiteKernel), got {type(fitted)}")
         start = Sum(fitted.k1.clone_with_theta(fitted.k1.theta),
                     WhiteKernel(noise_level=float(model.noise_), noise_level_bounds=fitted.k2.noise_level_bounds))
         self.optimizer.base_estimator_.set_params(kernel=start)

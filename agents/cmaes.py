@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from exo_gym.errors import ArgumentError
 from exo_gym.validation import integer, positive, real_array
 
 from .common.base import Agent, feasible_of, require
@@ -65,10 +66,10 @@ class CMAES(Agent):
         super().__init__(seed=seed, budget=budget)
         self._cma = require("cma", self.name, "cma")
         if recommend not in ("best", "mean"):
-            raise ValueError(f"recommend must be 'best' or 'mean', got {recommend!r}")
+            raise ArgumentError(f"recommend must be 'best' or 'mean', got {recommend!r}")
         reserved = {"bounds", "popsize", "seed", "randn"} & set(options or {})
         if reserved:
-            raise ValueError(f"options {sorted(reserved)} are set by the agent; use its keyword arguments")
+            raise ArgumentError(f"options {sorted(reserved)} are set by the agent; use its keyword arguments")
         self._popsize_opt = None if popsize is None else integer("popsize", popsize, low=2)
         self.sigma0 = positive("sigma0", sigma0)
         self.x0 = None if x0 is None else real_array("x0", x0)
@@ -109,16 +110,16 @@ class CMAES(Agent):
         d = self.dim
         low, high = self.action_space.low.astype(float), self.action_space.high.astype(float)
         if self.algorithm1 and batch_size not in (None, 1):
-            raise ValueError("cmaes algorithm1 evaluates each generation's mean alone: use a single env")
+            raise ArgumentError("cmaes algorithm1 evaluates each generation's mean alone: use a single env")
         popsize = self._popsize_opt or int(4 + 3 * np.log(d))
         if batch_size is not None and popsize % batch_size:
             if self._popsize_opt is not None:
-                raise ValueError(f"popsize {popsize} is not a multiple of the batch size (num_envs) {batch_size}")
+                raise ArgumentError(f"popsize {popsize} is not a multiple of the batch size (num_envs) {batch_size}")
             popsize = batch_size * -(-popsize // batch_size)
         self._popsize = popsize
         x0 = (low + high) / 2 if self.x0 is None else self.x0
         if x0.shape != (d,) or np.any(x0 < low) or np.any(x0 > high):
-            raise ValueError(f"x0 must be a ({d},) point inside the action box, got {x0!r}")
+            raise ArgumentError(f"x0 must be a ({d},) point inside the action box, got {x0!r}")
         self._x0 = x0
         gen = self._rng()
         opts = {
@@ -146,12 +147,12 @@ class CMAES(Agent):
     def _ask(self, n: int, obs: np.ndarray | None) -> list[np.ndarray]:
         if self._mean_phase:
             if n != 1 or self._pending:
-                raise ValueError("cmaes algorithm1: the generation's mean is asked alone (ask(1)) after its tell")
+                raise ArgumentError("cmaes algorithm1: the generation's mean is asked alone (ask(1)) after its tell")
             return [self._mean.copy()]
         if self._next == 0 and not self._generation:
             self._generation = [np.asarray(x, dtype=float) for x in self.es.ask()]
         if self._next + n > self._popsize:
-            raise ValueError(
+            raise ArgumentError(
                 f"ask({n}): only {self._popsize - self._next} actions of this CMA-ES generation remain; "
                 "tell them before asking more (or ask in multiples of the population size)"
             )

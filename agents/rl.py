@@ -23,6 +23,7 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
+from exo_gym.errors import ArgumentError, StateError
 from exo_gym.validation import positive
 
 from .common.base import Agent, require
@@ -39,7 +40,7 @@ class _TaskEnv(gym.Env):
         return self._obs.copy(), {}
 
     def step(self, action):
-        raise RuntimeError("this env only carries the spaces; agents.run evaluates the actions")
+        raise StateError("this env only carries the spaces; agents.run evaluates the actions")
 
 
 class _SB3Agent(Agent):
@@ -65,7 +66,7 @@ class _SB3Agent(Agent):
         hyperparams = dict(hyperparams or {})
         for key in ("env", "seed", "verbose", "device", "tensorboard_log", "_init_setup_model"):
             if key in hyperparams:
-                raise ValueError(f"hyperparams[{key!r}] is set by the agent")
+                raise ArgumentError(f"hyperparams[{key!r}] is set by the agent")
         # a deep copy: SB3 writes into policy_kwargs, which must not reach the class defaults
         self.hyperparams = copy.deepcopy({**self.DEFAULTS, **hyperparams})
         self.model: Any = None
@@ -76,9 +77,9 @@ class _SB3Agent(Agent):
 
     def _setup(self, batch_size: int | None) -> None:
         if not isinstance(self.observation_space, gym.spaces.Box):
-            raise ValueError(f"agent {self.name!r} needs the env's Box observation space, got {self.observation_space!r}")
+            raise ArgumentError(f"agent {self.name!r} needs the env's Box observation space, got {self.observation_space!r}")
         if self.observation is None:
-            raise ValueError(f"agent {self.name!r} needs the task's observation: setup(..., observation=obs)")
+            raise ArgumentError(f"agent {self.name!r} needs the task's observation: setup(..., observation=obs)")
         from stable_baselines3.common.logger import Logger
 
         obs = np.asarray(self.observation, dtype=self.observation_space.dtype)
@@ -172,7 +173,7 @@ class _OffPolicyAgent(_SB3Agent):
         kwargs = dict(self.hyperparams)
         self._train_freq = kwargs.pop("train_freq", 1)
         if isinstance(self._train_freq, bool) or not isinstance(self._train_freq, int) or self._train_freq < 1:
-            raise ValueError(f"train_freq must be an integer >= 1 (evaluations), got {self._train_freq!r}")
+            raise ArgumentError(f"train_freq must be an integer >= 1 (evaluations), got {self._train_freq!r}")
         kwargs.setdefault("buffer_size", max(1000, 2 * (self.budget or 0)))
         return kwargs
 
@@ -258,7 +259,7 @@ class TD3Agent(_OffPolicyAgent):
     ) -> None:
         action_noise_sigma = positive("action_noise_sigma", action_noise_sigma, zero=True)
         if "action_noise" in (hyperparams or {}):
-            raise ValueError("set TD3's exploration noise with action_noise_sigma")
+            raise ArgumentError("set TD3's exploration noise with action_noise_sigma")
         super().__init__(seed=seed, budget=budget, hyperparams=hyperparams)
         self.action_noise_sigma = action_noise_sigma
 

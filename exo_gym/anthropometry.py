@@ -40,6 +40,7 @@ from types import MappingProxyType
 
 import numpy as np
 
+from .errors import ArgumentError, ArgumentTypeError
 from .model import BipedParams
 from .validation import integer, real
 
@@ -140,10 +141,10 @@ def _check_proportions(proportions: Mapping[str, float] | None) -> dict[str, flo
     if proportions is None:
         return {k: 1.0 for k in PROPORTION_KEYS}
     if not isinstance(proportions, Mapping):
-        raise TypeError(f"proportions must be a mapping of {PROPORTION_KEYS} to floats, got {proportions!r}")
+        raise ArgumentTypeError(f"proportions must be a mapping of {PROPORTION_KEYS} to floats, got {proportions!r}")
     unknown = set(proportions) - set(PROPORTION_KEYS)
     if unknown:
-        raise ValueError(f"proportions: unknown keys {sorted(unknown)}; known: {PROPORTION_KEYS}")
+        raise ArgumentError(f"proportions: unknown keys {sorted(unknown)}; known: {PROPORTION_KEYS}")
     out = {k: 1.0 for k in PROPORTION_KEYS}
     lo, hi = PROPORTION_LIMITS
     for k, v in proportions.items():
@@ -153,7 +154,7 @@ def _check_proportions(proportions: Mapping[str, float] | None) -> dict[str, flo
 
 def _check_sex(sex: str) -> str:
     if sex not in SEXES:
-        raise ValueError(f"sex must be one of {SEXES}, got {sex!r}")
+        raise ArgumentError(f"sex must be one of {SEXES}, got {sex!r}")
     return sex
 
 
@@ -186,7 +187,7 @@ def subject_params(
         inertia[name] = m * ((row.gyration * length) ** 2 + d**2)
     hip_mass = mass - 2 * sum(m for m, _ in seg.values())
     if hip_mass <= 0:  # unreachable within PROPORTION_LIMITS (legs are < 45 % of body mass)
-        raise ValueError(f"proportions leave no upper-body mass ({hip_mass:.2f} kg)")
+        raise ArgumentError(f"proportions leave no upper-body mass ({hip_mass:.2f} kg)")
     return BipedParams(
         foot_mass=seg["foot"][0],
         shank_mass=seg["shank"][0],
@@ -218,7 +219,7 @@ class Subject:
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
-            raise ValueError(f"name must be a non-empty string, got {self.name!r}")
+            raise ArgumentError(f"name must be a non-empty string, got {self.name!r}")
         _check_sex(self.sex)
         real("height [m]", self.height, low=_HEIGHT_RANGE[0], high=_HEIGHT_RANGE[1])
         real("mass [kg]", self.mass, low=_MASS_RANGE[0], high=_MASS_RANGE[1])

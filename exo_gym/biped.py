@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import contact, dynamics
+from .errors import ArgumentError
 from .model import PHASES, BipedParams
 
 __all__ = ["Biped"]
@@ -18,20 +19,20 @@ __all__ = ["Biped"]
 def _vec(x: ArrayLike, n: int, name: str) -> NDArray[np.float64]:
     arr = np.asarray(x, dtype=np.float64)
     if arr.shape != (n,):
-        raise ValueError(f"{name} must have shape ({n},), got {arr.shape}")
+        raise ArgumentError(f"{name} must have shape ({n},), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+        raise ArgumentError(f"{name} must be finite, got {arr.tolist()}")
     return np.ascontiguousarray(arr)
 
 
 def _phase(phase: str | int) -> int:
     if isinstance(phase, str):
         if phase not in PHASES:
-            raise ValueError(f"unknown contact phase {phase!r}; expected one of {PHASES}")
+            raise ArgumentError(f"unknown contact phase {phase!r}; expected one of {PHASES}")
         return PHASES.index(phase)
     if isinstance(phase, (int, np.integer)) and 0 <= int(phase) < 3:
         return int(phase)
-    raise ValueError(f"unknown contact phase {phase!r}; expected one of {PHASES} or 0, 1, 2")
+    raise ArgumentError(f"unknown contact phase {phase!r}; expected one of {PHASES} or 0, 1, 2")
 
 
 class Biped:
@@ -49,7 +50,7 @@ class Biped:
 
     def __init__(self, params: BipedParams | None = None) -> None:
         if params is not None and not isinstance(params, BipedParams):
-            raise ValueError(f"params must be a BipedParams, got {type(params).__name__}")
+            raise ArgumentError(f"params must be a BipedParams, got {type(params).__name__}")
         self.params = params or BipedParams()
         self._p = self.params.pack()
 

@@ -13,6 +13,7 @@ from gymnasium.vector import AutoresetMode
 from numpy.typing import NDArray
 
 from .dynamics import points
+from .errors import ArgumentError, ArgumentTypeError, StateError
 from .experiment import Experiment
 from .gait import GaitNotFoundError, nominal_gait
 from .model import BipedParams, HumanGains
@@ -44,7 +45,7 @@ class Task:
         for name, value in (("slope", slope), ("mass_scale", mass_scale), ("leg_scale", leg_scale)):
             lo, hi = TASK_RANGES[name]
             if not lo <= real(name, value) <= hi:
-                raise ValueError(f"{name} must be a number in [{lo}, {hi}] (the supported tasks), got {value!r}")
+                raise ArgumentError(f"{name} must be a number in [{lo}, {hi}] (the supported tasks), got {value!r}")
         self.slope, self.mass_scale, self.leg_scale = float(slope), float(mass_scale), float(leg_scale)
         self.params = BipedParams().scaled(self.mass_scale, self.leg_scale).replace(slope=self.slope)
         base = HumanGains()
@@ -202,7 +203,7 @@ class EnergyShapingEnv(gym.Env):
     ) -> None:
         self.strategy = get_strategy(strategy)
         if self.strategy.dim == 0:
-            raise ValueError(f"strategy {self.strategy.name} has no free parameters: evaluate it with exo_gym.trial.evaluate")
+            raise ArgumentError(f"strategy {self.strategy.name} has no free parameters: evaluate it with exo_gym.trial.evaluate")
         self.render_mode = one_of("render_mode", render_mode, [*self.metadata["render_modes"], None])
         self.n_steps = integer("n_steps", n_steps, low=1, high=MAX_STEPS)
         self.u_max = real("u_max", u_max, low=0.0, low_open=True)
@@ -216,9 +217,9 @@ class EnergyShapingEnv(gym.Env):
         scaled = Task(slope, mass_scale, leg_scale)  # validates the old task arguments in any case
         if task is not None:
             if scaled.as_dict() != _DEFAULT_TASK:
-                raise ValueError("pass either task= or slope/mass_scale/leg_scale, not both")
+                raise ArgumentError("pass either task= or slope/mass_scale/leg_scale, not both")
             if not isinstance(task, (WalkingTask, str)):
-                raise TypeError(f"task must be an exo_gym.tasks.Task or a task name, got {type(task).__name__}")
+                raise ArgumentTypeError(f"task must be an exo_gym.tasks.Task or a task name, got {type(task).__name__}")
             self.task = get_task(task)
         else:
             self.task = self.task_pool[0] if self.task_pool is not None else scaled
@@ -234,7 +235,7 @@ class EnergyShapingEnv(gym.Env):
         self._needs_reset = True
         # -- human-in-the-loop measurement (exo_gym.experiment) --
         if measurement is not None and self.noise > 0:
-            raise ValueError("noise and measurement are two models of the same measurement: give one")
+            raise ArgumentError("noise and measurement are two models of the same measurement: give one")
         self.experiment = Experiment(measurement, evaluation_time, measurement_options)
 
     @staticmethod
@@ -243,7 +244,7 @@ class EnergyShapingEnv(gym.Env):
         if isinstance(dist, tuple) and len(dist) == 2 and all(isinstance(d, str) for d in dist):
             name, split = dist
             if split not in SPLITS:
-                raise ValueError(f"task_distribution split must be one of {SPLITS}, got {split!r}")
+                raise ArgumentError(f"task_distribution split must be one of {SPLITS}, got {split!r}")
         elif isinstance(dist, str) and dist != "uniform":
             name, split = dist, None
         else:
@@ -251,9 +252,9 @@ class EnergyShapingEnv(gym.Env):
         try:
             tasks = suite(name, split)
         except ValueError as exc:
-            raise ValueError(f"task_distribution: {exc}") from None
+            raise ArgumentError(f"task_distribution: {exc}") from None
         if not tasks:
-            raise ValueError(f"task_distribution {dist!r} has no tasks")
+            raise ArgumentError(f"task_distribution {dist!r} has no tasks")
         return tasks
 
     @staticmethod
@@ -266,13 +267,13 @@ class EnergyShapingEnv(gym.Env):
             "task_distribution must be None, 'uniform', a suite name, (suite, split) or a dict {name: (low, high)}"
         )
         if not isinstance(dist, (str, Mapping)):
-            raise TypeError(f"{expected}, got {type(dist).__name__}")
+            raise ArgumentTypeError(f"{expected}, got {type(dist).__name__}")
         if isinstance(dist, str) or not dist:
-            raise ValueError(f"{expected}, got {dist!r}")
+            raise ArgumentError(f"{expected}, got {dist!r}")
         out = {}
         for name, rng in dist.items():
             if not isinstance(name, str) or name not in TASK_RANGES:
-                raise ValueError(f"unknown task variable {name!r} in task_distribution; known: {sorted(TASK_RANGES)}")
+                raise ArgumentError(f"unknown task variable {name!r} in task_distribution; known: {sorted(TASK_RANGES)}")
             out[name] = real_pair(f"task_distribution[{name!r}]", rng, *TASK_RANGES[name])
         return out
 
@@ -281,7 +282,7 @@ class EnergyShapingEnv(gym.Env):
         try:
             gait = task.gait() if shipped else nominal_gait(task.params, task.gains)
         except GaitNotFoundError as exc:
-            raise ValueError(f"no passive walking gait for {task}: {exc}") from exc
+            raise ArgumentError(f"no passive walking gait for {task}: {exc}") from exc
         self.task = task
         self.nominal = gait
         self._guess = task.state if shipped else None
@@ -314,7 +315,7 @@ class EnergyShapingEnv(gym.Env):
 
     def step(self, action):
         if self._needs_reset:
-            raise RuntimeError("one trial per episode: call reset() before step()")
+            raise StateError("one trial per episode: call reset() before step()")
         a = real_array("action", action, self.action_space.shape)
         clipped = bool(np.any(np.abs(a) > 1.0))
         x = self.strategy.from_unit(np.clip(a, -1.0, 1.0))

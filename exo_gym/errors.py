@@ -11,11 +11,15 @@ with a one-line message.
 from __future__ import annotations
 
 __all__ = [
+    "AgentError",
     "ArgumentError",
     "ArgumentTypeError",
     "ExoGymError",
     "ExoGymWarning",
     "MissingDependencyError",
+    "SimulationError",
+    "StateError",
+    "UnknownNameError",
 ]
 
 
@@ -29,6 +33,25 @@ class ArgumentError(ExoGymError, ValueError):
 
 class ArgumentTypeError(ExoGymError, TypeError):
     """An argument is of the wrong kind (a string where a number is due, a bool, a dict, ...)."""
+
+
+class UnknownNameError(ExoGymError, KeyError):
+    """A name that is not among the known ones (a layout's field or column); the message lists them."""
+
+    def __str__(self) -> str:  # the message as given, not KeyError's repr of it
+        return str(self.args[0]) if self.args else ""
+
+
+class StateError(ExoGymError, RuntimeError):
+    """A call that the object's state does not allow (``step()`` before ``reset()``, an agent not set up)."""
+
+
+class AgentError(ExoGymError, RuntimeError):
+    """An agent broke the ask/tell contract (a wrong number of actions, a non-finite action, an unexpected model)."""
+
+
+class SimulationError(ExoGymError, RuntimeError):
+    """The simulation cannot do what was asked (the passive gait fails as a trial)."""
 
 
 class MissingDependencyError(ExoGymError, ImportError):

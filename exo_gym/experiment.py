@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from .errors import ArgumentError, ArgumentTypeError
 from .measurement import KINDS, MeasurementModel, MeasurementState, measure, predicted_std
 from .trial import TrialResult
 from .validation import one_of, real, show
@@ -53,20 +54,20 @@ class Experiment:
         if measurement is not None:
             measurement = one_of("measurement", measurement, KINDS)
         if options is not None and not isinstance(options, Mapping):
-            raise TypeError(f"measurement_options must be a dict of MeasurementModel fields, got {show(options)}")
+            raise ArgumentTypeError(f"measurement_options must be a dict of MeasurementModel fields, got {show(options)}")
         options = dict(options or {})
         if measurement is None and (options or evaluation_time is not None):
-            raise ValueError("evaluation_time and measurement_options need measurement='metabolic' or 'torque'")
+            raise ArgumentError("evaluation_time and measurement_options need measurement='metabolic' or 'torque'")
         reserved = {"kind", "stride_time"} & set(options)
         if reserved:
-            raise ValueError(f"measurement_options {sorted(reserved)} are set by the env")
+            raise ArgumentError(f"measurement_options {sorted(reserved)} are set by the env")
         self.kind = measurement
         self.model: MeasurementModel | None = None
         if measurement is not None:
             try:
                 self.model = MeasurementModel(kind=measurement, **options)
             except TypeError as exc:
-                raise ValueError(f"measurement_options: {exc}") from exc
+                raise ArgumentError(f"measurement_options: {exc}") from exc
         self.evaluation_time = 0.0 if measurement is None else DEFAULT_EVALUATION_TIME[measurement]
         if evaluation_time is not None:
             self.evaluation_time = self._checked_time(evaluation_time)
@@ -75,7 +76,7 @@ class Experiment:
 
     def _checked_time(self, seconds: Any) -> float:
         if self.model is None:
-            raise ValueError("evaluation_time needs measurement='metabolic' or 'torque'")
+            raise ArgumentError("evaluation_time needs measurement='metabolic' or 'torque'")
         return real("evaluation_time", seconds, low=self.model.min_duration)
 
     def set_evaluation_time(self, seconds: float) -> None:

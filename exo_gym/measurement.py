@@ -46,6 +46,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from .errors import ArgumentError, ArgumentTypeError
 from .validation import positive, real
 
 __all__ = [
@@ -93,9 +94,9 @@ class MeasurementModel:
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
-            raise ValueError(f"kind must be one of {KINDS}, got {self.kind!r}")
+            raise ArgumentError(f"kind must be one of {KINDS}, got {self.kind!r}")
         if self.estimator not in ESTIMATORS:
-            raise ValueError(f"estimator must be one of {ESTIMATORS}, got {self.estimator!r}")
+            raise ArgumentError(f"estimator must be one of {ESTIMATORS}, got {self.estimator!r}")
         if self.window is not None:
             positive("window", self.window)
         for name in ("tau", "breath_period", "stride_time", "adaptation_time"):
@@ -148,13 +149,13 @@ class Measurement:
 
 def _check(model: MeasurementModel, level: float, state: MeasurementState, duration: float) -> float:
     if not isinstance(model, MeasurementModel):
-        raise TypeError(f"model must be a MeasurementModel, got {type(model).__name__}")
+        raise ArgumentTypeError(f"model must be a MeasurementModel, got {type(model).__name__}")
     if not isinstance(state, MeasurementState):
-        raise TypeError(f"state must be a MeasurementState, got {type(state).__name__}")
+        raise ArgumentTypeError(f"state must be a MeasurementState, got {type(state).__name__}")
     real("true_level", level)
     duration = positive("duration", duration)
     if duration < model.min_duration:
-        raise ValueError(f"duration must be at least {model.min_duration:g} s for a {model.kind} estimate, got {duration!r}")
+        raise ArgumentError(f"duration must be at least {model.min_duration:g} s for a {model.kind} estimate, got {duration!r}")
     return duration
 
 
@@ -207,7 +208,7 @@ def measure(
     """
     duration = _check(model, true_level, state, duration)
     if not isinstance(rng, np.random.Generator):
-        raise TypeError(f"rng must be a numpy Generator, got {type(rng).__name__}")
+        raise ArgumentTypeError(f"rng must be a numpy Generator, got {type(rng).__name__}")
     y = float(true_level) * (1.0 + model.adaptation * math.exp(-(state.exposure + duration / 2) / model.adaptation_time))
     after = MeasurementState(level=y, exposure=state.exposure + duration)
     if model.kind == "torque":

@@ -13,6 +13,8 @@ from __future__ import annotations
 from collections.abc import Callable, Hashable
 from typing import Generic, TypeVar
 
+from .errors import ArgumentError
+
 __all__ = ["Memo", "clear_memos", "memos"]
 
 V = TypeVar("V")
@@ -28,7 +30,7 @@ class Memo(Generic[V]):
 
     def __init__(self, name: str) -> None:
         if name in _REGISTRY:
-            raise ValueError(f"a memo named {name!r} exists already")
+            raise ArgumentError(f"a memo named {name!r} exists already")
         self.name = name
         self._values: dict[Hashable, V] = {}
         _REGISTRY[name] = self

@@ -43,6 +43,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .errors import ArgumentError
 from .gait import step_length
 from .model import TOE, BipedParams
 from .simulation import StepResult
@@ -75,9 +76,9 @@ SWING_BODIES = (4, 5, 6)
 def _array(x: ArrayLike, name: str, ndim: int = 1) -> NDArray[np.float64]:
     arr = np.asarray(x, dtype=np.float64)
     if arr.ndim != ndim:
-        raise ValueError(f"{name} must be a {ndim}-D array, got shape {arr.shape}")
+        raise ArgumentError(f"{name} must be a {ndim}-D array, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite")
+        raise ArgumentError(f"{name} must be finite")
     return arr
 
 
@@ -146,11 +147,11 @@ def weight_support_cost(
         _array(a, n) for a, n in ((beta, "beta"), (knee_flexion, "knee_flexion"), (knee_rate, "knee_rate"))
     )
     if not (beta.shape == theta.shape == rate.shape == t.shape):
-        raise ValueError(
+        raise ArgumentError(
             f"t, beta, knee_flexion, knee_rate must have one shape, got {t.shape}, {beta.shape}, {theta.shape}, {rate.shape}"
         )
     if np.any(np.diff(t) < 0):
-        raise ValueError("t must be non-decreasing")
+        raise ArgumentError("t must be non-decreasing")
     lt, mass, g, omega_max = (
         positive(n, v) for n, v in (("thigh_length", thigh_length), ("mass", mass), ("g", g), ("omega_max", omega_max))
     )
@@ -190,7 +191,7 @@ def body_energies(
     """
     q, dq = _array(q, "q", 2), _array(dq, "dq", 2)
     if q.shape != dq.shape or q.shape[1] != 8:
-        raise ValueError(f"q and dq must both have shape (n, 8), got {q.shape} and {dq.shape}")
+        raise ArgumentError(f"q and dq must both have shape (n, 8), got {q.shape} and {dq.shape}")
     alpha = q[:, 2:3] + np.concatenate([np.zeros((len(q), 1)), np.cumsum(q[:, 3:], axis=1)], axis=1)
     rate = dq[:, 2:3] + np.concatenate([np.zeros((len(q), 1)), np.cumsum(dq[:, 3:], axis=1)], axis=1)
     u = _u(alpha)  # (n, 6, 2)
@@ -256,15 +257,15 @@ def metabolic_cost(
         record is not of the 8-DOF model
     """
     if not isinstance(step, StepResult):
-        raise ValueError(f"step must be a StepResult, got {type(step).__name__}")
+        raise ArgumentError(f"step must be a StepResult, got {type(step).__name__}")
     params = BipedParams() if params is None else params
     if not isinstance(params, BipedParams):
-        raise ValueError(f"params must be a BipedParams or None, got {type(params).__name__}")
+        raise ArgumentError(f"params must be a BipedParams or None, got {type(params).__name__}")
     if not step.ok:
-        raise ValueError(f"metabolic cost needs a completed step; this step failed: {step.reason}")
+        raise ArgumentError(f"metabolic cost needs a completed step; this step failed: {step.reason}")
     rec = step.record
     if rec.ndim != 2 or rec.shape[0] < 2:
-        raise ValueError("metabolic cost needs the step's record: simulate with SimOptions(record=True)")
+        raise ArgumentError("metabolic cost needs the step's record: simulate with SimOptions(record=True)")
     eta, omega_max = positive("eta", eta), positive("omega_max", omega_max)
     t, phases = step.times, step.phases
     q, dq = step.field("q"), step.field("dq")

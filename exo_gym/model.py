@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from .errors import ArgumentError
 from .kernels.layout import MODEL
 from .validation import positive, real
 
@@ -158,9 +159,9 @@ def _gain_array(name: str, value: object) -> NDArray[np.float64]:
     if arr.shape == (5,):
         arr = np.tile(arr, (3, 1))
     if arr.shape != (3, 5):
-        raise ValueError(f"{name} must have shape (5,) (all phases) or (3, 5) (heel, flat, toe), got {arr.shape}")
+        raise ArgumentError(f"{name} must have shape (5,) (all phases) or (3, 5) (heel, flat, toe), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+        raise ArgumentError(f"{name} must be finite, got {arr.tolist()}")
     return arr
 
 
@@ -184,7 +185,7 @@ class HumanGains:
         for name in ("kp", "kd", "setpoint"):
             arr = _gain_array(name, getattr(self, name))
             if name != "setpoint" and np.any(arr < 0):
-                raise ValueError(f"{name} must be >= 0, got {arr.tolist()}")
+                raise ArgumentError(f"{name} must be >= 0, got {arr.tolist()}")
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
 

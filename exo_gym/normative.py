@@ -60,6 +60,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.interpolate import CubicSpline
 
+from .errors import ArgumentError, MissingDependencyError
 from .model import FLAT, HEEL, PHASES, TOE, BipedParams
 from .shaping import ShapingParams
 from .simulation import shaping_torque
@@ -85,11 +86,11 @@ LEGS = ("right", "left")
 def _leg_array(name: str, value: object, shape: tuple[int, ...] | None) -> NDArray[np.float64]:
     arr = np.asarray(value, dtype=np.float64)
     if arr.ndim != 3 or arr.shape[2] != 2:
-        raise ValueError(f"GaitData.{name} must have shape (strides, n, 2), got {arr.shape}")
+        raise ArgumentError(f"GaitData.{name} must have shape (strides, n, 2), got {arr.shape}")
     if shape is not None and arr.shape != shape:
-        raise ValueError(f"GaitData.{name} must have shape {shape} like hip, got {arr.shape}")
+        raise ArgumentError(f"GaitData.{name} must have shape {shape} like hip, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"GaitData.{name} must be finite (drop strides with missing samples)")
+        raise ArgumentError(f"GaitData.{name} must be finite (drop strides with missing samples)")
     arr.setflags(write=False)
     return arr
 
@@ -139,9 +140,9 @@ class GaitData:
                 object.__setattr__(self, name, _leg_array(name, value, hip.shape))
         pc = np.asarray(self.percent, dtype=np.float64)
         if pc.shape != (hip.shape[1],):
-            raise ValueError(f"GaitData.percent must have shape ({hip.shape[1]},), got {pc.shape}")
+            raise ArgumentError(f"GaitData.percent must have shape ({hip.shape[1]},), got {pc.shape}")
         if pc[0] != 0.0 or np.any(np.diff(pc) <= 0) or pc[-1] >= 100.0:
-            raise ValueError("GaitData.percent must increase from 0 and stay below 100 (the cycle is periodic)")
+            raise ArgumentError("GaitData.percent must increase from 0 and stay below 100 (the cycle is periodic)")
         pc.setflags(write=False)
         object.__setattr__(self, "percent", pc)
         for name in ("mass", "leg_length", "speed"):
@@ -151,7 +152,7 @@ class GaitData:
         if self.stride_time is not None:
             st = np.asarray(self.stride_time, dtype=np.float64).reshape(-1)
             if st.shape != (hip.shape[0],) or not np.all(np.isfinite(st) & (st > 0)):
-                raise ValueError(f"GaitData.stride_time must be {hip.shape[0]} positive durations [s], got {st!r}")
+                raise ArgumentError(f"GaitData.stride_time must be {hip.shape[0]} positive durations [s], got {st!r}")
             object.__setattr__(self, "stride_time", st)
 
     @property
@@ -211,26 +212,26 @@ def _read_table(path: Path, kind: str) -> tuple[list[str], NDArray[np.float64]]:
             header = fh.readline().rstrip("\r\n").split("\t")
             data = np.loadtxt(fh, delimiter="\t", ndmin=2)
     except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise ValueError(
+        raise ArgumentError(
             f"{path} is not a Fukuchi {kind} file (tab-separated, one header line, numbers): {exc}"
         ) from None
     if not header or header[0] != "Time" or data.shape[1] != len(header):
-        raise ValueError(
+        raise ArgumentError(
             f"{path} is not a Fukuchi {kind} file: expected a 'Time' column first and one value per header column"
         )
     t = data[:, 0]
     if data.shape[0] < 5 or t[0] != 0.0 or t[-1] != 100.0 or not np.allclose(np.diff(t), t[1] - t[0]):
-        raise ValueError(
+        raise ArgumentError(
             f"{path} is not a Fukuchi {kind} file: 'Time' must run uniformly from 0 to 100 (% of the gait cycle)"
         )
     if not np.all(np.isfinite(data)):
-        raise ValueError(f"{path} has non-finite values")
+        raise ArgumentError(f"{path} has non-finite values")
     return header, data
 
 
 def _column(header: list[str], data: NDArray[np.float64], name: str, path: Path) -> NDArray[np.float64]:
     if name not in header:
-        raise ValueError(f"{path} is not a Fukuchi file of the expected kind: no column {name!r}")
+        raise ArgumentError(f"{path} is not a Fukuchi file of the expected kind: no column {name!r}")
     return data[:-1, header.index(name)]  # the last row (100 %) repeats the first
 
 
@@ -264,7 +265,7 @@ def load_fukuchi(
     if knt_path is not None and mass is not None:
         kh, kd = _read_table(Path(knt_path), "moment")
         if kd.shape[0] != data.shape[0]:
-            raise ValueError(f"{knt_path} has {kd.shape[0]} rows, the angle file {data.shape[0]}")
+            raise ArgumentError(f"{knt_path} has {kd.shape[0]} rows, the angle file {data.shape[0]}")
         for key, col in _FUKUCHI_KNT.items():
             r = _column(kh, kd, "R" + col, Path(knt_path))
             l = _column(kh, kd, "L" + col, Path(knt_path))
@@ -284,7 +285,7 @@ def parse_embry_trial(name: str) -> tuple[float, float]:
     """(speed [m/s], incline [rad], positive uphill) from an Embry trial name such as ``s0x8d7x5``."""
     m = _TRIAL.match(name)
     if not m:
-        raise ValueError(f"not an Embry trial name (like 's1i10' or 's0x8d7x5'): {name!r}")
+        raise ArgumentError(f"not an Embry trial name (like 's1i10' or 's0x8d7x5'): {name!r}")
     speed = float(m.group(1).replace("x", "."))
     incline = float(m.group(3).replace("x", ".")) * DEG
     return speed, incline if m.group(2) == "i" else -incline
@@ -294,7 +295,7 @@ def _h5():
     try:
         import h5py
     except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise ImportError("reading the Embry dataset needs h5py (pip install h5py)") from exc
+        raise MissingDependencyError("reading the Embry dataset needs h5py (pip install h5py)") from exc
     return h5py
 
 
@@ -303,10 +304,10 @@ def _open_gaitcycle(path: str | Path):
     try:
         f = h5py.File(path, "r")
     except OSError as exc:
-        raise ValueError(f"{path} is not an HDF5 / MATLAB v7.3 file: {exc}") from None
+        raise ArgumentError(f"{path} is not an HDF5 / MATLAB v7.3 file: {exc}") from None
     if "Gaitcycle" not in f:
         f.close()
-        raise ValueError(f"{path} is not an Embry InclineExperiment file: no 'Gaitcycle' group")
+        raise ArgumentError(f"{path} is not an Embry InclineExperiment file: no 'Gaitcycle' group")
     return f
 
 
@@ -341,9 +342,9 @@ def _sagittal(group, side: str, joint: str, where: str) -> NDArray[np.float64]:
     try:
         arr = np.asarray(group[side][joint]["x"][()], dtype=np.float64)
     except KeyError:
-        raise ValueError(f"Embry file lacks {where}/{side}/{joint}/x") from None
+        raise ArgumentError(f"Embry file lacks {where}/{side}/{joint}/x") from None
     if arr.ndim != 2:
-        raise ValueError(f"{where}/{side}/{joint}/x must be (strides, samples), got shape {arr.shape}")
+        raise ArgumentError(f"{where}/{side}/{joint}/x must be (strides, samples), got shape {arr.shape}")
     return arr
 
 
@@ -366,10 +367,10 @@ def load_embry(
     with _open_gaitcycle(path) as f:
         gc = f["Gaitcycle"]
         if subject not in gc:
-            raise ValueError(f"no subject {subject!r} in {path}; subjects: {sorted(gc)}")
+            raise ArgumentError(f"no subject {subject!r} in {path}; subjects: {sorted(gc)}")
         sg = gc[subject]
         if trial not in sg:
-            raise ValueError(
+            raise ArgumentError(
                 f"no trial {trial!r} for {subject} in {path}; trials: {sorted(k for k in sg if k != 'subjectdetails')}"
             )
         details = _subject_details(f, sg)
@@ -377,7 +378,7 @@ def load_embry(
         try:
             angles = tg["kinematics"]["jointangles"]
         except KeyError:
-            raise ValueError(f"{subject}/{trial} has no kinematics/jointangles group") from None
+            raise ArgumentError(f"{subject}/{trial} has no kinematics/jointangles group") from None
         raw: dict[str, dict[str, NDArray[np.float64]]] = {}
         for side in LEGS:
             raw[side] = {
@@ -401,7 +402,7 @@ def load_embry(
         leg_length = float(np.mean(legs_mm)) / 1000.0 if legs_mm else None
     n_samples = {a.shape[1] for side in LEGS for a in raw[side].values()}
     if len(n_samples) != 1:
-        raise ValueError(f"{subject}/{trial}: datasets disagree on samples per stride: {sorted(n_samples)}")
+        raise ArgumentError(f"{subject}/{trial}: datasets disagree on samples per stride: {sorted(n_samples)}")
     n = n_samples.pop()
     pc = np.linspace(0.0, 100.0, n)[:-1]  # heel strike to heel strike inclusive; drop the repeat
     good = {}
@@ -410,7 +411,7 @@ def load_embry(
         good[side] = np.flatnonzero(np.all(np.isfinite(stack), axis=(0, 2)))
     count = min(good["right"].size, good["left"].size)
     if count == 0:
-        raise ValueError(f"{subject}/{trial}: no stride with finite samples on both legs")
+        raise ArgumentError(f"{subject}/{trial}: no stride with finite samples on both legs")
     sel = {side: good[side][:count] for side in LEGS}
     fields: dict[str, NDArray[np.float64]] = {}
     for key in raw["right"]:
@@ -418,7 +419,7 @@ def load_embry(
         l = raw["left"][key][sel["left"]][:, :-1]
         if key.endswith("_moment"):
             if mass is None:
-                raise ValueError(f"{subject}/{trial}: moments are per kg; pass mass= (no mass in subjectdetails)")
+                raise ArgumentError(f"{subject}/{trial}: moments are per kg; pass mass= (no mass in subjectdetails)")
             scale = mass / 1000.0  # N mm/kg -> N m
         else:
             scale = DEG
@@ -535,21 +536,21 @@ def model_trajectory(
     :raises ValueError: for a missing stride time, a bad stride index, no way to get phi, or bad bounds
     """
     if not isinstance(data, GaitData):
-        raise ValueError(f"data must be a GaitData, got {type(data).__name__}")
+        raise ArgumentError(f"data must be a GaitData, got {type(data).__name__}")
     if not (isinstance(stride, (int, np.integer)) and 0 <= stride < data.n_strides):
-        raise ValueError(f"stride must be an index in [0, {data.n_strides}), got {stride!r}")
+        raise ArgumentError(f"stride must be an index in [0, {data.n_strides}), got {stride!r}")
     if stride_time is None and data.stride_time is not None:
         stride_time = float(data.stride_time[stride])
     if stride_time is None:
-        raise ValueError("stride_time must be a positive duration [s] (the data has none), got None")
+        raise ArgumentError("stride_time must be a positive duration [s] (the data has none), got None")
     stride_time = positive("stride_time [s]", stride_time)
     if not 0.0 < split < 100.0:
-        raise ValueError(f"split must be in (0, 100) %, got {split!r}")
+        raise ArgumentError(f"split must be in (0, 100) %, got {split!r}")
     if phase_bounds is not None and not (0.0 <= phase_bounds[0] <= phase_bounds[1] <= min(split, 100 - split)):
-        raise ValueError(f"phase_bounds must be 0 <= foot flat <= heel off <= step length in %, got {phase_bounds!r}")
+        raise ArgumentError(f"phase_bounds must be 0 <= foot flat <= heel off <= step length in %, got {phase_bounds!r}")
     base = BipedParams() if params is None else params
     if not isinstance(base, BipedParams):
-        raise ValueError(f"params must be a BipedParams or None, got {type(base).__name__}")
+        raise ArgumentError(f"params must be a BipedParams or None, got {type(base).__name__}")
     scaled = base.scaled(
         mass=1.0 if data.mass is None else data.mass / base.total_mass,
         length=1.0 if data.leg_length is None else data.leg_length / base.leg_length,
@@ -571,7 +572,7 @@ def model_trajectory(
         pelvis = spline(data.pelvis[stride])
         foot = tuple(pelvis[k] - hip[k] - knee[k] - ankle[k] for k in range(3))
     else:
-        raise ValueError("the stance foot angle phi needs the foot angle or the pelvic tilt; the data has neither")
+        raise ArgumentError("the stance foot angle phi needs the foot angle or the pelvic tilt; the data has neither")
 
     n = pc.size
     stance = np.where(pc < split, 0, 1).astype(np.int64)
@@ -626,7 +627,7 @@ def exo_torques(traj: ModelTrajectory, shaping: ShapingParams) -> tuple[NDArray[
     """Law (10) along a trajectory: u (n, 5) [N m] (model joints, unsaturated) and the matching
     residual (n,); NaN at the samples where the closed-loop inertia M~ is not positive definite."""
     if not isinstance(shaping, ShapingParams):
-        raise ValueError(f"shaping must be ShapingParams, got {type(shaping).__name__}")
+        raise ArgumentError(f"shaping must be ShapingParams, got {type(shaping).__name__}")
     n = traj.q.shape[0]
     u = np.full((n, 5), np.nan)
     res = np.full(n, np.nan)
@@ -644,7 +645,7 @@ def leg_torques(traj: ModelTrajectory, torques: NDArray[np.float64]) -> NDArray[
     dorsiflexion and knee extension (the paper's Fig. 4 convention)."""
     torques = np.asarray(torques, dtype=np.float64)
     if torques.shape != (traj.q.shape[0], 5):
-        raise ValueError(f"torques must have shape {(traj.q.shape[0], 5)}, got {torques.shape}")
+        raise ArgumentError(f"torques must have shape {(traj.q.shape[0], 5)}, got {torques.shape}")
     standing = traj.stance == 0
     ankle = np.where(standing, torques[:, 0], -torques[:, 4])
     knee = np.where(standing, torques[:, 1], -torques[:, 3])

@@ -51,6 +51,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .errors import ArgumentError
 from .kernels import JIT
 from .kernels.layout import EXO_PAR, N_EXO_PAR, P_D, P_G, P_LF, X_BETA, X_DS, X_FIRST
 from .kernels.linalg import cholesky_factor_from, cholesky_factor_into
@@ -71,7 +72,7 @@ def scale_matrix(k: ArrayLike, kind: InertiaKind = "K1") -> NDArray[np.float64]:
     """The 5 x 5 factors that multiply M4 entry by entry: ``k[min(i, j)]`` (K1) or ``diag(k)``-only (K2)."""
     k = np.asarray(k, dtype=np.float64)
     if k.shape != (5,):
-        raise ValueError(f"k must have shape (5,), got {k.shape}")
+        raise ArgumentError(f"k must have shape (5,), got {k.shape}")
     if kind == "K1":
         i = np.arange(5)
         return k[np.minimum.outer(i, i)]
@@ -79,13 +80,13 @@ def scale_matrix(k: ArrayLike, kind: InertiaKind = "K1") -> NDArray[np.float64]:
         S = np.ones((5, 5))
         S[np.diag_indices(5)] = k
         return S
-    raise ValueError(f"inertia kind must be one of {INERTIA_KINDS}, got {kind!r}")
+    raise ArgumentError(f"inertia kind must be one of {INERTIA_KINDS}, got {kind!r}")
 
 
 def _per_phase(name: str, value: ArrayLike) -> NDArray[np.float64]:
     arr = _gain_array(name, value).copy()  # (3, 5), finite; a copy, so the caller's array stays writable
     if np.any(arr <= 0):
-        raise ValueError(f"{name} must be finite and > 0, got {arr.tolist()}")
+        raise ArgumentError(f"{name} must be finite and > 0, got {arr.tolist()}")
     arr.setflags(write=False)
     return arr
 
@@ -108,7 +109,7 @@ class ShapingParams:
         object.__setattr__(self, "k", _per_phase("k", self.k))
         object.__setattr__(self, "mu", _per_phase("mu", self.mu))
         if self.inertia not in INERTIA_KINDS:
-            raise ValueError(f"inertia must be one of {INERTIA_KINDS}, got {self.inertia!r}")
+            raise ArgumentError(f"inertia must be one of {INERTIA_KINDS}, got {self.inertia!r}")
 
     @classmethod
     def identity(cls) -> ShapingParams:

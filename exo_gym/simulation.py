@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from .errors import ArgumentError
 from .kernels.layout import N_DYN, N_Y, NZ, OPTIONS, Q_RES, RECORD, STATE, STATS
 from .kernels.outcomes import OK, REASONS
 from .kernels.rhs import EXO_CALLBACK, EXO_NONE, EXO_SHAPING, exo_callback, make_workspace, rhs_into
@@ -83,11 +84,11 @@ class SimOptions:
         for name in ("rtol", "atol", "t_max", "h_max", "knee_max"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"SimOptions.{name} must be a finite positive number, got {v!r}")
+                raise ArgumentError(f"SimOptions.{name} must be a finite positive number, got {v!r}")
         if not (self.u_max > 0):
-            raise ValueError(f"SimOptions.u_max must be > 0, got {self.u_max!r}")
+            raise ArgumentError(f"SimOptions.u_max must be > 0, got {self.u_max!r}")
         if self.hip_min is not None and not (math.isfinite(self.hip_min) and self.hip_min >= 0):
-            raise ValueError(f"SimOptions.hip_min must be a finite number >= 0 or None, got {self.hip_min!r}")
+            raise ArgumentError(f"SimOptions.hip_min must be a finite number >= 0 or None, got {self.hip_min!r}")
 
     def pack(self, params: BipedParams) -> NDArray[np.float64]:
         """The (9,) vector the kernels read (:data:`~exo_gym.kernels.layout.OPTIONS`); h0 = 1e-4 s."""
@@ -110,9 +111,9 @@ Exo = ShapingParams | ExoTorque | None
 def _as_state(x: object, name: str = "state") -> NDArray[np.float64]:
     arr = np.asarray(x, dtype=np.float64)
     if arr.shape != (16,):
-        raise ValueError(f"{name} must have shape (16,) = (q, dq), got {arr.shape}")
+        raise ArgumentError(f"{name} must have shape (16,) = (q, dq), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+        raise ArgumentError(f"{name} must be finite, got {arr.tolist()}")
     return arr
 
 
@@ -126,7 +127,7 @@ def reduced_to_state(r: NDArray[np.float64]) -> NDArray[np.float64]:
     """Post-impact state (16,) with px = py = 0 from the 12 free coordinates."""
     r = np.asarray(r, dtype=np.float64)
     if r.shape != (12,):
-        raise ValueError(f"reduced state must have shape (12,), got {r.shape}")
+        raise ArgumentError(f"reduced state must have shape (12,), got {r.shape}")
     x = np.zeros(16)
     x[2:8] = r[:6]
     x[10:16] = r[6:]
@@ -148,11 +149,11 @@ def shaping_torque(
     params = BipedParams() if params is None else params
     ph = PHASES.index(phase) if phase in PHASES else phase
     if not isinstance(ph, (int, np.integer)) or ph not in (HEEL, FLAT, TOE):
-        raise ValueError(f"phase must be one of {PHASES} or 0..2, got {phase!r}")
+        raise ArgumentError(f"phase must be one of {PHASES} or 0..2, got {phase!r}")
     q = np.asarray(q, dtype=np.float64)
     dq = np.asarray(dq, dtype=np.float64)
     if q.shape != (8,) or dq.shape != (8,) or not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
-        raise ValueError(f"q and dq must be finite arrays of shape (8,), got {q.shape} and {dq.shape}")
+        raise ArgumentError(f"q and dq must be finite arrays of shape (8,), got {q.shape} and {dq.shape}")
     y = np.zeros(N_Y)
     y[:NZ] = q[2:]
     y[NZ:N_DYN] = dq[2:]
@@ -160,7 +161,7 @@ def shaping_torque(
     out = (np.empty(N_Y), np.empty(3), np.empty(5), np.empty(5))
     code = rhs_into(y, np.int64(ph), params.pack(), g, EXO_SHAPING, shaping.pack(params), np.inf, *out, make_workspace())
     if code != OK:
-        raise ValueError(f"the law is undefined at this state: {REASONS[code]}")
+        raise ArgumentError(f"the law is undefined at this state: {REASONS[code]}")
     return out[3].copy(), float(np.sqrt(out[0][Q_RES]))
 
 
@@ -209,13 +210,13 @@ class StepResult:
         try:
             return self.record[:, RECORD.column(name)]
         except KeyError:
-            raise ValueError(f"the record has no column {name!r}; its columns: {list(RECORD_COLUMNS)}") from None
+            raise ArgumentError(f"the record has no column {name!r}; its columns: {list(RECORD_COLUMNS)}") from None
 
     def field(self, name: str) -> NDArray[np.float64]:
         """One block of the record by name (:data:`RECORD_FIELDS`): (n,) for ``t``, ``phase`` and
         ``residual``, (n, size) for ``q``, ``dq`` (8), ``tau_h``, ``u`` (5) and ``lambda`` (3)."""
         if name not in RECORD.fields:
-            raise ValueError(f"the record has no field {name!r}; its fields: {list(RECORD_FIELDS)}")
+            raise ArgumentError(f"the record has no field {name!r}; its fields: {list(RECORD_FIELDS)}")
         f = RECORD[name]
         return self.record[:, f.offset] if f.size == 1 else self.record[:, f.slice]
 
@@ -272,18 +273,18 @@ def simulate_step(
     """
     x = _as_state(state)
     if np.any(np.abs(x[[0, 1, 8, 9]]) > 1e-12):
-        raise ValueError("a step starts with the stance heel at the origin: state[0, 1, 8, 9] must be 0")
+        raise ArgumentError("a step starts with the stance heel at the origin: state[0, 1, 8, 9] must be 0")
     params = BipedParams() if params is None else params
     gains = HumanGains() if gains is None else gains
     options = SimOptions() if options is None else options
     for name, value, cls in (("params", params, BipedParams), ("gains", gains, HumanGains), ("options", options, SimOptions)):
         if not isinstance(value, cls):
-            raise ValueError(f"{name} must be a {cls.__name__} or None, got {type(value).__name__}")
+            raise ArgumentError(f"{name} must be a {cls.__name__} or None, got {type(value).__name__}")
     p = params.pack()
     if isinstance(exo, ShapingParams):
         return _run_kernel(x, p, gains.pack(), EXO_SHAPING, exo.pack(params), options.pack(params), max_record)
     if exo is not None and not callable(exo):
-        raise ValueError(f"exo must be ShapingParams, a callable u(q, dq, phase) or None, got {type(exo).__name__}")
+        raise ArgumentError(f"exo must be ShapingParams, a callable u(q, dq, phase) or None, got {type(exo).__name__}")
     mode = EXO_NONE if exo is None else EXO_CALLBACK
     return _run_kernel(x, p, gains.pack(), mode, np.zeros((3, 1)), options.pack(params), max_record, exo)
 
@@ -361,7 +362,7 @@ def walk(
 ) -> WalkResult:
     """Walk ``n_steps`` steps from a post-heel-strike state; stops at the first failed step."""
     if not isinstance(n_steps, (int, np.integer)) or n_steps < 1:
-        raise ValueError(f"n_steps must be a positive integer, got {n_steps!r}")
+        raise ArgumentError(f"n_steps must be a positive integer, got {n_steps!r}")
     steps: list[StepResult] = []
     x = _as_state(state)
     for _ in range(int(n_steps)):

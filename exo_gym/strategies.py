@@ -33,6 +33,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .errors import ArgumentError
 from .model import PHASES
 from .shaping import INERTIA_KINDS, ShapingParams
 from .validation import real_array, show
@@ -86,20 +87,20 @@ class Strategy:
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
-            raise ValueError(f"a strategy needs a non-empty name, got {self.name!r}")
+            raise ArgumentError(f"a strategy needs a non-empty name, got {self.name!r}")
         if self.inertia not in INERTIA_KINDS:
-            raise ValueError(f"inertia must be one of {INERTIA_KINDS}, got {self.inertia!r}")
+            raise ArgumentError(f"inertia must be one of {INERTIA_KINDS}, got {self.inertia!r}")
         k_free = tuple(int(i) for i in self.k_free)
         if len(set(k_free)) != len(k_free) or any(not 0 <= i < 5 for i in k_free):
-            raise ValueError(f"k_free must be distinct joint indices in 0..4, got {self.k_free!r}")
+            raise ArgumentError(f"k_free must be distinct joint indices in 0..4, got {self.k_free!r}")
         object.__setattr__(self, "k_free", k_free)
         if self.mu_mode not in ("none", "shared", "each"):
-            raise ValueError(f"mu_mode must be 'none', 'shared' or 'each', got {self.mu_mode!r}")
+            raise ArgumentError(f"mu_mode must be 'none', 'shared' or 'each', got {self.mu_mode!r}")
         if self.base.inertia != self.inertia and not np.all(self.base.k == 1.0):
-            raise ValueError("base has inertia factors of another kind than the strategy's")
+            raise ArgumentError("base has inertia factors of another kind than the strategy's")
         for label, (lo, hi) in (("k_bounds", self.k_bounds), ("mu_bounds", self.mu_bounds)):
             if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
-                raise ValueError(f"{label} must be finite with 0 < lower < upper, got {(lo, hi)!r}")
+                raise ArgumentError(f"{label} must be finite with 0 < lower < upper, got {(lo, hi)!r}")
 
     # -- layout ---------------------------------------------------------------------------------
 
@@ -149,14 +150,14 @@ class Strategy:
         for entries that are not real numbers (strings, bools, complex, ...)."""
         arr = real_array("x", x, finite=False)
         if arr.ndim != 1 or arr.shape[0] != self.dim:
-            raise ValueError(f"strategy {self.name} takes {self.dim} parameters {list(self.names)}, got shape {arr.shape}")
+            raise ArgumentError(f"strategy {self.name} takes {self.dim} parameters {list(self.names)}, got shape {arr.shape}")
         if not np.all(np.isfinite(arr)):
             bad = [n for n, v in zip(self.names, arr) if not math.isfinite(v)]
-            raise ValueError(f"strategy {self.name}: parameters must be finite, got non-finite {bad}")
+            raise ArgumentError(f"strategy {self.name}: parameters must be finite, got non-finite {bad}")
         lo, hi = self.lower, self.upper
         out = [f"{n}={v:g} not in [{a:g}, {b:g}]" for n, v, a, b in zip(self.names, arr, lo, hi) if not a <= v <= b]
         if out:
-            raise ValueError(f"strategy {self.name}: parameters out of bounds: {', '.join(out)}")
+            raise ArgumentError(f"strategy {self.name}: parameters out of bounds: {', '.join(out)}")
         return arr
 
     def to_shaping(self, x: ArrayLike) -> ShapingParams:
@@ -179,7 +180,7 @@ class Strategy:
     def from_shaping(self, shaping: ShapingParams) -> NDArray[np.float64]:
         """x of controller settings (their free entries; a ValueError if the fixed ones differ)."""
         if shaping.inertia != self.inertia and not np.all(shaping.k == 1.0):
-            raise ValueError(f"strategy {self.name} uses {self.inertia}, the settings use {shaping.inertia}")
+            raise ArgumentError(f"strategy {self.name} uses {self.inertia}, the settings use {shaping.inertia}")
         block = self._block()
         out = []
         for ph in range(3) if self.per_phase else (0,):
@@ -192,7 +193,7 @@ class Strategy:
                     out.append(shaping.mu[ph, 0])
         x = np.array(out, dtype=np.float64)
         if self.to_shaping_unchecked(x) != ShapingParams(k=shaping.k, mu=shaping.mu, inertia=self.inertia):
-            raise ValueError(f"these settings are not reachable with strategy {self.name} (fixed entries differ)")
+            raise ArgumentError(f"these settings are not reachable with strategy {self.name} (fixed entries differ)")
         return x
 
     def to_shaping_unchecked(self, x: NDArray[np.float64]) -> ShapingParams:
@@ -214,7 +215,7 @@ class Strategy:
         missing = [n for n in self.names if n not in values]
         extra = [n for n in values if n not in self.names]
         if missing or extra:
-            raise ValueError(f"strategy {self.name}: missing parameters {missing}, unknown parameters {extra}")
+            raise ArgumentError(f"strategy {self.name}: missing parameters {missing}, unknown parameters {extra}")
         return self.check([values[n] for n in self.names])
 
     def to_unit(self, x: ArrayLike) -> NDArray[np.float64]:
@@ -226,11 +227,11 @@ class Strategy:
         """The inverse of :meth:`to_unit` (a in [-1, 1], clipped against round-off at the ends)."""
         a = real_array("a", a, finite=False)
         if a.shape != (self.dim,):
-            raise ValueError(f"strategy {self.name} takes {self.dim} values in [-1, 1], got shape {a.shape}")
+            raise ArgumentError(f"strategy {self.name} takes {self.dim} values in [-1, 1], got shape {a.shape}")
         if not np.all(np.isfinite(a)):
-            raise ValueError(f"strategy {self.name}: values must be finite, got {a.tolist()}")
+            raise ArgumentError(f"strategy {self.name}: values must be finite, got {a.tolist()}")
         if np.any(np.abs(a) > 1.0 + 1e-6):
-            raise ValueError(f"strategy {self.name}: values must lie in [-1, 1], got {a.tolist()}")
+            raise ArgumentError(f"strategy {self.name}: values must lie in [-1, 1], got {a.tolist()}")
         x = self.lower + (np.clip(a, -1.0, 1.0) + 1.0) * 0.5 * (self.upper - self.lower)
         return np.clip(x, self.lower, self.upper)
 
@@ -273,9 +274,9 @@ TABLE_III: dict[str, NDArray[np.float64]] = {
 def register_strategy(strategy: Strategy, overwrite: bool = False) -> Strategy:
     """Add a strategy to :data:`STRATEGIES` (a ValueError if the name is taken, unless overwrite)."""
     if not isinstance(strategy, Strategy):
-        raise ValueError(f"expected a Strategy, got {type(strategy).__name__}")
+        raise ArgumentError(f"expected a Strategy, got {type(strategy).__name__}")
     if strategy.name in STRATEGIES and not overwrite:
-        raise ValueError(f"a strategy named {strategy.name!r} is already registered")
+        raise ArgumentError(f"a strategy named {strategy.name!r} is already registered")
     STRATEGIES[strategy.name] = strategy
     return strategy
 
@@ -290,4 +291,4 @@ def get_strategy(strategy: Strategy | str | int) -> Strategy:
             return STRATEGIES[key]
     elif isinstance(strategy, str) and strategy in STRATEGIES:
         return STRATEGIES[strategy]
-    raise ValueError(f"unknown strategy {show(strategy)}; known: {sorted(STRATEGIES)}")
+    raise ArgumentError(f"unknown strategy {show(strategy)}; known: {sorted(STRATEGIES)}")

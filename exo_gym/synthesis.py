@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import ExoGymError
+from .errors import ArgumentError, ExoGymError
 from .gait import step_length
 from .model import BipedParams, HumanGains
 from .simulation import SimOptions, reduced_to_state, simulate_step, state_to_reduced
@@ -69,7 +69,7 @@ def setpoint_indices(phases: tuple[int, ...] = (0, 1, 2)) -> tuple[int, ...]:
 def gain_indices(joints: tuple[int, ...], kind: str = "kp", phases: tuple[int, ...] = (0, 1, 2)) -> tuple[int, ...]:
     """Flat indices of Kp (``kind="kp"``) or Kd (``"kd"``) of ``joints`` (0..4) in ``phases``."""
     if kind not in ("kp", "kd"):
-        raise ValueError(f"kind must be 'kp' or 'kd', got {kind!r}")
+        raise ArgumentError(f"kind must be 'kp' or 'kd', got {kind!r}")
     off = _KP if kind == "kp" else _KD
     return tuple(p * 15 + off + j for p in phases for j in joints)
 
@@ -86,7 +86,7 @@ class Free:
     def __post_init__(self) -> None:
         idx = np.asarray(self.indices)
         if idx.ndim != 1 or np.any(idx < 0) or np.any(idx >= 45) or len(set(self.indices)) != len(self.indices):
-            raise ValueError(f"Free.indices must be distinct integers in [0, 45), got {self.indices!r}")
+            raise ArgumentError(f"Free.indices must be distinct integers in [0, 45), got {self.indices!r}")
 
     def scales(self, pack: NDArray[np.float64]) -> NDArray[np.float64]:
         """Unit of each free entry: 1 rad for set-points, the entry's magnitude for gains."""
@@ -321,7 +321,7 @@ def stabilise(
     :raises SynthesisError: when no stable gait is reached
     """
     if not groups:
-        raise ValueError("groups must name at least one group of gain indices")
+        raise ArgumentError("groups must name at least one group of gain indices")
 
     def with_factors(base: Solution, factors: NDArray[np.float64]) -> Solution:
         pack = per_phase_pack(base.gains).ravel().copy()

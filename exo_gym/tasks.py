@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .anthropometry import DE_LEVA
+from .errors import ArgumentError, ArgumentTypeError
 from .gait import MODEL_VERSION, GaitNotFoundError, NominalGait, nominal_gait
 from .model import BipedParams, HumanGains
 from .validation import real
@@ -150,20 +151,20 @@ class Task:
     def __post_init__(self) -> None:
         for name in ("name", "kind", "subject"):
             if not isinstance(getattr(self, name), str) or not getattr(self, name):
-                raise ValueError(f"task {name} must be a non-empty string, got {getattr(self, name)!r}")
+                raise ArgumentError(f"task {name} must be a non-empty string, got {getattr(self, name)!r}")
         if not isinstance(self.params, BipedParams):
-            raise TypeError(f"task {self.name!r}: params must be a BipedParams, got {type(self.params).__name__}")
+            raise ArgumentTypeError(f"task {self.name!r}: params must be a BipedParams, got {type(self.params).__name__}")
         if not isinstance(self.gains, HumanGains):
-            raise TypeError(f"task {self.name!r}: gains must be a HumanGains, got {type(self.gains).__name__}")
+            raise ArgumentTypeError(f"task {self.name!r}: gains must be a HumanGains, got {type(self.gains).__name__}")
         state = np.array(self.state, dtype=np.float64)
         if state.shape != (16,) or not np.all(np.isfinite(state)):
-            raise ValueError(f"task {self.name!r}: state must be 16 finite numbers, got shape {state.shape}")
+            raise ArgumentError(f"task {self.name!r}: state must be 16 finite numbers, got shape {state.shape}")
         state.setflags(write=False)
         object.__setattr__(self, "state", state)
         for name in ("speed", "period", "step_length", "max_abs_eig"):
             object.__setattr__(self, name, real(f"task {self.name!r}: {name}", getattr(self, name)))
         if self.period <= 0:
-            raise ValueError(f"task {self.name!r}: period must be > 0 s, got {self.period}")
+            raise ArgumentError(f"task {self.name!r}: period must be > 0 s, got {self.period}")
         object.__setattr__(self, "meta", MappingProxyType(dict(self.meta)))
 
     @property
@@ -206,9 +207,9 @@ class Task:
                 step_length=record["step_length"], max_abs_eig=record["max_abs_eig"], meta=record.get("meta", {}),
             )
         except KeyError as exc:
-            raise ValueError(f"task {name!r}: missing field {exc}") from None
+            raise ArgumentError(f"task {name!r}: missing field {exc}") from None
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"task {name!r}: {exc}") from None
+            raise ArgumentError(f"task {name!r}: {exc}") from None
 
     @classmethod
     def from_biped(
@@ -227,14 +228,14 @@ class Task:
         :raises ValueError: when there is no stable walking gait for this biped near the guess
         """
         if not isinstance(params, BipedParams):
-            raise TypeError(f"params must be a BipedParams, got {type(params).__name__}")
+            raise ArgumentTypeError(f"params must be a BipedParams, got {type(params).__name__}")
         gains = HumanGains() if gains is None else gains
         try:
             gait = nominal_gait(params, gains, guess=guess)
         except GaitNotFoundError as exc:
-            raise ValueError(f"task {name!r}: no passive walking gait for this biped: {exc}") from None
+            raise ArgumentError(f"task {name!r}: no passive walking gait for this biped: {exc}") from None
         if not gait.stable:
-            raise ValueError(f"task {name!r}: its passive gait is unstable (max |eig| {gait.max_abs_eigenvalue:.3f})")
+            raise ArgumentError(f"task {name!r}: its passive gait is unstable (max |eig| {gait.max_abs_eigenvalue:.3f})")
         meta = {"mass": params.total_mass, **(meta or {})}
         return cls(name, kind, subject, params, gains, gait.state, gait.speed, gait.period, gait.step_length,
                    gait.max_abs_eigenvalue, meta)
@@ -249,7 +250,7 @@ def _shipped() -> tuple[dict[str, Task], tuple[Mapping[str, str], ...]]:
     with resources.files("exo_gym").joinpath("data", "tasks.json").open("r", encoding="utf-8") as f:
         data = json.load(f)
     if data.get("version") != 1:
-        raise ValueError(f"exo_gym/data/tasks.json: unsupported version {data.get('version')!r} (expected 1)")
+        raise ArgumentError(f"exo_gym/data/tasks.json: unsupported version {data.get('version')!r} (expected 1)")
     if str(data.get("model_version")) != str(MODEL_VERSION):
         warnings.warn(
             f"exo_gym/data/tasks.json was built for model version {data.get('model_version')!r}, this is "
@@ -260,7 +261,7 @@ def _shipped() -> tuple[dict[str, Task], tuple[Mapping[str, str], ...]]:
     for record in data["tasks"]:
         task = Task.from_record(record)
         if task.name in tasks:
-            raise ValueError(f"exo_gym/data/tasks.json: duplicate task name {task.name!r}")
+            raise ArgumentError(f"exo_gym/data/tasks.json: duplicate task name {task.name!r}")
         tasks[task.name] = task
     failed = tuple(MappingProxyType(dict(r)) for r in data.get("failed", []))
     return tasks, failed
@@ -279,16 +280,16 @@ def get_task(name: str) -> Task:
     if isinstance(name, Task):
         return name
     if not isinstance(name, str):
-        raise TypeError(f"task name must be a string, got {type(name).__name__}")
+        raise ArgumentTypeError(f"task name must be a string, got {type(name).__name__}")
     tasks, failed = _shipped()
     if name in tasks:
         return tasks[name]
     for r in failed:
         if r.get("name") == name:
-            raise ValueError(f"task {name!r} has no walking gait (the synthesis failed: {r.get('reason')})")
+            raise ArgumentError(f"task {name!r} has no walking gait (the synthesis failed: {r.get('reason')})")
     close = difflib.get_close_matches(name, list(tasks), n=3)
     hint = f"; did you mean {', '.join(map(repr, close))}?" if close else f"; e.g. {next(iter(tasks))!r}"
-    raise ValueError(f"unknown task {name!r}{hint}")
+    raise ArgumentError(f"unknown task {name!r}{hint}")
 
 
 def at_slope(slope: float, *, subject: str = "model", tol: float = 5e-4) -> Task:
@@ -301,11 +302,11 @@ def at_slope(slope: float, *, subject: str = "model", tol: float = 5e-4) -> Task
     tasks = [t for t in _shipped()[0].values()
              if t.subject == subject and t.kind in ("paper", "slopes", "subjects")]
     if not tasks:
-        raise ValueError(f"no shipped task for subject {subject!r}")
+        raise ArgumentError(f"no shipped task for subject {subject!r}")
     best = min(tasks, key=lambda t: abs(t.slope - slope))
     if abs(best.slope - slope) > tol:
         lo, hi = min(t.slope for t in tasks), max(t.slope for t in tasks)
-        raise ValueError(
+        raise ArgumentError(
             f"no shipped gait at slope {slope:+.4f} rad for subject {subject!r}: shipped slopes span "
             f"[{lo:+.3f}, {hi:+.3f}] rad, nearest {best.slope:+.4f} ({best.name!r})"
         )
@@ -363,9 +364,9 @@ def suite(name: str, split: str | None = None) -> list[Task]:
     """
     suites = _suites()
     if name not in suites:
-        raise ValueError(f"unknown suite {name!r}; known: {tuple(suites)}")
+        raise ArgumentError(f"unknown suite {name!r}; known: {tuple(suites)}")
     if split is not None and split not in SPLITS:
-        raise ValueError(f"split must be None, 'train' or 'held-out', got {split!r}")
+        raise ArgumentError(f"split must be None, 'train' or 'held-out', got {split!r}")
     s = suites[name]
     if split is None:
         return list(s.tasks)
@@ -386,26 +387,26 @@ def register_suite(
     :raises ValueError: for a duplicate or empty suite, duplicate task names, unknown held-out names
     """
     if not isinstance(name, str) or not name:
-        raise ValueError(f"suite name must be a non-empty string, got {name!r}")
+        raise ArgumentError(f"suite name must be a non-empty string, got {name!r}")
     if name in _builtin() or (name in _USER_SUITES and not overwrite):
-        raise ValueError(f"suite {name!r} already exists" + ("" if name in _builtin() else "; pass overwrite=True"))
+        raise ArgumentError(f"suite {name!r} already exists" + ("" if name in _builtin() else "; pass overwrite=True"))
     members = tuple(get_task(t) if isinstance(t, str) else t for t in tasks)
     if not members:
-        raise ValueError(f"suite {name!r} has no tasks")
+        raise ArgumentError(f"suite {name!r} has no tasks")
     for t in members:
         if not isinstance(t, Task):
-            raise TypeError(f"suite {name!r}: tasks must be Task or task names, got {type(t).__name__}")
+            raise ArgumentTypeError(f"suite {name!r}: tasks must be Task or task names, got {type(t).__name__}")
     names = [t.name for t in members]
     if len(set(names)) != len(names):
-        raise ValueError(f"suite {name!r}: duplicate task names {sorted({n for n in names if names.count(n) > 1})}")
+        raise ArgumentError(f"suite {name!r}: duplicate task names {sorted({n for n in names if names.count(n) > 1})}")
     if isinstance(held_out, (int, float)) and not isinstance(held_out, bool):
         if not 0.0 <= held_out < 1.0:
-            raise ValueError(f"held_out must be a share in [0, 1) or task names, got {held_out!r}")
+            raise ArgumentError(f"held_out must be a share in [0, 1) or task names, got {held_out!r}")
         held = _seeded_held_out(name, names, float(held_out))
     else:
         held = frozenset(held_out)
         unknown = held - set(names)
         if unknown:
-            raise ValueError(f"suite {name!r}: held-out names not in the suite: {sorted(unknown)}")
+            raise ArgumentError(f"suite {name!r}: held-out names not in the suite: {sorted(unknown)}")
     _USER_SUITES[name] = _Suite(members, held)
     return list(members)

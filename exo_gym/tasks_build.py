@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import ArgumentError
 from .gait import MODEL_VERSION, GaitNotFoundError, nominal_gait
 from .model import BipedParams, HumanGains
 from .synthesis import (
@@ -266,7 +267,7 @@ def build(kinds: tuple[str, ...] = KINDS, jobs: int = 2, progress: bool = True) 
 
     unknown = set(kinds) - set(KINDS)
     if unknown:
-        raise ValueError(f"kinds must be among {KINDS}, got {sorted(unknown)}")
+        raise ArgumentError(f"kinds must be among {KINDS}, got {sorted(unknown)}")
     t0 = time.perf_counter()
     tasks: list[dict] = []
     failed: list[dict] = []

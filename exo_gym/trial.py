@@ -39,6 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .cost import step_cost
 from .dynamics import mass_matrix
+from .errors import SimulationError
 from .gait import krylov_jacobian, nominal_gait, poincare_jacobian, step_length
 from .kernels.outcomes import NOT_PD
 from .memo import Memo
@@ -421,7 +422,7 @@ def passive_trial(
         w = _walk(gait.state, params, gains, None, fast, dataclasses.replace(options, record=True), n_steps, False,
                   method, gait.jacobian)
         if w.last is None:
-            raise RuntimeError(f"the passive gait fails as a trial: {w.fail[1].reason if w.fail else 'no step'}")
+            raise SimulationError(f"the passive gait fails as a trial: {w.fail[1].reason if w.fail else 'no step'}")
         per_joint = step_cost(w.last, params)
         return per_joint, float(per_joint.sum()), metabolic_cost(w.last, params)
 

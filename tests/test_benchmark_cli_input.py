@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from agents.benchmark.cli import main
+from agents.cli import main
 from agents.benchmark.store import DB_NAME, Store
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -33,9 +33,7 @@ EXAMPLES = sorted((ROOT / "examples").glob("[!_]*.py"))
     ],
 )
 def test_bad_arguments_are_argparse_errors_naming_the_flag_and_the_token(argv, flag, token, capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        main(argv)
-    assert exit_info.value.code == 2
+    assert main(argv) == 2
     err = capsys.readouterr().err
     assert f"argument {flag}: " in err and token in err, err
     assert "Traceback" not in err and "invalid literal" not in err
@@ -90,17 +88,14 @@ def test_shrinking_the_budget_below_the_stored_trials_is_refused(tmp_path, capsy
             _cell(store, 2)
         assert store.cells()[0]["budget"] == 4  # a refusal changes nothing
         assert _cell(store, 3) == cid and store.cells()[0]["budget"] == 3  # down to the stored trials is fine
-    with pytest.raises(SystemExit):
-        main(["bench", "--help"])
+    assert main(["bench", "--help"]) == 0
     help_text = " ".join(capsys.readouterr().out.split())
     assert "not lower it below the trials a run already holds: that is refused" in help_text
 
 
 @pytest.mark.parametrize("sub", [[], ["bench"], ["report"], ["normative"]])
 def test_help_texts_have_no_stray_markup(sub, capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        main([*sub, "--help"])
-    assert exit_info.value.code == 0
+    assert main([*sub, "--help"]) == 0
     out = capsys.readouterr().out
     assert "usage: exo-gym" in out and "``" not in out
 

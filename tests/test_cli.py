@@ -1,54 +1,99 @@
-"""One ``exo-gym`` command: every subcommand listed with one line and its own --help, each dispatched to
-the module beside what it drives, and the old ``python -m`` entry points as warning aliases."""
+"""One ``exo-gym`` command line (:mod:`agents.cli`): every command one module listed on one line with its
+own --help (defaults shown, no issue numbers), --version, -v logging, the mapping of errors to exit
+statuses, broken pipes handled as Unix tools do, and the layering (nothing imports the CLI)."""
 
 from __future__ import annotations
 
+import argparse
+import ast
 import importlib
+import logging
 import re
-import runpy
 import subprocess
 import sys
 
 import pytest
 
-from agents.benchmark.cli import COMMANDS, main
+import agents.cli
+from agents.cli import COMMANDS, build_parser, main
+from exo_gym._version import __version__
+from exo_gym.errors import ArgumentError
 
 from .conftest import ROOT
 
-#: Every subcommand the README names (a missing or an extra one fails the listing test).
-SUBCOMMANDS = ("bench", "report", "gait", "speed", "strategies", "tasks", "de-leva", "normative", "scaling")
+#: Every command the README names (a missing or an extra one fails the listing test).
+NAMES = ("bench", "report", "gait", "speed", "strategies", "tasks", "de-leva", "normative", "scaling",
+         "skopt-compare")
+#: ``exo-gym`` run in a fresh interpreter on this tree (the installed console script may be older).
+EXO_GYM = [sys.executable, "-c", "import sys; from agents.cli import main; sys.exit(main())"]
 
 
 def _help(capsys, argv: list[str]) -> str:
-    with pytest.raises(SystemExit) as exit_info:
-        main([*argv, "--help"])
-    assert exit_info.value.code == 0
+    assert main([*argv, "--help"]) == 0
     return capsys.readouterr().out
 
 
-def test_top_level_help_lists_every_subcommand_on_one_line(capsys, monkeypatch):
-    monkeypatch.setenv("COLUMNS", "80")
+def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    (action,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    return dict(action.choices)
+
+
+def _all_parsers() -> list[argparse.ArgumentParser]:
+    out, todo = [], [build_parser()]
+    while todo:
+        p = todo.pop()
+        out.append(p)
+        todo += [sub for a in p._actions if isinstance(a, argparse._SubParsersAction) for sub in a.choices.values()]
+    return out
+
+
+def test_top_level_help_lists_every_command_on_one_line(capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "100")
     out = _help(capsys, [])
     listing = out.split("\ncommands:\n", 1)[1].splitlines()[1:]  # after the COMMAND line
     rows = [re.fullmatch(r" {4}(\S+) {2,}(\S.*)", line) for line in listing if line.strip()]
     assert all(rows), listing  # no name alone on its line, no wrapped help
     helps = {m.group(1): m.group(2) for m in rows}
-    assert tuple(helps) == SUBCOMMANDS
-    for name, module in COMMANDS:
-        assert helps[name] == importlib.import_module(module).HELP
+    assert tuple(helps) == NAMES
+    for module_name in COMMANDS:
+        module = importlib.import_module(f"agents.cli.{module_name}")
+        assert helps[module.NAME] == module.HELP
+        assert module_name == module.NAME.replace("-", "_")  # one name per concept: the module is the command
 
 
-@pytest.mark.parametrize("argv", [[name] for name in SUBCOMMANDS] + [["tasks", "build"]], ids=" ".join)
-def test_every_subcommand_has_help(argv, capsys):
+@pytest.mark.parametrize("argv", [[name] for name in NAMES] + [["tasks", "build"]], ids=" ".join)
+def test_every_command_has_help_without_markup_or_issue_numbers(argv, capsys):
     out = _help(capsys, argv)
     assert out.startswith(f"usage: exo-gym {' '.join(argv)} ")
     assert "``" not in out and ":mod:" not in out and ":func:" not in out  # docstring markup stripped
-    assert "options:" in out
+    assert "options:" in out and "--verbose" in out
+    assert not re.search(r"\bissues? #?\d+|#\d+", out, flags=re.IGNORECASE), out
 
 
-def test_subcommands_run_their_modules(capsys):
+def test_every_default_is_shown_in_the_help():
+    """An option with a default other than None/False (argparse's "not given") shows it in its help line."""
+    checked = 0
+    for parser in _all_parsers():
+        formatter = parser._get_formatter()
+        for action in parser._actions:
+            if not action.option_strings or action.default in (None, False, argparse.SUPPRESS) or \
+                    isinstance(action, (argparse._HelpAction, argparse._VersionAction, argparse._CountAction)):
+                continue
+            text = formatter._expand_help(action) if action.help else ""
+            shown = ",".join(map(str, action.default)) if isinstance(action.default, (tuple, list)) else action.default
+            assert f"default: {shown}" in text or "default" in (action.help or ""), (parser.prog, action.dest, text)
+            checked += 1
+    assert checked > 15
+
+
+def test_version(capsys):
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out == f"exo-gym {__version__}\n"
+
+
+def test_commands_run_their_library_calls(capsys):
     assert main(["de-leva"]) == 0
-    assert "de Leva male biped for the model's leg length" in capsys.readouterr().out
+    assert capsys.readouterr().out.startswith("de Leva male biped for the model's leg length")
     assert main(["gait", "--steps", "1"]) == 0
     out = capsys.readouterr().out
     assert "stable" in out and "walk         1/1 steps, ok" in out
@@ -58,20 +103,79 @@ def test_subcommands_run_their_modules(capsys):
     assert "strategy 6 beats the passive gait" in out
 
 
-@pytest.mark.parametrize(("argv", "flag"), [
-    (["gait", "--steps", "0"], "--steps"),
-    (["gait", "--slope", "nan"], "--slope"),
-    (["speed", "--repeat", "0"], "--repeat"),
-    (["strategies", "--budget", "-3"], "--budget"),
-    (["scaling", "--strategies", "junk"], "--strategies"),
-    (["tasks", "build", "--jobs", "0"], "--jobs"),
-    (["tasks", "bild"], "invalid choice: 'bild'"),
-])
-def test_bad_arguments_are_argparse_errors_naming_the_flag(argv, flag, capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        main(argv)
-    assert exit_info.value.code == 2
-    assert flag in capsys.readouterr().err
+def test_tasks_suite_prints_that_suite_only(capsys):
+    assert main(["tasks", "--suite", "paper"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("suite 'paper': ")
+    assert re.findall(r"^suite '(\w+)'", out, flags=re.MULTILINE) == ["paper"]
+    assert main(["tasks", "--suite", "paper,slopes"]) == 0
+    assert re.findall(r"^suite '(\w+)'", capsys.readouterr().out, flags=re.MULTILINE) == ["paper", "slopes"]
+    assert main(["tasks", "--suite", "hills"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("exo-gym tasks: error: unknown suite 'hills'; known: ") and err.count("\n") == 1
+    assert main(["tasks", "--spread", "--suite", "paper,slopes"]) == 2
+    assert "--spread takes one suite" in capsys.readouterr().err
+
+
+def _raising(exc: BaseException):
+    def run(args: argparse.Namespace) -> int:
+        raise exc
+
+    return run
+
+
+def test_errors_map_to_exit_statuses(monkeypatch, capsys):
+    monkeypatch.setattr(agents.cli.de_leva, "run", _raising(ArgumentError("no such thing")))
+    assert main(["de-leva"]) == 2
+    assert capsys.readouterr().err == "exo-gym de-leva: error: no such thing\n"
+    monkeypatch.setattr(agents.cli.de_leva, "run", _raising(KeyboardInterrupt()))
+    assert main(["de-leva"]) == 130
+    assert capsys.readouterr().err == "exo-gym de-leva: interrupted\n"
+    monkeypatch.setattr(agents.cli.de_leva, "run", _raising(ZeroDivisionError("a bug")))
+    with pytest.raises(ZeroDivisionError):  # anything else is a bug: its traceback is kept
+        main(["de-leva"])
+
+
+class _ClosedPipe:
+    def write(self, text: str) -> int:
+        raise BrokenPipeError(32, "Broken pipe")
+
+    def flush(self) -> None:
+        raise BrokenPipeError(32, "Broken pipe")
+
+
+def test_a_broken_pipe_is_a_quiet_exit(monkeypatch, capsys):
+    monkeypatch.setattr(sys, "stdout", _ClosedPipe())
+    assert main(["de-leva"]) == agents.cli.EXIT_BROKEN_PIPE == 141
+    assert capsys.readouterr().err == ""
+
+
+@pytest.mark.slow
+def test_tasks_into_a_closed_pipe_exits_quietly():
+    """``exo-gym tasks | head -1``: the reader is gone before the table is written; no traceback."""
+    proc = subprocess.Popen([*EXO_GYM, "tasks"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # the reader exits at once: every write of the table hits a closed pipe
+    _, err = proc.communicate(timeout=300)
+    assert err == b"" and proc.returncode == 141
+
+
+@pytest.mark.slow
+def test_tasks_piped_into_head(tmp_path):
+    r = subprocess.run(f"{subprocess.list2cmdline(EXO_GYM)} tasks | head -1", shell=True, cwd=ROOT,
+                       capture_output=True, text=True, timeout=300, check=False)
+    assert r.stdout.startswith("suite 'paper': ") and r.stdout.count("\n") == 1
+    assert r.stderr == "" and r.returncode == 0
+
+
+@pytest.mark.parametrize(("flags", "level"), [([], None), (["-v"], logging.INFO), (["-vv"], logging.DEBUG)])
+def test_verbose_sets_the_package_loggers(flags, level, monkeypatch):
+    for name in ("exo_gym", "agents"):
+        monkeypatch.setattr(logging.getLogger(name), "level", logging.NOTSET)
+    assert main([*flags, "de-leva"]) == 0
+    assert main(["de-leva", *flags]) == 0  # after the command too
+    for name in ("exo_gym", "agents"):
+        assert logging.getLogger(name).level == (level or logging.NOTSET)
+    main(["de-leva"])  # no handler left behind
 
 
 def test_one_plus_one_rejects_a_bad_budget():
@@ -79,68 +183,52 @@ def test_one_plus_one_rejects_a_bad_budget():
     from exo_gym.strategy_search import one_plus_one
 
     for budget in (0, 2.5, True):
-        with pytest.raises(ValueError, match="budget"):
+        with pytest.raises(ArgumentError, match="budget"):
             one_plus_one(get_strategy(3), budget)
 
 
-def test_old_bench_module_is_a_warning_shim():
-    from exo_gym import bench, speed, strategy_search
-
-    with pytest.warns(DeprecationWarning, match="exo_gym.strategy_search"):
-        from exo_gym.bench import one_plus_one
-    assert one_plus_one is strategy_search.one_plus_one
-    with pytest.warns(DeprecationWarning, match="exo_gym.speed"):
-        assert bench.trial is speed.trial
-    with pytest.raises(AttributeError):
-        bench.no_such_name  # noqa: B018
+def _imports(path) -> list[str]:
+    names = []
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.Import):
+            names += [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0:
+            names.append(node.module or "")
+    return names
 
 
-def _run_alias(module: str, argv: list[str], monkeypatch) -> int:
-    monkeypatch.setattr(sys, "argv", [module, *argv])
-    with pytest.raises(SystemExit) as exit_info:
-        runpy.run_module(module, run_name="__main__", alter_sys=True)
-    return exit_info.value.code
-
-
-#: (old module, its arguments, the new command the warning names, what the run prints)
-ALIASES = [
-    ("exo_gym", ["--steps", "1"], "exo-gym gait", "walk         1/1 steps, ok"),
-    ("exo_gym.bench", ["strategies", "--budget", "1"], "exo-gym strategies", "strategy 6 beats the passive gait"),
-    ("exo_gym.bench", ["--help"], "exo-gym speed", "usage: exo-gym speed"),
-    ("exo_gym.tasks", [], "exo-gym tasks", "suite 'all': "),
-    ("exo_gym.tasks_build", ["--help"], "exo-gym tasks build", "usage: exo-gym tasks build"),
-    ("exo_gym.anthropometry", [], "exo-gym de-leva", "de Leva male biped"),
-    ("agents.benchmark.scaling", ["--help"], "exo-gym scaling", "usage: exo-gym scaling"),
-]
-
-
-@pytest.mark.parametrize(("module", "argv", "new", "printed"),
-                         [pytest.param(*a, id=" ".join(["python -m", a[0], *a[1]])) for a in ALIASES])
-@pytest.mark.filterwarnings("ignore:.*found in sys.modules after import of package:RuntimeWarning")  # runpy, in-process
-def test_old_entry_points_warn_and_still_work(module, argv, new, printed, monkeypatch, capsys):
-    with pytest.warns(DeprecationWarning, match=f"`python -m {module}.*` is deprecated .*; use `{new}`"):
-        assert _run_alias(module, argv, monkeypatch) == 0
-    assert printed in capsys.readouterr().out
-
-
-def test_an_old_entry_point_warns_under_default_warning_filters():
-    """What a script calling ``python -m exo_gym.anthropometry`` sees: the warning on stderr, the output."""
-    env_python = [sys.executable, "-m", "exo_gym.anthropometry"]
-    r = subprocess.run(env_python, cwd=ROOT, capture_output=True, text=True, timeout=300, check=False)
-    assert r.returncode == 0, r.stderr
-    assert "DeprecationWarning: `python -m exo_gym.anthropometry` is deprecated" in r.stderr
-    assert "use `exo-gym de-leva`" in r.stderr
-    assert r.stdout.startswith("de Leva male biped")
-
-
-def test_exo_gym_never_imports_agents():
-    """The one-way flow: the commands that moved into exo_gym import nothing of the optimiser side."""
-    import ast
-
+def test_layers_exo_gym_never_imports_agents_and_nothing_imports_the_cli():
     offenders = []
     for path in sorted((ROOT / "exo_gym").rglob("*.py")):
+        offenders += [f"{path.name}: {n}" for n in _imports(path) if n == "agents" or n.startswith("agents.")]
+        offenders += [f"{path.name}: argparse" for n in _imports(path) if n == "argparse"]  # parsing is the CLI's
+    for path in sorted((ROOT / "agents").rglob("*.py")):
+        if "cli" not in path.relative_to(ROOT / "agents").parts[:1]:
+            offenders += [f"{path.name}: {n}" for n in _imports(path) if n == "agents.cli" or n.startswith("agents.cli.")]
+    assert not offenders
+
+
+def test_no_old_entry_points():
+    """One way in: the old ``python -m`` aliases are gone, the console script is agents.cli:main."""
+    for name in ("__main__", "bench", "command_line", "gait_cli", "normative_cli"):
+        assert not (ROOT / "exo_gym" / f"{name}.py").exists(), name
+    for path in [*(ROOT / "exo_gym").rglob("*.py"), *(ROOT / "agents").rglob("*.py")]:
+        assert 'if __name__ == "__main__"' not in path.read_text(), path
+    assert 'exo-gym = "agents.cli:main"' in (ROOT / "pyproject.toml").read_text()
+
+
+#: Built-in exceptions the package must not raise directly (it raises exo_gym.errors classes).
+BUILTIN = {"ValueError", "TypeError", "RuntimeError", "SystemExit", "KeyError", "ImportError", "Exception"}
+
+
+def test_every_raise_uses_the_package_exceptions():
+    offenders = []
+    for path in [*(ROOT / "exo_gym").rglob("*.py"), *(ROOT / "agents").rglob("*.py")]:
+        if path.relative_to(ROOT).parts[:2] == ("agents", "benchmark"):
+            continue  # the benchmark track's own conversion
         for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
-            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
-                [node.module or ""] if isinstance(node, ast.ImportFrom) and node.level == 0 else []
-            offenders += [f"{path.name}: {n}" for n in names if n == "agents" or n.startswith("agents.")]
+            if isinstance(node, ast.Raise) and node.exc is not None:
+                target = node.exc.func if isinstance(node.exc, ast.Call) else node.exc
+                if isinstance(target, ast.Name) and target.id in BUILTIN:
+                    offenders.append(f"{path.relative_to(ROOT)}:{node.lineno}: {target.id}")
     assert not offenders

@@ -1,6 +1,6 @@
-"""``exo-gym normative`` (exo_gym.normative_cli): Fig. 4 and its CSV from normative gait data."""
+"""``exo-gym normative`` (agents.cli.normative over exo_gym.normative_torques): Fig. 4 and its CSV from
+normative gait data; a bad value is one line on stderr and exit status 2."""
 
-import argparse
 import csv
 import json
 from pathlib import Path
@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exo_gym.normative_cli import CSV_COLUMNS, add_arguments
+from agents.cli import main
+from exo_gym.normative_torques import CSV_COLUMNS
 
 from .conftest import SHARED
 
@@ -16,10 +17,15 @@ FUKUCHI = SHARED / "data" / "fukuchi2018"
 
 
 def _run(argv):
-    ap = argparse.ArgumentParser()
-    add_arguments(ap)
-    args = ap.parse_args(argv)
-    return args.func(args)
+    return main(["normative", *argv])
+
+
+def _refused(argv, capsys, match: str) -> None:
+    """``argv`` exits with status 2 and one line on stderr that holds ``match``."""
+    capsys.readouterr()
+    assert _run(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("exo-gym normative: error: ") and match in err, err
 
 
 @pytest.fixture()
@@ -45,7 +51,7 @@ def test_fukuchi_figure_and_csv(tmp_path, two_trials, capsys):
     assert "walkT05 (2 strides)" in capsys.readouterr().out
 
 
-def test_params_from_a_json_file(tmp_path, two_trials):
+def test_params_from_a_json_file(tmp_path, two_trials, capsys):
     from exo_gym.strategies import TABLE_III, get_strategy
 
     params = tmp_path / "p.json"
@@ -54,20 +60,17 @@ def test_params_from_a_json_file(tmp_path, two_trials):
                  "--out", str(tmp_path / "o")]) == 0
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"k3_heel": 1.0}))
-    with pytest.raises(SystemExit, match="missing parameters"):
-        _run(["--format", "fukuchi", "--path", two_trials[0], "--stride-time", "1.1", "--params", str(bad)])
+    _refused(["--format", "fukuchi", "--path", two_trials[0], "--stride-time", "1.1", "--params", str(bad)], capsys,
+             "missing parameters")
 
 
-def test_clear_errors(tmp_path):
-    with pytest.raises(SystemExit, match="--stride-time"):
-        _run(["--format", "fukuchi", "--path", str(tmp_path)])
-    with pytest.raises(SystemExit, match="no such file"):
-        _run(["--format", "fukuchi", "--path", str(tmp_path / "nope"), "--stride-time", "1"])
-    with pytest.raises(SystemExit, match="neither"):
-        _run(["--format", "fukuchi", "--path", str(tmp_path), "--stride-time", "1", "--params", "table4"])
+def test_clear_errors(tmp_path, capsys):
+    _refused(["--format", "fukuchi", "--path", str(tmp_path)], capsys, "--stride-time")
+    _refused(["--format", "fukuchi", "--path", str(tmp_path / "nope"), "--stride-time", "1"], capsys, "no such file")
+    _refused(["--format", "fukuchi", "--path", str(tmp_path), "--stride-time", "1", "--params", "table4"], capsys,
+             "neither")
     (tmp_path / "x.mat").write_text("not hdf5")
-    with pytest.raises(ValueError, match="HDF5|MATLAB|format"):
-        _run(["--format", "embry", "--path", str(tmp_path / "x.mat")])
+    _refused(["--format", "embry", "--path", str(tmp_path / "x.mat")], capsys, "HDF5")
 
 
 def test_embry_file_figure_and_csv(tmp_path, gait, capsys):
@@ -80,8 +83,8 @@ def test_embry_file_figure_and_csv(tmp_path, gait, capsys):
     assert {r[0] for r in rows} == {"s1i10"} and {r[2] for r in rows} == {"3"}  # 3 strides of one trial
     assert (out / "fig4.png").is_file()
     assert "s1i10 (3 strides)" in capsys.readouterr().out
-    with pytest.raises(SystemExit, match="--subject 'AB99' not in"):
-        _run(["--format", "embry", "--path", str(mat), "--subject", "AB99", "--out", str(out)])
+    _refused(["--format", "embry", "--path", str(mat), "--subject", "AB99", "--out", str(out)], capsys,
+             "--subject 'AB99' not in")
 
 
 

@@ -80,9 +80,11 @@ def plain(doc: str) -> str:
 
 
 def command_parser(subparsers: argparse._SubParsersAction, module: ModuleType) -> argparse.ArgumentParser:
-    """The subparser of a command (or sub-command) module: its ``NAME``, ``HELP`` and docstring."""
-    return subparsers.add_parser(module.NAME, help=module.HELP, description=plain(module.__doc__ or module.HELP),
-                                 formatter_class=HelpFormatter)
+    """The subparser of a command (or sub-command) module: its ``NAME``, ``HELP``, docstring and ``-v``."""
+    parser = subparsers.add_parser(module.NAME, help=module.HELP, description=plain(module.__doc__ or module.HELP),
+                                   formatter_class=HelpFormatter)
+    _add_verbose(parser, top=False)
+    return parser
 
 
 def _add_verbose(parser: argparse.ArgumentParser, top: bool) -> None:
@@ -100,7 +102,6 @@ def build_parser() -> argparse.ArgumentParser:
     for name in COMMANDS:
         module = importlib.import_module(f"{__name__}.{name}")
         sub = command_parser(subparsers, module)
-        _add_verbose(sub, top=False)
         sub.set_defaults(run=module.run)
         module.add_arguments(sub)
     return parser
@@ -125,12 +126,13 @@ def _configure_logging(verbosity: int) -> None:
 
 def _quiet_stdout() -> None:
     """Point stdout at /dev/null, so that the interpreter's last flush into a closed pipe is silent."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
     try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
-        os.close(devnull)
-    except (OSError, ValueError):  # stdout is not a file descriptor (a test's StringIO)
+    except (AttributeError, OSError, ValueError):  # stdout has no file descriptor (a test's stand-in)
         pass
+    finally:
+        os.close(devnull)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -18,6 +18,7 @@ from typing import Any
 __all__ = [
     "MAX_INT",
     "MAX_ITEMS",
+    "bounded_float",
     "bounded_int",
     "choice_list",
     "existing_file",
@@ -31,7 +32,7 @@ __all__ = [
     "out_file",
     "out_folder",
     "positive_float",
-    "positive_float_or_pairs",
+    "float_or_pairs",
     "positive_int",
     "seeds",
     "strategies",
@@ -198,22 +199,39 @@ def positive_float(text: str) -> float:
     return x
 
 
-def positive_float_or_pairs(text: str) -> float | dict[str, float]:
-    """A ``type=``: one number > 0 (``"70"``), or ``NAME=number`` pairs of them (``"WBDS01=74.3,WBDS02=68"``)."""
-    if "=" not in str(text):
-        return positive_float(text)
-    out: dict[str, float] = {}
-    for part in _items(text):
-        key, sep, value = (t.strip() for t in part.partition("="))
-        if not sep or not key:
-            raise _error(f"expected a number or NAME=number pairs, got {text!r}")
-        if key in out:
-            raise _error(f"{key} given twice in {text!r}")
-        try:
-            out[key] = positive_float(value)
-        except argparse.ArgumentTypeError as exc:
-            raise _error(f"{key}: {exc}") from None
-    return out
+def float_or_pairs(parse: Callable[[str], float]) -> Callable[[str], float | dict[str, float]]:
+    """A ``type=``: one number that ``parse`` accepts (``"70"``), or ``NAME=number`` pairs of them
+    (``"WBDS01=74.3,WBDS02=68"``)."""
+
+    def parse_pairs(text: str) -> float | dict[str, float]:
+        if "=" not in str(text):
+            return parse(text)
+        out: dict[str, float] = {}
+        for part in _items(text):
+            key, sep, value = (t.strip() for t in part.partition("="))
+            if not sep or not key:
+                raise _error(f"expected a number or NAME=number pairs, got {text!r}")
+            if key in out:
+                raise _error(f"{key} given twice in {text!r}")
+            try:
+                out[key] = parse(value)
+            except argparse.ArgumentTypeError as exc:
+                raise _error(f"{key}: {exc}") from None
+        return out
+
+    return parse_pairs
+
+
+def bounded_float(lo: float, hi: float, unit: str = "") -> Callable[[str], float]:
+    """A ``type=``: a finite number in (``lo``, ``hi``] (``unit`` names its unit in the message)."""
+
+    def parse(text: str) -> float:
+        x = finite_float(text)
+        if not lo < x <= hi:
+            raise _error(f"must be a number in ({lo:g}, {hi:g}]{' ' + unit if unit else ''}, got {text!r}")
+        return x
+
+    return parse
 
 
 def fraction_list(text: str) -> tuple[float, ...]:
@@ -231,11 +249,11 @@ def json_object(text: str) -> dict[str, Any]:
     """A ``type=``: a JSON object, e.g. ``'{"cmaes": {"popsize": 8}}'`` (no NaN or infinity in it)."""
 
     def refuse(constant: str) -> None:
-        raise ValueError(f"{constant} is not a JSON number")
+        raise _error(f"{constant} is not a JSON number (in {text!r})")
 
     try:
         value = json.loads(text, parse_constant=refuse)
-    except ValueError as exc:  # json.JSONDecodeError is a ValueError
+    except json.JSONDecodeError as exc:
         raise _error(f"not JSON: {exc}") from None
     if not isinstance(value, dict):
         raise _error(f"expected a JSON object {{...}}, got {text!r}")

@@ -25,12 +25,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="table3-cmaes, table3-bo, or a JSON file {name: value} of the strategy's parameters")
     parser.add_argument("--strategy", type=cli_args.strategy_name, default="6",
                         help="the strategy the parameters belong to")
-    parser.add_argument("--mass", type=cli_args.positive_float_or_pairs, default=None, metavar="KG|ID=KG,...",
+    parser.add_argument("--mass", type=cli_args.float_or_pairs(cli_args.bounded_float(1, 500, "kg")), default=None,
+                        metavar="KG|ID=KG,...",
                         help="subject mass [kg]: one number, or ID=kg pairs separated by commas (fukuchi: needed for "
                              "the human moments, which the files give per kg)")
-    parser.add_argument("--leg-length", type=cli_args.positive_float, default=None,
+    parser.add_argument("--leg-length", type=cli_args.bounded_float(0.1, 3, "m"), default=None,
                         help="subject leg length [m] (scales the model)")
-    parser.add_argument("--stride-time", type=cli_args.positive_float, default=None,
+    parser.add_argument("--stride-time", type=cli_args.bounded_float(0.1, 10, "s"), default=None,
                         help="stride duration [s] (fukuchi: required, the files have none; embry: from the data)")
     parser.add_argument("--subject", default=None, help="embry: subject (default the first)")
     parser.add_argument("--trial", nargs="*", default=None, help="embry: trials, e.g. s1i10 s1x2i0 s0x8d10 (default all)")

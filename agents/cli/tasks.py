@@ -13,7 +13,7 @@ HELP = "task suites: table, --spread, build (regenerate the data)"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``exo-gym tasks`` and its ``build`` sub-command."""
-    from . import HelpFormatter, command_parser, tasks_build
+    from . import command_parser, tasks_build
 
     parser.add_argument("--suite", type=cli_args.name_list, default=None, metavar="SUITE[,SUITE...]",
                         help="the suites to tabulate (default: every suite), or the one suite of --spread "
@@ -22,7 +22,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="evaluate Table III's strategy-6 point on every task of the suite")
     sub = parser.add_subparsers(title="sub-commands", metavar="{build}", dest="tasks_command")
     build = command_parser(sub, tasks_build)
-    build.formatter_class = HelpFormatter
     build.set_defaults(run=tasks_build.run)
     tasks_build.add_arguments(build)
 

@@ -22,7 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from exo_gym.tasks_build import DEFAULT_OUT, KINDS
 
     parser.add_argument("--only", choices=KINDS, help="rebuild one kind, keeping the others of an existing --out")
-    parser.add_argument("--out", type=cli_args.out_file, default=DEFAULT_OUT, help="output file")
+    parser.add_argument("--out", type=cli_args.out_file, default=DEFAULT_OUT, help="output file (default: the package's data/tasks.json)")
     parser.add_argument("--jobs", type=cli_args.bounded_int(1, 256), default=2, help="worker processes")
 
 

@@ -26,7 +26,7 @@ import gymnasium as gym
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from exo_gym.errors import MissingDependencyError
+from exo_gym.errors import AgentError, ArgumentError, MissingDependencyError, StateError
 from exo_gym.validation import integer
 
 if sys.version_info >= (3, 11):
@@ -116,9 +116,9 @@ class Agent(ABC):
         :param batch_size: the batch size the caller will ask for (a vector env's ``num_envs``), or None
         """
         if not isinstance(action_space, gym.spaces.Box) or len(action_space.shape) != 1:
-            raise ValueError(f"agent {self.name!r} needs a 1-D Box action space, got {action_space!r}")
+            raise ArgumentError(f"agent {self.name!r} needs a 1-D Box action space, got {action_space!r}")
         if not (np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))):
-            raise ValueError(f"agent {self.name!r} needs finite action bounds, got {action_space!r}")
+            raise ArgumentError(f"agent {self.name!r} needs finite action bounds, got {action_space!r}")
         if seed is not None:
             self.seed = integer("seed", seed, low=0)
         if budget is not None:
@@ -147,17 +147,17 @@ class Agent(ABC):
         if obs is not None:
             obs = np.asarray(obs)
             if obs.shape[0] != n:
-                raise ValueError(f"ask({n}) got observations of shape {obs.shape}; expected ({n}, ...)")
+                raise ArgumentError(f"ask({n}) got observations of shape {obs.shape}; expected ({n}, ...)")
         with limit_threads(self.threads):
             actions = self._ask(n, obs)
         low, high = self.action_space.low.astype(float), self.action_space.high.astype(float)
         if len(actions) != n:
-            raise RuntimeError(f"agent {self.name!r} returned {len(actions)} actions for ask({n})")
+            raise AgentError(f"agent {self.name!r} returned {len(actions)} actions for ask({n})")
         out = []
         for a in actions:
             a = np.asarray(a, dtype=float).reshape(-1)
             if a.shape != (self.dim,) or not np.all(np.isfinite(a)):
-                raise RuntimeError(f"agent {self.name!r} asked a non-finite or mis-shaped action {a!r}")
+                raise AgentError(f"agent {self.name!r} asked a non-finite or mis-shaped action {a!r}")
             out.append(np.clip(a, low, high))
         self._pending.extend(x.copy() for x in out)
         return out
@@ -179,17 +179,17 @@ class Agent(ABC):
         rewards = [float(r) for r in rewards]
         infos = [{} for _ in actions] if infos is None else [dict(i) for i in infos]
         if not (len(actions) == len(rewards) == len(infos)):
-            raise ValueError(
+            raise ArgumentError(
                 f"tell got {len(actions)} actions, {len(rewards)} rewards and {len(infos)} infos; they must match"
             )
         if len(actions) > len(self._pending):
-            raise ValueError(f"tell got {len(actions)} results but only {len(self._pending)} actions are pending")
+            raise ArgumentError(f"tell got {len(actions)} results but only {len(self._pending)} actions are pending")
         for k, (a, p) in enumerate(zip(actions, self._pending)):
             if a.shape != p.shape or not np.allclose(a, p, rtol=0.0, atol=1e-6):
-                raise ValueError(f"tell: action {k} is not the pending asked action (tell in ask order)")
+                raise ArgumentError(f"tell: action {k} is not the pending asked action (tell in ask order)")
         for k, r in enumerate(rewards):
             if not math.isfinite(r):
-                raise ValueError(f"tell: reward {k} is {r}; rewards must be finite (graded penalties)")
+                raise ArgumentError(f"tell: reward {k} is {r}; rewards must be finite (graded penalties)")
         told = self._pending[: len(actions)]
         del self._pending[: len(actions)]
         self.warm_start_commit = False
@@ -210,7 +210,7 @@ class Agent(ABC):
             else:
                 obs = np.asarray(obs, dtype=float).reshape(-1)
                 if not np.all(np.isfinite(obs)):
-                    raise ValueError(f"recommend: obs must be finite, got {obs.tolist()}")
+                    raise ArgumentError(f"recommend: obs must be finite, got {obs.tolist()}")
                 a = self._recommend_for(obs)
             a = np.asarray(a, dtype=float).reshape(-1)
         return np.clip(a, self.action_space.low, self.action_space.high)
@@ -258,7 +258,7 @@ class Agent(ABC):
 
     def _check_setup(self) -> None:
         if self.action_space is None:
-            raise RuntimeError(f"agent {self.name!r} is not set up: call setup(action_space, ...) or agents.run")
+            raise StateError(f"agent {self.name!r} is not set up: call setup(action_space, ...) or agents.run")
 
     def _rng(self, stream: int = 0) -> np.random.Generator:
         """A numpy Generator from ``self.seed`` (None: fresh entropy); ``stream`` separates uses."""

@@ -14,6 +14,8 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable, Sequence
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
+from exo_gym.errors import ArgumentTypeError
+
 if TYPE_CHECKING:
     from .runner import Evaluation, RunResult
 
@@ -82,20 +84,20 @@ def as_callbacks(callback: CallbackLike | None, sink: TrialSink | None = None) -
     out: list[RunCallback] = []
     if sink is not None:
         if not isinstance(sink, TrialSink):
-            raise TypeError(f"sink must have write(evaluation) and add_agent_time(evaluations, seconds), "
+            raise ArgumentTypeError(f"sink must have write(evaluation) and add_agent_time(evaluations, seconds), "
                             f"got {type(sink).__name__}")
         out.append(_SinkCallback(sink))
     if callback is None:
         return out
     items = [callback] if isinstance(callback, RunCallback) or callable(callback) else callback
     if not isinstance(items, Iterable):
-        raise TypeError(f"callback must be a callable, a RunCallback or a sequence of them, got {type(callback).__name__}")
+        raise ArgumentTypeError(f"callback must be a callable, a RunCallback or a sequence of them, got {type(callback).__name__}")
     for item in items:
         if isinstance(item, RunCallback):
             out.append(item)
         elif callable(item):
             out.append(_PlainCallback(item))
         else:
-            raise TypeError(f"callback must be a callable, a RunCallback or a sequence of them, got an item of type "
+            raise ArgumentTypeError(f"callback must be a callable, a RunCallback or a sequence of them, got an item of type "
                             f"{type(item).__name__}")
     return out

@@ -25,7 +25,7 @@ from importlib.metadata import EntryPoint, entry_points
 from pathlib import Path
 from typing import Any
 
-from exo_gym.errors import ArgumentError
+from exo_gym.errors import ArgumentError, ArgumentTypeError
 
 from .base import Agent
 
@@ -91,7 +91,7 @@ def entry_point_table() -> dict[str, str]:
         if own is not None and _normalised(dist) == _normalised(DISTRIBUTION):
             continue  # the checkout's pyproject.toml stands for exo_gym's installed (maybe older) metadata
         if ep.name in table and table[ep.name] != ep.value:
-            raise ValueError(
+            raise ArgumentError(
                 f"entry point {ep.name!r} = {ep.value!r} of group {ENTRY_POINT_GROUP!r} (from {dist}) clashes with "
                 f"{ep.name!r} = {table[ep.name]!r} (from {origin[ep.name]})"
             )
@@ -111,9 +111,9 @@ def _check_class(name: str, found: object, where: str) -> None:
     """An :class:`Agent` subclass must carry its registry name as ``name``."""
     if isinstance(found, type):
         if not issubclass(found, Agent):
-            raise TypeError(f"agent {name!r} ({where}) is the class {found.__name__}, not an agents.Agent subclass")
+            raise ArgumentTypeError(f"agent {name!r} ({where}) is the class {found.__name__}, not an agents.Agent subclass")
         if found.name != name:
-            raise ValueError(
+            raise ArgumentError(
                 f"agent {name!r} ({where}) is the class {found.__name__} whose name is {found.name!r}: an agent "
                 f"class must be registered under its own name (set name = {name!r}, or register it as {found.name!r})"
             )
@@ -126,13 +126,13 @@ def register(name: str, factory: Factory, *, overwrite: bool = False) -> None:
     :raises ValueError: the name is empty, not a string, taken (unless ``overwrite``), or not the class's name
     """
     if not isinstance(name, str) or not name.strip():
-        raise ValueError(f"an agent name must be a non-empty string, got {name!r}")
+        raise ArgumentError(f"an agent name must be a non-empty string, got {name!r}")
     if not (callable(factory) or (isinstance(factory, str) and ":" in factory)):
-        raise ValueError(f"agent {name!r}: factory must be callable or 'module:attribute', got {factory!r}")
+        raise ArgumentError(f"agent {name!r}: factory must be callable or 'module:attribute', got {factory!r}")
     _check_class(name, factory, "register")
     registry = _registry()
     if name in registry and not overwrite:
-        raise ValueError(f"agent {name!r} is already registered ({registry[name]!r}); pass overwrite=True")
+        raise ArgumentError(f"agent {name!r} is already registered ({registry[name]!r}); pass overwrite=True")
     registry[name] = factory
 
 
@@ -159,9 +159,9 @@ def make(name: str, **kwargs: Any) -> Agent:
     """
     agent = factory(name)(**kwargs)
     if not isinstance(agent, Agent):
-        raise TypeError(f"agent factory {name!r} returned {type(agent).__name__}, not an agents.Agent")
+        raise ArgumentTypeError(f"agent factory {name!r} returned {type(agent).__name__}, not an agents.Agent")
     if agent.name != name:
-        raise ValueError(f"agent factory {name!r} returned a {type(agent).__name__} named {agent.name!r}, not {name!r}")
+        raise ArgumentError(f"agent factory {name!r} returned a {type(agent).__name__} named {agent.name!r}, not {name!r}")
     return agent
 
 

@@ -24,7 +24,7 @@ from typing import Any, Literal
 import gymnasium as gym
 import numpy as np
 
-from exo_gym.errors import ExoGymWarning
+from exo_gym.errors import ArgumentError, ArgumentTypeError, ExoGymWarning
 from exo_gym.validation import integer
 
 from .base import Agent, feasible_of
@@ -220,12 +220,12 @@ class Runner:
         sink: TrialSink | None = None,
     ) -> None:
         if not isinstance(agent, Agent):
-            raise TypeError(f"run needs an agents.Agent, got {type(agent).__name__}")
+            raise ArgumentTypeError(f"run needs an agents.Agent, got {type(agent).__name__}")
         if on_error not in ("warn", "raise"):
-            raise ValueError(f"on_error must be 'warn' or 'raise', got {on_error!r}")
+            raise ArgumentError(f"on_error must be 'warn' or 'raise', got {on_error!r}")
         budget = agent.budget if budget is None else budget
         if budget is None:
-            raise ValueError("run needs a budget (number of evaluations): pass budget= or give the agent one")
+            raise ArgumentError("run needs a budget (number of evaluations): pass budget= or give the agent one")
         self.agent, self.env = agent, env
         self.budget = integer("budget", budget, low=1)
         self.seed = agent.seed if seed is None else seed
@@ -236,12 +236,12 @@ class Runner:
         if self.vector:
             mode = getattr(env, "autoreset_mode", None) or env.metadata.get("autoreset_mode")
             if mode != gym.vector.AutoresetMode.SAME_STEP:
-                raise ValueError(
+                raise ArgumentError(
                     f"a vector env must use autoreset_mode=SAME_STEP (one step = one batch of trials), got {mode!r}: "
                     'pass vector_kwargs={"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP} to make_vec'
                 )
             if self.budget % self.num_envs:
-                raise ValueError(
+                raise ArgumentError(
                     f"budget {self.budget} is not a multiple of the vector env's num_envs {self.num_envs}")
         self.action_space = env.single_action_space if self.vector else env.action_space
         self.observation_space = env.single_observation_space if self.vector else env.observation_space

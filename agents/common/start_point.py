@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from exo_gym.errors import ArgumentError
 from exo_gym.validation import real_array
 
 __all__ = ["initial_point", "x0_option"]
@@ -31,5 +32,5 @@ def initial_point(x0: np.ndarray | bool, low: np.ndarray, high: np.ndarray) -> n
     if x0 is True:
         return (low + high) / 2
     if x0.shape != low.shape or np.any(x0 < low) or np.any(x0 > high):
-        raise ValueError(f"x0 must be a {low.shape} point inside the action box, got {x0!r}")
+        raise ArgumentError(f"x0 must be a {low.shape} point inside the action box, got {x0!r}")
     return x0.copy()

@@ -12,6 +12,7 @@ import numba as nb
 import numpy as np
 
 from ..dynamics import dynamics_into
+from ..errors import ArgumentError
 from ..model import FLAT, PHASES, TOE
 from ..shaping import make_shaping_workspace, shaping_law_into
 from . import JIT
@@ -50,7 +51,7 @@ def _exo_torque(q, dq, phase):
 def _call_exo(q, dq, phase):
     u = np.asarray(_EXO.fn(q.copy(), dq.copy(), PHASES[phase]), dtype=np.float64)
     if u.shape != (5,) or not np.all(np.isfinite(u)):
-        raise ValueError(f"exoskeleton torque must be 5 finite values [N m], got {u!r}")
+        raise ArgumentError(f"exoskeleton torque must be 5 finite values [N m], got {u!r}")
     return u.copy()
 
 
