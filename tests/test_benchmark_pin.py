@@ -27,33 +27,30 @@ _MEASURED = ("time", "provenance", "idle")
 
 
 def run_optimisers(out: Path) -> None:
-    from agents.benchmark.config import BenchConfig
-    from agents.benchmark.runner import run_benchmark
+    from agents.benchmark import OptimiserConfig, run_track
 
-    config = BenchConfig(agents=("random", "cmaes", "bo"), strategies=("3",), seeds=(0,), budget=6,
-                         agent_kwargs={"cmaes": {"popsize": 4},
-                                       "bo": {"n_initial_points": 3, "acq_optimizer": "sampling"}},
-                         env_kwargs=FAST_ENV)
-    assert run_benchmark(config, out, workers=1, progress=False).status == "done"
+    config = OptimiserConfig(agents=("random", "cmaes", "bo"), strategies=("3",), seeds=(0,), budget=6,
+                             agent_kwargs={"cmaes": {"popsize": 4},
+                                           "bo": {"n_initial_points": 3, "acq_optimizer": "sampling"}},
+                             env_kwargs=FAST_ENV)
+    assert run_track(config, out, workers=1, progress=False).status == "done"
 
 
 def run_transfer(out: Path) -> None:
-    from agents.benchmark.transfer import TransferConfig
-    from agents.benchmark.transfer import run_transfer as run
+    from agents.benchmark import TransferConfig, run_track
 
     config = TransferConfig(suite="slopes-quick", strategies=("3",), seeds=(0,), budget=2, adapt_budget=2,
                             context_agents=(), criteria=("mean",), adapt_agents=("cmaes",), env_kwargs=FAST_ENV)
-    assert run(config, out, workers=1, progress=False)["status"] == "done"
+    assert run_track(config, out, workers=1, progress=False).status == "done"
 
 
 def run_hil(out: Path) -> None:
-    from agents.benchmark.hil import HilConfig
-    from agents.benchmark.runner import run_benchmark
+    from agents.benchmark import HilConfig, run_track
 
-    config = HilConfig(agents=("cmaes",), strategies=("3",), seeds=(0,), budget=1, measurement="torque",
+    config = HilConfig(agents=("cmaes",), strategies=("3",), seeds=(0,), measurement="torque",
                        evaluation_times=(30.0,), minutes=1.0, reference_budget=3,
                        agent_kwargs={"cmaes": {"popsize": 4}}, env_kwargs=FAST_ENV)
-    assert run_benchmark(config, out, workers=1, progress=False).status == "done"
+    assert run_track(config, out, workers=1, progress=False).status == "done"
 
 
 def report_text(out: Path, track: str) -> str:

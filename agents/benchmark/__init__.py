@@ -1,36 +1,43 @@
-"""The shared benchmark: optimisers compared on every strategy, the paper's figures, parallel and distributed.
+"""The shared benchmark: three tracks (optimisers, hil, transfer) over one executor and one store.
 
-    exo-gym bench --quick --out results && exo-gym report results
+    exo-gym bench optimisers --quick --out results && exo-gym report results
 
-=================  ====================================================================================
-module             what
-=================  ====================================================================================
-``config``         :class:`BenchConfig` (agents x strategies x seeds, budget), the ``quick``/``paper`` presets
-``store``          :class:`Store`: the SQLite store of a results folder (one row per walking trial)
-``settings``       :func:`check_settings`: agent and env keyword arguments against their signatures
-``lock``           :func:`bench_lock`: one bench per results folder (``fcntl.flock``, the holder's pid)
-``runner``         :func:`run_benchmark`: cells in local processes or on Dask; resume by replay
-``analysis``       :func:`load_tables`: the store as pandas tables (one row per trial / per run), pure analysis
-``report``         :func:`write_report`: Markdown (and :mod:`figures`' PNGs: Fig. 2, Table III, Fig. 3, ...)
-``cli``            the ``exo-gym`` console script: the whole command tree, ``bench`` and ``report`` here
-``transfer*``      ``--track transfer`` (issue 13): task suites, jobs and store tables, report, CLI hooks
-``scaling``        ``exo-gym scaling``: paper-preset wall time, 1 -> 2 worker speed-up
-=================  ====================================================================================
+====================  ====================================================================================
+module                what
+====================  ====================================================================================
+``config``            :class:`TrackConfig`, the optimiser track's :class:`OptimiserConfig`, its presets
+``hil``               :class:`HilConfig`: optimisers against a measured participant (experiment minutes)
+``transfer``          :class:`TransferConfig` and the transfer track (one set vs per-task vs contextual)
+``transfer_tasks``    the transfer track's suites and its env over a task set
+``track``             the :class:`Track` protocol (plan units, run one, record it) and the :class:`Summary`
+``optimisers``        the optimiser (and hil) track: one cell = one :func:`agents.run`
+``driver``            :func:`run_track`: lock, record the invocation, run each phase's units
+``executor``          in-process / local processes (a lost worker replaced) / Dask
+``worker``            a worker process's start (the simulator loaded once), death with its parent
+``replay``            :class:`ReplayEnv`: resume a unit by replaying its stored trials
+``sinks``             where a unit's trials go: the SQLite file or a Dask queue
+``progress``          the one-time compile announced, the progress bar
+``provenance``        package versions, the env's spec, the git commit
+``store``             :class:`Store`: the SQLite store of a results folder, checked whole when opened
+``transfer_store``    the transfer track's units and trials in the store
+``lock``              one bench per results folder
+``settings``          agent and env keyword arguments checked against their signatures
+``schedule``          longest first; ``--estimate``'s projected wall time
+``analysis``          the store as pandas tables, the report's analysis
+``report``            the optimiser (and hil) report: Markdown and :mod:`figures`' PNGs
+``hil_report``        the hil section of the report (experiment minutes to target)
+``transfer_report``   the transfer report (``transfer.md``)
+``timing``            idle share of the workers
+``scaling``           ``exo-gym scaling``: paper-preset wall time, 1 -> 2 worker speed-up
+====================  ====================================================================================
 """
 
-from .config import PRESETS, BenchConfig, CellSpec
+from .config import PRESETS, OptimiserConfig, TrackConfig
+from .driver import run_track
+from .hil import HIL_PRESETS, HilConfig
 from .store import Store, StoreError
+from .track import Summary, Track
+from .transfer import TRANSFER_PRESETS, TransferConfig
 
-__all__ = ["PRESETS", "BenchConfig", "CellSpec", "Store", "StoreError", "run_benchmark", "write_report"]
-
-
-def __getattr__(name: str):
-    if name == "run_benchmark":
-        from .runner import run_benchmark
-
-        return run_benchmark
-    if name == "write_report":
-        from .report import write_report
-
-        return write_report
-    raise AttributeError(name)
+__all__ = ["HIL_PRESETS", "PRESETS", "TRANSFER_PRESETS", "HilConfig", "OptimiserConfig", "Store", "StoreError",
+           "Summary", "Track", "TrackConfig", "TransferConfig", "run_track"]

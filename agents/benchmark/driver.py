@@ -1,10 +1,11 @@
 """Run a track into a results folder: lock the folder, record the invocation, run the units over an executor.
 
-``run_track(track, out, executor)`` is the one way every track runs. It holds the folder's bench lock
+``run_track(config, out, workers=..., scheduler=...)`` is the one way every track runs (the config's type
+picks the track, :func:`track_for`; ``workers`` and ``scheduler`` the executor, :func:`.executor.make_executor`). It holds the folder's bench lock
 (:mod:`.lock`), marks a dead ``running`` invocation ``interrupted``, lets the track register its units (a
 refused setting stops here, before the invocation is recorded), records the invocation with its provenance,
 loads the compiled simulator once in this process (so the one-time compile is said and kept out of the ETA,
-:mod:`.progress`), then runs each stage's units not yet done. Killed or interrupted units resume by replay
+:mod:`.progress`), then runs each phase's units not yet done. Killed or interrupted units resume by replay
 when the same command runs again (:mod:`.replay`).
 """
 
@@ -20,16 +21,17 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from exo_gym.errors import ExoGymWarning
+from exo_gym.errors import ArgumentTypeError, ExoGymWarning
 
 from .executor import Executor, InProcessExecutor, LostWorker, make_executor
 from .lock import bench_lock
+from .config import OptimiserConfig, TrackConfig
 from .progress import ProgressBar, compiled, warm_up
 from .provenance import env_spec, git_commit, package_versions
 from .store import Store, StoreError, store_file
 from .track import Summary, Track
 
-__all__ = ["MixedVersionsWarning", "run_track"]
+__all__ = ["MixedVersionsWarning", "run_track", "track_for"]
 
 logger = logging.getLogger(__name__)
 
@@ -38,22 +40,43 @@ class MixedVersionsWarning(ExoGymWarning):
     """A store resumed by another exo_gym version than the one that wrote its earlier trials."""
 
 
-def run_track(track: Track, out: str | os.PathLike[str], *, executor: Executor | None = None,
-              progress: bool = True, command: str = "") -> Summary:
-    """Run every unit of ``track`` not yet done in ``out``'s store (resuming unfinished ones).
+def track_for(config: TrackConfig) -> Track:
+    """The track of a config: :class:`.hil.HilConfig` -> hil, :class:`.transfer.TransferConfig` -> transfer,
+    :class:`.config.OptimiserConfig` -> optimisers."""
+    from .hil import HilConfig
+    from .optimisers import OptimiserTrack
+    from .transfer import TransferConfig, TransferTrack
 
-    :param executor: where the units run (default :func:`.executor.make_executor`: local processes, one per CPU)
+    if isinstance(config, TransferConfig):
+        return TransferTrack(config)
+    if isinstance(config, HilConfig):
+        return OptimiserTrack(config, name="hil")
+    if isinstance(config, OptimiserConfig):
+        return OptimiserTrack(config)
+    raise ArgumentTypeError(f"config must be a track's config (OptimiserConfig, HilConfig, TransferConfig), got "
+                            f"{type(config).__name__}")
+
+
+def run_track(config: TrackConfig, out: str | os.PathLike[str], *, workers: int | None = None,
+              scheduler: Any = None, progress: bool = True, command: str = "") -> Summary:
+    """Run every unit of ``config``'s track not yet done in ``out``'s store (resuming unfinished ones).
+
+    :param workers: 1: in this process; more: local worker processes (default: the CPU count)
+    :param scheduler: a Dask scheduler address (``"tcp://host:port"``) or a ``distributed.Client`` (then
+        ``workers`` is ignored)
     :param progress: a tqdm bar of trials stored, the best reduction so far, the units done
     :param command: the command line, for the invocation's row
     :raises ArgumentError: an agent or env keyword no signature takes, or units whose stored trials conflict
         with the settings; nothing is run
     :raises StoreError: the store is unusable or refuses a write (disk full: the run stops, the rows stay
         consistent); :class:`~.lock.BenchLockedError` when another bench holds the folder
+    :raises SchedulerError: the Dask scheduler cannot be reached
     :raises KeyboardInterrupt: SIGINT (or SIGTERM via the command line): the running units are stopped and
         marked ``interrupted``, and so is the invocation
     """
     t_start = time.perf_counter()
-    executor = make_executor() if executor is None else executor
+    track = track_for(config)
+    executor = make_executor(workers, scheduler)
     track.check()  # a typo in agent_kwargs / env_kwargs stops here, before anything is stored
     path = store_file(out, create=True)
     with bench_lock(path.parent):
@@ -81,8 +104,8 @@ def _run_locked(track: Track, store: Store, out: Path, executor: Executor, progr
     status = "failed"  # an error (store, settings) fails the invocation; an interrupt marks it below
     warmed = False
     try:
-        for stage in range(track.stages):
-            todo, n_units = track.plan(store, run_id, stage)
+        for phase in range(1, track.phases + 1):
+            todo, n_units = track.plan(store, run_id, phase)
             summary.n_units += n_units
             summary.n_already_done += n_units - len(todo)
             if not todo:
@@ -90,7 +113,7 @@ def _run_locked(track: Track, store: Store, out: Path, executor: Executor, progr
             if not warmed and (isinstance(executor, InProcessExecutor) or (not _remote(executor) and not compiled())):
                 warm_up()  # the one-time compile here, before the workers start and the bar shows its ETA
                 warmed = True
-            _run_stage(track, store, run_id, executor, todo, progress, summary)
+            _run_phase(track, store, run_id, executor, todo, progress, summary)
         summary.n_done += summary.n_already_done
         status = "done" if summary.n_done == summary.n_units and not summary.failed else "incomplete"
     except KeyboardInterrupt:
@@ -113,7 +136,7 @@ def _remote(executor: Executor) -> bool:
     return isinstance(executor, DaskExecutor)
 
 
-def _run_stage(track: Track, store: Store, run_id: int, executor: Executor, todo: Sequence[Any], progress: bool,
+def _run_phase(track: Track, store: Store, run_id: int, executor: Executor, todo: Sequence[Any], progress: bool,
                summary: Summary) -> None:
     n, total, best = track.progress(store, todo)
     bar = ProgressBar(total, n, progress, desc=f"bench {track.name}")

@@ -138,7 +138,7 @@ class _Cell:
 class OptimiserTrack:
     """The optimiser track over ``config`` (an :class:`~.config.OptimiserConfig` or a :class:`~.hil.HilConfig`)."""
 
-    stages = 1
+    phases = 1
 
     def __init__(self, config: OptimiserConfig | Any, name: str = "optimisers") -> None:
         self.config = config
@@ -159,7 +159,7 @@ class OptimiserTrack:
     def run_record(self) -> dict[str, Any]:
         return {"preset": self.config.preset, "config": self.config.as_dict(), "env_id": self.config.env_id}
 
-    def plan(self, store: Store, run_id: int, stage: int) -> tuple[list[_Cell], int]:
+    def plan(self, store: Store, run_id: int, phase: int) -> tuple[list[_Cell], int]:
         self._store, self._run_id = store, run_id
         todo: list[tuple[_Cell, int]] = []
         cells_now = {c["cell_id"]: c for c in store.cells()}

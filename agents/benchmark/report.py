@@ -52,7 +52,7 @@ from .analysis import (
     time_split,
 )
 from .figures import convergence_figure, seed_bars, time_figure
-from .hil import hil_section
+from .hil_report import hil_section
 from .timing import idle_text, store_idle
 
 __all__ = ["DEFAULT_TARGETS", "headline", "render_markdown", "write_report"]

@@ -8,7 +8,7 @@
    summed to the preset's budget. The CPU total is divided by the workers times the measured parallel
    efficiency.
 2. **Scaling.** Given cells (:func:`scaling`) with ``--workers 1`` and ``--workers 2``, wall time of the
-   whole ``run_benchmark`` (pool start included): the speed-up, target >= 1.8x on 2 cores.
+   whole ``run_track`` (pool start included): the speed-up, target >= 1.8x on 2 cores.
 
 The figures depend on what else runs on the machine; ``exo-gym scaling`` prints the load average next to them.
 """
@@ -21,8 +21,8 @@ from collections import defaultdict
 
 import numpy as np
 
-from .config import BenchConfig
-from .runner import run_benchmark
+from .config import OptimiserConfig
+from .driver import run_track
 from .store import Store
 
 
@@ -42,12 +42,12 @@ def _fit_power(idx: np.ndarray, t: np.ndarray) -> tuple[float, float]:
     return a, p
 
 
-def extrapolate(paper: BenchConfig, budget: int, strategies: tuple[str, ...], workers: int, efficiency: float) -> dict:
-    measured = BenchConfig(agents=paper.agents, strategies=strategies, seeds=(0,), budget=budget,
+def extrapolate(paper: OptimiserConfig, budget: int, strategies: tuple[str, ...], workers: int, efficiency: float) -> dict:
+    measured = OptimiserConfig(agents=paper.agents, strategies=strategies, seeds=(0,), budget=budget,
                            agent_kwargs=paper.agent_kwargs, env_kwargs=paper.env_kwargs)
     with tempfile.TemporaryDirectory() as out:
         t0 = time.perf_counter()
-        summary = run_benchmark(measured, out, workers=1, progress=True)
+        summary = run_track(measured, out, workers=1, progress=True)
         wall = time.perf_counter() - t0
         rows = _rows(out)
     if summary.failed:
@@ -85,12 +85,12 @@ def extrapolate(paper: BenchConfig, budget: int, strategies: tuple[str, ...], wo
             "wall_estimate": total_cpu / (workers * efficiency)}
 
 
-def scaling(cells: BenchConfig) -> dict:
+def scaling(cells: OptimiserConfig) -> dict:
     out = {}
     for k in (1, 2):
         with tempfile.TemporaryDirectory() as d:
             t0 = time.perf_counter()
-            s = run_benchmark(cells, d, workers=k, progress=False)
+            s = run_track(cells, d, workers=k, progress=False)
             out[k] = time.perf_counter() - t0
             assert s.status == "done", s.failed
     return {"wall_1": out[1], "wall_2": out[2], "speedup": out[1] / out[2]}

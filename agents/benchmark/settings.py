@@ -10,7 +10,9 @@ from typing import Any
 
 import gymnasium as gym
 
-from .config import BenchConfig
+from exo_gym.errors import ArgumentError
+
+from .config import TrackConfig
 
 __all__ = ["check_settings", "registered_spec"]
 
@@ -18,7 +20,7 @@ __all__ = ["check_settings", "registered_spec"]
 def registered_spec(env_id: str) -> gym.envs.registration.EnvSpec:
     """``gym.spec`` of an id, also of the ``"module:id"`` form ``gym.make`` accepts (the module is imported).
 
-    :raises ValueError: the id is not registered
+    :raises ArgumentError: the id is not registered
     """
     import importlib
 
@@ -30,14 +32,14 @@ def registered_spec(env_id: str) -> gym.envs.registration.EnvSpec:
             importlib.import_module(module)
         return gym.spec(name)
     except (ImportError, gym.error.Error) as exc:
-        raise ValueError(f"env {env_id!r} is not registered: {exc}") from None
+        raise ArgumentError(f"env {env_id!r} is not registered: {exc}") from None
 
 
-def check_settings(config: BenchConfig) -> None:
+def check_settings(config: TrackConfig) -> None:
     """Every key of ``config.agent_kwargs[agent]`` is an argument of that agent's factory, and every key of
-    ``config.env_kwargs`` an argument of the env (or of ``gym.make``).
+    ``config.env_kwargs`` an argument of the env (or of ``gym.make``); ``config.agents`` are the track's agents.
 
-    :raises ValueError: an unknown agent, or a key no signature takes (the message names it and the flag)
+    :raises ArgumentError: an unknown agent, or a key no signature takes (the message names it and the flag)
     """
     from agents.common.registry import factory
 
@@ -45,7 +47,7 @@ def check_settings(config: BenchConfig) -> None:
         _check_keys(config.agent_kwargs.get(name, {}), _parameters(factory(name)), f"--agent-kwargs: agent {name!r}")
     spec = registered_spec(config.env_id)
     if "strategy" in config.env_kwargs:
-        raise ValueError("--env-kwargs: 'strategy' is set per run by --strategies, not in --env-kwargs")
+        raise ArgumentError("--env-kwargs: 'strategy' is set per run by --strategies, not in --env-kwargs")
     creator = spec.entry_point
     if isinstance(creator, str):
         creator = gym.envs.registration.load_env_creator(creator)
@@ -75,4 +77,4 @@ def _check_keys(kwargs: Mapping[str, Any], known: Iterable[str] | None, what: st
         if key not in known:
             close = difflib.get_close_matches(key, known, n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise ValueError(f"{what} takes no argument {key!r}{hint}; it takes: {', '.join(known)}")
+            raise ArgumentError(f"{what} takes no argument {key!r}{hint}; it takes: {', '.join(known)}")

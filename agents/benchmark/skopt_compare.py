@@ -15,7 +15,7 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from .config import ENV_ID, FAST_BO, WARM_BO, parse_list
+from .config import ENV_ID, FAST_BO, WARM_BO
 
 #: The settings compared: skopt's defaults, the fast ones, and the warm-started GP fit.
 VARIANTS: dict[str, Mapping[str, Any]] = {"default": {}, "fast": FAST_BO, "warm": WARM_BO}
@@ -48,7 +48,7 @@ def run_one(strategy: str, seed: int, budget: int, kwargs: Mapping[str, Any]) ->
 
 def parse_variants(text: str | Sequence[str]) -> tuple[str, ...]:
     """``"default,warm"`` (or a sequence of names) -> the names, each one of :data:`VARIANTS`."""
-    names = parse_list(text) if isinstance(text, str) else tuple(text)
+    names = tuple(t.strip() for t in text.split(",") if t.strip()) if isinstance(text, str) else tuple(text)
     unknown = [v for v in names if v not in VARIANTS]
     if unknown:
         raise ValueError(f"unknown variants {unknown}; known: {', '.join(VARIANTS)}")

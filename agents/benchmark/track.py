@@ -32,20 +32,20 @@ class Track(Protocol):
 
     #: "optimisers", "hil" or "transfer"
     name: str
-    #: how many planning stages (the transfer track plans its second stage from the first one's results)
-    stages: int
+    #: how many planning phases (the transfer track plans its second phase from the first one's results)
+    phases: int
 
     def check(self) -> None:
         """Check the settings against the agents' and the env's signatures before anything is stored."""
 
     def prepare(self, store: Store) -> None:
-        """Register the first stage's units before the invocation is recorded (a refused setting changes nothing)."""
+        """Register the first phase's units before the invocation is recorded (a refused setting changes nothing)."""
 
     def run_record(self) -> dict[str, Any]:
         """``preset`` and ``config`` of the invocation's ``runs`` row."""
 
-    def plan(self, store: Store, run_id: int, stage: int) -> tuple[list[Any], int]:
-        """(the units of ``stage`` still to run, longest first; how many units the stage has in all)."""
+    def plan(self, store: Store, run_id: int, phase: int) -> tuple[list[Any], int]:
+        """(the units of ``phase`` (1, 2, ...) still to run, longest first; how many units it has in all)."""
 
     def call(self, unit: Any, sink: tuple[str, str]) -> tuple[Callable[..., dict[str, Any]], tuple]:
         """``(fn, args)``: ``fn(*args)`` runs the unit in a worker (reading its stored trials now)."""
@@ -59,11 +59,11 @@ class Track(Protocol):
     def on_item(self, store: Store, item: tuple) -> None:
         """Store one Dask queue message (a trial, or an agent time)."""
 
-    def progress(self, store: Store, stage_units: Sequence[Any]) -> tuple[int, int, float | None]:
-        """(trials stored, trials planned, best feasible reduction) of the stage."""
+    def progress(self, store: Store, units: Sequence[Any]) -> tuple[int, int, float | None]:
+        """(trials stored, trials planned, best feasible reduction) of the phase."""
 
     def interrupted(self, store: Store, units: Sequence[Any], finished: set[str]) -> None:
-        """Mark the units of an interrupted stage that did not finish."""
+        """Mark the units of an interrupted phase that did not finish."""
 
 
 @dataclass

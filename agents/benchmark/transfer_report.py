@@ -30,12 +30,19 @@ from typing import Any
 
 import numpy as np
 
-from .transfer import TransferStore
+from exo_gym.errors import ExoGymError
+
+from .store import Store
+from .transfer_store import TransferStore
 from .transfer_tasks import CVAR_ALPHA
 
-__all__ = ["TransferResults", "load_transfer", "write_transfer_report"]
+__all__ = ["NoTransferError", "TransferResults", "load_transfer", "write_transfer_report"]
 
 TARGET = 0.9
+
+
+class NoTransferError(ExoGymError, LookupError):
+    """The results folder holds no finished transfer unit."""
 
 
 def _eff(row: Mapping[str, Any]) -> float:
@@ -112,20 +119,21 @@ class TransferResults:
 
 
 def load_transfer(directory: str | os.PathLike[str]) -> TransferResults:
-    """Read the transfer jobs of a results folder.
+    """Read the transfer units of a results folder.
 
-    :raises FileNotFoundError: no store; :raises ValueError: no finished transfer job
+    :raises FileNotFoundError: no store; :raises NoTransferError: no finished transfer unit
     """
-    store = TransferStore(directory, create=False, read_only=True)
+    store = TransferStore(Store(directory, create=False, read_only=True))
     try:
-        jobs = store.jobs()
+        jobs = store.units()
         evals = {j["job_id"]: store.evaluations(j["job_id"]) for j in jobs}
         config = next((r["config"] for r in reversed(store.store.runs())
                        if (r["config"] or {}).get("track") == "transfer"), None)
     finally:
         store.close()
     if not any(j["status"] == "done" for j in jobs) or config is None:
-        raise ValueError(f"{directory} holds no finished transfer job: run exo-gym bench --track transfer first")
+        raise NoTransferError(f"{directory} holds no finished transfer unit: run exo-gym bench transfer --out {directory} "
+                              "first")
     from .transfer_tasks import suite
 
     train = [t.name for t in suite(config["suite"], "train")]
