@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from exo_gym.errors import ArgumentError
 from exo_gym.model import PHASES
 from exo_gym.stats import mean_sd
 from exo_gym.strategies import get_strategy
@@ -86,7 +87,7 @@ class StoreTables:
 def load_tables(directory: str | os.PathLike[str]) -> StoreTables:
     """Read ``directory``'s store (read-only) into a :class:`StoreTables`.
 
-    :raises FileNotFoundError: no store in the folder
+    :raises NoStoreError: no store in the folder
     :raises StoreError: the store is foreign or corrupt
     """
     with Store(directory, create=False, read_only=True) as store:
@@ -290,11 +291,11 @@ class TargetResult:
 def fixed_target(trials: pd.DataFrame, targets: Sequence[float]) -> dict[tuple[str, str], list[TargetResult]]:
     """:class:`TargetResult` per (agent, strategy) and target, seeds in order.
 
-    :raises ValueError: a target is not a torque reduction in (0, 1]
+    :raises ArgumentError: a target is not a torque reduction in (0, 1]
     """
     bad = [t for t in targets if isinstance(t, bool) or not (isinstance(t, numbers.Real) and 0.0 < t <= 1.0)]
     if bad or not targets:
-        raise ValueError(f"targets must be torque reductions in (0, 1] (0.1 = 10 %), got {list(targets)!r}")
+        raise ArgumentError(f"targets must be torque reductions in (0, 1] (0.1 = 10 %), got {list(targets)!r}")
     out = {}
     for key, g in trials.groupby(["agent", "strategy"], sort=False):
         per = [c["best_so_far_reduction"].to_numpy() for _, c in g.sort_values(["seed", "index"]).groupby("seed")]

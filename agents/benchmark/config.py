@@ -14,7 +14,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from exo_gym.errors import ArgumentError
+from exo_gym.errors import ArgumentError, ArgumentTypeError
 from exo_gym.validation import integer
 
 __all__ = ["ENV_ID", "FAST_BO", "PRESETS", "WARM_BO", "CellSpec", "OptimiserConfig", "TrackConfig", "check_strategies"]
@@ -87,6 +87,16 @@ class TrackConfig:
                 raise ArgumentError(f"{name} has duplicates: {list(values)}")
         for seed in self.seeds:
             integer("seeds", seed, low=0)
+        if not isinstance(self.env_kwargs, Mapping):
+            raise ArgumentTypeError(f"env_kwargs must be a mapping of gym.make keyword arguments, got "
+                                    f"{type(self.env_kwargs).__name__}")
+        if not isinstance(self.agent_kwargs, Mapping):
+            raise ArgumentTypeError(f"agent_kwargs must be a mapping {{agent: {{kwarg: value}}}}, got "
+                                    f"{type(self.agent_kwargs).__name__}")
+        for agent, kwargs in self.agent_kwargs.items():
+            if not isinstance(kwargs, Mapping):
+                raise ArgumentTypeError(f"agent_kwargs[{agent!r}] must be an object of keyword arguments "
+                                        f"{{kwarg: value}}, got {kwargs!r}")
 
     def as_dict(self) -> dict[str, Any]:
         """The settings as JSON values (the invocation's stored config)."""

@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from exo_gym.errors import ExoGymError
 from exo_gym.strategies import TABLE_III, get_strategy
 
 from .analysis import (
@@ -55,7 +56,15 @@ from .figures import convergence_figure, seed_bars, time_figure
 from .hil_report import hil_section
 from .timing import idle_text, store_idle
 
-__all__ = ["DEFAULT_TARGETS", "headline", "render_markdown", "write_report"]
+__all__ = ["DEFAULT_TARGETS", "EmptyStoreError", "ReportFolderError", "headline", "render_markdown", "write_report"]
+
+
+class EmptyStoreError(ExoGymError, LookupError):
+    """The store holds no trial of the optimiser or hil tracks yet."""
+
+
+class ReportFolderError(ExoGymError, OSError):
+    """The report cannot be written into the folder (read-only, not a folder, ...)."""
 
 DEFAULT_TARGETS = (0.05, 0.1, 0.2, 0.3)
 
@@ -91,14 +100,15 @@ def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] 
     """Write ``report.md`` and its figures into ``out`` (default ``directory``, whose store is only read);
     returns the Markdown file's path.
 
-    :raises FileNotFoundError: no store in the folder
-    :raises StoreError: the store is foreign or corrupt
-    :raises ValueError: the store holds no evaluation yet, or a target is not in (0, 1]
+    :raises NoStoreError: no store in the folder
+    :raises StoreError: the store is foreign, corrupt or damaged
+    :raises EmptyStoreError: the store holds no trial of the optimiser or hil tracks yet
+    :raises ArgumentError: a target is not in (0, 1]
     """
     source = Path(directory)
     tables = load_tables(source)
     if tables.trials.empty:
-        raise ValueError(f"{source} holds no evaluations yet: run exo-gym bench --out {source} first")
+        raise EmptyStoreError(f"{source} holds no trials yet: run exo-gym bench TRACK --out {source} first")
     folder = source if out is None else Path(out)
     md = render_markdown(tables, folder, targets)
     md.extend(hil_section(source, out=folder))  # human-in-the-loop runs, if the store has any
@@ -306,5 +316,6 @@ def _provenance(tables: StoreTables) -> list[str]:
         spec = last.get("env_spec") or {}
         cfg = last.get("config") or {}
         md.append(f"Env: `{spec.get('id')}` (`{spec.get('entry_point')}`), env kwargs `{cfg.get('env_kwargs')}`, "
-                  f"agent kwargs `{cfg.get('agent_kwargs')}`, budget {cfg.get('budget')}.\n")
+                  f"agent kwargs `{cfg.get('agent_kwargs')}`"
+                  + (f", budget {cfg['budget']}" if "budget" in cfg else "") + ".\n")
     return md

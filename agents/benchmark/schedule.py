@@ -12,6 +12,8 @@ rank the cells; :func:`estimate` projects a whole benchmark's wall time from mea
 
 from __future__ import annotations
 
+from exo_gym.errors import ArgumentError
+
 import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
@@ -19,7 +21,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, TypeVar
 
 if TYPE_CHECKING:
-    from .config import BenchConfig, CellSpec
+    from .config import CellSpec, OptimiserConfig
 
 __all__ = ["AGENT_SECONDS", "SIM_SECONDS", "Estimate", "estimate", "estimate_lines", "expected_cost", "list_schedule",
            "longest_first", "measured_costs"]
@@ -74,14 +76,14 @@ def list_schedule(costs: Sequence[float], workers: int) -> list[float]:
     """Each worker's busy time when ``workers`` take the tasks in the given order, each next task going to
     the worker that frees first (a pool's behaviour); the makespan is the maximum.
 
-    :raises ValueError: workers < 1 or a negative or non-finite cost
+    :raises ArgumentError: workers < 1 or a negative or non-finite cost
     """
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+        raise ArgumentError(f"workers must be an integer >= 1, got {workers!r}")
     loads = [0.0] * workers
     for c in costs:
         if not (math.isfinite(c) and c >= 0):
-            raise ValueError(f"task costs must be finite and >= 0, got {c!r}")
+            raise ArgumentError(f"task costs must be finite and >= 0, got {c!r}")
         i = min(range(workers), key=loads.__getitem__)
         loads[i] += c
     return loads
@@ -102,7 +104,7 @@ class Estimate:
     borrowed: dict[tuple[str, str], str]
 
 
-def estimate(config: BenchConfig, measured: Mapping[tuple[str, str], float], workers: int,
+def estimate(config: OptimiserConfig, measured: Mapping[tuple[str, str], float], workers: int,
              dims: Mapping[str, int] | None = None) -> Estimate:
     """Project ``config``'s wall time on ``workers`` from measured run times, scheduled LPT.
 
@@ -110,7 +112,7 @@ def estimate(config: BenchConfig, measured: Mapping[tuple[str, str], float], wor
         measured for an agent takes that agent's measured strategy of the nearest dimension (the larger on
         a tie)
     :param dims: strategy name -> number of parameters (default: the registered strategies')
-    :raises ValueError: an agent of ``config`` without any measurement
+    :raises ArgumentError: an agent of ``config`` without any measurement
     """
     if dims is None:
         from exo_gym.strategies import get_strategy
@@ -122,7 +124,7 @@ def estimate(config: BenchConfig, measured: Mapping[tuple[str, str], float], wor
     for spec in config.cells():
         have = [s for a, s in measured if a == spec.agent]
         if not have:
-            raise ValueError(f"no measured run of agent {spec.agent!r} (measured: {sorted(measured)})")
+            raise ArgumentError(f"no measured run of agent {spec.agent!r} (measured: {sorted(measured)})")
         s = spec.strategy if spec.strategy in have else min(
             have, key=lambda m: (abs(dims[m] - dims[spec.strategy]), -dims[m]))
         if s != spec.strategy:
@@ -138,7 +140,7 @@ def estimate(config: BenchConfig, measured: Mapping[tuple[str, str], float], wor
                     borrowed=borrowed)
 
 
-def measured_costs(cells: Sequence[Mapping[str, object]], config: BenchConfig) -> dict[tuple[str, str], float]:
+def measured_costs(cells: Sequence[Mapping[str, object]], config: OptimiserConfig) -> dict[tuple[str, str], float]:
     """Median stored run time per (agent, strategy) of the ``done`` cells (``Store.cells()`` rows) with
     ``config``'s budget, agent kwargs and env kwargs (other settings are another benchmark)."""
     import statistics
@@ -154,11 +156,11 @@ def measured_costs(cells: Sequence[Mapping[str, object]], config: BenchConfig) -
     return {k: statistics.median(v) for k, v in groups.items()}
 
 
-def estimate_lines(config: BenchConfig, folder: str, workers: int) -> list[str]:
-    """``exo-gym bench --estimate``: the projected wall time of ``config`` on ``workers`` from the run times
+def estimate_lines(config: OptimiserConfig, folder: str, workers: int) -> list[str]:
+    """``exo-gym bench optimisers --estimate``: the projected wall time of ``config`` on ``workers`` from the run times
     stored in ``folder`` (e.g. one seed of the preset on two strategies), as printed lines.
 
-    :raises FileNotFoundError: no store in ``folder``; :raises ValueError: an agent without a stored run
+    :raises NoStoreError: no store in ``folder``; :raises ArgumentError: an agent without a stored run
     """
     from .store import Store
 

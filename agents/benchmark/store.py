@@ -52,7 +52,7 @@ from typing import Any
 
 from exo_gym.errors import ExoGymError
 
-__all__ = ["DB_NAME", "SCHEMA", "SCHEMA_VERSION", "TRANSFER_SCHEMA_VERSION", "TRANSFER_TABLES", "Store", "StoreError",
+__all__ = ["DB_NAME", "SCHEMA", "SCHEMA_VERSION", "NoStoreError", "TRANSFER_SCHEMA_VERSION", "TRANSFER_TABLES", "Store", "StoreError",
            "StoreWriteError", "store_file"]
 
 SCHEMA = "exo_gym.benchmark"
@@ -140,6 +140,10 @@ class StoreError(ExoGymError, RuntimeError):
     The file is left exactly as it was."""
 
 
+class NoStoreError(StoreError, FileNotFoundError):
+    """There is no store at that path (no bench has written the folder yet)."""
+
+
 class StoreWriteError(StoreError):
     """SQLite refused a write (disk full, read-only file or folder, locked too long); the message names the file
     and the cause. The transaction was rolled back, so the store stays consistent."""
@@ -204,7 +208,7 @@ class Store:
 
     :param path: a results folder (the store is ``path/results.sqlite``) or a ``.sqlite``/``.sqlite3``/``.db`` file
     :param create: create the file (and the folder) if it does not exist; otherwise a missing file raises
-        :class:`FileNotFoundError`
+        :class:`NoStoreError`
     :param timeout: seconds a writer waits for another process's lock
     :raises StoreError: the file exists but is not an SQLite file, is corrupt, or is an SQLite database
         of something else; nothing is written to it
@@ -220,7 +224,7 @@ class Store:
         if exists:
             _check_header(p)
         elif not create:
-            raise FileNotFoundError(f"no benchmark store at {p} (run `exo-gym bench --out {p.parent}` first)")
+            raise NoStoreError(f"no benchmark store at {p} (run `exo-gym bench TRACK --out {p.parent}` first)")
         else:
             store_file(path, create=True)
         # Existing files are opened read-write but never created or truncated; nothing is written before

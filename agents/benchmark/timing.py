@@ -9,6 +9,8 @@ own work all count as idle. Over several invocations the worker-seconds are summ
 
 from __future__ import annotations
 
+from exo_gym.errors import ArgumentError
+
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -22,20 +24,20 @@ def idle_share(workers: int, wall: float, busy: Iterable[float]) -> float:
     :param workers: worker processes (or Dask threads), >= 1
     :param wall: the invocation's wall time [s], > 0
     :param busy: each cell's run time in the invocation [s], each >= 0
-    :raises ValueError: workers < 1, wall <= 0, a negative busy time, or more busy time than available
+    :raises ArgumentError: workers < 1, wall <= 0, a negative busy time, or more busy time than available
         (more cells ran at once than ``workers``: the worker count is wrong)
     """
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+        raise ArgumentError(f"workers must be an integer >= 1, got {workers!r}")
     if not wall > 0:
-        raise ValueError(f"wall must be > 0 s, got {wall!r}")
+        raise ArgumentError(f"wall must be > 0 s, got {wall!r}")
     times = [float(b) for b in busy]
     if any(not b >= 0 for b in times):
-        raise ValueError(f"busy times must be >= 0 s, got {times}")
+        raise ArgumentError(f"busy times must be >= 0 s, got {times}")
     available = workers * wall
     used = sum(times)
     if used > available * (1 + 1e-9):
-        raise ValueError(f"busy time {used:.3f} s exceeds {workers} workers x {wall:.3f} s: the worker count is wrong")
+        raise ArgumentError(f"busy time {used:.3f} s exceeds {workers} workers x {wall:.3f} s: the worker count is wrong")
     return max(0.0, (available - used) / available)
 
 

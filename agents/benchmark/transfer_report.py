@@ -36,7 +36,7 @@ from .store import Store
 from .transfer_store import TransferStore
 from .transfer_tasks import CVAR_ALPHA
 
-__all__ = ["NoTransferError", "TransferResults", "load_transfer", "write_transfer_report"]
+__all__ = ["NoTransferError", "TransferResults", "load_transfer", "transfer_headline", "write_transfer_report"]
 
 TARGET = 0.9
 
@@ -167,6 +167,23 @@ def load_transfer(directory: str | os.PathLike[str]) -> TransferResults:
             if a == b:
                 res.optimum_self[(s, seed, a)] = red
     return res
+
+
+def transfer_headline(res: TransferResults) -> list[str]:
+    """What ``exo-gym report`` prints for a transfer folder: per strategy, the held-out tasks' own optimum and
+    each method's zero-shot regret (mean and worst, points of reduction) with its learning trials."""
+    lines = [f"transfer: train tasks {', '.join(res.train)}; held-out {', '.join(res.held_out)}; zero-shot regret "
+             "on the held-out tasks [points of torque reduction below their own optimum]:"]
+    methods = sorted({k[0] for k in res.methods}, key=lambda m: (not m.startswith("oneset"), m))
+    for s in res.strategies:
+        opt = [res.optimum[k] for k in res.optimum if k[0] == s and k[2] in res.held_out]
+        parts = [f"per-task optimum {_fmt(100 * np.mean(opt))} %"]
+        for m in methods:
+            r = res.regret(m, s)
+            if r:
+                parts.append(f"{m} {_fmt(r['mean'])} (worst {_fmt(r['worst'])}, {_fmt(r['trials'], 0)} trials)")
+        lines.append(f"strategy {s}: " + ", ".join(parts))
+    return lines
 
 
 def _fmt(x: float, d: int = 1) -> str:
