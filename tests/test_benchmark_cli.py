@@ -1,20 +1,18 @@
-"""End to end: ``exo-gym bench`` at a tiny budget, then ``exo-gym report``; presets and argument parsing."""
+"""End to end: ``exo-gym bench optimisers`` at a tiny budget (in this process), then ``exo-gym report``; presets."""
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import exo_gym
-from agents.benchmark.cli import build_parser, config_from_args, main
-from agents.benchmark.config import PRESETS, parse_seeds, parse_strategies
-from agents.benchmark.runner import UNKNOWN_COMMIT
+from agents.benchmark.config import PRESETS
 from agents.benchmark.store import Store
+from agents.cli import build_parser, main
+from agents.cli.bench import config_from_args
 from exo_gym.strategies import get_strategy
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -25,14 +23,13 @@ BUDGET = 6
 @pytest.fixture(scope="module")
 def bench_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench")
-    argv = ["bench", "--agents", "random,cmaes", "--strategies", "3,6", "--seeds", "2", "--budget", str(BUDGET),
-            "--env-kwargs", json.dumps(FAST_ENV), "--workers", "2", "--out", str(out), "--no-progress"]
+    argv = ["bench", "optimisers", "--agents", "random,cmaes", "--strategies", "3,6", "--seeds", "2", "--budget",
+            str(BUDGET), "--env-kwargs", json.dumps(FAST_ENV), "--workers", "1", "--out", str(out), "--no-progress"]
     assert main(argv) == 0
     return out, argv
 
 
-@pytest.mark.slow
-def test_bench_stores_one_row_per_evaluation_with_metadata(bench_dir):
+def test_bench_stores_one_row_per_trial_with_metadata(bench_dir):
     out, _ = bench_dir
     with Store(out, create=False) as store:
         rows, cells, runs = store.evaluations(), store.cells(), store.runs()
@@ -49,23 +46,23 @@ def test_bench_stores_one_row_per_evaluation_with_metadata(bench_dir):
     run = runs[0]
     assert run["status"] == "done" and run["versions"]["numpy"] == np.__version__
     assert run["env_spec"]["id"] == "exo_gym/EnergyShaping-v0" and run["config"]["env_kwargs"] == FAST_ENV
-    assert run["git_commit"] == UNKNOWN_COMMIT or len(run["git_commit"].split("+")[0]) == 40
+    assert len(run["git_commit"].split("+")[0]) == 40  # the tests run inside a checkout
     assert run["versions"]["exo_gym"] == exo_gym.__version__
 
 
-@pytest.mark.slow
 def test_bench_again_runs_nothing(bench_dir, capsys):
     out, argv = bench_dir
     assert main(argv) == 0
-    assert "8/8 runs done (8 were already done), 0 new trials" in capsys.readouterr().out
+    assert "8/8 units done (8 were already done), 0 new trials" in capsys.readouterr().out
     with Store(out) as store:
         assert len(store.evaluations(with_info=False)) == 2 * 2 * 2 * BUDGET
 
 
-@pytest.mark.slow
-def test_report_writes_markdown_and_figures(bench_dir):
+def test_report_writes_markdown_and_figures(bench_dir, capsys):
     out, _ = bench_dir
     assert main(["report", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert f"report: {out / 'report.md'}" in printed and "strategy 3: " in printed and "strategy 6: " in printed
     md = (out / "report.md").read_text()
     for heading in ("## Fig. 2", "## Table III", "## Fig. 3", "## Convergence", "Fixed target",
                     "## Score normalised against random search", "## Rank-sum tests", "## Time", "## Provenance"):
@@ -104,26 +101,30 @@ def test_report_on_a_missing_store_fails_clearly(tmp_path, capsys):
     assert not (tmp_path / "results.sqlite").exists()
 
 
-def test_presets_and_argument_parsing():
-    assert parse_seeds("6") == (0, 1, 2, 3, 4, 5) and parse_seeds("3,7") == (3, 7) and parse_seeds("2-4") == (2, 3, 4)
-    assert parse_strategies("2-8") == tuple(str(s) for s in range(2, 9)) and parse_strategies("3,6") == ("3", "6")
-    with pytest.raises(ValueError, match="no free parameters"):
-        parse_strategies("1")
+def test_presets_and_flags_per_track():
     parser = build_parser()
-    assert config_from_args(parser.parse_args(["bench", "--quick", "--out", "x"])) == PRESETS["quick"]
-    paper = config_from_args(parser.parse_args(["bench", "--preset", "paper", "--out", "x"]))
+    assert config_from_args(parser.parse_args(["bench", "optimisers", "--quick", "--out", "x"])) == PRESETS["quick"]
+    paper = config_from_args(parser.parse_args(["bench", "optimisers", "--out", "x"]))
     assert paper == PRESETS["paper"] and len(paper.seeds) == 6 and len(paper.cells()) == 3 * 7 * 6
-    mod = config_from_args(parser.parse_args(["bench", "--quick", "--budget", "5", "--agents", "cmaes", "--out", "x"]))
-    assert (mod.budget, mod.agents, mod.strategies) == (5, ("cmaes",), ("3", "6"))
-    with pytest.raises(SystemExit) as exit_info:  # an argparse error: usage and the message, status 2
-        main(["bench", "--agents", "nope", "--strategies", "3", "--out", "x"])
-    assert exit_info.value.code == 2
+    mod = config_from_args(parser.parse_args(["bench", "optimisers", "--quick", "--budget", "5", "--agents", "cmaes",
+                                              "--out", "x"]))
+    assert (mod.budget, mod.agents, mod.strategies, mod.preset) == (5, ("cmaes",), ("3", "6"), "quick (modified)")
+    assert main(["bench", "optimisers", "--agents", "nope", "--strategies", "3", "--out", "x"]) == 2
 
 
-@pytest.mark.slow
-def test_console_entry_point_lists_the_subcommands():
-    r = subprocess.run([sys.executable, "-m", "agents.benchmark.cli", "--help"], cwd=ROOT, capture_output=True,
-                       text=True, timeout=60, check=False)
-    assert r.returncode == 0
-    for sub in ("bench", "report", "normative"):
-        assert sub in r.stdout
+@pytest.mark.parametrize("track, flags, quick", [
+    ("optimisers", ("--agents", "--budget", "--estimate"), "480 trials"),
+    ("hil", ("--measurement", "--evaluation-times", "--minutes", "--reference-budget"), "metabolic at 60,120 s"),
+    ("transfer", ("--suite", "--adapt-budget", "--cvar-alpha"), "suite slopes-quick"),
+])
+def test_each_track_shows_its_flags_defaults_and_quick(track, flags, quick, capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "2000")  # one help line per flag
+    assert main(["bench", track, "--help"]) == 0
+    out = capsys.readouterr().out
+    for flag in (*flags, "--quick", "--workers", "--out"):
+        assert flag in out
+    quick_line = next(ln for ln in out.splitlines() if ln.strip().startswith("--quick"))
+    assert quick in quick_line
+    assert "(default: the preset's" in out
+    others = {"optimisers": "--measurement", "hil": "--adapt-budget", "transfer": "--minutes"}
+    assert others[track] not in out  # another track's flag is not offered

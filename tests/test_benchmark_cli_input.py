@@ -12,6 +12,7 @@ import pytest
 
 from agents.cli import main
 from agents.benchmark.store import DB_NAME, Store
+from exo_gym.errors import ArgumentError
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((ROOT / "examples").glob("[!_]*.py"))
@@ -20,14 +21,14 @@ EXAMPLES = sorted((ROOT / "examples").glob("[!_]*.py"))
 @pytest.mark.parametrize(
     "argv, flag, token",
     [
-        (["bench", "--out", "x", "--seeds", "-1"], "--seeds", "'-1'"),
-        (["bench", "--out", "x", "--seeds", "0-1,x"], "--seeds", "'x'"),
-        (["bench", "--out", "x", "--seeds", "3-1"], "--seeds", "'3-1'"),
-        (["bench", "--out", "x", "--strategies", "junk"], "--strategies", "'junk'"),
-        (["bench", "--out", "x", "--strategies", "2-x"], "--strategies", "'x'"),
-        (["bench", "--out", "x", "--agents", "randm"], "--agents", "'randm'"),
-        (["bench", "--out", "x", "--budget", "0"], "--budget", "'0'"),
-        (["bench", "--out", "x", "--workers", "two"], "--workers", "'two'"),
+        (["bench", "optimisers", "--out", "x", "--seeds", "-1"], "--seeds", "'-1'"),
+        (["bench", "optimisers", "--out", "x", "--seeds", "0-1,x"], "--seeds", "'x'"),
+        (["bench", "optimisers", "--out", "x", "--seeds", "3-1"], "--seeds", "'3-1'"),
+        (["bench", "optimisers", "--out", "x", "--strategies", "junk"], "--strategies", "'junk'"),
+        (["bench", "optimisers", "--out", "x", "--strategies", "2-x"], "--strategies", "'x'"),
+        (["bench", "optimisers", "--out", "x", "--agents", "randm"], "--agents", "randm"),
+        (["bench", "optimisers", "--out", "x", "--budget", "0"], "--budget", "'0'"),
+        (["bench", "optimisers", "--out", "x", "--workers", "two"], "--workers", "'two'"),
         (["report", "x", "--targets", "0.05,abc"], "--targets", "'abc'"),
         (["report", "x", "--targets", "5"], "--targets", "'5'"),
     ],
@@ -46,7 +47,7 @@ def test_bad_arguments_are_argparse_errors_naming_the_flag_and_the_token(argv, f
 )
 def test_setting_typos_are_refused_before_anything_runs(tmp_path, capsys, flag, value, bad, hint):
     out = tmp_path / "out"
-    argv = ["bench", "--agents", "cmaes", "--strategies", "3", "--seeds", "1", "--budget", "2", flag,
+    argv = ["bench", "optimisers", "--agents", "cmaes", "--strategies", "3", "--seeds", "1", "--budget", "2", flag,
             json.dumps(value), "--workers", "1", "--out", str(out), "--no-progress"]
     assert main(argv) == 2
     err = capsys.readouterr().err
@@ -74,7 +75,7 @@ def test_a_run_with_no_trials_takes_new_settings_one_with_trials_does_not(tmp_pa
         (cell,) = store.cells()
         assert cell["agent_kwargs"] == {"popsize": 8} and cell["status"] == "pending" and cell["error"] is None
         store.add_evaluation(_row(cid, 0))
-        with pytest.raises(ValueError, match="holds 1 trials .* other settings"):
+        with pytest.raises(ArgumentError, match="holds 1 trials .* other settings"):
             _cell(store, 4, popsize=6)
         assert store.cells()[0]["agent_kwargs"] == {"popsize": 8}
 
@@ -84,16 +85,17 @@ def test_shrinking_the_budget_below_the_stored_trials_is_refused(tmp_path, capsy
         cid = _cell(store, 4)
         for i in range(3):
             store.add_evaluation(_row(cid, i))
-        with pytest.raises(ValueError, match="holds 3 trials .* more than --budget 2"):
+        with pytest.raises(ArgumentError, match="holds 3 trials .* more than --budget 2"):
             _cell(store, 2)
         assert store.cells()[0]["budget"] == 4  # a refusal changes nothing
         assert _cell(store, 3) == cid and store.cells()[0]["budget"] == 3  # down to the stored trials is fine
-    assert main(["bench", "--help"]) == 0
+    assert main(["bench", "optimisers", "--help"]) == 0
     help_text = " ".join(capsys.readouterr().out.split())
-    assert "not lower it below the trials a run already holds: that is refused" in help_text
+    assert "not lower it below the trials a run already holds" in help_text
 
 
-@pytest.mark.parametrize("sub", [[], ["bench"], ["report"], ["normative"]])
+@pytest.mark.parametrize("sub", [[], ["bench"], ["bench", "optimisers"], ["bench", "hil"], ["bench", "transfer"],
+                                 ["report"], ["normative"]])
 def test_help_texts_have_no_stray_markup(sub, capsys):
     assert main([*sub, "--help"]) == 0
     out = capsys.readouterr().out

@@ -78,13 +78,14 @@ def run_track(config: TrackConfig, out: str | os.PathLike[str], *, workers: int 
     track = track_for(config)
     executor = make_executor(workers, scheduler)
     track.check()  # a typo in agent_kwargs / env_kwargs stops here, before anything is stored
-    path = store_file(out, create=True)
-    with bench_lock(path.parent):
-        store = Store(path)
-        try:
-            return _run_locked(track, store, Path(out), executor, progress, command, t_start)
-        finally:
-            store.close()
+    with executor:  # Dask connects here, before anything is stored
+        path = store_file(out, create=True)
+        with bench_lock(path.parent):
+            store = Store(path)
+            try:
+                return _run_locked(track, store, Path(out), executor, progress, command, t_start)
+            finally:
+                store.close()
 
 
 def _run_locked(track: Track, store: Store, out: Path, executor: Executor, progress: bool, command: str,

@@ -24,6 +24,7 @@ import concurrent.futures as cf
 import logging
 import multiprocessing
 import os
+import re
 import signal
 import time
 import uuid
@@ -43,6 +44,7 @@ logger = logging.getLogger(__name__)
 U = TypeVar("U")
 Sink = tuple[str, str]
 Call = Callable[[U, Sink], tuple[Callable[..., dict[str, Any]], tuple]]
+_UNSAFE = re.compile(r"[^\w.-]+")  # what a Dask task key should not hold
 #: Reruns of a unit whose local worker was lost before the unit fails.
 MAX_RETRIES = 2
 
@@ -76,9 +78,16 @@ class LostWorker(Generic[U]):
 
 
 class Executor:
-    """Runs units; see the module docstring. ``workers`` is what the runs table records."""
+    """Runs units; see the module docstring. ``workers`` is what the runs table records. Use it as a context
+    manager (``with executor:``): a Dask executor connects on entry, before anything is stored."""
 
     workers: int = 1
+
+    def __enter__(self) -> Executor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        pass
 
     def run(self, units: Sequence[U], key: Callable[[U], str], call: Call, store_path: str, *,
             on_done: Callable[[U, dict[str, Any]], None],
@@ -226,37 +235,52 @@ def _stop(children: Sequence[Any], before: set) -> None:
 class DaskExecutor(Executor):
     """Units as Dask tasks on ``scheduler`` (an address ``tcp://host:port`` or a ``distributed.Client``)."""
 
-    def __init__(self, scheduler: Any, timeout: float = 20.0) -> None:
+    def __init__(self, scheduler: Any, timeout: float = 10.0) -> None:
         self.scheduler = scheduler
         self.timeout = timeout
         self.workers = 0
+        self._client: Any = None
+        self._own = False
 
-    def _client(self) -> tuple[Any, bool]:
+    def __enter__(self) -> DaskExecutor:
+        """Connect to the scheduler (a given ``Client`` is used as is).
+
+        :raises SchedulerError: it cannot be reached within ``timeout`` seconds
+        """
         try:
             from distributed import Client
         except ImportError as exc:  # pragma: no cover - the cluster extra
             raise ExoGymError('--scheduler needs Dask distributed: pip install "exo_gym[cluster]"') from exc
         if isinstance(self.scheduler, Client):
-            return self.scheduler, False
+            self._client, self._own = self.scheduler, False
+            return self
         try:
-            return Client(self.scheduler, timeout=self.timeout), True
+            self._client, self._own = Client(self.scheduler, timeout=self.timeout), True
         except (OSError, TimeoutError) as exc:
             raise SchedulerError(f"cannot reach the Dask scheduler {self.scheduler} within {self.timeout:g} s: "
                                  f"{exc}") from None
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._own:
+            self._client.close()
+        self._client, self._own = None, False
 
     def run(self, units, key, call, store_path, *, on_done, on_crash, on_item=None, on_tick=None, on_lost=None):
         from distributed import Queue
 
         from .worker import warm_simulator
 
-        client, own = self._client()
+        client = self._client
+        if client is None:
+            raise ExoGymError("a DaskExecutor runs inside `with executor:` (it connects there)")
         futures: dict = {}
         try:
             queue = Queue(f"exo-gym-{uuid.uuid4().hex}", client=client)
             client.run(warm_simulator)
             self.workers = sum(client.nthreads().values())
             futures = {  # a higher priority runs first: the units' order
-                client.submit(fn, *args, pure=False, key=f"exo-gym-{key(u)}-{uuid.uuid4().hex[:8]}",
+                client.submit(fn, *args, pure=False, key=f"exo-gym-{_UNSAFE.sub('_', key(u))}-{uuid.uuid4().hex[:8]}",
                               priority=len(units) - k): u
                 for k, u in enumerate(units)
                 for fn, args in [call(u, ("queue", queue.name))]
@@ -290,9 +314,6 @@ class DaskExecutor(Executor):
             if futures:  # SIGINT/SIGTERM or a write error: the cluster stops the tasks too
                 client.cancel(list(futures))
             raise
-        finally:
-            if own:
-                client.close()
 
 
 def make_executor(workers: int | None = None, scheduler: Any = None) -> Executor:

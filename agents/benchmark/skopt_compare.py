@@ -15,6 +15,8 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from exo_gym.errors import ArgumentError
+
 from .config import ENV_ID, FAST_BO, WARM_BO
 
 #: The settings compared: skopt's defaults, the fast ones, and the warm-started GP fit.
@@ -51,7 +53,7 @@ def parse_variants(text: str | Sequence[str]) -> tuple[str, ...]:
     names = tuple(t.strip() for t in text.split(",") if t.strip()) if isinstance(text, str) else tuple(text)
     unknown = [v for v in names if v not in VARIANTS]
     if unknown:
-        raise ValueError(f"unknown variants {unknown}; known: {', '.join(VARIANTS)}")
+        raise ArgumentError(f"unknown variants {unknown}; known: {', '.join(VARIANTS)}")
     return names
 
 

@@ -50,7 +50,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from exo_gym.errors import ExoGymError
+from exo_gym.errors import ArgumentError, ExoGymError
 
 __all__ = ["DB_NAME", "SCHEMA", "SCHEMA_VERSION", "NoStoreError", "TRANSFER_SCHEMA_VERSION", "TRANSFER_TABLES", "Store", "StoreError",
            "StoreWriteError", "store_file"]
@@ -421,7 +421,7 @@ class Store:
         resume), unless it holds no evaluation: then it takes the new settings. Its budget may grow, or
         shrink down to the evaluations it holds.
 
-        :raises ValueError: a cell exists with other settings and holds evaluations, or holds more
+        :raises ArgumentError: a cell exists with other settings and holds evaluations, or holds more
             evaluations than the new budget
         """
         with self.transaction():
@@ -445,7 +445,7 @@ class Store:
         n = self.conn.execute("SELECT COUNT(*) FROM evaluations WHERE cell_id = ?", (cell_id,)).fetchone()[0]
         if (old_ak, old_ek, old_env) != (ak, ek, env_id):
             if n:
-                raise ValueError(
+                raise ArgumentError(
                     f"{self.path} already holds {n} trials of agent {agent!r} strategy {strategy} seed {seed} with "
                     f"other settings (agent {old_ak}, env {old_env} {old_ek}; now agent {ak}, env {env_id} {ek}): "
                     "use another --out folder to compare settings"
@@ -455,7 +455,7 @@ class Store:
                 "WHERE cell_id = ?", (ak, ek, env_id, cell_id),
             )
         if n > int(budget):
-            raise ValueError(
+            raise ArgumentError(
                 f"{self.path} already holds {n} trials of agent {agent!r} strategy {strategy} seed {seed}, more than "
                 f"--budget {budget}: a smaller budget than the stored trials is refused (use --budget {n} or more, "
                 "or another --out folder)"
