@@ -29,8 +29,8 @@ EXAMPLES = sorted((ROOT / "examples").glob("[!_]*.py"))
         (["bench", "optimisers", "--out", "x", "--agents", "randm"], "--agents", "randm"),
         (["bench", "optimisers", "--out", "x", "--budget", "0"], "--budget", "'0'"),
         (["bench", "optimisers", "--out", "x", "--workers", "two"], "--workers", "'two'"),
-        (["report", "x", "--targets", "0.05,abc"], "--targets", "'abc'"),
-        (["report", "x", "--targets", "5"], "--targets", "'5'"),
+        (["report", ".", "--targets", "0.05,abc"], "--targets", "'abc'"),
+        (["report", ".", "--targets", "5"], "--targets", "'5'"),
     ],
 )
 def test_bad_arguments_are_argparse_errors_naming_the_flag_and_the_token(argv, flag, token, capsys):
