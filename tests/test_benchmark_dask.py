@@ -6,8 +6,8 @@ import os
 
 import pytest
 
-from agents.benchmark.config import BenchConfig
-from agents.benchmark.runner import run_benchmark
+from agents.benchmark.config import OptimiserConfig
+from agents.benchmark.driver import run_track
 from agents.benchmark.store import Store
 
 distributed = pytest.importorskip("distributed")
@@ -17,13 +17,13 @@ FAST_ENV = {"n_steps": 2, "stability": False}
 
 @pytest.mark.slow
 def test_bench_on_local_cluster_writes_every_evaluation_once_and_resumes(tmp_path):
-    config = BenchConfig(agents=("random", "cmaes"), strategies=("3",), seeds=(0, 1), budget=10, env_kwargs=FAST_ENV)
+    config = OptimiserConfig(agents=("random", "cmaes"), strategies=("3",), seeds=(0, 1), budget=10, env_kwargs=FAST_ENV)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
         outcomes = []
-        summary = run_benchmark(config, tmp_path, scheduler=client, progress=False, on_outcome=outcomes.append)
+        summary = run_track(config, tmp_path, scheduler=client, progress=False, on_outcome=outcomes.append)
         assert summary.status == "done", summary.failed
-        assert summary.n_new_evaluations == 40
+        assert summary.n_new_trials == 40
         # the cells ran in the cluster's worker processes (not here), rows came back through the client
         worker_pids = set(client.run(os.getpid).values())
         assert {o["pid"] for o in outcomes} <= worker_pids and os.getpid() not in worker_pids
@@ -40,7 +40,7 @@ def test_bench_on_local_cluster_writes_every_evaluation_once_and_resumes(tmp_pat
                 conn.execute("UPDATE cells SET status = 'pending'")
 
         outcomes = []
-        summary = run_benchmark(config, tmp_path, scheduler=client, progress=False, on_outcome=outcomes.append)
+        summary = run_track(config, tmp_path, scheduler=client, progress=False, on_outcome=outcomes.append)
         assert summary.status == "done", summary.failed
         assert sorted((o["n_replayed"], o["n_live"]) for o in outcomes) == [(5, 5)] * 4
     with Store(tmp_path) as store:

@@ -1,4 +1,4 @@
-"""``exo-gym bench --track hil``: cells and budgets in minutes, the noise-free reference, the report's
+"""``exo-gym bench hil``: cells and budgets in minutes, the noise-free reference, the report's
 minutes-to-target table read back against the stored rows, resume, replay of the participant's state."""
 
 from __future__ import annotations
@@ -11,16 +11,17 @@ import numpy as np
 import pytest
 
 import exo_gym  # noqa: F401
-from agents.benchmark.cli import main
-from agents.benchmark.hil import HilConfig, HilRun, hil_section, load_hil_runs, time_to_target
-from agents.benchmark.runner import ReplayEnv
+from agents.cli import main
+from agents.benchmark.hil import HilConfig
+from agents.benchmark.hil_report import HilRun, hil_section, load_hil_runs, time_to_target
+from agents.benchmark.replay import ReplayEnv
 from agents.benchmark.store import Store
 
 FAST_ENV = {"n_steps": 2, "stability": False}
 
 
 def test_cells_per_agent_and_evaluation_time():
-    cfg = HilConfig(agents=("cmaes", "adaptive-cmaes"), strategies=("3",), seeds=(0, 1), budget=1,
+    cfg = HilConfig(agents=("cmaes", "adaptive-cmaes"), strategies=("3",), seeds=(0, 1),
                     measurement="torque", evaluation_times=(20.0, 45.0), minutes=3.0, reference_budget=7,
                     agent_kwargs={"cmaes": {"popsize": 4}})
     cells = cfg.cells()
@@ -48,26 +49,30 @@ def test_time_to_target_is_the_first_crossing_in_minutes():
 
 
 @pytest.mark.parametrize(("argv", "match"), [
-    (["--measurement", "torque"], "need --track hil"),
-    (["--track", "hil", "--budget", "5"], "use --minutes"),
+    (["optimisers", "--measurement", "torque"], "unrecognized arguments: --measurement"),
+    (["hil", "--budget", "5"], "unrecognized arguments: --budget"),
+    (["hil", "--evaluation-times", "1e300"], "longer than the experiment time of a run"),
+    (["hil", "--evaluation-times", "60,"], "empty item"),
+    (["hil", "--minutes", "nan"], "argument --minutes"),
 ])
-def test_bad_hil_flags(tmp_path, capsys, argv, match):
-    assert main(["bench", "--out", str(tmp_path / "o"), "--no-progress", *argv]) == 2
-    assert match in capsys.readouterr().err
+def test_bad_hil_flags_are_one_line_and_store_nothing(tmp_path, capsys, argv, match):
+    assert main(["bench", *argv, "--out", str(tmp_path / "o"), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert match in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert not (tmp_path / "o").exists()
 
 
 @pytest.fixture(scope="module")
 def hil_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("hil")
-    argv = ["bench", "--track", "hil", "--agents", "cmaes", "--strategies", "3", "--seeds", "2", "--minutes", "2",
+    argv = ["bench", "hil", "--agents", "cmaes", "--strategies", "3", "--seeds", "2", "--minutes", "2",
             "--evaluation-times", "30,60", "--measurement", "torque", "--reference-budget", "6", "--env-kwargs", json.dumps(FAST_ENV),
-            "--agent-kwargs", json.dumps({"cmaes": {"popsize": 4}}), "--workers", "2", "--out", str(out),
+            "--agent-kwargs", json.dumps({"cmaes": {"popsize": 4}}), "--workers", "1", "--out", str(out),
             "--no-progress"]
     assert main(argv) == 0
     return out, argv
 
 
-@pytest.mark.slow
 def test_hil_bench_stores_experiment_time_and_true_reduction(hil_dir):
     out, _ = hil_dir
     with Store(out, create=False) as store:
@@ -83,7 +88,6 @@ def test_hil_bench_stores_experiment_time_and_true_reduction(hil_dir):
     assert counts == {"cmaes@30s": 2 * 4, "cmaes@60s": 2 * 2, "cmaes@reference": 6}
 
 
-@pytest.mark.slow
 def test_report_reads_the_recommendation_back_from_the_rows(hil_dir):
     out, _ = hil_dir
     runs, optimum = load_hil_runs(out)
@@ -102,7 +106,6 @@ def test_report_reads_the_recommendation_back_from_the_rows(hil_dir):
     assert "Human-in-the-loop" in (out / "report.md").read_text()
 
 
-@pytest.mark.slow
 def test_hil_bench_resumes_without_repeating(hil_dir, capsys):
     out, argv = hil_dir
     assert main(argv) == 0

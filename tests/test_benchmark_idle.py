@@ -6,10 +6,10 @@ import sqlite3
 
 import pytest
 
-from agents.benchmark.cli import main
-from agents.benchmark.config import BenchConfig
+from agents.cli import main
+from agents.benchmark.config import OptimiserConfig
 from agents.benchmark.report import write_report
-from agents.benchmark.runner import run_benchmark
+from agents.benchmark.driver import run_track
 from agents.benchmark.store import Store
 from agents.benchmark.timing import IdleTime, idle_line, idle_share, store_idle
 
@@ -43,9 +43,9 @@ def test_store_idle_sums_worker_seconds_over_invocations_and_clips_spans():
 
 
 def _toy_run(out, workers: int) -> None:
-    config = BenchConfig(agents=("random", "cmaes"), strategies=("3",), seeds=(0, 1), budget=4, env_id=TOY_ID,
+    config = OptimiserConfig(agents=("random", "cmaes"), strategies=("3",), seeds=(0, 1), budget=4, env_id=TOY_ID,
                          env_kwargs={"sleep": 0.05})
-    assert run_benchmark(config, out, workers=workers, progress=False).status == "done"
+    assert run_track(config, out, workers=workers, progress=False).status == "done"
 
 
 @pytest.mark.slow

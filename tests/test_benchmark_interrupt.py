@@ -15,11 +15,11 @@ from pathlib import Path
 import psutil
 import pytest
 
-from agents.benchmark.cli import main
+from agents.cli import main
 from agents.benchmark.store import DB_NAME, Store, StoreError
 
 ROOT = Path(__file__).resolve().parents[1]
-CLI = [sys.executable, "-m", "agents.benchmark.cli"]
+CLI = [sys.executable, "-c", "import sys; from agents.cli import main; sys.exit(main())"]
 
 
 @pytest.mark.slow
@@ -30,7 +30,7 @@ def test_a_second_bench_on_the_same_folder_says_who_holds_it(tmp_path, capsys):
         cwd=ROOT, stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout.readline().strip() == "locked"
-        argv = ["bench", "--agents", "random", "--strategies", "3", "--seeds", "1", "--budget", "2", "--workers", "1",
+        argv = ["bench", "optimisers", "--agents", "random", "--strategies", "3", "--seeds", "1", "--budget", "2", "--workers", "1",
                 "--out", str(tmp_path), "--no-progress"]
         assert main(argv) == 2
         err = capsys.readouterr().err
@@ -55,7 +55,7 @@ def _rows(out: Path) -> int:
 def test_a_signal_stops_the_workers_at_once_and_marks_the_run_interrupted(tmp_path, sig):
     out = tmp_path / "out"
     # one cell of 2000 trials of 6 steps (about a minute of work), so a worker left running is caught
-    cmd = [*CLI, "bench", "--agents", "random", "--strategies", "3", "--seeds", "1", "--budget", "2000", "--workers",
+    cmd = [*CLI, "bench", "optimisers", "--agents", "random", "--strategies", "3", "--seeds", "1", "--budget", "2000", "--workers",
            "1", "--env-kwargs", json.dumps({"n_steps": 6, "stability": False}), "--out", str(out), "--no-progress"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:

@@ -24,7 +24,7 @@ from agents.benchmark.analysis import (
     table_iii_runs,
     time_split,
 )
-from agents.benchmark.cli import main as cli_main
+from agents.cli import main as cli_main
 from agents.benchmark.figures import seed_bars
 from agents.benchmark.report import headline, write_report
 from agents.benchmark.store import Store

@@ -23,14 +23,14 @@ import pytest
 
 import agents
 import exo_gym
-from agents.benchmark.config import BenchConfig
+from agents.benchmark.config import OptimiserConfig
 from agents.benchmark.runner import run_benchmark, run_cell
 from agents.benchmark.store import Store, StoreError
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {"n_steps": 4, "stability": False}
 BUDGET = 40
-CONFIG = BenchConfig(agents=("random", "cmaes"), strategies=("3",), seeds=(0,), budget=BUDGET, env_kwargs=ENV)
+CONFIG = OptimiserConfig(agents=("random", "cmaes"), strategies=("3",), seeds=(0,), budget=BUDGET, env_kwargs=ENV)
 
 
 def _count(path: Path) -> int:
@@ -51,7 +51,7 @@ def _rows(out: Path) -> dict[tuple[str, int], dict]:
 @pytest.mark.slow
 def test_sigkill_mid_run_then_resume_repeats_and_loses_nothing(tmp_path):
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "agents.benchmark.cli", "bench", "--agents", "random,cmaes", "--strategies", "3",
+    cmd = [sys.executable, "-m", "agents.benchmark.cli", "bench", "optimisers", "--agents", "random,cmaes", "--strategies", "3",
            "--seeds", "1", "--budget", str(BUDGET), "--env-kwargs", json.dumps(ENV), "--workers", "2",
            "--out", str(out), "--no-progress"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -84,7 +84,7 @@ def test_sigkill_mid_run_then_resume_repeats_and_loses_nothing(tmp_path):
         assert {c["status"] for c in s.cells()} <= {"pending", "done"}
 
     outcomes = []
-    summary = run_benchmark(CONFIG, out, workers=2, progress=False, on_outcome=outcomes.append)
+    summary = run_track(CONFIG, out, workers=2, progress=False, on_outcome=outcomes.append)
     assert summary.status == "done", summary.failed
     after = _rows(out)
     # nothing lost, nothing repeated: every (cell, index) exactly once (the primary key), the rows from
@@ -121,13 +121,13 @@ def test_sigkill_mid_run_then_resume_repeats_and_loses_nothing(tmp_path):
 def test_resuming_a_store_of_another_exo_gym_version_warns(tmp_path):
     from agents.benchmark.runner import MixedVersionsWarning
 
-    small = BenchConfig(agents=("random",), strategies=("3",), seeds=(0,), budget=2, env_kwargs=ENV)
+    small = OptimiserConfig(agents=("random",), strategies=("3",), seeds=(0,), budget=2, env_kwargs=ENV)
     with warnings.catch_warnings():
         warnings.simplefilter("error", MixedVersionsWarning)
-        assert run_benchmark(small, tmp_path, workers=1, progress=False).status == "done"
+        assert run_track(small, tmp_path, workers=1, progress=False).status == "done"
     with sqlite3.connect(tmp_path / "results.sqlite") as db:  # as if an older release had written that run
         (versions,) = db.execute("SELECT versions FROM runs").fetchone()
         db.execute("UPDATE runs SET versions = ?", (json.dumps({**json.loads(versions), "exo_gym": "0.0.1"}),))
-    bigger = BenchConfig(agents=("random",), strategies=("3",), seeds=(0,), budget=3, env_kwargs=ENV)
+    bigger = OptimiserConfig(agents=("random",), strategies=("3",), seeds=(0,), budget=3, env_kwargs=ENV)
     with pytest.warns(MixedVersionsWarning, match=r"exo_gym 0\.0\.1; new trials come from exo_gym " + exo_gym.__version__):
-        assert run_benchmark(bigger, tmp_path, workers=1, progress=False).status == "done"
+        assert run_track(bigger, tmp_path, workers=1, progress=False).status == "done"

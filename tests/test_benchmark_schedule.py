@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import pytest
 
-from agents.benchmark.cli import main
+from agents.cli import main
 from agents.benchmark.config import BenchConfig, CellSpec
-from agents.benchmark.runner import run_benchmark
+from agents.benchmark.driver import run_track
 from agents.benchmark.schedule import (
     AGENT_SECONDS,
     REFERENCE_BUDGET,
@@ -63,7 +63,7 @@ def test_longest_first_is_stable():
 
 
 def test_estimate_borrows_the_nearest_dimension_and_schedules_lpt():
-    config = BenchConfig(agents=("bo", "random"), strategies=("2", "3", "6"), seeds=(0, 1), budget=150)
+    config = OptimiserConfig(agents=("bo", "random"), strategies=("2", "3", "6"), seeds=(0, 1), budget=150)
     dims = {"2": 2, "3": 4, "6": 24}
     measured = {("bo", "3"): 100.0, ("bo", "6"): 300.0, ("random", "3"): 10.0}
     est = estimate(config, measured, workers=2, dims=dims)
@@ -78,7 +78,7 @@ def test_estimate_borrows_the_nearest_dimension_and_schedules_lpt():
 
 
 def test_measured_costs_take_only_done_runs_of_the_same_settings():
-    config = BenchConfig(agents=("bo",), strategies=("3",), seeds=(0,), budget=150, agent_kwargs={"bo": {"gp_restarts": 0}})
+    config = OptimiserConfig(agents=("bo",), strategies=("3",), seeds=(0,), budget=150, agent_kwargs={"bo": {"gp_restarts": 0}})
     base = {"agent": "bo", "strategy": "3", "status": "done", "budget": 150, "agent_kwargs": {"gp_restarts": 0},
             "env_kwargs": {}}
     cells = [base | {"wall_time": 10.0}, base | {"wall_time": 30.0}, base | {"wall_time": 20.0},
@@ -96,12 +96,12 @@ def _runs(out) -> tuple[list[dict], list[dict], list[dict]]:
 def test_the_runner_starts_the_longest_remaining_run_first(tmp_path):
     # run 1: bo alone, 12 trials; run 2 extends it by one trial and adds random's 13: random's 13 trials are the
     # longer job now, so it starts first although the configuration lists bo first
-    first = BenchConfig(agents=("bo",), strategies=("3",), seeds=(0,), budget=12, env_id=TOY_ID,
+    first = OptimiserConfig(agents=("bo",), strategies=("3",), seeds=(0,), budget=12, env_id=TOY_ID,
                         agent_kwargs={"bo": {"acq_optimizer": "sampling"}})
-    assert run_benchmark(first, tmp_path, workers=1, progress=False).status == "done"
+    assert run_track(first, tmp_path, workers=1, progress=False).status == "done"
     second = first.replace(agents=("bo", "random"), budget=13)
     assert [c.agent for c in second.cells()] == ["bo", "random"]
-    assert run_benchmark(second, tmp_path, workers=1, progress=False).status == "done"
+    assert run_track(second, tmp_path, workers=1, progress=False).status == "done"
     runs, cells, spans = _runs(tmp_path)
     agent_of = {c["cell_id"]: c["agent"] for c in cells}
     assert [r["workers"] for r in runs] == [1, 1]
@@ -114,12 +114,12 @@ def test_the_runner_starts_the_longest_remaining_run_first(tmp_path):
 
 @pytest.mark.slow
 def test_bench_estimate_prints_the_projection_from_the_stored_runs_and_runs_nothing(tmp_path, capsys):
-    measured = BenchConfig(agents=("random",), strategies=("3", "6"), seeds=(0,), budget=3, env_id=TOY_ID)
-    assert run_benchmark(measured, tmp_path, workers=1, progress=False).status == "done"
+    measured = OptimiserConfig(agents=("random",), strategies=("3", "6"), seeds=(0,), budget=3, env_id=TOY_ID)
+    assert run_track(measured, tmp_path, workers=1, progress=False).status == "done"
     _, cells, _ = _runs(tmp_path)
     walls = {c["strategy"]: c["wall_time"] for c in cells}
     n_before = len(_runs(tmp_path)[0])
-    argv = ["bench", "--agents", "random", "--strategies", "2-8", "--seeds", "6", "--budget", "3", "--workers", "2",
+    argv = ["bench", "optimisers", "--agents", "random", "--strategies", "2-8", "--seeds", "6", "--budget", "3", "--workers", "2",
             "--out", str(tmp_path), "--estimate"]
     assert main(argv) == 0
     out = capsys.readouterr().out

@@ -7,7 +7,7 @@ import sqlite3
 
 import pytest
 
-from agents.benchmark.cli import main
+from agents.cli import main
 from agents.benchmark.store import DB_NAME, Store, StoreError
 
 N_ROWS = 150
@@ -116,7 +116,7 @@ def test_foreign_or_corrupt_files_get_a_clear_error_and_are_not_overwritten(tmp_
     before = path.read_bytes()
     with pytest.raises(StoreError, match=message):
         Store(tmp_path)
-    assert main(["bench", "--agents", "random", "--strategies", "3", "--seeds", "1", "--budget", "2",
+    assert main(["bench", "optimisers", "--agents", "random", "--strategies", "3", "--seeds", "1", "--budget", "2",
                  "--out", str(tmp_path), "--no-progress"]) == 2
     assert main(["report", str(tmp_path)]) == 2
     err = capsys.readouterr().err

@@ -18,13 +18,13 @@ from pathlib import Path
 
 import pytest
 
-from agents.benchmark.cli import main
+from agents.cli import main
 from agents.benchmark.store import DB_NAME, Store, StoreWriteError
 
 ROOT = Path(__file__).resolve().parents[1]
 FAST = ["--agents", "random", "--strategies", "3", "--seeds", "1", "--workers", "1", "--no-progress",
         "--env-kwargs", json.dumps({"n_steps": 1, "stability": False})]
-CLI = [sys.executable, "-m", "agents.benchmark.cli"]
+CLI = [sys.executable, "-c", "import sys; from agents.cli import main; sys.exit(main())"]
 
 
 def _namespace_prefix() -> list[str]:

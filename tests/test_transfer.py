@@ -319,23 +319,23 @@ def test_cli_flags_build_the_config():
     from agents.benchmark.cli import build_parser
     from agents.benchmark.transfer_cli import config_from_args
 
-    args = build_parser().parse_args(["bench", "--track", "transfer", "--suite", "today", "--strategies", "3,5,6",
+    args = build_parser().parse_args(["bench", "transfer", "--suite", "today", "--strategies", "3,5,6",
                                       "--agents", "ppo,cbo", "--budget", "30", "--seeds", "2", "--out", "x"])
     c = config_from_args(args)
     assert (c.suite, c.strategies, c.context_agents, c.budget, c.seeds) == ("today", ("3", "5", "6"), ("ppo", "cbo"),
                                                                             30, (0, 1))
-    quick = config_from_args(build_parser().parse_args(["bench", "--track", "transfer", "--quick", "--out", "x"]))
+    quick = config_from_args(build_parser().parse_args(["bench", "transfer", "--quick", "--out", "x"]))
     assert quick.preset == "quick" and quick.suite == "slopes-quick" and quick.cvar_alpha == 0.5
-    alpha = config_from_args(build_parser().parse_args(["bench", "--track", "transfer", "--quick", "--cvar-alpha",
+    alpha = config_from_args(build_parser().parse_args(["bench", "transfer", "--quick", "--cvar-alpha",
                                                         "0.25", "--out", "x"]))
     assert alpha.cvar_alpha == 0.25 and alpha.preset == "quick (modified)"
     with pytest.raises(SystemExit):
-        build_parser().parse_args(["bench", "--track", "transfer", "--cvar-alpha", "1.5", "--out", "x"])
+        build_parser().parse_args(["bench", "transfer", "--cvar-alpha", "1.5", "--out", "x"])
 
 
 def test_cli_passes_the_scheduler_to_the_transfer_track(monkeypatch, tmp_path, capsys):
     from agents.benchmark import transfer
-    from agents.benchmark.cli import main
+    from agents.cli import main
 
     seen = {}
 
@@ -344,7 +344,7 @@ def test_cli_passes_the_scheduler_to_the_transfer_track(monkeypatch, tmp_path, c
         return {"n_jobs_run": 0, "failed": [], "status": "done", "wall_time": 0.0}
 
     monkeypatch.setattr(transfer, "run_transfer", fake_run)
-    assert main(["bench", "--track", "transfer", "--quick", "--scheduler", "tcp://127.0.0.1:1", "--out",
+    assert main(["bench", "transfer", "--quick", "--scheduler", "tcp://127.0.0.1:1", "--out",
                  str(tmp_path)]) == 0
     assert seen["scheduler"] == "tcp://127.0.0.1:1" and seen["config"].preset == "quick"
     assert "Dask scheduler tcp://127.0.0.1:1" in capsys.readouterr().out
@@ -352,7 +352,7 @@ def test_cli_passes_the_scheduler_to_the_transfer_track(monkeypatch, tmp_path, c
 
 @pytest.mark.slow
 def test_report_cli_on_a_transfer_folder(quick_dir):
-    from agents.benchmark.cli import main
+    from agents.cli import main
 
     assert main(["report", str(quick_dir)]) == 0
     assert (quick_dir / "transfer.md").exists()

@@ -17,7 +17,7 @@ import platform
 import socket
 import time
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -58,7 +58,8 @@ def track_for(config: TrackConfig) -> Track:
 
 
 def run_track(config: TrackConfig, out: str | os.PathLike[str], *, workers: int | None = None,
-              scheduler: Any = None, progress: bool = True, command: str = "") -> Summary:
+              scheduler: Any = None, progress: bool = True, command: str = "",
+              on_outcome: Callable[[Mapping[str, Any]], None] | None = None) -> Summary:
     """Run every unit of ``config``'s track not yet done in ``out``'s store (resuming unfinished ones).
 
     :param workers: 1: in this process; more: local worker processes (default: the CPU count)
@@ -66,6 +67,7 @@ def run_track(config: TrackConfig, out: str | os.PathLike[str], *, workers: int 
         ``workers`` is ignored)
     :param progress: a tqdm bar of trials stored, the best reduction so far, the units done
     :param command: the command line, for the invocation's row
+    :param on_outcome: called with each finished unit's outcome (``status``, ``error``, ``pid``, counts, ...)
     :raises ArgumentError: an agent or env keyword no signature takes, or units whose stored trials conflict
         with the settings; nothing is run
     :raises StoreError: the store is unusable or refuses a write (disk full: the run stops, the rows stay
@@ -83,13 +85,13 @@ def run_track(config: TrackConfig, out: str | os.PathLike[str], *, workers: int 
         with bench_lock(path.parent):
             store = Store(path)
             try:
-                return _run_locked(track, store, Path(out), executor, progress, command, t_start)
+                return _run_locked(track, store, Path(out), executor, progress, command, t_start, on_outcome)
             finally:
                 store.close()
 
 
 def _run_locked(track: Track, store: Store, out: Path, executor: Executor, progress: bool, command: str,
-                t_start: float) -> Summary:
+                t_start: float, on_outcome: Callable[[Mapping[str, Any]], None] | None) -> Summary:
     store.mark_stale_runs()  # we hold the folder's lock: a 'running' invocation is a dead one
     track.prepare(store)  # refuses changed settings or a shrunk budget before the invocation is recorded
     record = track.run_record()
@@ -114,7 +116,7 @@ def _run_locked(track: Track, store: Store, out: Path, executor: Executor, progr
             if not warmed and (isinstance(executor, InProcessExecutor) or (not _remote(executor) and not compiled())):
                 warm_up()  # the one-time compile here, before the workers start and the bar shows its ETA
                 warmed = True
-            _run_phase(track, store, run_id, executor, todo, progress, summary)
+            _run_phase(track, store, run_id, executor, todo, progress, summary, on_outcome)
         summary.n_done += summary.n_already_done
         status = "done" if summary.n_done == summary.n_units and not summary.failed else "incomplete"
     except KeyboardInterrupt:
@@ -138,7 +140,7 @@ def _remote(executor: Executor) -> bool:
 
 
 def _run_phase(track: Track, store: Store, run_id: int, executor: Executor, todo: Sequence[Any], progress: bool,
-               summary: Summary) -> None:
+               summary: Summary, on_outcome: Callable[[Mapping[str, Any]], None] | None) -> None:
     n, total, best = track.progress(store, todo)
     bar = ProgressBar(total, n, progress, desc=f"bench {track.name}")
     finished: set[str] = set()
@@ -152,6 +154,8 @@ def _run_phase(track: Track, store: Store, run_id: int, executor: Executor, todo
             summary.failed.append((unit.key, str(outcome.get("error"))))
         summary.n_new_trials += int(outcome.get("n_live", 0))
         summary.n_replayed += int(outcome.get("n_replayed", 0))
+        if on_outcome is not None:
+            on_outcome(outcome)
 
     def on_tick() -> None:
         n, _, best = track.progress(store, todo)
