@@ -8,7 +8,11 @@ import numpy as np
 import pytest
 
 import agents
-from agents.benchmark.transfer import TransferConfig, TransferStore, run_transfer
+from exo_gym.errors import ArgumentError
+from agents.benchmark.driver import run_track
+from agents.benchmark.store import Store
+from agents.benchmark.transfer import TransferConfig
+from agents.benchmark.transfer_store import TransferStore
 from agents.benchmark.transfer_report import load_transfer, write_transfer_report
 from agents.benchmark.transfer_tasks import TaskSetEnv, TaskSpec, aggregate, register_suite, suite
 from tests.toy_env import ToyEnv
@@ -28,8 +32,8 @@ def _config(**kw) -> TransferConfig:
 @pytest.fixture(scope="module")
 def quick_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("transfer") / "run"
-    summary = run_transfer(_config(), out, workers=2, progress=False)
-    assert summary["status"] == "done", summary["failed"]
+    summary = run_track(_config(), out, workers=1, progress=False)
+    assert summary.status == "done", summary.failed
     return out
 
 
@@ -123,8 +127,8 @@ def test_taskset_sample_observes_the_task():
 
 @pytest.mark.slow
 def test_matrix_diagonal_is_the_optimum_own_evaluation(quick_dir):
-    store = TransferStore(quick_dir, create=False)
-    jobs = {j["key"]: j for j in store.jobs()}
+    store = TransferStore(Store(quick_dir, create=False))
+    jobs = {j["key"]: j for j in store.units()}
     for t in TRAIN + HELD:
         opt = jobs[f"optimum|s3|seed0|{t.name}"]
         rows = store.evaluations(opt["job_id"])
@@ -164,8 +168,8 @@ def test_regret_and_trials(quick_dir):
 
 @pytest.mark.slow
 def test_bo_adaptation_starts_from_the_prediction(quick_dir):
-    store = TransferStore(quick_dir, create=False)
-    jobs = {j["key"]: j for j in store.jobs()}
+    store = TransferStore(Store(quick_dir, create=False))
+    jobs = {j["key"]: j for j in store.units()}
     for t in HELD:
         for m in ("oneset-mean", "ppo"):
             walk = {r["task"]: r for r in store.evaluations(jobs[f"heldout|s3|seed0|{m}"]["job_id"])}[t.name]
@@ -180,7 +184,7 @@ def test_bo_adaptation_starts_from_the_prediction(quick_dir):
 
 @pytest.mark.slow
 def test_oneset_objectives_are_mean_worst_and_cvar_over_training_tasks(quick_dir):
-    store = TransferStore(quick_dir, create=False)
+    store = TransferStore(Store(quick_dir, create=False))
     assert _config().cvar_alpha == 0.5 and len(TRAIN) == 3  # CVaR: the worst task and half the second worst
 
     def cvar(x):
@@ -188,7 +192,7 @@ def test_oneset_objectives_are_mean_worst_and_cvar_over_training_tasks(quick_dir
         return (x[0] + 0.5 * x[1]) / 1.5
 
     for c, of in (("mean", np.mean), ("worst", np.min), ("cvar", cvar)):
-        job = next(j for j in store.jobs() if j["key"] == f"oneset|s3|seed0|{c}")
+        job = next(j for j in store.units() if j["key"] == f"oneset|s3|seed0|{c}")
         rows = store.evaluations(job["job_id"])
         assert len(rows) == 12
         for r in rows:
@@ -208,8 +212,8 @@ def test_report_writes_markdown_and_figures(quick_dir):
     assert (quick_dir / "transfer_adapt.png").stat().st_size > 0
     # the time table: every job once, with its trials and its stored wall time
     res = load_transfer(quick_dir)
-    store = TransferStore(quick_dir, create=False)
-    jobs = store.jobs()
+    store = TransferStore(Store(quick_dir, create=False))
+    jobs = store.units()
     store.close()
     n_jobs, n_trials, wall = res.times[("3", "per-task optimum (cmaes)")]
     optima = [j for j in jobs if j["kind"] == "optimum"]
@@ -221,7 +225,7 @@ def test_report_writes_markdown_and_figures(quick_dir):
 
 @pytest.mark.slow
 def test_seeded_run_reproduces_its_numbers(quick_dir, tmp_path):
-    run_transfer(_config(), tmp_path / "again", workers=2, progress=False)
+    run_track(_config(), tmp_path / "again", workers=2, progress=False)
     a, b = load_transfer(quick_dir), load_transfer(tmp_path / "again")
     assert a.optimum == b.optimum and a.matrix == b.matrix
     for m in ("oneset-mean", "oneset-worst", "oneset-cvar", "ppo"):
@@ -246,8 +250,8 @@ def test_resume_replays_a_killed_job(quick_dir, tmp_path):
     con.execute("UPDATE transfer_jobs SET status = 'pending', result = NULL WHERE job_id = ?", (job_id,))
     con.commit()
     con.close()
-    summary = run_transfer(_config(), out, workers=1, progress=False)
-    assert summary["status"] == "done" and summary["n_jobs_run"] == 1  # only the killed job ran
+    summary = run_track(_config(), out, workers=1, progress=False)
+    assert summary.status == "done" and summary.n_done - summary.n_already_done == 1  # only the killed unit ran
     con = sqlite3.connect(db)
     rows_after = con.execute("SELECT idx, action, reward FROM transfer_evaluations WHERE job_id = ? ORDER BY idx",
                              (job_id,)).fetchall()
@@ -264,7 +268,7 @@ def test_store_refuses_other_settings(quick_dir, tmp_path):
     out = tmp_path / "other"
     shutil.copytree(quick_dir, out)
     with pytest.raises(ValueError, match="other settings"):
-        run_transfer(_config(budget=13), out, workers=1, progress=False)
+        run_track(_config(budget=13), out, workers=1, progress=False)
 
 
 @pytest.mark.slow
@@ -273,11 +277,11 @@ def test_an_interrupt_marks_the_run_interrupted_and_leaves_its_jobs_to_resume(tm
 
     config = _config(context_agents=(), criteria=("mean",), env_kwargs={"interrupt_at": 3})  # Ctrl-C at trial 4
     with pytest.raises(KeyboardInterrupt):
-        run_transfer(config, tmp_path, workers=1, progress=False)
+        run_track(config, tmp_path, workers=1, progress=False)
     with Store(tmp_path, create=False, read_only=True) as s:
         assert [r["status"] for r in s.runs()] == ["interrupted"]
-    store = TransferStore(tmp_path, create=False, read_only=True)
-    jobs = store.jobs()
+    store = TransferStore(Store(tmp_path, create=False, read_only=True))
+    jobs = store.units()
     assert jobs and all(j["status"] == "pending" for j in jobs)  # none marked failed or done
     assert all(len(store.evaluations(j["job_id"])) <= 3 for j in jobs)
     store.close()
@@ -291,13 +295,13 @@ def test_transfer_takes_the_folders_bench_lock_and_marks_dead_runs(tmp_path):
 
     config = _config(context_agents=(), criteria=("mean",))
     with bench_lock(tmp_path), pytest.raises(BenchLockedError, match=f"another exo-gym bench is using {tmp_path}"):
-        run_transfer(config, tmp_path, workers=1, progress=False)
+        run_track(config, tmp_path, workers=1, progress=False)
     assert not (tmp_path / DB_NAME).exists()
     with Store(tmp_path) as s:  # a dead invocation: started, never finished
         s.start_run(command="killed", preset=None, config={}, versions={}, env_spec={}, git_commit=None,
                     host="elsewhere", python="3")
-    summary = run_transfer(config, tmp_path, workers=1, progress=False)
-    assert summary["status"] == "done", summary["failed"]
+    summary = run_track(config, tmp_path, workers=1, progress=False)
+    assert summary.status == "done", summary.failed
     with Store(tmp_path, create=False, read_only=True) as s:
         assert [r["status"] for r in s.runs()] == ["interrupted", "done"]
 
@@ -316,8 +320,8 @@ def test_config_bad_input():
 
 
 def test_cli_flags_build_the_config():
-    from agents.benchmark.cli import build_parser
-    from agents.benchmark.transfer_cli import config_from_args
+    from agents.cli import build_parser
+    from agents.cli.bench import config_from_args
 
     args = build_parser().parse_args(["bench", "transfer", "--suite", "today", "--strategies", "3,5,6",
                                       "--agents", "ppo,cbo", "--budget", "30", "--seeds", "2", "--out", "x"])
@@ -331,31 +335,48 @@ def test_cli_flags_build_the_config():
     assert alpha.cvar_alpha == 0.25 and alpha.preset == "quick (modified)"
     with pytest.raises(SystemExit):
         build_parser().parse_args(["bench", "transfer", "--cvar-alpha", "1.5", "--out", "x"])
+    with pytest.raises(SystemExit):  # a transfer track's agents are contextual
+        build_parser().parse_args(["bench", "transfer", "--agents", "cmaes", "--out", "x"])
 
 
 def test_cli_passes_the_scheduler_to_the_transfer_track(monkeypatch, tmp_path, capsys):
-    from agents.benchmark import transfer
+    from agents.benchmark import driver
+    from agents.benchmark.track import Summary
     from agents.cli import main
 
     seen = {}
 
     def fake_run(config, out, **kw):
         seen.update(kw, config=config)
-        return {"n_jobs_run": 0, "failed": [], "status": "done", "wall_time": 0.0}
+        return Summary(out=tmp_path, run_id=1, track="transfer", n_units=0, n_done=0, n_already_done=0,
+                       n_new_trials=0, n_replayed=0, n_retried=0, wall_time=0.0, status="done")
 
-    monkeypatch.setattr(transfer, "run_transfer", fake_run)
+    monkeypatch.setattr(driver, "run_track", fake_run)
     assert main(["bench", "transfer", "--quick", "--scheduler", "tcp://127.0.0.1:1", "--out",
                  str(tmp_path)]) == 0
     assert seen["scheduler"] == "tcp://127.0.0.1:1" and seen["config"].preset == "quick"
     assert "Dask scheduler tcp://127.0.0.1:1" in capsys.readouterr().out
 
 
+def test_a_suite_without_held_out_tasks_is_refused():
+    with pytest.raises(ArgumentError, match="no held-out tasks"):
+        _config(suite="paper")
+
+
+def test_a_non_contextual_agent_is_not_run_as_contextual(tmp_path):
+    with pytest.raises(ArgumentError, match="cmaes not contextual"):
+        run_track(_config(context_agents=("cmaes",)), tmp_path, workers=1, progress=False)
+    assert not (tmp_path / "results.sqlite").exists()
+
+
 @pytest.mark.slow
-def test_report_cli_on_a_transfer_folder(quick_dir):
+def test_report_cli_on_a_transfer_folder(quick_dir, capsys):
     from agents.cli import main
 
     assert main(["report", str(quick_dir)]) == 0
     assert (quick_dir / "transfer.md").exists()
+    printed = capsys.readouterr().out
+    assert "zero-shot regret" in printed and "strategy 3: per-task optimum" in printed and "oneset-mean" in printed
 
 
 # -- contextual agents ---------------------------------------------------------------------------------
