@@ -24,7 +24,8 @@ import pytest
 import agents
 import exo_gym
 from agents.benchmark.config import OptimiserConfig
-from agents.benchmark.runner import run_benchmark, run_cell
+from agents.benchmark.driver import run_track
+from agents.benchmark.optimisers import run_cell
 from agents.benchmark.store import Store, StoreError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,7 +52,7 @@ def _rows(out: Path) -> dict[tuple[str, int], dict]:
 @pytest.mark.slow
 def test_sigkill_mid_run_then_resume_repeats_and_loses_nothing(tmp_path):
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "agents.benchmark.cli", "bench", "optimisers", "--agents", "random,cmaes", "--strategies", "3",
+    cmd = [sys.executable, "-c", "import sys; from agents.cli import main; sys.exit(main())", "bench", "optimisers", "--agents", "random,cmaes", "--strategies", "3",
            "--seeds", "1", "--budget", str(BUDGET), "--env-kwargs", json.dumps(ENV), "--workers", "2",
            "--out", str(out), "--no-progress"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -119,7 +120,7 @@ def test_sigkill_mid_run_then_resume_repeats_and_loses_nothing(tmp_path):
 
 
 def test_resuming_a_store_of_another_exo_gym_version_warns(tmp_path):
-    from agents.benchmark.runner import MixedVersionsWarning
+    from agents.benchmark.driver import MixedVersionsWarning
 
     small = OptimiserConfig(agents=("random",), strategies=("3",), seeds=(0,), budget=2, env_kwargs=ENV)
     with warnings.catch_warnings():

@@ -6,7 +6,10 @@ import sqlite3
 
 import pytest
 
-from agents.benchmark.transfer import TransferConfig, TransferStore, run_transfer
+from agents.benchmark.driver import run_track
+from agents.benchmark.store import Store
+from agents.benchmark.transfer import TransferConfig
+from agents.benchmark.transfer_store import TransferStore
 from agents.benchmark.transfer_report import load_transfer
 from agents.benchmark.transfer_tasks import TaskSpec, register_suite
 
@@ -21,24 +24,24 @@ CONFIG = TransferConfig(suite="toy-dask", strategies=("3",), seeds=(0,), budget=
 
 def _rows(out) -> dict[tuple[str, int], tuple]:
     """Every stored trial: (job key, idx) -> (task, action, reward, feasible, trials)."""
-    store = TransferStore(out, create=False, read_only=True)
+    store = TransferStore(Store(out, create=False, read_only=True))
     try:
         return {(j["key"], r["idx"]): (r["task"], r["action"], r["reward"], r["feasible"], r["trials"])
-                for j in store.jobs() for r in store.evaluations(j["job_id"])}
+                for j in store.units() for r in store.evaluations(j["job_id"])}
     finally:
         store.close()
 
 
 @pytest.mark.slow
 def test_transfer_on_local_cluster_matches_local_workers_and_resumes(tmp_path):
-    local = run_transfer(CONFIG, tmp_path / "local", workers=2, progress=False)
-    assert local["status"] == "done", local["failed"]
+    local = run_track(CONFIG, tmp_path / "local", workers=2, progress=False)
+    assert local.status == "done", local.failed
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
         out = tmp_path / "dask"
-        summary = run_transfer(CONFIG, out, scheduler=client, progress=False)
-        assert summary["status"] == "done", summary["failed"]
-        assert summary["n_jobs_run"] == local["n_jobs_run"]
+        summary = run_track(CONFIG, out, scheduler=client, progress=False)
+        assert summary.status == "done", summary.failed
+        assert summary.n_done == local.n_done and summary.n_new_trials == local.n_new_trials
         # every trial came back through the queue once, and the seeded jobs found what the local run found
         first = _rows(out)
         assert first == _rows(tmp_path / "local")
@@ -54,6 +57,6 @@ def test_transfer_on_local_cluster_matches_local_workers_and_resumes(tmp_path):
         con.execute("UPDATE transfer_jobs SET status = 'pending', result = NULL WHERE job_id = ?", (job_id,))
         con.commit()
         con.close()
-        again = run_transfer(CONFIG, out, scheduler=client, progress=False)
-        assert again["status"] == "done" and again["n_jobs_run"] == 1
+        again = run_track(CONFIG, out, scheduler=client, progress=False)
+        assert again.status == "done" and again.n_done - again.n_already_done == 1
     assert _rows(out) == first

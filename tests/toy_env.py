@@ -29,6 +29,8 @@ class ToyEnv(gym.Env):
     :param noise: relative std of the cost measurement noise, drawn from ``self.np_random``
     :param interrupt_at: raise KeyboardInterrupt at the step with this 0-based index (runner tests)
     :param sleep: seconds to sleep per step (timing tests)
+    :param sigkill_at: kill this process with SIGKILL at the step with this 0-based index (lost-worker tests;
+        only ever in a worker process)
     :param task: a task variable (transfer tests): shifts the optimum by ``0.2 task`` in every coordinate
         and is observed as ``obs[1] = -0.2 + task``
     """
@@ -45,6 +47,7 @@ class ToyEnv(gym.Env):
         interrupt_at: int | None = None,
         sleep: float = 0.0,
         task: float = 0.0,
+        sigkill_at: int | None = None,
     ) -> None:
         if int(dim) < 1:
             raise ValueError(f"dim must be >= 1, got {dim!r}")
@@ -54,6 +57,7 @@ class ToyEnv(gym.Env):
         self.noise = float(noise)
         self.interrupt_at = interrupt_at
         self.sleep = float(sleep)
+        self.sigkill_at = sigkill_at
         self.action_space = gym.spaces.Box(-1.0, 1.0, (self.dim,), np.float32)
         self.observation_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
         self.task = float(task)
@@ -112,6 +116,11 @@ class ToyEnv(gym.Env):
         action = np.asarray(action, dtype=np.float32)
         if action.shape != (self.dim,) or not np.all(np.isfinite(action)) or np.any(np.abs(action) > 1.0):
             raise ValueError(f"action must be a finite ({self.dim},) vector in [-1, 1], got {action!r}")
+        if self.sigkill_at is not None and self.n_steps == self.sigkill_at:
+            import os
+            import signal
+
+            os.kill(os.getpid(), signal.SIGKILL)
         if self.interrupt_at is not None and self.n_steps == self.interrupt_at:
             raise KeyboardInterrupt
         self.n_steps += 1

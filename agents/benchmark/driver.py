@@ -78,20 +78,22 @@ def run_track(config: TrackConfig, out: str | os.PathLike[str], *, workers: int 
     """
     t_start = time.perf_counter()
     track = track_for(config)
-    executor = make_executor(workers, scheduler)
+    simulated = _simulated(config.env_id)
+    executor = make_executor(workers, scheduler, warm=simulated)
     track.check()  # a typo in agent_kwargs / env_kwargs stops here, before anything is stored
     with executor:  # Dask connects here, before anything is stored
         path = store_file(out, create=True)
         with bench_lock(path.parent):
             store = Store(path)
             try:
-                return _run_locked(track, store, Path(out), executor, progress, command, t_start, on_outcome)
+                return _run_locked(track, store, Path(out), executor, progress, command, t_start, on_outcome,
+                                   simulated)
             finally:
                 store.close()
 
 
 def _run_locked(track: Track, store: Store, out: Path, executor: Executor, progress: bool, command: str,
-                t_start: float, on_outcome: Callable[[Mapping[str, Any]], None] | None) -> Summary:
+                t_start: float, on_outcome: Callable[[Mapping[str, Any]], None] | None, simulated: bool) -> Summary:
     store.mark_stale_runs()  # we hold the folder's lock: a 'running' invocation is a dead one
     track.prepare(store)  # refuses changed settings or a shrunk budget before the invocation is recorded
     record = track.run_record()
@@ -105,7 +107,7 @@ def _run_locked(track: Track, store: Store, out: Path, executor: Executor, progr
     summary = Summary(out=out, run_id=run_id, track=track.name, n_units=0, n_done=0, n_already_done=0,
                       n_new_trials=0, n_replayed=0, n_retried=0, wall_time=0.0, status="done")
     status = "failed"  # an error (store, settings) fails the invocation; an interrupt marks it below
-    warmed = False
+    warmed = not simulated  # an env that does not use the simulator (a test's) needs no warm-up
     try:
         for phase in range(1, track.phases + 1):
             todo, n_units = track.plan(store, run_id, phase)
@@ -131,6 +133,11 @@ def _run_locked(track: Track, store: Store, out: Path, executor: Executor, progr
     summary.status = status
     summary.wall_time = time.perf_counter() - t_start
     return summary
+
+
+def _simulated(env_id: str) -> bool:
+    """Whether the env is one of exo_gym's (whose simulator the workers load first)."""
+    return env_id.rpartition(":")[2].startswith("exo_gym/")
 
 
 def _remote(executor: Executor) -> bool:

@@ -140,9 +140,10 @@ def _stops_everything(exc: BaseException) -> bool:
 class LocalExecutor(Executor):
     """Units in ``workers`` local processes (spawn), a lost worker replaced (see the module docstring)."""
 
-    def __init__(self, workers: int, max_retries: int = MAX_RETRIES) -> None:
+    def __init__(self, workers: int, max_retries: int = MAX_RETRIES, warm: bool = True) -> None:
         self.workers = workers
         self.max_retries = max_retries
+        self.warm = warm
 
     def run(self, units, key, call, store_path, *, on_done, on_crash, on_item=None, on_tick=None, on_lost=None):
         queue = list(units)
@@ -153,7 +154,7 @@ class LocalExecutor(Executor):
         while queue:
             started = ctx.SimpleQueue()
             pool = cf.ProcessPoolExecutor(max_workers=max(1, min(self.workers, len(queue))), mp_context=ctx,
-                                          initializer=init_worker, initargs=(os.getpid(), started))
+                                          initializer=init_worker, initargs=(os.getpid(), started, self.warm))
             running: dict[str, int] = {}  # unit key -> worker pid
             procs: dict[int, Any] = {}
             broken = False
@@ -235,8 +236,9 @@ def _stop(children: Sequence[Any], before: set) -> None:
 class DaskExecutor(Executor):
     """Units as Dask tasks on ``scheduler`` (an address ``tcp://host:port`` or a ``distributed.Client``)."""
 
-    def __init__(self, scheduler: Any, timeout: float = 10.0) -> None:
+    def __init__(self, scheduler: Any, timeout: float = 10.0, warm: bool = True) -> None:
         self.scheduler = scheduler
+        self.warm = warm
         self.timeout = timeout
         self.workers = 0
         self._client: Any = None
@@ -277,7 +279,8 @@ class DaskExecutor(Executor):
         futures: dict = {}
         try:
             queue = Queue(f"exo-gym-{uuid.uuid4().hex}", client=client)
-            client.run(warm_simulator)
+            if self.warm:
+                client.run(warm_simulator)
             self.workers = sum(client.nthreads().values())
             futures = {  # a higher priority runs first: the units' order
                 client.submit(fn, *args, pure=False, key=f"exo-gym-{_UNSAFE.sub('_', key(u))}-{uuid.uuid4().hex[:8]}",
@@ -316,10 +319,13 @@ class DaskExecutor(Executor):
             raise
 
 
-def make_executor(workers: int | None = None, scheduler: Any = None) -> Executor:
+def make_executor(workers: int | None = None, scheduler: Any = None, warm: bool = True) -> Executor:
     """The back-end for ``--workers`` / ``--scheduler``: Dask with a scheduler, else in-process for one worker,
-    else local processes (default: the CPU count)."""
+    else local processes (default: the CPU count).
+
+    :param warm: workers load the simulator when they start (False: the units' env does not use it)
+    """
     if scheduler is not None:
-        return DaskExecutor(scheduler)
+        return DaskExecutor(scheduler, warm=warm)
     n = workers or os.cpu_count() or 1
-    return InProcessExecutor() if n == 1 else LocalExecutor(n)
+    return InProcessExecutor() if n == 1 else LocalExecutor(n, warm=warm)

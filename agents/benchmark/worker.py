@@ -30,19 +30,21 @@ def warm_simulator() -> None:
     evaluate(s, s.default, n_steps=1, stability=False)
 
 
-def init_worker(parent_pid: int | None = None, started: Any = None) -> None:
+def init_worker(parent_pid: int | None = None, started: Any = None, warm: bool = True) -> None:
     """A local worker's initializer: die with ``parent_pid``, report unit starts to ``started``, warm up.
 
     :param parent_pid: the process that must stay alive: the worker then dies on SIGTERM (the default action,
         set explicitly) and gets SIGTERM once it is orphaned (the main process was killed)
     :param started: a ``multiprocessing`` queue that receives ``(unit key, pid)`` as each unit starts
+    :param warm: load the simulator now (False for an env that does not use it, a test's)
     """
     global _started
     _started = started
     if parent_pid is not None:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
         _sigterm_when_orphaned(parent_pid)
-    warm_simulator()
+    if warm:
+        warm_simulator()
 
 
 def run_reported(key: str, fn: Callable[..., Any], args: tuple) -> Any:
