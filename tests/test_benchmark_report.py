@@ -197,9 +197,7 @@ def test_headline_lines_are_the_fig2_values_best_first(store_dir, capsys):
     printed = capsys.readouterr().out.splitlines()
     assert printed[0] == f"report: {out / 'report.md'}" and printed[1:-1] == lines
     assert printed[-1].startswith("idle workers: not recorded")  # a hand-made store: no invocation recorded
-    with pytest.raises(SystemExit) as exc:
-        cli_main(["report", str(out), "--targets", "0.05,abc"])
-    assert exc.value.code == 2
+    assert cli_main(["report", str(out), "--targets", "0.05,abc"]) == 2
     assert "--targets" in capsys.readouterr().err
 
 

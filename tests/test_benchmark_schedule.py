@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from agents.cli import main
-from agents.benchmark.config import BenchConfig, CellSpec
+from agents.benchmark.config import CellSpec, OptimiserConfig
 from agents.benchmark.driver import run_track
 from agents.benchmark.schedule import (
     AGENT_SECONDS,

@@ -103,10 +103,35 @@ def _other_schema_version(path):
         store.conn.execute("UPDATE meta SET value = '99' WHERE key = 'schema_version'")
 
 
+def _damaged(sql: str, *, transfer: bool = False):
+    """A store written by a bench (with the transfer tables if ``transfer``), then damaged by ``sql``."""
+
+    def make(path):
+        with Store(path.parent) as store:
+            store.add_evaluation(_row(_cells(store, 1)[0], 0))
+            if transfer:
+                store.ensure_transfer_tables()
+            store.conn.execute("PRAGMA foreign_keys = OFF")  # a damage, not a use
+            store.conn.execute(sql)
+            store.conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+
+    make.__name__ = sql
+    return make
+
+
 @pytest.mark.parametrize(
     "make, message",
     [(_not_sqlite, "not an SQLite file"), (_foreign_sqlite, "something else"), (_corrupt_sqlite, "corrupt|integrity"),
-     (_other_schema_version, "schema version 99")],
+     (_other_schema_version, "schema version 99"),
+     (_damaged("DROP TABLE cells"), "table 'cells' is missing"),
+     (_damaged("DROP TABLE runs"), "table 'runs' is missing"),
+     (_damaged("ALTER TABLE evaluations DROP COLUMN reduction"), "table 'evaluations' lacks the column.* reduction"),
+     (_damaged("ALTER TABLE cells DROP COLUMN provenance"), "table 'cells' lacks the column.* provenance"),
+     (_damaged("DROP TABLE transfer_evaluations", transfer=True), "table 'transfer_evaluations' is missing"),
+     (_damaged("ALTER TABLE transfer_jobs DROP COLUMN result", transfer=True), "'transfer_jobs' lacks the column"),
+     (_damaged("UPDATE meta SET value = '7' WHERE key = 'transfer_schema_version'", transfer=True),
+      "transfer tables of version 7")],
+    ids=lambda v: getattr(v, "__name__", None) if callable(v) else None,
 )
 def test_foreign_or_corrupt_files_get_a_clear_error_and_are_not_overwritten(tmp_path, capsys, make, message):
     path = tmp_path / DB_NAME
@@ -117,9 +142,11 @@ def test_foreign_or_corrupt_files_get_a_clear_error_and_are_not_overwritten(tmp_
     with pytest.raises(StoreError, match=message):
         Store(tmp_path)
     assert main(["bench", "optimisers", "--agents", "random", "--strategies", "3", "--seeds", "1", "--budget", "2",
-                 "--out", str(tmp_path), "--no-progress"]) == 2
+                 "--out", str(tmp_path), "--no-progress", "--workers", "1"]) == 2
+    assert main(["bench", "transfer", "--quick", "--out", str(tmp_path), "--no-progress", "--workers", "1"]) == 2
     assert main(["report", str(tmp_path)]) == 2
     err = capsys.readouterr().err
-    assert "left untouched" in err and str(path) in err
-    assert path.read_bytes() == before
+    assert "left untouched" in err and str(path) in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 3  # one line per command
+    assert path.read_bytes() == before  # checked whole before anything writes to it
     assert not (tmp_path / "report.md").exists()

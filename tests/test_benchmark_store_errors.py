@@ -50,7 +50,7 @@ def _cli(*args: str | Path) -> str:
 def test_out_that_is_a_file_is_one_clear_error(tmp_path, capsys):
     out = tmp_path / "notes.txt"
     out.write_text("mine\n")
-    assert main(["bench", *FAST, "--budget", "2", "--out", str(out)]) == 2
+    assert main(["bench", "optimisers", *FAST, "--budget", "2", "--out", str(out)]) == 2
     assert main(["report", str(out)]) == 2
     err = capsys.readouterr().err
     assert f"{out} is a file, not a results folder" in err
@@ -59,7 +59,7 @@ def test_out_that_is_a_file_is_one_clear_error(tmp_path, capsys):
 
 def test_a_store_path_that_is_a_folder_is_one_clear_error(tmp_path, capsys):
     (tmp_path / DB_NAME).mkdir()
-    assert main(["bench", *FAST, "--budget", "2", "--out", str(tmp_path)]) == 2
+    assert main(["bench", "optimisers", *FAST, "--budget", "2", "--out", str(tmp_path)]) == 2
     assert main(["report", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err.count(f"{tmp_path / DB_NAME} is a folder, not a benchmark store file") == 2
@@ -91,7 +91,7 @@ def test_a_full_disk_stops_the_bench_with_one_line_and_a_consistent_store(tmp_pa
     check = ("from agents.benchmark.store import Store; s = Store(%r, read_only=True); "
              "print('rows', len(s.evaluations()), s.conn.execute('PRAGMA integrity_check').fetchone()[0])" % str(disk))
     r = _in_namespace(f"mount -t tmpfs -o size=128k tmpfs {disk} && "
-                      f"{_cli('bench', *FAST, '--budget', '300', '--out', disk)}; echo rc=$?; "
+                      f"{_cli('bench', 'optimisers', *FAST, '--budget', '300', '--out', disk)}; echo rc=$?; "
                       f"{shlex.join([sys.executable, '-c', check])}")
     assert "rc=0" not in r.stdout and "rc=" in r.stdout, r.stdout + r.stderr
     assert "Traceback" not in r.stderr, r.stderr
@@ -103,7 +103,7 @@ def test_a_full_disk_stops_the_bench_with_one_line_and_a_consistent_store(tmp_pa
 @pytest.fixture(scope="module")
 def finished_store(tmp_path_factory):
     out = tmp_path_factory.mktemp("finished")
-    assert main(["bench", *FAST, "--budget", "3", "--out", str(out)]) == 0
+    assert main(["bench", "optimisers", *FAST, "--budget", "3", "--out", str(out)]) == 0
     return out
 
 
@@ -115,7 +115,7 @@ def test_report_reads_a_store_on_a_read_only_filesystem(finished_store, tmp_path
     r = _in_namespace(f"mount --bind {out} {out} && mount -o remount,ro,bind {out} && "
                       f"{_cli('report', out)}; echo rc=$?; "
                       f"{_cli('report', out, '--report-out', elsewhere)}; echo rc=$?; "
-                      f"{_cli('bench', *FAST, '--budget', '3', '--out', out)}; echo rc=$?")
+                      f"{_cli('bench', 'optimisers', *FAST, '--budget', '3', '--out', out)}; echo rc=$?")
     assert "Traceback" not in r.stderr, r.stderr
     assert r.stdout.count("rc=") == 3 and r.stdout.count("rc=2") == 2 and "rc=0" in r.stdout, r.stdout + r.stderr
     assert (f"exo-gym report: cannot write report.md into {out}: Read-only file system; pass --report-out FOLDER"
