@@ -16,7 +16,7 @@ from pathlib import Path
 from . import args as cli_args
 
 NAME = "report"
-HELP = "write DIR/report.md (and DIR/transfer.md) from DIR's store and print the summary"
+HELP = "write DIR's reports (report.md, transfer.md) and print their summary"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
