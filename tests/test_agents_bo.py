@@ -166,11 +166,11 @@ def test_skopt_memo_gp_proposes_exactly_what_skopt_proposes(monkeypatch):
 
 
 def test_skopt_compare_variants_are_checked_before_anything_runs(capsys):
-    from agents.benchmark.skopt_compare import VARIANTS, compare, main, parse_variants
+    from agents.benchmark.skopt_compare import VARIANTS, compare, parse_variants
+    from agents.cli import main
 
     assert parse_variants("default,warm") == ("default", "warm") and set(VARIANTS) == {"default", "fast", "warm"}
     with pytest.raises(ValueError, match=r"unknown variants \['hot'\]"):
         compare(("3",), (0,), 5, ("default", "hot"))
-    with pytest.raises(SystemExit):
-        main(["--variants", "default,hot", "--budget", "5"])
-    assert "unknown variants ['hot']" in capsys.readouterr().err
+    assert main(["skopt-compare", "--variants", "default,hot", "--budget", "5"]) == 2
+    assert "unknown variant 'hot'; known: default, fast, warm" in capsys.readouterr().err

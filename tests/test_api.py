@@ -41,7 +41,8 @@ def test_nominal_gait_api(gait):
 
 @pytest.mark.slow
 def test_demo_runs():
-    out = subprocess.run([sys.executable, "-m", "exo_gym"], capture_output=True, text=True, timeout=300, check=False)
+    out = subprocess.run([sys.executable, "-c", "import sys; from agents.cli import main; sys.exit(main(['gait']))"],
+                         capture_output=True, text=True, timeout=300, check=False)
     assert out.returncode == 0, out.stderr
     assert "period" in out.stdout and "stable" in out.stdout
 

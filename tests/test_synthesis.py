@@ -195,11 +195,10 @@ def test_shipped_counts(shipped):
 
 
 def test_build_rejects_bad_arguments():
-    from exo_gym.tasks_build import build, main
+    from agents.cli import main
+    from exo_gym.tasks_build import build
 
     with pytest.raises(ValueError, match="kinds"):
         build(("hills",), progress=False)
-    with pytest.raises(SystemExit):
-        main(["--jobs", "0"])
-    with pytest.raises(SystemExit):
-        main(["--only", "hills"])
+    assert main(["tasks", "build", "--jobs", "0"]) == 2
+    assert main(["tasks", "build", "--only", "hills"]) == 2

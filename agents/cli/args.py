@@ -104,7 +104,7 @@ def choice_list(choices: Iterable[str] | Callable[[], Iterable[str]], what: str 
         names = name_list(text)
         unknown = [n for n in names if n not in known]
         if unknown:
-            raise _error(f"unknown {what}{'s' if len(unknown) > 1 else ''} {', '.join(unknown)}; "
+            raise _error(f"unknown {what}{'s' if len(unknown) > 1 else ''} {', '.join(map(repr, unknown))}; "
                          f"known: {', '.join(known)}")
         return names
 

@@ -8,6 +8,7 @@ import argparse
 
 from agents.benchmark import cli as _benchmark_cli
 
+from . import args as cli_args
 from .bench import _Into
 
 NAME = "report"
@@ -17,6 +18,9 @@ HELP = "write DIR/report.md and PNG figures from DIR's store"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``exo-gym report``."""
     _benchmark_cli._add_report_parser(_Into(parser))
+    for action in parser._actions:
+        if action.dest == "targets":
+            action.type = cli_args.fraction_list
 
 
 def run(args: argparse.Namespace) -> int:
