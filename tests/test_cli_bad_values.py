@@ -61,19 +61,41 @@ def _cases() -> list[tuple[list[str], str]]:
     cases.append((["de-leva", "extra"], "unrecognized arguments"))
     # normative
     each(NORMATIVE, "--stride-time", ["-1", "0", "nan", "inf", "abc", "", "1e6"])
-    each(NORMATIVE, "--mass", ["0", "-70", "nan", "inf", "abc", "", "1e9", "WBDS01=", "WBDS01=-1", "=70",
-                               "WBDS01=70,WBDS01=71", "WBDS01=70,,"])
+    each(
+        NORMATIVE,
+        "--mass",
+        [
+            "0",
+            "-70",
+            "nan",
+            "inf",
+            "abc",
+            "",
+            "1e9",
+            "WBDS01=",
+            "WBDS01=-1",
+            "=70",
+            "WBDS01=70,WBDS01=71",
+            "WBDS01=70,,",
+        ],
+    )
     each(NORMATIVE, "--leg-length", ["0", "-1", "nan", "inf", "abc", "1e9"])
     each(NORMATIVE, "--strategy", ["99", "0", "-1", "abc", "", HUGE], "strategy")
-    cases += [([*NORMATIVE, "--params", v], "--params") for v in ("table4", "", "{tmp}", "{file}", "{json_list}",
-                                                                   "{json_bad}", "{tmp}/missing.json")]
+    cases += [
+        ([*NORMATIVE, "--params", v], "--params")
+        for v in ("table4", "", "{tmp}", "{file}", "{json_list}", "{json_bad}", "{tmp}/missing.json")
+    ]
     cases += [([*NORMATIVE, "--strategy", "3"], "--params")]  # Table III's points are strategy 6's
     cases += [([*NORMATIVE, "--out", v], "--out") for v in ("", "{file}")]
-    cases += [(["normative", "--format", "fukuchi", "--path", v, "--stride-time", "1"], "--path")
-              for v in ("{tmp}/missing", "")]
+    cases += [
+        (["normative", "--format", "fukuchi", "--path", v, "--stride-time", "1"], "--path")
+        for v in ("{tmp}/missing", "")
+    ]
     cases += [(["normative", "--format", "fukuchi", "--path", "{tmp}", "--stride-time", "1"], "no *ang.txt")]
-    cases += [(["normative", "--format", "fukuchi", "--path", v, "--stride-time", "1"], "not a Fukuchi")
-              for v in ("{file}", "{binary_ang}", str(FUKUCHI_FILE).replace("ang.txt", "knt.txt"))]
+    cases += [
+        (["normative", "--format", "fukuchi", "--path", v, "--stride-time", "1"], "not a Fukuchi")
+        for v in ("{file}", "{binary_ang}", str(FUKUCHI_FILE).replace("ang.txt", "knt.txt"))
+    ]
     cases += [(["normative", "--format", "embry", "--path", v], "HDF5") for v in (str(FUKUCHI_FILE), "{file}")]
     cases += [(["normative", "--format", "embry", "--path", str(FUKUCHI_FILE), "{file}"], "one")]
     cases += [(["normative", "--format", "csv", "--path", str(FUKUCHI_FILE)], "invalid choice")]
@@ -104,8 +126,13 @@ def where(tmp_path):
     (tmp_path / "bad.json").write_text("{")
     (tmp_path / "WBDS99binaryang.txt").write_bytes(bytes(range(256)))
     (tmp_path / "empty").mkdir()
-    return {"{tmp}": str(tmp_path / "empty"), "{file}": str(tmp_path / "plain.txt"), "{json_list}": str(tmp_path / "list.json"),
-            "{json_bad}": str(tmp_path / "bad.json"), "{binary_ang}": str(tmp_path / "WBDS99binaryang.txt")}
+    return {
+        "{tmp}": str(tmp_path / "empty"),
+        "{file}": str(tmp_path / "plain.txt"),
+        "{json_list}": str(tmp_path / "list.json"),
+        "{json_bad}": str(tmp_path / "bad.json"),
+        "{binary_ang}": str(tmp_path / "WBDS99binaryang.txt"),
+    }
 
 
 def _fill(arg: str, where: dict[str, str]) -> str:

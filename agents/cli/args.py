@@ -126,7 +126,7 @@ def int_ranges(text: str, lo: int = 0, hi: int = MAX_INT, what: str = "integer",
         else:
             a = b = _integer(part, f"a {what} or a range a-b of them")
         if a < lo or b > hi:
-            raise _error(f"{part!r}: {what}s are integers in [{lo}, {hi}]")
+            raise _error(f"{part!r}: {what}s must be in [{lo}, {hi}]")
         spans.append((a, b))
     if sum(b - a + 1 for a, b in spans) > max_items:
         raise _error(f"{text!r} has more than {max_items} {what}s")
