@@ -87,7 +87,11 @@ def fukuchi_groups(paths: Sequence[str | Path], masses: float | Mapping[str, flo
     for f in files:
         m = re.match(r"^(WBDS\d+)(.*)ang\.txt$", f.name)
         subject, cond = (m.group(1), m.group(2)) if m else (f.stem, f.stem)
-        groups.setdefault(cond, []).append(load_fukuchi(f, mass=_mass(masses, subject), leg_length=leg_length))
+        try:
+            data = load_fukuchi(f, mass=_mass(masses, subject), leg_length=leg_length)
+        except OSError as exc:
+            raise ArgumentError(f"--path {f}: cannot read it ({exc.strerror or exc})") from None
+        groups.setdefault(cond, []).append(data)
     return groups
 
 
@@ -97,7 +101,10 @@ def embry_groups(path: str | Path, subject: str | None, trials: Sequence[str] | 
 
     :raises ArgumentError: the subject is not in the file
     """
-    catalogue = embry_trials(path)
+    try:
+        catalogue = embry_trials(path)
+    except OSError as exc:
+        raise ArgumentError(f"--path {path}: cannot read it ({exc.strerror or exc})") from None
     subject = subject or min(catalogue)
     if subject not in catalogue:
         raise ArgumentError(f"--subject {subject!r} not in {path} (it has {sorted(catalogue)})")

@@ -56,7 +56,7 @@ def _cases() -> list[tuple[list[str], str]]:
     cases.append((["tasks", "bild"], "invalid choice"))
     each(["tasks", "build"], "--jobs", ints)
     each(["tasks", "build"], "--only", ["hills", ""], "invalid choice")
-    each(["tasks", "build"], "--out", ["", "{tmp}"])
+    each(["tasks", "build"], "--out", ["", "{tmp}", "{file}/x.json", "/proc/version/x.json"])
     # de-leva takes nothing
     cases.append((["de-leva", "extra"], "unrecognized arguments"))
     # normative
@@ -86,7 +86,7 @@ def _cases() -> list[tuple[list[str], str]]:
         for v in ("table4", "", "{tmp}", "{file}", "{json_list}", "{json_bad}", "{tmp}/missing.json")
     ]
     cases += [([*NORMATIVE, "--strategy", "3"], "--params")]  # Table III's points are strategy 6's
-    cases += [([*NORMATIVE, "--out", v], "--out") for v in ("", "{file}")]
+    cases += [([*NORMATIVE, "--out", v], "--out") for v in ("", "{file}", "{file}/sub", "/proc/version", "/proc/x")]
     cases += [
         (["normative", "--format", "fukuchi", "--path", v, "--stride-time", "1"], "--path")
         for v in ("{tmp}/missing", "")

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
@@ -260,23 +261,43 @@ def json_object(text: str) -> dict[str, Any]:
     return value
 
 
+def _writable(path: Path, text: str) -> None:
+    """Refuse ``path`` if it cannot be written: it exists read-only, or its nearest existing folder cannot
+    take a new entry (read-only, or not a folder)."""
+    if path.exists():
+        if not os.access(path, os.W_OK | (os.X_OK if path.is_dir() else 0)):
+            raise _error(f"cannot write into {text}")
+        return
+    parent = path.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise _error(f"cannot create {text}: {parent} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise _error(f"cannot create {text}: {parent} is not writable")
+
+
 def out_folder(text: str) -> Path:
-    """A ``type=``: an output folder (created later if missing); empty text or an existing file is refused."""
+    """A ``type=``: an output folder (created later if missing); empty text, an existing file or a place that
+    cannot be written is refused."""
     if not str(text).strip():
         raise _error("an output folder cannot be empty")
     path = Path(text)
     if path.exists() and not path.is_dir():
         raise _error(f"{text} exists and is not a folder")
+    _writable(path, text)
     return path
 
 
 def out_file(text: str) -> Path:
-    """A ``type=``: a file to write (its folder is created later if missing); empty text or a folder is refused."""
+    """A ``type=``: a file to write (its folder is created later if missing); empty text, a folder or a place
+    that cannot be written is refused."""
     if not str(text).strip():
         raise _error("a file name cannot be empty")
     path = Path(text)
     if path.is_dir():
         raise _error(f"{text} is a folder, not a file")
+    _writable(path, text)
     return path
 
 

@@ -62,11 +62,17 @@ def run(args: argparse.Namespace) -> int:
         if len(args.path) != 1:
             raise ArgumentError("embry: --path takes the one InclineExperiment.mat file")
         groups = embry_groups(args.path[0], args.subject, args.trial, args.mass, args.leg_length)
-    curves = torque_curves(groups, shaping, args.stride_time)
     out = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    write_csv(curves, out / "normative.csv")
-    write_figure(curves, out / "fig4.png", args.params)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ArgumentError(f"--out {out}: cannot create it ({exc.strerror or exc})") from None
+    curves = torque_curves(groups, shaping, args.stride_time)
+    try:
+        write_csv(curves, out / "normative.csv")
+        write_figure(curves, out / "fig4.png", args.params)
+    except OSError as exc:
+        raise ArgumentError(f"--out {out}: cannot write into it ({exc.strerror or exc})") from None
     print(f"strategy {strategy.name} at {args.params}; {len(groups)} conditions -> {out / 'fig4.png'}, "
           f"{out / 'normative.csv'}")
     print("\n".join(summary_lines(curves)))

@@ -42,6 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the comparison and print the rows and the summary; returns the exit status."""
     from agents.benchmark.skopt_compare import VARIANTS, compare, summary
+    from exo_gym.errors import ArgumentError
 
     chosen = {v: VARIANTS[v] for v in args.variants}
     print(f"load average before: {os.getloadavg()[0]:.2f}; settings {json.dumps(chosen)}", flush=True)
@@ -49,6 +50,9 @@ def run(args: argparse.Namespace) -> int:
     print("\n".join(summary(rows)))
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     if args.json is not None:
-        with open(args.json, "w", encoding="utf-8") as f:
-            json.dump(rows, f, indent=1)
+        try:
+            with open(args.json, "w", encoding="utf-8") as f:
+                json.dump(rows, f, indent=1)
+        except OSError as exc:
+            raise ArgumentError(f"--json {args.json}: cannot write it ({exc.strerror or exc})") from None
     return 0

@@ -28,14 +28,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Build the tasks of ``args.only`` (default every kind) into ``args.out``; returns the exit status."""
+    from exo_gym.errors import ArgumentError
     from exo_gym.tasks_build import KINDS, build, merge, sort_document
 
+    old = None
+    if args.only and args.out.is_file():  # read before the build, so that a bad file stops nothing long
+        try:
+            old = json.loads(args.out.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ArgumentError(f"--out {args.out}: not a readable tasks file ({exc})") from None
+        if not isinstance(old, dict) or not isinstance(old.get("tasks"), list):
+            raise ArgumentError(f"--out {args.out}: not a tasks file (no 'tasks' list)")
     kinds = (args.only,) if args.only else KINDS
     doc = build(kinds, args.jobs)
-    if args.only and args.out.is_file():
-        doc = merge(json.loads(args.out.read_text()), doc, args.only)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(sort_document(doc), indent=1) + "\n")
+    if old is not None:
+        doc = merge(old, doc, args.only)
+    try:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(sort_document(doc), indent=1) + "\n")
+    except OSError as exc:
+        raise ArgumentError(f"--out {args.out}: cannot write it ({exc.strerror or exc})") from None
     counts = {k: sum(t["kind"] == k for t in doc["tasks"]) for k in KINDS}
     print(f"wrote {args.out}: {len(doc['tasks'])} tasks {counts}, {len(doc['failed'])} failed")
     print(f"build seconds per kind: {doc['build_seconds']}")
