@@ -17,25 +17,30 @@ HELP = "exoskeleton torques along normative gait data (Fig. 4)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``exo-gym normative``."""
-    parser.add_argument("--format", required=True, choices=("fukuchi", "embry"), help="the dataset's format")
-    parser.add_argument("--path", required=True, nargs="+", type=cli_args.existing_path,
-                        help="fukuchi: *ang.txt files or folders of them; embry: InclineExperiment.mat")
-    parser.add_argument("--params", default="table3-cmaes",
-                        help="table3-cmaes, table3-bo, or a JSON file {name: value} of the strategy's parameters")
-    parser.add_argument("--strategy", type=cli_args.strategy_name, default="6",
-                        help="the strategy the parameters belong to")
-    parser.add_argument("--mass", type=cli_args.float_or_pairs(cli_args.bounded_float(1, 500, "kg")), default=None,
-                        metavar="KG|ID=KG,...",
-                        help="subject mass [kg]: one number, or ID=kg pairs separated by commas (fukuchi: needed for "
-                             "the human moments, which the files give per kg)")
-    parser.add_argument("--leg-length", type=cli_args.bounded_float(0.1, 3, "m"), default=None,
-                        help="subject leg length [m] (scales the model)")
-    parser.add_argument("--stride-time", type=cli_args.bounded_float(0.1, 10, "s"), default=None,
-                        help="stride duration [s] (fukuchi: required, the files have none; embry: from the data)")
-    parser.add_argument("--subject", default=None, help="embry: subject (default the first)")
-    parser.add_argument("--trial", nargs="*", default=None, help="embry: trials, e.g. s1i10 s1x2i0 s0x8d10 (default all)")
-    parser.add_argument("--out", type=cli_args.out_folder, default="normative", help="output folder")
+    """The options of ``exo-gym normative``, in groups: the data, the subject, the controller, the output."""
+    data = parser.add_argument_group("the data")
+    data.add_argument("--format", required=True, choices=("fukuchi", "embry"), help="the dataset's format")
+    data.add_argument("--path", required=True, nargs="+", type=cli_args.existing_path,
+                      help="fukuchi: *ang.txt files or folders of them; embry: InclineExperiment.mat")
+    data.add_argument("--subject", default=None, help="embry: subject (default: the first)")
+    data.add_argument("--trial", nargs="*", default=None, help="embry: trials, e.g. s1i10 s1x2i0 s0x8d10 (default: all)")
+    subject = parser.add_argument_group("the subject")
+    subject.add_argument("--mass", type=cli_args.float_or_pairs(cli_args.bounded_float(1, 500, "kg")), default=None,
+                         metavar="KG|ID=KG,...",
+                         help="subject mass [kg]: one number, or ID=kg pairs separated by commas (fukuchi: needed for "
+                              "the human moments, which the files give per kg)")
+    subject.add_argument("--leg-length", type=cli_args.bounded_float(0.1, 3, "m"), default=None, metavar="M",
+                         help="subject leg length [m] (scales the model)")
+    subject.add_argument("--stride-time", type=cli_args.bounded_float(0.1, 10, "s"), default=None, metavar="S",
+                         help="stride duration [s] (fukuchi: required, the files have none; embry: from the data)")
+    controller = parser.add_argument_group("the controller")
+    controller.add_argument("--strategy", type=cli_args.strategy_name, default="6",
+                            help="the strategy the parameters belong to")
+    controller.add_argument("--params", default="table3-cmaes",
+                            help="table3-cmaes, table3-bo, or a JSON file {name: value} of the strategy's parameters")
+    output = parser.add_argument_group("the output")
+    output.add_argument("--out", type=cli_args.out_folder, default="normative", metavar="FOLDER",
+                        help="output folder of fig4.png and normative.csv")
 
 
 def run(args: argparse.Namespace) -> int:
