@@ -15,6 +15,8 @@ import sys
 import pytest
 
 import agents.cli
+import agents.cli.de_leva
+import agents.cli.tasks_build
 from agents.cli import COMMANDS, build_parser, main
 from exo_gym._version import __version__
 from exo_gym.errors import ArgumentError
@@ -128,6 +130,9 @@ def test_errors_map_to_exit_statuses(monkeypatch, capsys):
     monkeypatch.setattr(agents.cli.de_leva, "run", _raising(ArgumentError("no such thing")))
     assert main(["de-leva"]) == 2
     assert capsys.readouterr().err == "exo-gym de-leva: error: no such thing\n"
+    monkeypatch.setattr(agents.cli.tasks_build, "run", _raising(ArgumentError("two\nlines")))
+    assert main(["tasks", "build"]) == 2
+    assert capsys.readouterr().err == "exo-gym tasks build: error: two lines\n"  # the sub-command named, one line
     monkeypatch.setattr(agents.cli.de_leva, "run", _raising(KeyboardInterrupt()))
     assert main(["de-leva"]) == 130
     assert capsys.readouterr().err == "exo-gym de-leva: interrupted\n"

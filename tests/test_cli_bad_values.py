@@ -30,7 +30,7 @@ def _cases() -> list[tuple[list[str], str]]:
     # bench (its values through agents.cli.args)
     each(bench, "--seeds", ["-1", "0", HUGE, "0-9999999999", "0-99999", "3-1", "0-1,x", "", ",", "1,,2", "1,1", "a"])
     each(bench, "--strategies", ["junk", "2-9999999999", "1", "0", "9", "-2", "", "2,,3", "3,3", "2-x", HUGE])
-    each(bench, "--agents", ["randm", "", ",", "cmaes,,bo", "cmaes,cmaes"])
+    each(bench, "--agents", ["randm", "", ",", "random,", "cmaes,,bo", "cmaes,cmaes"])
     each(bench, "--budget", ints)
     each(bench, "--workers", ints)
     each(bench, "--env-kwargs", ["{", "[1]", "1", "NaN", '{"a": NaN}', ""])

@@ -84,6 +84,7 @@ def command_parser(subparsers: argparse._SubParsersAction, module: ModuleType) -
     parser = subparsers.add_parser(module.NAME, help=module.HELP, description=plain(module.__doc__ or module.HELP),
                                    formatter_class=HelpFormatter)
     _add_verbose(parser, top=False)
+    parser.set_defaults(cli_prog=parser.prog)  # the deepest command's name prefixes its errors
     return parser
 
 
@@ -147,14 +148,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             args = build_parser().parse_args(None if argv is None else list(argv))
         except SystemExit as exc:  # --help, --version, or a bad value (already printed)
             sys.stdout.flush()
-            return exc.code if isinstance(exc.code, int) else EXIT_ERROR
+            return 0 if exc.code is None else exc.code if isinstance(exc.code, int) else EXIT_ERROR
         _configure_logging(args.verbose)
-        prog = f"exo-gym {args.command}"
+        prog = args.cli_prog
         status = int(args.run(args) or 0)
         sys.stdout.flush()
         return status
     except ExoGymError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
+        message = " ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+        print(f"{prog}: error: {message}", file=sys.stderr)
         return EXIT_ERROR
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
