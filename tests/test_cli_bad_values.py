@@ -24,7 +24,7 @@ def _cases() -> list[tuple[list[str], str]]:
     def each(prefix: list[str], flag: str, values: list[str], word: str | None = None) -> None:
         cases.extend(([*prefix, flag, v], word or flag) for v in values)
 
-    ints = ["abc", "1.5", "-1", "0", HUGE, "", " ", "1e3", "nan"]
+    ints = ["abc", "1.5", "-1", "0", HUGE, "", " ", "1e3", "nan", "1000001"]
     floats = ["abc", "nan", "inf", "-inf", "", "1,2"]
     bench = ["bench", "--out", "{tmp}/o"]
     # bench (its values through agents.cli.args)

@@ -17,9 +17,11 @@ from pathlib import Path
 from typing import Any
 
 __all__ = [
+    "MAX_BUDGET",
     "MAX_INT",
     "MAX_ITEMS",
     "bounded_float",
+    "budget",
     "bounded_int",
     "choice_list",
     "existing_file",
@@ -75,6 +77,10 @@ def bounded_int(lo: int, hi: int = MAX_INT) -> Callable[[str], int]:
 positive_int = bounded_int(1)
 #: A ``type=``: an integer in [0, :data:`MAX_INT`].
 nonnegative_int = bounded_int(0)
+#: The most walking trials a run may be given (``--budget``).
+MAX_BUDGET = 100_000
+#: A ``type=``: a number of walking trials, in [1, :data:`MAX_BUDGET`].
+budget = bounded_int(1, MAX_BUDGET)
 
 
 def _items(text: str) -> tuple[str, ...]:

@@ -35,7 +35,7 @@ _TYPES = {
     "agents": cli_args.choice_list(_agent_names, "agent"),
     "strategies": cli_args.strategies,
     "seeds": cli_args.seeds,
-    "budget": cli_args.positive_int,
+    "budget": cli_args.budget,
     "workers": cli_args.bounded_int(1, 1024),
     "env_kwargs": cli_args.json_object,
     "agent_kwargs": cli_args.json_object,

@@ -20,7 +20,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--slope", type=cli_args.finite_float, default=BipedParams().slope, help="ground slope [rad]")
     parser.add_argument("--per-phase-gains", action="store_true", help="use the per-phase human PD fit")
-    parser.add_argument("--steps", type=cli_args.positive_int, default=10, help="steps to walk from the fixed point")
+    parser.add_argument("--steps", type=cli_args.bounded_int(1, 10_000), default=10, help="steps to walk from the fixed point")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -25,11 +25,11 @@ HELP = "the benchmark's speed: paper-preset time, 1 -> 2 worker gain"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``exo-gym scaling``."""
-    parser.add_argument("--budget", type=cli_args.positive_int, default=40,
+    parser.add_argument("--budget", type=cli_args.budget, default=40,
                         help="budget of the measured paper-preset subset")
     parser.add_argument("--strategies", type=cli_args.strategies, default=("3", "6"),
                         help="strategies of the measured subset")
-    parser.add_argument("--scaling-budget", type=cli_args.positive_int, default=40,
+    parser.add_argument("--scaling-budget", type=cli_args.budget, default=40,
                         help="budget of the 1-vs-2-worker cells")
     parser.add_argument("--skip-extrapolation", action="store_true", help="only the 1 -> 2 worker speed-up")
     parser.add_argument("--skip-scaling", action="store_true", help="only the paper-preset extrapolation")

@@ -32,7 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--strategies", type=cli_args.strategies, default=("3", "6"), help="Table II strategies")
     parser.add_argument("--seeds", type=cli_args.seeds, default=(0, 1, 2),
                         help='number of seeds (3 = seeds 0..2) or a list/range of seeds, "0-2", "3,7"')
-    parser.add_argument("--budget", type=cli_args.positive_int, default=PRESETS["paper"].budget,
+    parser.add_argument("--budget", type=cli_args.budget, default=PRESETS["paper"].budget,
                         help="walking trials per run")
     parser.add_argument("--variants", type=cli_args.choice_list(_variants, "variant"), default=_variants(),
                         help="comma-separated settings to compare")

@@ -26,7 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``exo-gym speed``."""
     from exo_gym.simulation import SimOptions
 
-    parser.add_argument("--repeat", type=cli_args.positive_int, default=30, help="timed repetitions")
+    parser.add_argument("--repeat", type=cli_args.bounded_int(1, 10_000), default=30, help="timed repetitions")
     parser.add_argument("--rtol", type=cli_args.positive_float, default=SimOptions().rtol, help="integrator rtol")
     parser.add_argument("--no-compile", action="store_true", help="skip the fresh-process compile measurement")
 

@@ -21,7 +21,7 @@ HELP = "a seeded (1+1)-ES on every strategy and the paper's checks"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``exo-gym strategies``."""
-    parser.add_argument("--budget", type=cli_args.positive_int, default=60, help="trials per strategy")
+    parser.add_argument("--budget", type=cli_args.budget, default=60, help="trials per strategy")
     parser.add_argument("--seed", type=cli_args.nonnegative_int, default=0, help="seed of the search")
 
 
