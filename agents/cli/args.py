@@ -21,8 +21,8 @@ __all__ = [
     "MAX_INT",
     "MAX_ITEMS",
     "bounded_float",
-    "budget",
     "bounded_int",
+    "budget",
     "choice_list",
     "existing_file",
     "existing_path",
@@ -122,16 +122,17 @@ def int_ranges(text: str, lo: int = 0, hi: int = MAX_INT, what: str = "integer",
                max_items: int = MAX_ITEMS) -> tuple[int, ...]:
     """``"0-2,5"`` -> ``(0, 1, 2, 5)``: integers and inclusive ranges ``a-b`` in [``lo``, ``hi``], at most
     ``max_items`` in all, none repeated. The bounds are checked before a range is expanded."""
+    article = "an" if what[0] in "aeiou" else "a"
+    expected = f"{article} {what} or a range a-b of them"
     spans: list[tuple[int, int]] = []
     for part in _items(text):
         head, sep, tail = part[1:].partition("-")  # a leading sign belongs to the first number
         if sep:
-            a = _integer(part[0] + head, f"a {what} or a range a-b of them")
-            b = _integer(tail, f"a {what} or a range a-b of them")
+            a, b = _integer(part[0] + head, expected), _integer(tail, expected)
             if b < a:
                 raise _error(f"empty range {part!r} in {text!r}")
         else:
-            a = b = _integer(part, f"a {what} or a range a-b of them")
+            a = b = _integer(part, expected)
         if a < lo or b > hi:
             raise _error(f"{part!r}: {what}s must be in [{lo}, {hi}]")
         spans.append((a, b))
