@@ -78,12 +78,15 @@ def test_every_default_is_shown_in_the_help():
     for parser in _all_parsers():
         formatter = parser._get_formatter()
         for action in parser._actions:
-            if not action.option_strings or action.default in (None, False, argparse.SUPPRESS) or \
+            if not action.option_strings or action.default is None or action.default is False or \
                     isinstance(action, (argparse._HelpAction, argparse._VersionAction, argparse._CountAction)):
                 continue
             text = formatter._expand_help(action) if action.help else ""
-            shown = ",".join(map(str, action.default)) if isinstance(action.default, (tuple, list)) else action.default
-            assert f"default: {shown}" in text or "default" in (action.help or ""), (parser.prog, action.dest, text)
+            assert text.count("(default") == 1, (parser.prog, action.dest, text)  # shown once
+            if "(default" not in (action.help or ""):  # else the help says it in its own words
+                shown = ",".join(map(str, action.default)) if isinstance(action.default, (tuple, list)) else \
+                    action.default
+                assert f"(default: {shown})" in text, (parser.prog, action.dest, text)
             checked += 1
     assert checked > 15
 

@@ -45,14 +45,14 @@ _log_handler: logging.Handler | None = None
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
-    """The descriptions as written; every option's default after its help (unless None or False, or the
-    help already says it); every subcommand's help on the line of its name."""
+    """The descriptions as written; every option's default after its help (unless None or False, which
+    mean "not given", or the help already says it); every subcommand's help on the line of its name."""
 
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""
         default = action.default
-        if ("%(default)" in text or default in (None, False, argparse.SUPPRESS)
-                or (not action.option_strings and action.nargs not in ("?", "*"))):
+        if ("%(default)" in text or "(default" in text or default is None or default is False
+                or default is argparse.SUPPRESS or (not action.option_strings and action.nargs not in ("?", "*"))):
             return text
         if isinstance(default, (tuple, list)):
             default = ",".join(map(str, default))
