@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -29,6 +30,8 @@ __all__ = ["CSV_COLUMNS", "PARAMS", "Curves", "embry_groups", "fukuchi_groups", 
 
 #: The named parameter sets of :func:`strategy_params` (Table III's strategy-6 points).
 PARAMS = ("table3-cmaes", "table3-bo")
+
+_log = logging.getLogger(__name__)
 
 CSV_COLUMNS = ("condition", "percent", "n_strides") + tuple(
     f"{who}_{joint}_{stat}" for joint in ("ankle", "knee") for who in ("human", "exo") for stat in ("mean", "sd")
@@ -91,6 +94,7 @@ def fukuchi_groups(paths: Sequence[str | Path], masses: float | Mapping[str, flo
             data = load_fukuchi(f, mass=_mass(masses, subject), leg_length=leg_length)
         except OSError as exc:
             raise ArgumentError(f"--path {f}: cannot read it ({exc.strerror or exc})") from None
+        _log.info("%s: subject %s, condition %s, %d strides", f.name, subject, cond, data.n_strides)
         groups.setdefault(cond, []).append(data)
     return groups
 
@@ -125,6 +129,7 @@ def torque_curves(groups: Mapping[str, Sequence[GaitData]], shaping: ShapingPara
                 exo.append(leg_torques(traj, u))
                 human.append(leg_torques(traj, traj.tau_human))
         curves[cond] = (datas[0].percent, np.array(human), np.array(exo))
+        _log.info("condition %s: torques along %d strides", cond, len(human))
     return curves
 
 

@@ -6,6 +6,8 @@ The search is a model check, not one of the benchmark's optimisers (those are th
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from .errors import ArgumentError
@@ -13,6 +15,8 @@ from .strategies import Strategy
 from .trial import TrialResult, evaluate
 
 __all__ = ["one_plus_one"]
+
+_log = logging.getLogger(__name__)
 
 
 def one_plus_one(
@@ -31,8 +35,10 @@ def one_plus_one(
         r = evaluate(strategy, strategy.from_unit(cand))
         if r.score > best.score:
             best, a = r, cand
+            _log.debug("strategy %s, trial %d: better score %.6f", strategy.name, len(history) + 1, r.score)
             sigma *= 1.5
         else:
             sigma *= 1.5 ** -0.25
         history.append(best.score)
+    _log.info("strategy %s: best score %.6f after %d trials", strategy.name, best.score, budget)
     return best, history

@@ -19,6 +19,7 @@ A task the synthesis cannot make walk goes into ``"failed"`` with the reason.
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -66,6 +67,8 @@ WEAK_JOINTS = {
 WEAK_FACTORS = (0.6, 0.5, 0.4)
 N_POPULATION = 20
 POPULATION_SEED = 2026
+
+_log = logging.getLogger(__name__)
 
 _NOMINAL_SETPOINT = per_phase_pack(HumanGains())[:, 10:]
 
@@ -299,6 +302,7 @@ def build(kinds: tuple[str, ...] = KINDS, jobs: int = 2, progress: bool = True) 
             (tk, fl, *extra), seconds = fut.result()
             bar.update()
             timing[kind] = timing.get(kind, 0.0) + seconds
+            _log.info("%s job done in %.1f s: %d tasks, %d failed", kind, seconds, len(tk), len(fl))
             if kind != "slopes" or "slopes" in kinds:
                 tasks += tk
                 failed += fl
@@ -323,6 +327,7 @@ def build(kinds: tuple[str, ...] = KINDS, jobs: int = 2, progress: bool = True) 
 
 
 def sort_document(doc: dict) -> dict:
+    """``doc`` with its tasks sorted by kind, slope and name and its failures by kind and name (in place)."""
     order = {k: i for i, k in enumerate(KINDS)}
     doc["tasks"].sort(key=lambda d: (order[d["kind"]], d["slope"], d["name"]))
     doc["failed"].sort(key=lambda d: (order[d["kind"]], d["name"]))

@@ -103,3 +103,13 @@ def test_csv_quotes_a_condition_with_a_comma_and_a_quote(tmp_path, two_trials):
     assert header == list(CSV_COLUMNS) and len(rows) == 100
     assert all(len(r) == len(CSV_COLUMNS) and r[0] == 'walk, "T05"' and r[2] == "1" for r in rows)
     assert min(float(r[3]) for r in rows) < -50  # the human ankle moment of push-off, in its column
+
+
+def test_verbose_logs_what_it_read(tmp_path, two_trials, capsys):
+    assert main(["normative", "-v", "--format", "fukuchi", "--path", two_trials[0], "--stride-time", "1.1",
+                 "--out", str(tmp_path)]) == 0
+    err = capsys.readouterr().err
+    assert "exo_gym.normative_torques: WBDS01walkT05ang.txt: subject WBDS01, condition walkT05, 1 strides" in err
+    assert main(["normative", "--format", "fukuchi", "--path", two_trials[0], "--stride-time", "1.1",
+                 "--out", str(tmp_path)]) == 0
+    assert capsys.readouterr().err == ""  # quiet without -v
