@@ -52,7 +52,11 @@ def strategy_params(spec: str, strategy: Strategy) -> np.ndarray:
             raise ArgumentError(f"--params {spec} are strategy-6 parameters; got --strategy {strategy.name}")
         return TABLE_III[spec.split("-")[1]]
     path = Path(spec)
-    if not path.is_file():
+    try:
+        is_file = path.is_file()
+    except (OSError, ValueError):  # a name too long, a NUL character
+        is_file = False
+    if not is_file:
         raise ArgumentError(f"--params must be {', '.join(PARAMS)} or a JSON file; {spec!r} is neither")
     try:
         values = json.loads(path.read_text(encoding="utf-8"))

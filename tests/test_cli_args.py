@@ -19,7 +19,9 @@ def test_positive_int(text, value):
     assert args.positive_int(text) == value
 
 
-@pytest.mark.parametrize("text", ["0", "-1", "1.5", "1e3", "abc", "", " ", "nan", "99999999999", "9" * 5000, "0x10"])
+@pytest.mark.parametrize(
+    "text", ["0", "-1", "1.5", "1e3", "abc", "", " ", "nan", "99999999999", "9" * 5000, "0x10", "\u00b2", "1_0"]
+)
 def test_positive_int_refuses(text):
     start = time.perf_counter()
     with pytest.raises(Bad, match=r"integer|out of range"):

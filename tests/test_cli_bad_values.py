@@ -24,7 +24,7 @@ def _cases() -> list[tuple[list[str], str]]:
     def each(prefix: list[str], flag: str, values: list[str], word: str | None = None) -> None:
         cases.extend(([*prefix, flag, v], word or flag) for v in values)
 
-    ints = ["abc", "1.5", "-1", "0", HUGE, "", " ", "1e3", "nan", "1000001"]
+    ints = ["abc", "1.5", "-1", "0", HUGE, "", " ", "1e3", "nan", "1000001", "\u00b2"]
     floats = ["abc", "nan", "inf", "-inf", "", "1,2"]
     bench = ["bench", "--out", "{tmp}/o"]
     # bench (its values through agents.cli.args)
@@ -33,7 +33,7 @@ def _cases() -> list[tuple[list[str], str]]:
     each(bench, "--agents", ["randm", "", ",", "random,", "cmaes,,bo", "cmaes,cmaes"])
     each(bench, "--budget", ints)
     each(bench, "--workers", ints)
-    each(bench, "--env-kwargs", ["{", "[1]", "1", "NaN", '{"a": NaN}', ""])
+    each(bench, "--env-kwargs", ["{", "[1]", "1", "NaN", '{"a": NaN}', "", '{"a": 1e999}', "[" * 100_000])
     each(bench, "--agent-kwargs", ["{", "[1]", '"x"', ""])
     each(["bench"], "--out", ["", " ", "{file}"])
     each(["bench", "--out", "{tmp}/o"], "--preset", ["huge"], "invalid choice")
@@ -83,8 +83,9 @@ def _cases() -> list[tuple[list[str], str]]:
     each(NORMATIVE, "--strategy", ["99", "0", "-1", "abc", "", HUGE], "strategy")
     cases += [
         ([*NORMATIVE, "--params", v], "--params")
-        for v in ("table4", "", "{tmp}", "{file}", "{json_list}", "{json_bad}", "{tmp}/missing.json")
+        for v in ("table4", "", "{tmp}", "{file}", "{json_list}", "{json_bad}", "{tmp}/missing.json", "x" * 5000)
     ]
+    cases += [([*NORMATIVE, "--out", "x" * 5000], "too long"), ([*NORMATIVE[:4], "x" * 5000], "too long")]
     cases += [([*NORMATIVE, "--strategy", "3"], "--params")]  # Table III's points are strategy 6's
     cases += [([*NORMATIVE, "--out", v], "--out") for v in ("", "{file}", "{file}/sub", "/proc/version", "/proc/x")]
     cases += [
@@ -141,7 +142,7 @@ def _fill(arg: str, where: dict[str, str]) -> str:
     return arg
 
 
-@pytest.mark.parametrize(("argv", "word"), CASES, ids=[" ".join(a) or "(none)" for a, _ in CASES])
+@pytest.mark.parametrize(("argv", "word"), CASES, ids=[" ".join(a)[:100] or "(none)" for a, _ in CASES])
 def test_a_bad_value_is_one_line_and_status_2(argv, word, where, capsys):
     if not FUKUCHI_FILE.is_file() and any("fukuchi" in a for a in argv):
         pytest.skip(f"Fukuchi subset not found at {FUKUCHI_FILE}")

@@ -12,7 +12,9 @@ import argparse
 import json
 import math
 import os
-from collections.abc import Callable, Iterable
+import re
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -54,7 +56,7 @@ def _error(message: str) -> argparse.ArgumentTypeError:
 
 def _integer(text: str, what: str = "an integer") -> int:
     token = str(text).strip()
-    if not token or not (token.isdigit() or (token[0] in "+-" and token[1:].isdigit())):
+    if not re.fullmatch(r"[+-]?[0-9]+", token):  # ASCII digits: str.isdigit() also takes "²", which int() refuses
         raise _error(f"expected {what}, got {text!r}")
     if len(token.lstrip("+-")) > 12:  # int() of a huge decimal string is slow and pointless
         raise _error(f"{text!r} is out of range (at most {MAX_INT})")
@@ -147,7 +149,7 @@ def int_ranges(text: str, lo: int = 0, hi: int = MAX_INT, what: str = "integer",
 def seeds(text: str) -> tuple[int, ...]:
     """A ``type=``: ``"6"`` -> seeds 0..5; ``"0-5"`` or ``"3,7"`` -> those seeds (at most :data:`MAX_ITEMS`)."""
     token = str(text).strip()
-    if token.isdigit():
+    if re.fullmatch(r"[0-9]+", token):
         n = _integer(token)
         if not 1 <= n <= MAX_ITEMS:
             raise _error(f"a number of seeds must be in [1, {MAX_ITEMS}], got {text!r}")
@@ -259,13 +261,36 @@ def json_object(text: str) -> dict[str, Any]:
     def refuse(constant: str) -> None:
         raise _error(f"{constant} is not a JSON number (in {text!r})")
 
+    def finite(token: str) -> float:
+        x = float(token)
+        if not math.isfinite(x):
+            refuse(token)
+        return x
+
     try:
-        value = json.loads(text, parse_constant=refuse)
-    except json.JSONDecodeError as exc:
+        value = json.loads(text, parse_constant=refuse, parse_float=finite)
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError, an integer of > 4300 digits, deep nesting
         raise _error(f"not JSON: {exc}") from None
     if not isinstance(value, dict):
         raise _error(f"expected a JSON object {{...}}, got {text!r}")
     return value
+
+
+def _path(text: str, what: str) -> Path:
+    if not str(text).strip():
+        raise _error(f"{what} cannot be empty")
+    if "\0" in text:
+        raise _error(f"{what} cannot hold a NUL character")
+    return Path(text)
+
+
+@contextmanager
+def _filesystem(text: str) -> Iterator[None]:
+    """An OSError of a check on ``text`` (a name too long, a loop of links) as a one-line refusal."""
+    try:
+        yield
+    except OSError as exc:
+        raise _error(f"{text[:200]}: {exc.strerror or exc}") from None
 
 
 def _writable(path: Path, text: str) -> None:
@@ -287,49 +312,42 @@ def _writable(path: Path, text: str) -> None:
 def out_folder(text: str) -> Path:
     """A ``type=``: an output folder (created later if missing); empty text, an existing file or a place that
     cannot be written is refused."""
-    if not str(text).strip():
-        raise _error("an output folder cannot be empty")
-    path = Path(text)
-    if path.exists() and not path.is_dir():
-        raise _error(f"{text} exists and is not a folder")
-    _writable(path, text)
+    path = _path(text, "an output folder")
+    with _filesystem(text):
+        if path.exists() and not path.is_dir():
+            raise _error(f"{text} exists and is not a folder")
+        _writable(path, text)
     return path
 
 
 def out_file(text: str) -> Path:
     """A ``type=``: a file to write (its folder is created later if missing); empty text, a folder or a place
     that cannot be written is refused."""
-    if not str(text).strip():
-        raise _error("a file name cannot be empty")
-    path = Path(text)
-    if path.is_dir():
-        raise _error(f"{text} is a folder, not a file")
-    _writable(path, text)
+    path = _path(text, "a file name")
+    with _filesystem(text):
+        if path.is_dir():
+            raise _error(f"{text} is a folder, not a file")
+        _writable(path, text)
     return path
 
 
 def existing_file(text: str) -> Path:
     """A ``type=``: a readable file that exists (not a folder)."""
-    if not str(text).strip():
-        raise _error("a file name cannot be empty")
-    path = Path(text)
-    if not path.exists():
-        raise _error(f"no such file: {text}")
-    if not path.is_file():
-        raise _error(f"{text} is not a file")
-    try:
+    path = _path(text, "a file name")
+    with _filesystem(text):
+        if not path.exists():
+            raise _error(f"no such file: {text}")
+        if not path.is_file():
+            raise _error(f"{text} is not a file")
         with open(path, "rb"):
             pass
-    except OSError as exc:
-        raise _error(f"cannot read {text}: {exc.strerror or exc}") from None
     return path
 
 
 def existing_path(text: str) -> Path:
     """A ``type=``: a file or a folder that exists."""
-    if not str(text).strip():
-        raise _error("a path cannot be empty")
-    path = Path(text)
-    if not path.exists():
-        raise _error(f"no such file or folder: {text}")
+    path = _path(text, "a path")
+    with _filesystem(text):
+        if not path.exists():
+            raise _error(f"no such file or folder: {text}")
     return path
