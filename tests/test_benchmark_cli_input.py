@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from agents.benchmark.store import DB_NAME, Store
 from agents.cli import main
+from agents.benchmark.store import DB_NAME, Store
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((ROOT / "examples").glob("[!_]*.py"))

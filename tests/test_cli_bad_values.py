@@ -4,16 +4,30 @@ name, a file that is missing, a folder, unreadable or of the wrong format."""
 
 from __future__ import annotations
 
+import argparse
 import os
 
 import pytest
 
-from agents.cli import main
+from agents.cli import build_parser, main
 
 from .conftest import SHARED
 
+
+def _commands(parser: argparse.ArgumentParser, *path: str) -> dict[str, argparse.ArgumentParser]:
+    """The sub-commands of the command at ``path`` (empty if it has none)."""
+    for name in (*path, None):
+        subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+        if name is None:
+            return dict(subs[0].choices) if subs else {}
+        parser = subs[0].choices[name]
+    return {}
+
+
 FUKUCHI_FILE = SHARED / "data" / "fukuchi2018" / "WBDS01walkT05ang.txt"
 HUGE = "99999999999"
+#: ``exo-gym bench`` and its optimisers track, if bench has tracks as sub-commands.
+BENCH = ["bench", "optimisers"] if "optimisers" in _commands(build_parser(), "bench") else ["bench"]
 NORMATIVE = ["normative", "--format", "fukuchi", "--path", str(FUKUCHI_FILE), "--stride-time", "1.1"]
 
 
@@ -26,7 +40,7 @@ def _cases() -> list[tuple[list[str], str]]:
 
     ints = ["abc", "1.5", "-1", "0", HUGE, "", " ", "1e3", "nan", "1000001", "\u00b2"]
     floats = ["abc", "nan", "inf", "-inf", "", "1,2"]
-    bench = ["bench", "--out", "{tmp}/o"]
+    bench = [*BENCH, "--out", "{tmp}/o"]
     # bench (its values through agents.cli.args)
     each(bench, "--seeds", ["-1", "0", HUGE, "0-9999999999", "0-99999", "3-1", "0-1,x", "", ",", "1,,2", "1,1", "a"])
     each(bench, "--strategies", ["junk", "2-9999999999", "1", "0", "9", "-2", "", "2,,3", "3,3", "2-x", HUGE])
@@ -35,8 +49,8 @@ def _cases() -> list[tuple[list[str], str]]:
     each(bench, "--workers", ints)
     each(bench, "--env-kwargs", ["{", "[1]", "1", "NaN", '{"a": NaN}', "", '{"a": 1e999}', "[" * 100_000])
     each(bench, "--agent-kwargs", ["{", "[1]", '"x"', ""])
-    each(["bench"], "--out", ["", " ", "{file}"])
-    each(["bench", "--out", "{tmp}/o"], "--preset", ["huge"], "invalid choice")
+    each(BENCH, "--out", ["", " ", "{file}"])
+    each([*BENCH, "--out", "{tmp}/o"], "--preset", ["huge"], "invalid choice")
     cases.append((["report", "{tmp}/missing"], "report"))
     cases.append((["report", "{file}"], "report"))
     each(["report", "{tmp}"], "--targets", ["0.05,abc", "5", "0", "-0.1", "nan", "", "0.1,,0.2"])
