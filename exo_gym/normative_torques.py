@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -29,6 +30,8 @@ __all__ = ["CSV_COLUMNS", "PARAMS", "Curves", "embry_groups", "fukuchi_groups", 
 
 #: The named parameter sets of :func:`strategy_params` (Table III's strategy-6 points).
 PARAMS = ("table3-cmaes", "table3-bo")
+
+_log = logging.getLogger(__name__)
 
 CSV_COLUMNS = ("condition", "percent", "n_strides") + tuple(
     f"{who}_{joint}_{stat}" for joint in ("ankle", "knee") for who in ("human", "exo") for stat in ("mean", "sd")
@@ -49,7 +52,11 @@ def strategy_params(spec: str, strategy: Strategy) -> np.ndarray:
             raise ArgumentError(f"--params {spec} are strategy-6 parameters; got --strategy {strategy.name}")
         return TABLE_III[spec.split("-")[1]]
     path = Path(spec)
-    if not path.is_file():
+    try:
+        is_file = path.is_file()
+    except (OSError, ValueError):  # a name too long, a NUL character
+        is_file = False
+    if not is_file:
         raise ArgumentError(f"--params must be {', '.join(PARAMS)} or a JSON file; {spec!r} is neither")
     try:
         values = json.loads(path.read_text(encoding="utf-8"))
@@ -87,7 +94,12 @@ def fukuchi_groups(paths: Sequence[str | Path], masses: float | Mapping[str, flo
     for f in files:
         m = re.match(r"^(WBDS\d+)(.*)ang\.txt$", f.name)
         subject, cond = (m.group(1), m.group(2)) if m else (f.stem, f.stem)
-        groups.setdefault(cond, []).append(load_fukuchi(f, mass=_mass(masses, subject), leg_length=leg_length))
+        try:
+            data = load_fukuchi(f, mass=_mass(masses, subject), leg_length=leg_length)
+        except OSError as exc:
+            raise ArgumentError(f"--path {f}: cannot read it ({exc.strerror or exc})") from None
+        _log.info("%s: subject %s, condition %s, %d strides", f.name, subject, cond, data.n_strides)
+        groups.setdefault(cond, []).append(data)
     return groups
 
 
@@ -97,7 +109,10 @@ def embry_groups(path: str | Path, subject: str | None, trials: Sequence[str] | 
 
     :raises ArgumentError: the subject is not in the file
     """
-    catalogue = embry_trials(path)
+    try:
+        catalogue = embry_trials(path)
+    except OSError as exc:
+        raise ArgumentError(f"--path {path}: cannot read it ({exc.strerror or exc})") from None
     subject = subject or min(catalogue)
     if subject not in catalogue:
         raise ArgumentError(f"--subject {subject!r} not in {path} (it has {sorted(catalogue)})")
@@ -118,6 +133,7 @@ def torque_curves(groups: Mapping[str, Sequence[GaitData]], shaping: ShapingPara
                 exo.append(leg_torques(traj, u))
                 human.append(leg_torques(traj, traj.tau_human))
         curves[cond] = (datas[0].percent, np.array(human), np.array(exo))
+        _log.info("condition %s: torques along %d strides", cond, len(human))
     return curves
 
 

@@ -11,19 +11,25 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from collections.abc import Callable, Iterable
+import os
+import re
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 __all__ = [
+    "MAX_BUDGET",
     "MAX_INT",
     "MAX_ITEMS",
     "bounded_float",
     "bounded_int",
+    "budget",
     "choice_list",
     "existing_file",
     "existing_path",
     "finite_float",
+    "float_or_pairs",
     "fraction_list",
     "int_ranges",
     "json_object",
@@ -32,7 +38,6 @@ __all__ = [
     "out_file",
     "out_folder",
     "positive_float",
-    "float_or_pairs",
     "positive_int",
     "seeds",
     "strategies",
@@ -51,7 +56,7 @@ def _error(message: str) -> argparse.ArgumentTypeError:
 
 def _integer(text: str, what: str = "an integer") -> int:
     token = str(text).strip()
-    if not token or not (token.isdigit() or (token[0] in "+-" and token[1:].isdigit())):
+    if not re.fullmatch(r"[+-]?[0-9]+", token):  # ASCII digits: str.isdigit() also takes "²", which int() refuses
         raise _error(f"expected {what}, got {text!r}")
     if len(token.lstrip("+-")) > 12:  # int() of a huge decimal string is slow and pointless
         raise _error(f"{text!r} is out of range (at most {MAX_INT})")
@@ -74,6 +79,10 @@ def bounded_int(lo: int, hi: int = MAX_INT) -> Callable[[str], int]:
 positive_int = bounded_int(1)
 #: A ``type=``: an integer in [0, :data:`MAX_INT`].
 nonnegative_int = bounded_int(0)
+#: The most walking trials a run may be given (``--budget``).
+MAX_BUDGET = 100_000
+#: A ``type=``: a number of walking trials, in [1, :data:`MAX_BUDGET`].
+budget = bounded_int(1, MAX_BUDGET)
 
 
 def _items(text: str) -> tuple[str, ...]:
@@ -104,7 +113,7 @@ def choice_list(choices: Iterable[str] | Callable[[], Iterable[str]], what: str 
         names = name_list(text)
         unknown = [n for n in names if n not in known]
         if unknown:
-            raise _error(f"unknown {what}{'s' if len(unknown) > 1 else ''} {', '.join(unknown)}; "
+            raise _error(f"unknown {what}{'s' if len(unknown) > 1 else ''} {', '.join(map(repr, unknown))}; "
                          f"known: {', '.join(known)}")
         return names
 
@@ -115,18 +124,19 @@ def int_ranges(text: str, lo: int = 0, hi: int = MAX_INT, what: str = "integer",
                max_items: int = MAX_ITEMS) -> tuple[int, ...]:
     """``"0-2,5"`` -> ``(0, 1, 2, 5)``: integers and inclusive ranges ``a-b`` in [``lo``, ``hi``], at most
     ``max_items`` in all, none repeated. The bounds are checked before a range is expanded."""
+    article = "an" if what[0] in "aeiou" else "a"
+    expected = f"{article} {what} or a range a-b of them"
     spans: list[tuple[int, int]] = []
     for part in _items(text):
         head, sep, tail = part[1:].partition("-")  # a leading sign belongs to the first number
         if sep:
-            a = _integer(part[0] + head, f"a {what} or a range a-b of them")
-            b = _integer(tail, f"a {what} or a range a-b of them")
+            a, b = _integer(part[0] + head, expected), _integer(tail, expected)
             if b < a:
                 raise _error(f"empty range {part!r} in {text!r}")
         else:
-            a = b = _integer(part, f"a {what} or a range a-b of them")
+            a = b = _integer(part, expected)
         if a < lo or b > hi:
-            raise _error(f"{part!r}: {what}s are integers in [{lo}, {hi}]")
+            raise _error(f"{part!r}: {what}s must be in [{lo}, {hi}]")
         spans.append((a, b))
     if sum(b - a + 1 for a, b in spans) > max_items:
         raise _error(f"{text!r} has more than {max_items} {what}s")
@@ -139,7 +149,7 @@ def int_ranges(text: str, lo: int = 0, hi: int = MAX_INT, what: str = "integer",
 def seeds(text: str) -> tuple[int, ...]:
     """A ``type=``: ``"6"`` -> seeds 0..5; ``"0-5"`` or ``"3,7"`` -> those seeds (at most :data:`MAX_ITEMS`)."""
     token = str(text).strip()
-    if token.isdigit():
+    if re.fullmatch(r"[0-9]+", token):
         n = _integer(token)
         if not 1 <= n <= MAX_ITEMS:
             raise _error(f"a number of seeds must be in [1, {MAX_ITEMS}], got {text!r}")
@@ -251,57 +261,93 @@ def json_object(text: str) -> dict[str, Any]:
     def refuse(constant: str) -> None:
         raise _error(f"{constant} is not a JSON number (in {text!r})")
 
+    def finite(token: str) -> float:
+        x = float(token)
+        if not math.isfinite(x):
+            refuse(token)
+        return x
+
     try:
-        value = json.loads(text, parse_constant=refuse)
-    except json.JSONDecodeError as exc:
+        value = json.loads(text, parse_constant=refuse, parse_float=finite)
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError, an integer of > 4300 digits, deep nesting
         raise _error(f"not JSON: {exc}") from None
     if not isinstance(value, dict):
         raise _error(f"expected a JSON object {{...}}, got {text!r}")
     return value
 
 
-def out_folder(text: str) -> Path:
-    """A ``type=``: an output folder (created later if missing); empty text or an existing file is refused."""
+def _path(text: str, what: str) -> Path:
     if not str(text).strip():
-        raise _error("an output folder cannot be empty")
-    path = Path(text)
-    if path.exists() and not path.is_dir():
-        raise _error(f"{text} exists and is not a folder")
+        raise _error(f"{what} cannot be empty")
+    if "\0" in text:
+        raise _error(f"{what} cannot hold a NUL character")
+    return Path(text)
+
+
+@contextmanager
+def _filesystem(text: str) -> Iterator[None]:
+    """An OSError of a check on ``text`` (a name too long, a loop of links) as a one-line refusal."""
+    try:
+        yield
+    except OSError as exc:
+        raise _error(f"{text[:200]}: {exc.strerror or exc}") from None
+
+
+def _writable(path: Path, text: str) -> None:
+    """Refuse ``path`` if it cannot be written: it exists read-only, or its nearest existing folder cannot
+    take a new entry (read-only, or not a folder)."""
+    if path.exists():
+        if not os.access(path, os.W_OK | (os.X_OK if path.is_dir() else 0)):
+            raise _error(f"cannot write into {text}")
+        return
+    parent = path.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise _error(f"cannot create {text}: {parent} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise _error(f"cannot create {text}: {parent} is not writable")
+
+
+def out_folder(text: str) -> Path:
+    """A ``type=``: an output folder (created later if missing); empty text, an existing file or a place that
+    cannot be written is refused."""
+    path = _path(text, "an output folder")
+    with _filesystem(text):
+        if path.exists() and not path.is_dir():
+            raise _error(f"{text} exists and is not a folder")
+        _writable(path, text)
     return path
 
 
 def out_file(text: str) -> Path:
-    """A ``type=``: a file to write (its folder is created later if missing); empty text or a folder is refused."""
-    if not str(text).strip():
-        raise _error("a file name cannot be empty")
-    path = Path(text)
-    if path.is_dir():
-        raise _error(f"{text} is a folder, not a file")
+    """A ``type=``: a file to write (its folder is created later if missing); empty text, a folder or a place
+    that cannot be written is refused."""
+    path = _path(text, "a file name")
+    with _filesystem(text):
+        if path.is_dir():
+            raise _error(f"{text} is a folder, not a file")
+        _writable(path, text)
     return path
 
 
 def existing_file(text: str) -> Path:
     """A ``type=``: a readable file that exists (not a folder)."""
-    if not str(text).strip():
-        raise _error("a file name cannot be empty")
-    path = Path(text)
-    if not path.exists():
-        raise _error(f"no such file: {text}")
-    if not path.is_file():
-        raise _error(f"{text} is not a file")
-    try:
+    path = _path(text, "a file name")
+    with _filesystem(text):
+        if not path.exists():
+            raise _error(f"no such file: {text}")
+        if not path.is_file():
+            raise _error(f"{text} is not a file")
         with open(path, "rb"):
             pass
-    except OSError as exc:
-        raise _error(f"cannot read {text}: {exc.strerror or exc}") from None
     return path
 
 
 def existing_path(text: str) -> Path:
     """A ``type=``: a file or a folder that exists."""
-    if not str(text).strip():
-        raise _error("a path cannot be empty")
-    path = Path(text)
-    if not path.exists():
-        raise _error(f"no such file or folder: {text}")
+    path = _path(text, "a path")
+    with _filesystem(text):
+        if not path.exists():
+            raise _error(f"no such file or folder: {text}")
     return path

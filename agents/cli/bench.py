@@ -111,7 +111,7 @@ def _add_optimisers(sub: argparse._SubParsersAction, formatter: type) -> None:
             f"{len(q.seeds)} seeds x {q.budget} trials ({len(q.cells()) * q.budget} trials, a few minutes on 2 cores)")
     p.add_argument("--agents", type=cli_args.choice_list(_agent_names, "agent"), default=None,
                    help=_preset_help("comma-separated agent names (agents.available())", PRESETS, "agents"))
-    p.add_argument("--budget", type=cli_args.positive_int, default=None,
+    p.add_argument("--budget", type=cli_args.budget, default=None,
                    help=_preset_help("trials per run. A rerun may raise it (the stored runs are extended) but not "
                                      "lower it below the trials a run already holds", PRESETS, "budget"))
     p.add_argument("--estimate", action="store_true",
@@ -139,7 +139,7 @@ def _add_hil(sub: argparse._SubParsersAction, formatter: type) -> None:
                    help=_preset_help('fixed evaluation times [s], e.g. "60,120"', HIL_PRESETS, "evaluation_times"))
     p.add_argument("--minutes", type=cli_args.positive_float, default=None,
                    help=_preset_help("experiment time per run [min]", HIL_PRESETS, "minutes"))
-    p.add_argument("--reference-budget", type=cli_args.nonnegative_int, default=None,
+    p.add_argument("--reference-budget", type=cli_args.bounded_int(0, cli_args.MAX_BUDGET), default=None,
                    help=_preset_help("trials of the noise-free reference CMA-ES per strategy (0: none)", HIL_PRESETS,
                                      "reference_budget"))
     p.set_defaults(track="hil")
@@ -160,10 +160,10 @@ def _add_transfer(sub: argparse._SubParsersAction, formatter: type) -> None:
     p.add_argument("--agents", type=cli_args.choice_list(_contextual_agents, "contextual agent"), default=None,
                    help=_preset_help("contextual agents (the task is their observation)", TRANSFER_PRESETS,
                                      "context_agents"))
-    p.add_argument("--budget", type=cli_args.bounded_int(2), default=None,
+    p.add_argument("--budget", type=cli_args.bounded_int(2, cli_args.MAX_BUDGET), default=None,
                    help=_preset_help("trials of each per-task CMA-ES run, and candidates of each one-set run",
                                      TRANSFER_PRESETS, "budget"))
-    p.add_argument("--adapt-budget", type=cli_args.bounded_int(2), default=None,
+    p.add_argument("--adapt-budget", type=cli_args.bounded_int(2, cli_args.MAX_BUDGET), default=None,
                    help=_preset_help("trials of each adaptation run", TRANSFER_PRESETS, "adapt_budget"))
     p.add_argument("--cvar-alpha", type=cli_args.bounded_float(0.0, 1.0), default=None,
                    help=_preset_help("CVaR's tail fraction of the one-set criterion oneset-cvar", TRANSFER_PRESETS,

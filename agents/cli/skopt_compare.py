@@ -32,7 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--strategies", type=cli_args.strategies, default=("3", "6"), help="Table II strategies")
     parser.add_argument("--seeds", type=cli_args.seeds, default=(0, 1, 2),
                         help='number of seeds (3 = seeds 0..2) or a list/range of seeds, "0-2", "3,7"')
-    parser.add_argument("--budget", type=cli_args.positive_int, default=PRESETS["paper"].budget,
+    parser.add_argument("--budget", type=cli_args.budget, default=PRESETS["paper"].budget,
                         help="walking trials per run")
     parser.add_argument("--variants", type=cli_args.choice_list(_variants, "variant"), default=_variants(),
                         help="comma-separated settings to compare")
@@ -42,6 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the comparison and print the rows and the summary; returns the exit status."""
     from agents.benchmark.skopt_compare import VARIANTS, compare, summary
+    from exo_gym.errors import ArgumentError
 
     chosen = {v: VARIANTS[v] for v in args.variants}
     print(f"load average before: {os.getloadavg()[0]:.2f}; settings {json.dumps(chosen)}", flush=True)
@@ -49,6 +50,9 @@ def run(args: argparse.Namespace) -> int:
     print("\n".join(summary(rows)))
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     if args.json is not None:
-        with open(args.json, "w", encoding="utf-8") as f:
-            json.dump(rows, f, indent=1)
+        try:
+            with open(args.json, "w", encoding="utf-8") as f:
+                json.dump(rows, f, indent=1)
+        except OSError as exc:
+            raise ArgumentError(f"--json {args.json}: cannot write it ({exc.strerror or exc})") from None
     return 0
