@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from agents.cli import main
 from agents.benchmark.store import DB_NAME, Store
+from agents.cli import main
 from exo_gym.errors import ArgumentError
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 import exo_gym  # noqa: F401
-from agents.cli import main
 from agents.benchmark.hil import HilConfig
 from agents.benchmark.hil_report import HilRun, hil_section, load_hil_runs, time_to_target
 from agents.benchmark.replay import ReplayEnv
 from agents.benchmark.store import Store
+from agents.cli import main
 
 FAST_ENV = {"n_steps": 2, "stability": False}
 

@@ -6,12 +6,12 @@ import sqlite3
 
 import pytest
 
-from agents.cli import main
 from agents.benchmark.config import OptimiserConfig
-from agents.benchmark.report import write_report
 from agents.benchmark.driver import run_track
+from agents.benchmark.report import write_report
 from agents.benchmark.store import Store
 from agents.benchmark.timing import IdleTime, idle_line, idle_share, store_idle
+from agents.cli import main
 
 TOY_ID = "tests.toy_env:exo_gym_test/Toy-v0"  # "module:id": the spawned workers import the module
 

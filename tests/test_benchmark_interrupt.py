@@ -15,8 +15,8 @@ from pathlib import Path
 import psutil
 import pytest
 
-from agents.cli import main
 from agents.benchmark.store import DB_NAME, Store, StoreError
+from agents.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-c", "import sys; from agents.cli import main; sys.exit(main())"]

@@ -24,10 +24,10 @@ from agents.benchmark.analysis import (
     table_iii_runs,
     time_split,
 )
-from agents.cli import main as cli_main
 from agents.benchmark.figures import seed_bars
 from agents.benchmark.report import headline, write_report
 from agents.benchmark.store import Store
+from agents.cli import main as cli_main
 
 AGENTS = ("random", "bo-optuna", "cmaes")
 STRATEGIES = ("3", "6")

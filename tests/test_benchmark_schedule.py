@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import pytest
 
-from agents.cli import main
 from agents.benchmark.config import CellSpec, OptimiserConfig
 from agents.benchmark.driver import run_track
 from agents.benchmark.schedule import (
@@ -19,6 +18,7 @@ from agents.benchmark.schedule import (
     measured_costs,
 )
 from agents.benchmark.store import Store
+from agents.cli import main
 
 TOY_ID = "tests.toy_env:exo_gym_test/Toy-v0"  # "module:id": the spawned workers import the module
 

@@ -7,8 +7,8 @@ import sqlite3
 
 import pytest
 
-from agents.cli import main
 from agents.benchmark.store import DB_NAME, Store, StoreError
+from agents.cli import main
 
 N_ROWS = 150
 

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from agents.cli import main
 from agents.benchmark.store import DB_NAME, Store, StoreWriteError
+from agents.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 FAST = ["--agents", "random", "--strategies", "3", "--seeds", "1", "--workers", "1", "--no-progress",

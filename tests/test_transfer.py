@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 import agents
-from exo_gym.errors import ArgumentError
 from agents.benchmark.driver import run_track
 from agents.benchmark.store import Store
 from agents.benchmark.transfer import TransferConfig
-from agents.benchmark.transfer_store import TransferStore
 from agents.benchmark.transfer_report import load_transfer, write_transfer_report
+from agents.benchmark.transfer_store import TransferStore
 from agents.benchmark.transfer_tasks import TaskSetEnv, TaskSpec, aggregate, register_suite, suite
+from exo_gym.errors import ArgumentError
 from tests.toy_env import ToyEnv
 
 TOY = "tests.toy_env:exo_gym_test/Toy-v0"

@@ -9,8 +9,8 @@ import pytest
 from agents.benchmark.driver import run_track
 from agents.benchmark.store import Store
 from agents.benchmark.transfer import TransferConfig
-from agents.benchmark.transfer_store import TransferStore
 from agents.benchmark.transfer_report import load_transfer
+from agents.benchmark.transfer_store import TransferStore
 from agents.benchmark.transfer_tasks import TaskSpec, register_suite
 
 distributed = pytest.importorskip("distributed")

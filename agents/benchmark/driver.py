@@ -23,9 +23,9 @@ from typing import Any
 
 from exo_gym.errors import ArgumentTypeError, ExoGymWarning
 
+from .config import OptimiserConfig, TrackConfig
 from .executor import Executor, InProcessExecutor, LostWorker, make_executor
 from .lock import bench_lock
-from .config import OptimiserConfig, TrackConfig
 from .progress import ProgressBar, compiled, warm_up
 from .provenance import env_spec, git_commit, package_versions
 from .store import Store, StoreError, store_file
@@ -148,7 +148,7 @@ def _remote(executor: Executor) -> bool:
 
 def _run_phase(track: Track, store: Store, run_id: int, executor: Executor, todo: Sequence[Any], progress: bool,
                summary: Summary, on_outcome: Callable[[Mapping[str, Any]], None] | None) -> None:
-    n, total, best = track.progress(store, todo)
+    n, total, _ = track.progress(store, todo)
     bar = ProgressBar(total, n, progress, desc=f"bench {track.name}")
     finished: set[str] = set()
 

@@ -26,6 +26,7 @@ import multiprocessing
 import os
 import re
 import signal
+import sys
 import time
 import uuid
 from collections.abc import Callable, Sequence
@@ -35,6 +36,11 @@ from typing import Any, Generic, TypeVar
 from exo_gym.errors import ExoGymError
 
 from .worker import init_worker, run_reported
+
+if sys.version_info >= (3, 11):
+    from typing import Self
+else:  # pragma: no cover - Python 3.10
+    from typing_extensions import Self
 
 __all__ = ["MAX_RETRIES", "DaskExecutor", "Executor", "InProcessExecutor", "LocalExecutor", "LostWorker",
            "SchedulerError", "WorkerLostError", "make_executor"]
@@ -83,7 +89,7 @@ class Executor:
 
     workers: int = 1
 
-    def __enter__(self) -> Executor:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -244,7 +250,7 @@ class DaskExecutor(Executor):
         self._client: Any = None
         self._own = False
 
-    def __enter__(self) -> DaskExecutor:
+    def __enter__(self) -> Self:
         """Connect to the scheduler (a given ``Client`` is used as is).
 
         :raises SchedulerError: it cannot be reached within ``timeout`` seconds

@@ -125,7 +125,7 @@ def evaluation_row(spec: CellSpec, cell_id: int, run_id: int, ev: Any, agent_ver
 class _Cell:
     """A cell to run: its spec and store id."""
 
-    __slots__ = ("spec", "cell_id")
+    __slots__ = ("cell_id", "spec")
 
     def __init__(self, spec: CellSpec, cell_id: int) -> None:
         self.spec, self.cell_id = spec, cell_id

@@ -12,13 +12,13 @@ rank the cells; :func:`estimate` projects a whole benchmark's wall time from mea
 
 from __future__ import annotations
 
-from exo_gym.errors import ArgumentError
-
 import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, TypeVar
+
+from exo_gym.errors import ArgumentError
 
 if TYPE_CHECKING:
     from .config import CellSpec, OptimiserConfig

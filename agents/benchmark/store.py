@@ -52,8 +52,18 @@ from typing import Any
 
 from exo_gym.errors import ArgumentError, ExoGymError
 
-__all__ = ["DB_NAME", "SCHEMA", "SCHEMA_VERSION", "NoStoreError", "TRANSFER_SCHEMA_VERSION", "TRANSFER_TABLES", "Store", "StoreError",
-           "StoreWriteError", "store_file"]
+__all__ = [
+    "DB_NAME",
+    "SCHEMA",
+    "SCHEMA_VERSION",
+    "TRANSFER_SCHEMA_VERSION",
+    "TRANSFER_TABLES",
+    "NoStoreError",
+    "Store",
+    "StoreError",
+    "StoreWriteError",
+    "store_file",
+]
 
 SCHEMA = "exo_gym.benchmark"
 SCHEMA_VERSION = 1

@@ -9,11 +9,11 @@ own work all count as idle. Over several invocations the worker-seconds are summ
 
 from __future__ import annotations
 
-from exo_gym.errors import ArgumentError
-
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
+
+from exo_gym.errors import ArgumentError
 
 __all__ = ["IdleTime", "idle_line", "idle_share", "idle_text", "store_idle"]
 

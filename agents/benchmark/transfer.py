@@ -44,8 +44,16 @@ from .store import Store
 from .transfer_store import TransferStore
 from .transfer_tasks import CRITERIA, CVAR_ALPHA, TaskSetEnv, TaskSpec, aggregate, suite
 
-__all__ = ["ADAPT_AGENTS", "TRANSFER_PRESETS", "TransferConfig", "TransferTrack", "TransferUnit", "run_unit",
-           "phase1_units", "phase2_units"]
+__all__ = [
+    "ADAPT_AGENTS",
+    "TRANSFER_PRESETS",
+    "TransferConfig",
+    "TransferTrack",
+    "TransferUnit",
+    "phase1_units",
+    "phase2_units",
+    "run_unit",
+]
 
 _WARM_SIGMA, _COLD_SIGMA = 0.15, 0.3
 _BO_STARTUP = 5  # bo-optuna's random trials after x0 in an adaptation run (its default 10 would eat the budget)

@@ -13,7 +13,7 @@ Definitions (every number is read back from the store; nothing is re-run):
   of the trials so far or 0 (the exoskeleton off, always at hand), so a prediction worse than passive
   costs R* here but more in the zero-shot table; trials until it reaches 90 % of R* (runs that never do
   are counted at their budget and marked), and its regret against trials.
-- Time: per job kind, the jobs' summed wall time [s] and its share per trial (the full preset's cost is
+- Time: per unit kind, the units' summed wall time [s] and its share per trial (the full preset's cost is
   estimated from it).
 """
 
@@ -63,7 +63,7 @@ class TransferResults:
     methods: dict[tuple[str, str, int], dict[str, Any]]  # (method, strategy, seed) -> per-task walks, trials
     adapt: dict[tuple[str, str, str, int, str], np.ndarray]  # (agent, start, strategy, seed, task) -> best so far
     cvar_alpha: float = CVAR_ALPHA  # the one-set CVaR's tail fraction
-    times: dict[tuple[str, str], list[float]] = dataclasses.field(default_factory=dict)  # (strategy, job) -> [jobs, trials, wall s]
+    times: dict[tuple[str, str], list[float]] = dataclasses.field(default_factory=dict)  # (strategy, unit kind) -> [units, trials, wall s]
 
     @property
     def strategies(self) -> list[str]:
@@ -172,8 +172,8 @@ def load_transfer(directory: str | os.PathLike[str]) -> TransferResults:
 def transfer_headline(res: TransferResults) -> list[str]:
     """What ``exo-gym report`` prints for a transfer folder: per strategy, the held-out tasks' own optimum and
     each method's zero-shot regret (mean and worst, points of reduction) with its learning trials."""
-    lines = [f"transfer: train tasks {', '.join(res.train)}; held-out {', '.join(res.held_out)}; zero-shot regret "
-             "on the held-out tasks [points of torque reduction below their own optimum]:"]
+    lines = [(f"transfer: train tasks {', '.join(res.train)}; held-out {', '.join(res.held_out)}; zero-shot regret "
+              "on the held-out tasks [points of torque reduction below their own optimum]:")]
     methods = sorted({k[0] for k in res.methods}, key=lambda m: (not m.startswith("oneset"), m))
     for s in res.strategies:
         opt = [res.optimum[k] for k in res.optimum if k[0] == s and k[2] in res.held_out]
@@ -292,9 +292,9 @@ def write_transfer_report(directory: str | os.PathLike[str], out: str | os.PathL
         plt.close(fig)
         md.append("\n![regret against trials](transfer_adapt.png)\n")
     md.append("## Time\n")
-    md.append("Summed wall time of the finished jobs (each in one worker process; a job resumed after a kill counts "
+    md.append("Summed wall time of the finished units (each in one worker process; a unit resumed after a kill counts "
               "both parts).\n")
-    md.append("| strategy | job | jobs | trials | wall [s] | s per trial |")
+    md.append("| strategy | unit | units | trials | wall [s] | s per trial |")
     md.append("|---|---|---|---|---|---|")
     for (s, label), (n_jobs, n_trials, wall) in sorted(res.times.items()):
         md.append(f"| {s} | {label} | {n_jobs} | {n_trials} | {_fmt(wall)} | {_fmt(wall / max(n_trials, 1), 3)} |")
