@@ -34,7 +34,7 @@ def test_a_second_bench_on_the_same_folder_says_who_holds_it(tmp_path, capsys):
                 "--out", str(tmp_path), "--no-progress"]
         assert main(argv) == 2
         err = capsys.readouterr().err
-        assert f"exo-gym bench: another exo-gym bench is using {tmp_path} (pid {holder.pid})" in err
+        assert f"exo-gym bench: error: another exo-gym bench is using {tmp_path} (pid {holder.pid})" in err
         assert not (tmp_path / DB_NAME).exists()  # the second bench touched nothing
     finally:
         holder.kill()

@@ -96,7 +96,7 @@ def test_a_full_disk_stops_the_bench_with_one_line_and_a_consistent_store(tmp_pa
     assert "rc=0" not in r.stdout and "rc=" in r.stdout, r.stdout + r.stderr
     assert "Traceback" not in r.stderr, r.stderr
     errors = [ln for ln in r.stderr.splitlines() if ln.startswith("exo-gym bench:")]
-    assert errors == [f"exo-gym bench: cannot write {disk / DB_NAME}: database or disk is full"], r.stderr
+    assert errors == [f"exo-gym bench: error: cannot write {disk / DB_NAME}: database or disk is full"], r.stderr
     assert r.stdout.rstrip().endswith(" ok"), r.stdout  # the rows that made it are intact
 
 
@@ -118,13 +118,13 @@ def test_report_reads_a_store_on_a_read_only_filesystem(finished_store, tmp_path
                       f"{_cli('bench', 'optimisers', *FAST, '--budget', '3', '--out', out)}; echo rc=$?")
     assert "Traceback" not in r.stderr, r.stderr
     assert r.stdout.count("rc=") == 3 and r.stdout.count("rc=2") == 2 and "rc=0" in r.stdout, r.stdout + r.stderr
-    assert (f"exo-gym report: cannot write report.md into {out}: Read-only file system; pass --report-out FOLDER"
-            in r.stderr), r.stderr
+    assert (f"exo-gym report: error: cannot write the report into {out}: Read-only file system; pass --report-out "
+            "FOLDER" in r.stderr), r.stderr
     assert f"report: {elsewhere / 'report.md'}" in r.stdout
     md = (elsewhere / "report.md").read_text()
     assert "## Fig. 2" in md and "## Provenance" in md and (elsewhere / "convergence.png").exists()
-    bench_err = [ln for ln in r.stderr.splitlines() if ln.startswith("exo-gym bench:")]
-    assert len(bench_err) == 1 and str(out) in bench_err[0] and "Read-only file system" in bench_err[0], r.stderr
+    bench_err = [ln for ln in r.stderr.splitlines() if ln.startswith("exo-gym bench")]
+    assert len(bench_err) == 1 and f"argument --out: cannot write into {out}" in bench_err[0], r.stderr
     assert sorted(p.name for p in out.iterdir()) == before  # nothing written into the store's folder
 
 
