@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 
 import pytest
 
@@ -45,7 +46,7 @@ def _cases() -> list[tuple[list[str], str]]:
     each(bench, "--seeds", ["-1", "0", HUGE, "0-9999999999", "0-99999", "3-1", "0-1,x", "", ",", "1,,2", "1,1", "a"])
     each(bench, "--strategies", ["junk", "2-9999999999", "1", "0", "9", "-2", "", "2,,3", "3,3", "2-x", HUGE])
     each(bench, "--agents", ["randm", "", ",", "random,", "cmaes,,bo", "cmaes,cmaes"])
-    each(bench, "--budget", ints)
+    each(bench, "--budget", [v for v in ints if v != "1000001"])  # the track sets its own upper bound
     each(bench, "--workers", ints)
     each(bench, "--env-kwargs", ["{", "[1]", "1", "NaN", '{"a": NaN}', "", '{"a": 1e999}', "[" * 100_000])
     each(bench, "--agent-kwargs", ["{", "[1]", '"x"', ""])
@@ -135,6 +136,21 @@ CASES = _cases()
 
 
 @pytest.fixture()
+def accepted_values_stop():
+    """A bad value that was accepted would start the command's whole computation: stop it (after a bound
+    no refusal comes near, loaded machine or not) rather than let it run on."""
+
+    def stop(signum, frame):
+        raise AssertionError("the value was accepted: the command ran")
+
+    previous = signal.signal(signal.SIGALRM, stop)
+    signal.alarm(120)
+    yield
+    signal.alarm(0)
+    signal.signal(signal.SIGALRM, previous)
+
+
+@pytest.fixture()
 def where(tmp_path):
     (tmp_path / "plain.txt").write_text("hello\n")
     (tmp_path / "list.json").write_text("[1, 2]")
@@ -157,7 +173,7 @@ def _fill(arg: str, where: dict[str, str]) -> str:
 
 
 @pytest.mark.parametrize(("argv", "word"), CASES, ids=[" ".join(a)[:100] or "(none)" for a, _ in CASES])
-def test_a_bad_value_is_one_line_and_status_2(argv, word, where, capsys):
+def test_a_bad_value_is_one_line_and_status_2(argv, word, where, capsys, accepted_values_stop):
     if not FUKUCHI_FILE.is_file() and any("fukuchi" in a for a in argv):
         pytest.skip(f"Fukuchi subset not found at {FUKUCHI_FILE}")
     argv = [_fill(a, where) for a in argv]
