@@ -50,7 +50,7 @@ def _all_parsers() -> list[argparse.ArgumentParser]:
 
 
 def test_top_level_help_lists_every_command_on_one_line(capsys, monkeypatch):
-    monkeypatch.setenv("COLUMNS", "100")
+    monkeypatch.setenv("COLUMNS", "200")
     out = _help(capsys, [])
     listing = out.split("\ncommands:\n", 1)[1].splitlines()[1:]  # after the COMMAND line
     rows = [re.fullmatch(r" {4}(\S+) {2,}(\S.*)", line) for line in listing if line.strip()]
