@@ -1,14 +1,17 @@
 """exo-gym: one command line for the simulator, the tasks and the benchmark.
 
-    exo-gym gait                                   # the nominal passive gait
-    exo-gym speed                                  # the simulator's speed
-    exo-gym tasks [--suite S] | exo-gym tasks build  # the task suites; regenerate them
-    exo-gym bench --quick --out results && exo-gym report results
-    exo-gym bench --agents cmaes,bo --strategies 2-8 --seeds 6 --budget 150 --workers 2 --out DIR
-    exo-gym report DIR                             # DIR/report.md and PNG figures
+  the model       gait, speed, strategies, de-leva, normative
+  the tasks       tasks (the suites' table; --suite S for one), tasks build (regenerate the data)
+  the benchmark   bench optimisers|hil|transfer, report, scaling, skopt-compare
+
+    exo-gym gait                                         # the nominal passive gait
+    exo-gym tasks --suite slopes                         # one task suite's table
+    exo-gym bench optimisers --quick --out results && exo-gym report results
+    exo-gym report DIR                                   # DIR/report.md and PNG figures
 
 A bench that was killed or interrupted resumes where it stopped when run again with the same --out.
-Every command has --help.
+Every command has --help; -v logs the library's progress. Exit status: 0 done; 1 a run that did not
+finish; 2 a bad value or an error (one line on stderr); 130 interrupted; 141 stdout closed (a pipe).
 """
 
 from __future__ import annotations
