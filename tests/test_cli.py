@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import ast
 import importlib
+import json
 import logging
 import re
 import subprocess
@@ -240,3 +241,32 @@ def test_every_raise_uses_the_package_exceptions():
                 if isinstance(target, ast.Name) and target.id in BUILTIN:
                     offenders.append(f"{path.relative_to(ROOT)}:{node.lineno}: {target.id}")
     assert not offenders
+
+
+def test_scaling_and_skopt_compare_adapters_print_what_the_library_returns(monkeypatch, capsys, tmp_path):
+    """The two benchmark-speed commands over stand-ins of their (minutes-long) library calls."""
+    from agents.benchmark import scaling, skopt_compare
+
+    seen = {}
+
+    def fake_scaling(cells):
+        seen["cells"] = cells
+        return {"wall_1": 10.0, "wall_2": 5.5, "speedup": 10.0 / 5.5}
+
+    def fake_compare(*arguments):
+        seen["compare"] = arguments
+        return rows
+
+    monkeypatch.setattr(scaling, "scaling", fake_scaling)
+    assert main(["scaling", "--skip-extrapolation", "--scaling-budget", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "1 worker 10.0 s, 2 workers 5.5 s, speed-up 1.82x" in out
+    assert seen["cells"].budget == 3 and len(seen["cells"].cells()) == 8
+    rows = [{"strategy": "3", "seed": 0, "variant": "fast"}]
+    monkeypatch.setattr(skopt_compare, "compare", fake_compare)
+    monkeypatch.setattr(skopt_compare, "summary", lambda r: ["summary line"])
+    assert main(["skopt-compare", "--strategies", "3", "--seeds", "2", "--budget", "5", "--variants", "fast",
+                 "--json", str(tmp_path / "rows.json")]) == 0
+    assert seen["compare"] == (("3",), (0, 1), 5, ("fast",))
+    assert "summary line" in capsys.readouterr().out
+    assert json.loads((tmp_path / "rows.json").read_text()) == rows
