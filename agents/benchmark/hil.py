@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from exo_gym.measurement import measurement_model
 from exo_gym.stats import mean_sd
 
 from .config import COMMON_FLAGS, BenchConfig, CellSpec, arg_type, given_flags, parse_list
@@ -66,6 +67,9 @@ class HilConfig(BenchConfig):
             raise ValueError(f"measurement must be 'metabolic' or 'torque', got {self.measurement!r}")
         if not self.evaluation_times or any(not (math.isfinite(t) and t > 0) for t in self.evaluation_times):
             raise ValueError(f"evaluation_times must be positive seconds, got {self.evaluation_times!r}")
+        model = measurement_model(self.measurement, self.measurement_options)  # every option checked, once
+        for t in self.evaluation_times:  # against the model's bounds (each env checks its task's stride too)
+            model.check_duration("evaluation_times", t)
         if not (math.isfinite(self.minutes) and self.minutes > 0):
             raise ValueError(f"minutes must be a positive number, got {self.minutes!r}")
         if isinstance(self.reference_budget, bool) or not isinstance(self.reference_budget, int) or self.reference_budget < 0:
@@ -101,7 +105,7 @@ HIL_PRESETS: dict[str, HilConfig] = {
         agents=("cmaes", "bo", "adaptive-cmaes"), strategies=("3",), seeds=(0, 1), budget=30,
         agent_kwargs={"cmaes": {"popsize": 6}, "adaptive-cmaes": {"popsize": 6},
                       "bo": {"n_initial_points": 6, "acq_func": "EI", "acq_optimizer": "sampling"}},
-        env_kwargs={"n_steps": 6}, measurement="metabolic", evaluation_times=(60.0, 120.0), minutes=30.0,
+        env_kwargs={"trial": {"n_steps": 6}}, measurement="metabolic", evaluation_times=(60.0, 120.0), minutes=30.0,
         reference_budget=100, preset="hil-quick",
     ),
     "paper": HilConfig(

@@ -41,7 +41,8 @@ def run(args: argparse.Namespace) -> int:
     from exo_gym.simulation import SimOptions, simulate_step
     from exo_gym.speed import MUJOCO_SECONDS, env_vs_mujoco, first_call_time, four_points, median_time, trial
     from exo_gym.strategies import TABLE_III
-    from exo_gym.trial import METHODS, evaluate
+    from exo_gym.trial import evaluate
+    from exo_gym.trial_config import METHODS, TrialConfig
 
     opts = SimOptions(rtol=args.rtol, atol=args.rtol / 10, record=False)
     if not args.no_compile:
@@ -61,11 +62,12 @@ def run(args: argparse.Namespace) -> int:
     probes = (("strategy 1 (hand-tuned)", "1", None), ("strategy 6 at 1 (u = 0)", "6", None),
               ("strategy 6 at Table III (CMA-ES)", "6", TABLE_III["cmaes"]))
     for label, name, xs in probes:
-        results = {m: evaluate(name, xs, method=m) for m in METHODS}  # also the warm-up
+        configs = {m: TrialConfig(method=m) for m in METHODS}
+        results = {m: evaluate(name, xs, config=configs[m]) for m in METHODS}  # also the warm-up
         times: dict[str, list[float]] = {m: [] for m in METHODS}
         for _ in range(max(3, args.repeat // 5)):  # the two methods interleaved
             for m in METHODS:
-                times[m].append(median_time(lambda n=name, v=xs, m=m: evaluate(n, v, method=m), 1))
+                times[m].append(median_time(lambda n=name, v=xs, c=configs[m]: evaluate(n, v, config=c), 1))
         for m in METHODS:
             shaped[f"{label}, {m}"] = (statistics.median(times[m]), results[m])
     versus = env_vs_mujoco(args.repeat)
