@@ -17,7 +17,7 @@ from agents.benchmark.replay import ReplayEnv
 from agents.benchmark.store import Store
 from agents.cli import main
 
-FAST_ENV = {"n_steps": 2, "stability": False}
+FAST_ENV = {"trial": {"n_steps": 2, "stability": False}}
 
 
 def test_cells_per_agent_and_evaluation_time():

@@ -57,7 +57,7 @@ def test_a_signal_stops_the_workers_at_once_and_marks_the_run_interrupted(tmp_pa
     # one cell of 2000 trials of 6 steps (about a minute of work) in a worker process (--workers 2 for one
     # cell: one local worker), so a worker left running is caught
     cmd = [*CLI, "bench", "optimisers", "--agents", "random", "--strategies", "3", "--seeds", "1", "--budget", "2000",
-           "--workers", "2", "--env-kwargs", json.dumps({"n_steps": 6, "stability": False}), "--out", str(out), "--no-progress"]
+           "--workers", "2", "--env-kwargs", json.dumps({"trial": {"n_steps": 6, "stability": False}}), "--out", str(out), "--no-progress"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 180

@@ -15,17 +15,15 @@ from pathlib import Path
 import psutil
 import pytest
 
+import tests.toy_env  # noqa: F401  (registers the toy suites, here and in the workers)
 from agents.benchmark.config import OptimiserConfig
 from agents.benchmark.driver import run_track
 from agents.benchmark.executor import MAX_RETRIES
 from agents.benchmark.store import Store
 from agents.benchmark.transfer import TransferConfig
-from agents.benchmark.transfer_tasks import TaskSpec, register_suite
 
 TOY = "tests.toy_env:exo_gym_test/Toy-v0"
 SLOW_TOY = {"sleep": 0.02}  # 20 ms a trial: a unit lasts long enough to lose its worker mid-way
-register_suite("toy-lost", [TaskSpec(f"t{v}", {"task": v, **SLOW_TOY}) for v in (-0.5, 0.5)],
-               [TaskSpec("t0.0", {"task": 0.0, **SLOW_TOY})], overwrite=True)
 
 
 def _trials(out: Path, table: str) -> int:
@@ -85,8 +83,9 @@ def test_optimisers_a_killed_worker_is_replaced_and_its_run_rerun_from_the_store
 
 @pytest.mark.slow
 def test_transfer_a_killed_worker_is_replaced_and_its_unit_rerun_from_the_store(tmp_path):
-    config = TransferConfig(suite="toy-lost", strategies=("3",), seeds=(0,), budget=20, adapt_budget=4,
-                            context_agents=(), criteria=("mean", "worst"), adapt_agents=("cmaes",), env_id=TOY)
+    config = TransferConfig(suite="toy-dask", strategies=("3",), seeds=(0,), budget=20, adapt_budget=4,
+                            context_agents=(), criteria=("mean", "worst"), adapt_agents=("cmaes",), env_id=TOY,
+                            env_kwargs=SLOW_TOY)
     stop = threading.Event()
     killer = _kill_one_worker_after(tmp_path / "lost", "transfer_evaluations", 10, stop)
     try:

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 PIN = Path(__file__).resolve().parent / "data" / "benchmark_pin.json"
-FAST_ENV = {"n_steps": 2, "stability": False}
+FAST_ENV = {"trial": {"n_steps": 2, "stability": False}}
 _NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
 #: report sections (``## ...`` headings) that measure this run, not its results
 _MEASURED = ("time", "provenance", "idle")

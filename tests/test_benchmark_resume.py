@@ -29,7 +29,7 @@ from agents.benchmark.optimisers import run_cell
 from agents.benchmark.store import Store, StoreError
 
 ROOT = Path(__file__).resolve().parents[1]
-ENV = {"n_steps": 4, "stability": False}
+ENV = {"trial": {"n_steps": 4, "stability": False}}
 BUDGET = 40
 CONFIG = OptimiserConfig(agents=("random", "cmaes"), strategies=("3",), seeds=(0,), budget=BUDGET, env_kwargs=ENV)
 

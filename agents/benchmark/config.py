@@ -66,7 +66,7 @@ class TrackConfig:
     :param strategies: Table II strategy names ("2" .. "8")
     :param seeds: the seeds of the repeated runs (the paper: six per agent and strategy)
     :param agent_kwargs: per agent name, the keyword arguments of ``agents.make``
-    :param env_kwargs: keyword arguments of ``gym.make`` (``n_steps``, ``stability``, ...)
+    :param env_kwargs: keyword arguments of ``gym.make`` (``trial``, ``measurement``, ...)
     :param env_id: the registered env (``"module:id"`` imports the module first)
     :param preset: the preset this came from, if any (provenance)
     """

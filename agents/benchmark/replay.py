@@ -18,6 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 from exo_gym.errors import ExoGymError
+from exo_gym.protocols import ExperimentEnv
 
 __all__ = ["ReplayEnv", "ReplayMismatchError"]
 
@@ -61,9 +62,8 @@ class ReplayEnv(gym.Wrapper):
                     "another --out folder"
                 )
             self.n_replayed += 1
-            restore = getattr(self.env.unwrapped, "restore_experiment", None)
-            if restore is not None and "participant_level" in row["info"]:
-                restore(row["info"])  # the participant's state after the stored trial (human-in-the-loop)
+            if isinstance(self.env.unwrapped, ExperimentEnv) and "participant_level" in row["info"]:
+                self.env.unwrapped.restore_experiment(row["info"])  # the participant after the stored trial (hil)
             return self._obs, float(row["reward"]), True, False, dict(row["info"])
         self.n_live += 1
         return self.env.step(action)

@@ -1,6 +1,6 @@
 """The transfer track (``exo-gym bench transfer``): is one parameter set task-invariant?
 
-For each strategy and seed, on a suite's train/held-out split (:mod:`.transfer_tasks`):
+For each strategy and seed, on a suite's train/held-out split (:func:`exo_gym.tasks.suite`):
 
 1. ``optimum``: CMA-ES on every task (``budget`` trials): the per-task optimum, the oracle.
 2. ``matrix``: each task's optimum walked on every task (one trial per pair).
@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from exo_gym.errors import ArgumentError
+from exo_gym.tasks import Task, suite
 from exo_gym.validation import integer
 
 from .config import TrackConfig, check_strategies
@@ -42,7 +43,7 @@ from .settings import check_settings
 from .sinks import TransferSink
 from .store import Store
 from .transfer_store import TransferStore
-from .transfer_tasks import CRITERIA, CVAR_ALPHA, TaskSetEnv, TaskSpec, aggregate, suite
+from .transfer_tasks import CRITERIA, CVAR_ALPHA, TaskSetEnv, aggregate
 
 __all__ = [
     "ADAPT_AGENTS",
@@ -66,7 +67,7 @@ ADAPT_AGENTS = ("cmaes", "bo-optuna")
 class TransferConfig(TrackConfig):
     """The transfer track's settings (and :class:`~.config.TrackConfig`'s).
 
-    :param suite: a suite name of :func:`.transfer_tasks.suite`, with a non-empty held-out split
+    :param suite: a suite name of :func:`exo_gym.tasks.suite`, with a non-empty held-out split
     :param budget: trials of each per-task CMA-ES run, and candidates of each one-set run
     :param adapt_budget: trials of each adaptation run
     :param context_agents: contextual agents (registered, ``contextual``: ppo, sac, td3, cbo)
@@ -117,11 +118,11 @@ class TransferConfig(TrackConfig):
         return self.context_agents
 
     @property
-    def train(self) -> list[TaskSpec]:
+    def train(self) -> list[Task]:
         return suite(self.suite, "train")
 
     @property
-    def held_out(self) -> list[TaskSpec]:
+    def held_out(self) -> list[Task]:
         return suite(self.suite, "held-out")
 
 
@@ -159,20 +160,20 @@ def phase1_units(config: TransferConfig) -> list[TransferUnit]:
         for seed in config.seeds:
             for t in train + held:
                 units.append(TransferUnit(f"optimum|s{s}|seed{seed}|{t.name}", 1, "optimum", "cmaes", s, seed, t.name,
-                                {**common, "tasks": [t.as_dict()], "mode": "sample", "agent": "cmaes",
+                                {**common, "tasks": [t.name], "mode": "sample", "agent": "cmaes",
                                  "agent_kwargs": {"sigma0": _COLD_SIGMA}, "budget": config.budget}))
             for c in config.criteria:
                 alpha = {"alpha": config.cvar_alpha} if c == "cvar" else {}
                 units.append(TransferUnit(f"oneset|s{s}|seed{seed}|{c}", 1, "oneset", f"oneset-{c}", s, seed, None,
-                                {**common, "tasks": [t.as_dict() for t in train], "mode": "all", "criterion": c,
+                                {**common, "tasks": [t.name for t in train], "mode": "all", "criterion": c,
                                  **alpha, "agent": "cmaes", "agent_kwargs": {"sigma0": _COLD_SIGMA},
                                  "budget": config.budget}))
             for a in config.context_agents:
                 units.append(TransferUnit(f"context|s{s}|seed{seed}|{a}", 1, "context", a, s, seed, None,
-                                {**common, "tasks": [t.as_dict() for t in train], "mode": "sample", "agent": a,
+                                {**common, "tasks": [t.name for t in train], "mode": "sample", "agent": a,
                                  "agent_kwargs": dict(config.agent_kwargs.get(a, {})),
                                  "budget": config.budget * len(train),
-                                 "recommend_for": [t.as_dict() for t in train + held]}))
+                                 "recommend_for": [t.name for t in train + held]}))
     return units
 
 
@@ -193,21 +194,21 @@ def phase2_units(config: TransferConfig, results: Mapping[str, Any]) -> list[Tra
                 if key in results:
                     a = results[key]["recommendation"]
                     units.append(TransferUnit(f"matrix|s{s}|seed{seed}|{t.name}", 2, "eval", "matrix", s, seed, t.name,
-                                    {**common, "walks": [(u.as_dict(), a) for u in tasks]}))
+                                    {**common, "walks": [(u.name, a) for u in tasks]}))
             for c in config.criteria:
                 key = f"oneset|s{s}|seed{seed}|{c}"
                 if key in results:
                     a = results[key]["recommendation"]
                     starts[f"oneset-{c}"] = {t.name: a for t in held}
                     units.append(TransferUnit(f"heldout|s{s}|seed{seed}|oneset-{c}", 2, "eval", f"oneset-{c}", s, seed, None,
-                                    {**common, "walks": [(u.as_dict(), a) for u in tasks]}))
+                                    {**common, "walks": [(u.name, a) for u in tasks]}))
             for ag in config.context_agents:
                 key = f"context|s{s}|seed{seed}|{ag}"
                 if key in results:
                     rec = results[key]["recommend_for"]
                     starts[ag] = {t.name: rec[t.name] for t in held}
                     units.append(TransferUnit(f"heldout|s{s}|seed{seed}|{ag}", 2, "eval", ag, s, seed, None,
-                                    {**common, "walks": [(u.as_dict(), rec[u.name]) for u in tasks]}))
+                                    {**common, "walks": [(u.name, rec[u.name]) for u in tasks]}))
             for t in held:
                 runs = {"cold": None} | {m: v[t.name] for m, v in starts.items()
                                          if config.adapt_from is None or m in config.adapt_from}
@@ -215,7 +216,7 @@ def phase2_units(config: TransferConfig, results: Mapping[str, Any]) -> list[Tra
                     for m, x0 in runs.items():
                         suffix = "" if agent == "cmaes" else f"|{agent}"  # cmaes keeps its keys of older stores
                         units.append(TransferUnit(f"adapt|s{s}|seed{seed}|{t.name}|{m}{suffix}", 2, "adapt", m, s, seed, t.name,
-                                        {**common, "tasks": [t.as_dict()], "mode": "sample", "agent": agent,
+                                        {**common, "tasks": [t.name], "mode": "sample", "agent": agent,
                                          "agent_kwargs": _adapt_kwargs(agent, x0), "budget": config.adapt_budget,
                                          "seed": _ADAPT_SEED + seed}))
     return units
@@ -227,10 +228,6 @@ def _adapt_kwargs(agent: str, x0: Sequence[float] | None) -> dict[str, Any]:
     if agent == "cmaes":
         return {"sigma0": _COLD_SIGMA if x0 is None else _WARM_SIGMA} | start
     return {"n_startup_trials": _BO_STARTUP} | start
-
-
-def _task(d: Mapping[str, Any]) -> TaskSpec:
-    return TaskSpec(d["name"], d["env_kwargs"])
 
 
 def _row(task: str, action: Any, reward: float, info: Mapping[str, Any], eval_time: float) -> dict[str, Any]:
@@ -281,13 +278,12 @@ def _run_walks(unit: TransferUnit, unit_id: int, out: TransferSink, prior: list[
     for idx, (task, action) in enumerate(spec["walks"]):
         if idx in done:
             continue
-        t = _task(task)
-        env = gym.make(spec["env_id"], strategy=unit.strategy, **dict(spec["env_kwargs"]), **dict(t.env_kwargs))
+        env = gym.make(spec["env_id"], strategy=unit.strategy, **dict(spec["env_kwargs"]), task=task)
         env.reset(seed=unit.seed)
         t1 = time.perf_counter()
         _, reward, _, _, info = env.step(np.asarray(action, dtype=np.float32))
         env.close()
-        out.write(unit_id, idx, _row(t.name, action, reward, info, time.perf_counter() - t1))
+        out.write(unit_id, idx, _row(task, action, reward, info, time.perf_counter() - t1))
         counts["n_live"] += 1
     return {"n": len(spec["walks"])}
 
@@ -297,8 +293,7 @@ def _run_agent(unit: TransferUnit, unit_id: int, out: TransferSink, prior: list[
 
     spec = unit.spec
     seed = int(spec.get("seed", unit.seed))
-    tasks = [_task(t) for t in spec["tasks"]]
-    base = TaskSetEnv(tasks, spec["mode"], spec.get("criterion", "mean"), env_id=spec["env_id"],
+    base = TaskSetEnv(spec["tasks"], spec["mode"], spec.get("criterion", "mean"), env_id=spec["env_id"],
                       alpha=float(spec.get("alpha", CVAR_ALPHA)),
                       env_kwargs={"strategy": unit.strategy, **dict(spec["env_kwargs"])})
     kwargs = dict(spec["agent_kwargs"])
@@ -324,11 +319,11 @@ def _run_agent(unit: TransferUnit, unit_id: int, out: TransferSink, prior: list[
     if "recommend_for" in spec:
         res["recommend_for"] = {}
         for t in spec["recommend_for"]:
-            task_env = TaskSetEnv([_task(t)], "sample", env_id=spec["env_id"],
+            task_env = TaskSetEnv([t], "sample", env_id=spec["env_id"],
                                   env_kwargs={"strategy": unit.strategy, **dict(spec["env_kwargs"])})
             obs = task_env.obs_of(0)
             task_env.close()
-            res["recommend_for"][t["name"]] = [float(x) for x in agent.recommend(obs)]
+            res["recommend_for"][t] = [float(x) for x in agent.recommend(obs)]
     base.close()
     return res
 

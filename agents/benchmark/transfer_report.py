@@ -134,7 +134,7 @@ def load_transfer(directory: str | os.PathLike[str]) -> TransferResults:
     if not any(j["status"] == "done" for j in jobs) or config is None:
         raise NoTransferError(f"{directory} holds no finished transfer unit: run exo-gym bench transfer --out {directory} "
                               "first")
-    from .transfer_tasks import suite
+    from exo_gym.tasks import suite
 
     train = [t.name for t in suite(config["suite"], "train")]
     held = [t.name for t in suite(config["suite"], "held-out")]

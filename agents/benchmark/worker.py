@@ -25,9 +25,10 @@ def warm_simulator() -> None:
     """Load the compiled simulator (numba cache, compiling it if missing) and the passive gait: one short trial."""
     from exo_gym.strategies import get_strategy
     from exo_gym.trial import evaluate
+    from exo_gym.trial_config import TrialConfig
 
     s = get_strategy(3)
-    evaluate(s, s.default, n_steps=1, stability=False)
+    evaluate(s, s.default, config=TrialConfig(n_steps=1, stability=False))
 
 
 def init_worker(parent_pid: int | None = None, started: Any = None, warm: bool = True) -> None:

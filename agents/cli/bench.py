@@ -44,9 +44,9 @@ def _contextual_agents() -> tuple[str, ...]:
 
 def _suite(text: str) -> str:
     """One suite name of the transfer track."""
-    from agents.benchmark.transfer_tasks import suite_names
+    from exo_gym import tasks
 
-    names = cli_args.choice_list(suite_names, "suite")(text)
+    names = cli_args.choice_list(lambda: tasks.SUITES, "suite")(text)
     if len(names) != 1:
         raise argparse.ArgumentTypeError(f"one suite, got {text!r}")
     return names[0]
@@ -85,7 +85,7 @@ def _common(p: argparse.ArgumentParser, presets: Mapping[str, Any], default: str
                    help=_preset_help('a number of seeds (6 = seeds 0..5) or a list/range, "0-5", "3,7"', presets,
                                      "seeds"))
     p.add_argument("--env-kwargs", type=cli_args.json_object, default=None,
-                   help=_preset_help('JSON keyword arguments of gym.make, e.g. \'{"n_steps": 6}\' (checked against '
+                   help=_preset_help('JSON keyword arguments of gym.make, e.g. \'{"trial": {"n_steps": 6}}\' (checked '
                                      'the env before anything runs)', presets, "env_kwargs"))
     p.add_argument("--agent-kwargs", type=cli_args.json_object, default=None,
                    help=_preset_help('JSON {agent: {kwarg: value}}, e.g. \'{"cmaes": {"popsize": 8}}\' (checked '
