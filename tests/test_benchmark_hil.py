@@ -51,7 +51,8 @@ def test_time_to_target_is_the_first_crossing_in_minutes():
 @pytest.mark.parametrize(("argv", "match"), [
     (["optimisers", "--measurement", "torque"], "unrecognized arguments: --measurement"),
     (["hil", "--budget", "5"], "unrecognized arguments: --budget"),
-    (["hil", "--evaluation-times", "1e300"], "longer than the experiment time of a run"),
+    (["hil", "--evaluation-times", "1e300"], "evaluation_times must be in"),
+    (["hil", "--evaluation-times", "600", "--minutes", "2"], "longer than the experiment time of a run"),
     (["hil", "--evaluation-times", "60,"], "empty item"),
     (["hil", "--minutes", "nan"], "argument --minutes"),
 ])
