@@ -11,7 +11,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from numpy.typing import NDArray
 
-from .errors import ArgumentError, ArgumentTypeError
+from .errors import ArgumentError, ArgumentTypeError, StateError
 from .experiment import Experiment
 from .gait import GaitNotFoundError
 from .measurement import LogNormalCost, MeasurementModel, measurement_model
@@ -299,7 +299,7 @@ class EnergyShapingEnv(gym.Env):
 
     def step(self, action):
         if self._needs_reset:
-            raise RuntimeError("one trial per episode: call reset() before step()")
+            raise StateError("one trial per episode: call reset() before step()")
         a = real_array("action", action, self.action_space.shape)
         clipped = bool(np.any(np.abs(a) > 1.0))
         x = self.strategy.from_unit(np.clip(a, -1.0, 1.0))

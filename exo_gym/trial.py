@@ -41,7 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 from .caching import Memo
 from .cost import step_cost
 from .dynamics import mass_matrix
-from .errors import ArgumentError, ArgumentTypeError
+from .errors import ArgumentError, ArgumentTypeError, SimulationError
 from .gait import nominal_gait, step_length
 from .kernels.outcomes import NOT_PD
 from .limit_cycle import broyden_update, fixed_point, krylov_jacobian, poincare_jacobian
@@ -410,7 +410,7 @@ def passive_trial(
         w = _walk(gait.state, params, gains, None, fast, dataclasses.replace(options, record=True), n_steps, False,
                   method, gait.jacobian)
         if w.last is None:
-            raise RuntimeError(f"the passive gait fails as a trial: {w.fail[1].reason if w.fail else 'no step'}")
+            raise SimulationError(f"the passive gait fails as a trial: {w.fail[1].reason if w.fail else 'no step'}")
         per_joint = step_cost(w.last, params)
         return per_joint, float(per_joint.sum()), metabolic_cost(w.last, params)
 
