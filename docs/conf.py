@@ -58,7 +58,7 @@ nitpick_ignore_regex = [
                 r"dataclasses|types|datetime|tqdm)(\..*)?")),
     (r"py:.*", (r"(optional|callable|array-like|array_like|ndarray|NDArray|Self|Any|Callable|Iterable|"
                 r"Iterator|Sequence|Mapping|Generator|Path|Literal|TypeVar|ParamSpec|Protocol|Union|T)")),
-    (r"py:class", r"(int|float|str|bool|bytes|dict|list|tuple|set|object|None|type|function|ModuleType)"),
+    (r"py:class", r"(int|float|str|string|bool|bytes|dict|list|tuple|set|object|None|type|function|ModuleType)"),
     (r"py:.*", r".*\._\w+"),  # private names (a public class's private base) have no page
     (r"py:.*", r"(.*\.)?[A-Z]"),  # type variables (T, V)
 ]
