@@ -27,7 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from exo_gym.validation import positive
+from exo_gym.measurement import MAX_EVALUATION_TIME
+from exo_gym.validation import real
 
 from .cmaes import CMAES
 from .common.base import feasible_of
@@ -36,8 +37,8 @@ from .common.base import feasible_of
 class AdaptiveCMAES(CMAES):
     """CMA-ES (pycma) with per-candidate evaluation times; one action per ask.
 
-    :param base_time: first evaluation of every candidate [s]
-    :param extend_time: the extension of a promising candidate [s]
+    :param base_time: first evaluation of every candidate [s], in (0, :data:`~exo_gym.measurement.MAX_EVALUATION_TIME`]
+    :param extend_time: the extension of a promising candidate [s], in (0, MAX_EVALUATION_TIME]
     :param kwargs: :class:`agents.cmaes.CMAES` options (``seed``, ``popsize``, ``sigma0``, ``x0``, ...);
         ``algorithm1`` is not supported
     """
@@ -48,7 +49,8 @@ class AdaptiveCMAES(CMAES):
     def __init__(self, *, base_time: float = 60.0, extend_time: float = 120.0, **kwargs: Any) -> None:
         if kwargs.get("algorithm1"):
             raise ValueError("adaptive-cmaes does not support algorithm1 (it evaluates candidates more than once)")
-        base_time, extend_time = positive("base_time [s]", base_time), positive("extend_time [s]", extend_time)
+        base_time, extend_time = (real(f"{name} [s]", value, low=0.0, low_open=True, high=MAX_EVALUATION_TIME)
+                                  for name, value in (("base_time", base_time), ("extend_time", extend_time)))
         super().__init__(**kwargs)
         self.base_time = base_time
         self.extend_time = extend_time

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from exo_gym.validation import integer
+from exo_gym.validation import boolean, integer
 
 from .common.base import Agent, feasible_of, require
 from .common.start_point import initial_point, x0_option
@@ -53,8 +53,8 @@ class OptunaBO(Agent):
         require("torch", self.name, "torch==2.13.0")  # GPSampler's GP
         self.n_startup_trials = integer("n_startup_trials", n_startup_trials, low=1)
         self._batch_size = integer("batch_size", batch_size, low=1)
-        self.deterministic_objective = bool(deterministic_objective)
-        self.constraints = bool(constraints)
+        self.deterministic_objective = boolean("deterministic_objective", deterministic_objective)
+        self.constraints = boolean("constraints", constraints)
         self.x0 = x0_option(x0)
         self.study: Any = None
 

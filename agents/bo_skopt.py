@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from exo_gym.validation import integer, real
+from exo_gym.validation import boolean, integer, real
 
 from .common.base import Agent, feasible_of, require
 from .common.start_point import initial_point, x0_option
@@ -148,7 +148,7 @@ class SkoptBO(Agent):
         self.acq_optimizer = acq_optimizer
         self._batch_size = batch_size
         self.batch_strategy = batch_strategy
-        self.algorithm2 = bool(algorithm2)
+        self.algorithm2 = boolean("algorithm2", algorithm2)
         self.skopt_options = dict(options or {})
         self.x0 = x0_option(x0)
         self.optimizer: Any = None

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from exo_gym.validation import integer, positive, real_array
+from exo_gym.validation import boolean, integer, mapping, positive, real_array
 
 from .common.base import Agent, feasible_of, require
 
@@ -66,17 +66,18 @@ class CMAES(Agent):
         self._cma = require("cma", self.name, "cma")
         if recommend not in ("best", "mean"):
             raise ValueError(f"recommend must be 'best' or 'mean', got {recommend!r}")
-        reserved = {"bounds", "popsize", "seed", "randn"} & set(options or {})
+        options = mapping("options", options)
+        reserved = {"bounds", "popsize", "seed", "randn"} & set(options)
         if reserved:
             raise ValueError(f"options {sorted(reserved)} are set by the agent; use its keyword arguments")
         self._popsize_opt = None if popsize is None else integer("popsize", popsize, low=2)
         self.sigma0 = positive("sigma0", sigma0)
         self.x0 = None if x0 is None else real_array("x0", x0)
-        self.algorithm1 = bool(algorithm1)
+        self.algorithm1 = boolean("algorithm1", algorithm1)
         self.max_repeats = None if max_repeats is None else integer("max_repeats", max_repeats, low=0)
         self.infeasible_slope = positive("infeasible_slope", infeasible_slope, zero=True)
         self._recommend_mode = recommend
-        self.cma_options = dict(options or {})
+        self.cma_options = options
         self.es: Any = None
 
     @property

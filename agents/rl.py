@@ -23,7 +23,7 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
-from exo_gym.validation import positive
+from exo_gym.validation import mapping, positive
 
 from .common.base import Agent, require
 
@@ -62,7 +62,7 @@ class _SB3Agent(Agent):
         super().__init__(seed=seed, budget=budget)
         require("torch", self.name, "torch==2.13.0 (first), then stable-baselines3")
         self._sb3 = require("stable_baselines3", self.name, "stable-baselines3 (after torch==2.13.0)")
-        hyperparams = dict(hyperparams or {})
+        hyperparams = mapping("hyperparams", hyperparams)
         for key in ("env", "seed", "verbose", "device", "tensorboard_log", "_init_setup_model"):
             if key in hyperparams:
                 raise ValueError(f"hyperparams[{key!r}] is set by the agent")

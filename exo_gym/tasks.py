@@ -98,6 +98,8 @@ FEATURES: tuple[str, ...] = tuple(FEATURE_BOUNDS)
 
 _WEAK = {"ankle": "ankle", "stance_ankle": "ankle", "swing_ankle": "ankle", "knee": "knee",
          "stance_knee": "knee", "swing_knee": "knee", "hip": "hip"}
+#: The numeric keys of a task's ``meta``: each, when given and not None, a finite real.
+_META_REALS = ("height", "mass", "weak_factor", "speed_factor", "setpoint_change", "mass_scale", "leg_scale")
 _MALE_LEG = DE_LEVA["male"]["thigh"].length + DE_LEVA["male"]["shank"].length  # leg / stature
 
 
@@ -143,7 +145,8 @@ class Task:
     Every field is checked here (the error names the task and the field): ``speed`` in (0, 3] m/s and
     ``period`` in (0, 2] s (:data:`FEATURE_BOUNDS`), ``step_length`` in (0, :data:`STEP_LENGTH_MAX`] m,
     ``max_abs_eig`` in [0, 1) (a nominal gait is stable), ``state`` 16 finite reals with the stance
-    heel at rest at the origin, and every feature within :data:`FEATURE_BOUNDS`.
+    heel at rest at the origin, ``meta``'s numeric keys finite reals and its ``weak_joint`` a known
+    joint, and every feature within :data:`FEATURE_BOUNDS`.
 
     :param name: unique name, e.g. ``"slope+0.150"``
     :param kind: ``"paper"``, ``"slopes"``, ``"speeds"``, ``"subjects"``, ``"impaired"``, ``"scaled"``
@@ -200,6 +203,12 @@ class Task:
         bad_keys = [k for k in self.meta if not isinstance(k, str)]
         if bad_keys:
             raise ArgumentTypeError(f"{where}: meta keys must be strings, got {show(bad_keys)}")
+        for key in _META_REALS:
+            if self.meta.get(key) is not None:
+                real(f"{where}: meta[{key!r}]", self.meta[key])
+        weak = self.meta.get("weak_joint")
+        if weak is not None and weak not in _WEAK:
+            raise ArgumentError(f"{where}: meta['weak_joint'] must be None or one of {sorted(_WEAK)}, got {show(weak)}")
         object.__setattr__(self, "meta", MappingProxyType(dict(self.meta)))
         try:
             features = self.features()
@@ -288,7 +297,10 @@ class Task:
 
         :raises ArgumentError: naming the task and the field that is missing or invalid
         """
-        name = record.get("name", "?") if isinstance(record, Mapping) else "?"
+        if not isinstance(record, Mapping):
+            raise ArgumentTypeError(f"a task record must be a dict (an entry of tasks.json), got "
+                                    f"{type(record).__name__} {show(record)}")
+        name = record.get("name", "?")
         try:
             body = dict(record["body"])
             body.pop("slope", None)

@@ -429,6 +429,15 @@ def passive_trial(
 DEFAULT_CONFIG = TrialConfig()
 
 
+def _state(name: str, value: ArrayLike) -> NDArray[np.float64]:
+    """A post-impact state (16,) = (q, dq): finite, the stance heel at rest at the origin."""
+    state = real_array(name, value, (16,))
+    if np.any(state[[0, 1, 8, 9]] != 0.0):
+        raise ArgumentError(f"{name}[0, 1, 8, 9] (the stance heel's position and velocity) must be 0, "
+                            f"got {state[[0, 1, 8, 9]].tolist()}")
+    return state
+
+
 def evaluate(
     strategy: Strategy | str | int,
     x: ArrayLike | None = None,
@@ -468,6 +477,12 @@ def evaluate(
         if given:
             raise ArgumentError(f"give either task= or {'/'.join(given)}=, not both (the task has its own)")
         params, gains, guess = task.params, task.gains, task.guess
+    else:
+        for name, value, cls in (("params", params, BipedParams), ("gains", gains, HumanGains)):
+            if value is not None and not isinstance(value, cls):
+                raise ArgumentTypeError(f"{name} must be an exo_gym.{cls.__name__}, got {type(value).__name__} {show(value)}")
+        if guess is not None:
+            guess = _state("guess", guess)
     params = BipedParams() if params is None else params
     gains = HumanGains() if gains is None else gains
     n_steps, u_max, method = config.n_steps, config.u_max, config.method
@@ -475,8 +490,7 @@ def evaluate(
     fast = dataclasses.replace(config.options, u_max=u_max, record=False)
     recorded = dataclasses.replace(config.options, u_max=u_max, record=True)
     passive, passive_joint, passive_metabolic = passive_trial(params, gains, n_steps, fast, guess, method)
-    x0 = nominal_gait(params, gains, guess=guess).state if start is None else real_array("start", start, finite=False)
-    state_to_reduced(x0)  # validates the start state (shape, finite)
+    x0 = nominal_gait(params, gains, guess=guess).state if start is None else _state("start", start)
 
     common = {
         "passive_cost": passive,

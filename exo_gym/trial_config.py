@@ -86,5 +86,12 @@ class TrialConfig:
             raise ArgumentError(f"{name}: {exc}") from None
 
     def replace(self, **changes: Any) -> TrialConfig:
-        """A copy with some fields changed (checked again)."""
-        return TrialConfig(**{**{f.name: getattr(self, f.name) for f in fields(self)}, **changes})
+        """A copy with some fields changed (checked again).
+
+        :raises ArgumentError: an unknown field (naming it and the known ones)
+        """
+        known = [f.name for f in fields(self)]
+        unknown = [k for k in changes if k not in known]
+        if unknown:
+            raise ArgumentError(f"TrialConfig.replace: unknown field(s) {', '.join(map(show, unknown))}; known: {sorted(known)}")
+        return TrialConfig(**{**{name: getattr(self, name) for name in known}, **changes})

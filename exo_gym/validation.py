@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import numbers
 import reprlib
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 from .errors import ArgumentError, ArgumentTypeError
 
-__all__ = ["boolean", "integer", "one_of", "positive", "real", "real_array", "real_pair", "show"]
+__all__ = ["boolean", "integer", "mapping", "one_of", "positive", "real", "real_array", "real_pair", "show"]
 
 _KINDS = {
     "b": "booleans",
@@ -120,6 +120,18 @@ def boolean(name: str, value: Any) -> bool:
     if not isinstance(value, (bool, np.bool_)):
         raise ArgumentTypeError(f"{name} must be True or False, got {type(value).__name__} {show(value)}")
     return bool(value)
+
+
+def mapping(name: str, value: Any) -> dict[str, Any]:
+    """A copy of a mapping (a dict) with string keys; None gives an empty dict."""
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise ArgumentTypeError(f"{name} must be a dict, got {type(value).__name__} {show(value)}")
+    bad = [k for k in value if not isinstance(k, str)]
+    if bad:
+        raise ArgumentTypeError(f"{name} keys must be strings, got {show(bad)}")
+    return dict(value)
 
 
 def one_of(name: str, value: Any, choices: Sequence[Any]) -> Any:

@@ -92,7 +92,7 @@ def test_bad_input_raises_clear_errors():
         TrialConfig(n_steps=0)
     with pytest.raises(ValueError, match="unknown strategy"):
         evaluate(42)
-    with pytest.raises(ValueError, match="state must have shape"):
+    with pytest.raises(ValueError, match="start must have shape"):
         evaluate(3, start=np.zeros(3))
     with pytest.raises(ValueError, match="method"):
         TrialConfig(method="Newton")

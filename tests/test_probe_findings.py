@@ -1,0 +1,116 @@
+"""What the hostile-user probe (``tools/probe.py``, issue 23) found in the library and that is now refused,
+naming the argument: a task's meta and record, a trial's start, guess, params and gains, an unknown field of
+``TrialConfig.replace``, agents' bool and dict options and the adaptive agent's evaluation times."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import agents
+from exo_gym.errors import ArgumentError, ArgumentTypeError
+from exo_gym.measurement import MAX_EVALUATION_TIME
+from exo_gym.tasks import Task, get_task
+from exo_gym.trial import evaluate
+from exo_gym.trial_config import TrialConfig
+from exo_gym.validation import mapping
+
+
+def _task(**changes) -> Task:
+    t = get_task("slope+0.000")
+    kw = dict(name="probe-task", kind="user", subject="model", params=t.params, gains=t.gains, state=np.array(t.state),
+              speed=t.speed, period=t.period, step_length=t.step_length, max_abs_eig=t.max_abs_eig, meta=dict(t.meta))
+    kw.update(changes)
+    return Task(**kw)
+
+
+@pytest.mark.parametrize("meta, error, key", [
+    ({"mass": "heavy"}, ArgumentTypeError, "mass"),
+    ({"height": float("nan")}, ArgumentError, "height"),
+    ({"weak_factor": float("inf")}, ArgumentError, "weak_factor"),
+    ({"setpoint_change": [0.1]}, ArgumentTypeError, "setpoint_change"),
+    ({"weak_joint": "elbow"}, ArgumentError, "weak_joint"),
+])
+def test_a_task_s_meta_numbers_and_weak_joint_are_checked(meta, error, key):
+    with pytest.raises(error, match=rf"task 'probe-task': meta\['{key}'\]"):
+        _task(meta={**get_task("slope+0.000").meta, **meta})
+
+
+def test_a_task_s_meta_may_hold_none_and_a_user_s_own_keys():
+    t = _task(meta={"height": None, "weak_joint": None, "lab": "probe", "trial_count": 3})
+    assert t.meta["lab"] == "probe"
+    assert t.features() == get_task("slope+0.000").features()
+
+
+def test_every_shipped_task_still_loads():
+    from exo_gym.tasks import suite
+
+    assert len(suite("all")) > 0
+
+
+@pytest.mark.parametrize("record", ["x", 3, None, ["name"]])
+def test_a_task_record_must_be_a_dict(record):
+    with pytest.raises(ArgumentTypeError, match="task record must be a dict"):
+        Task.from_record(record)
+
+
+@pytest.mark.parametrize("name, value, error, match", [
+    ("start", np.full(16, np.nan), ArgumentError, "start must be finite"),
+    ("start", np.zeros(3), ArgumentError, r"start must have shape \(16,\)"),
+    ("start", "x", ArgumentTypeError, "start"),
+    ("start", np.r_[1.0, np.zeros(15)], ArgumentError, r"start\[0, 1, 8, 9\]"),
+    ("guess", np.zeros(3), ArgumentError, r"guess must have shape \(16,\)"),
+    ("guess", np.full(16, np.inf), ArgumentError, "guess must be finite"),
+    ("params", 3, ArgumentTypeError, "params must be an exo_gym.BipedParams"),
+    ("gains", "x", ArgumentTypeError, "gains must be an exo_gym.HumanGains"),
+])
+def test_evaluate_names_a_bad_state_or_body(name, value, error, match):
+    with pytest.raises(error, match=match):
+        evaluate(2, **{name: value})
+
+
+def test_evaluate_from_the_nominal_state_given_as_start_is_the_default_trial():
+    t = get_task("slope+0.000")
+    a = evaluate(2, task=t)
+    b = evaluate(2, task=t, start=list(t.gait().state))
+    assert a.score == b.score and a.cost == b.cost
+
+
+def test_trial_config_replace_names_an_unknown_field():
+    with pytest.raises(ArgumentError, match="unknown field.*'bogus'"):
+        TrialConfig().replace(bogus=1)
+    assert TrialConfig().replace(n_steps=12).n_steps == 12
+
+
+def test_mapping():
+    assert mapping("o", None) == {}
+    d = {"a": 1}
+    assert mapping("o", d) == d and mapping("o", d) is not d
+    with pytest.raises(ArgumentTypeError, match="^o must be a dict"):
+        mapping("o", "x")
+    with pytest.raises(ArgumentTypeError, match="^o keys must be strings"):
+        mapping("o", {1: 2})
+
+
+def _make(name: str, **kwargs):
+    try:
+        return agents.make(name, **kwargs)
+    except agents.MissingDependencyError as exc:
+        pytest.skip(str(exc))
+
+
+@pytest.mark.parametrize("name, option, value", [
+    ("cmaes", "algorithm1", "yes"), ("cmaes", "algorithm1", 2), ("bo", "algorithm2", "yes"),
+    ("bo-optuna", "deterministic_objective", "yes"), ("bo-optuna", "constraints", 2),
+    ("cmaes", "options", "x"), ("cmaes", "options", 3), ("ppo", "hyperparams", "x"), ("sac", "hyperparams", 3),
+])
+def test_agents_bool_and_dict_options_are_checked(name, option, value):
+    with pytest.raises(ArgumentTypeError, match=f"^{option}"):
+        _make(name, **{option: value})
+
+
+@pytest.mark.parametrize("option", ["base_time", "extend_time"])
+def test_adaptive_times_are_bounded_by_the_longest_evaluation(option):
+    with pytest.raises(ArgumentError, match=f"^{option}"):
+        _make("adaptive-cmaes", **{option: MAX_EVALUATION_TIME * 2})
+    assert getattr(_make("adaptive-cmaes", **{option: MAX_EVALUATION_TIME}), option) == MAX_EVALUATION_TIME
