@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from exo_gym.errors import ArgumentError
 from exo_gym.validation import boolean, integer, mapping, positive, real_array
 
 from .common.base import Agent, feasible_of, require
@@ -67,6 +68,10 @@ class CMAES(Agent):
         if recommend not in ("best", "mean"):
             raise ValueError(f"recommend must be 'best' or 'mean', got {recommend!r}")
         options = mapping("options", options)
+        known = {k.lower() for k in self._cma.CMAOptions()}
+        unknown = sorted(k for k in options if k.lower() not in known)
+        if unknown:
+            raise ArgumentError(f"options: unknown CMA-ES option(s) {unknown} (the names of cma.CMAOptions())")
         reserved = {"bounds", "popsize", "seed", "randn"} & set(options)
         if reserved:
             raise ValueError(f"options {sorted(reserved)} are set by the agent; use its keyword arguments")

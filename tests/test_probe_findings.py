@@ -114,3 +114,9 @@ def test_adaptive_times_are_bounded_by_the_longest_evaluation(option):
     with pytest.raises(ArgumentError, match=f"^{option}"):
         _make("adaptive-cmaes", **{option: MAX_EVALUATION_TIME * 2})
     assert getattr(_make("adaptive-cmaes", **{option: MAX_EVALUATION_TIME}), option) == MAX_EVALUATION_TIME
+
+
+def test_cmaes_names_an_unknown_cma_option_at_make():
+    with pytest.raises(ArgumentError, match=r"options: unknown CMA-ES option\(s\) \['bogus_option'\]"):
+        _make("cmaes", options={"bogus_option": 1})
+    assert _make("cmaes", options={"CMA_diagonal": True}).cma_options == {"CMA_diagonal": True}
