@@ -662,7 +662,11 @@ def cli_outcome(kind: str, label: str, argv: list[str], env: dict[str, str], tim
     if "Traceback" in err:
         return Outcome(kind, label, "traceback", f"exit {p.returncode}: {short(err.splitlines()[-1])}", cmd, dt)
     lines = [x for x in err.splitlines() if x.strip()]
-    if p.returncode == expect_status and lines and len([x for x in lines if not x.startswith("usage:")]) <= 1:
+    if lines and lines[0].startswith("usage:"):  # argparse's usage block, then its one error line
+        lines = lines[1:]
+        while lines and lines[0][:1].isspace():
+            lines = lines[1:]
+    if p.returncode == expect_status and len(lines) == 1:
         return Outcome(kind, label, "clear error", short(lines[-1]), cmd, dt)
     if p.returncode == 0:
         return Outcome(kind, label, "silent", f"exit 0: {short(p.stdout.strip()[-200:] or err[-200:])}", cmd, dt)
