@@ -21,9 +21,11 @@ then every case not ``clear error`` / ``ok`` with its input and what happened.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
 import json
 import os
+import random
 import selectors
 import shutil
 import signal
@@ -133,7 +135,7 @@ def worker() -> int:
     out = os.fdopen(os.dup(1), "w", buffering=1)
     os.dup2(2, 1)  # anything the library prints goes to stderr
     ns: dict = {}
-    exec(PRELUDE, ns)
+    exec(PRELUDE, ns)  # noqa: S102 - the probe runs its own case code
     ExoGymError = ns["ExoGymError"]
     out.write(json.dumps({"ready": True}) + "\n")
     for line in sys.stdin:
@@ -141,7 +143,7 @@ def worker() -> int:
         t0 = time.perf_counter()
         local = dict(ns)
         try:
-            exec(case["code"], local)
+            exec(case["code"], local)  # noqa: S102
             result = local.get("result")
             problem = eval(case["check"], local, {"result": result}) if case["expect"] == "ok" else None
             if case["expect"] == "error":
@@ -437,11 +439,11 @@ def tasks_cases() -> list[Case]:
          ("held_out",)),
         ("register_suite(duplicates)", "register_suite('probe-x', ['slope+0.000', 'slope+0.000'])", ("duplicate",)),
         ("register_suite(overwrite='no')",
-         "register_suite('probe-y', ['slope+0.000', 'slope+0.050'])\n"
-         "register_suite('probe-y', ['slope+0.000', 'slope+0.050'], overwrite='no')", ("overwrite",)),
+         ("register_suite('probe-y', ['slope+0.000', 'slope+0.050'])\n"
+          "register_suite('probe-y', ['slope+0.000', 'slope+0.050'], overwrite='no')"), ("overwrite",)),
         ("register_suite twice without overwrite",
-         "register_suite('probe-z', ['slope+0.000', 'slope+0.050'])\n"
-         "register_suite('probe-z', ['slope+0.000', 'slope+0.050'])", ("overwrite", "exists")),
+         ("register_suite('probe-z', ['slope+0.000', 'slope+0.050'])\n"
+          "register_suite('probe-z', ['slope+0.000', 'slope+0.050'])"), ("overwrite", "exists")),
         ("register_suite shadows built-in 'all'", "register_suite('all', ['slope+0.000', 'slope+0.050'])", ("built-in",)),
         ("register_suite shadows built-in 'today'", "register_suite('today', ['slope+0.000', 'slope+0.050'])",
          ("built-in",)),
@@ -450,8 +452,8 @@ def tasks_cases() -> list[Case]:
         ("register_suite task name taken",
          "t = task_fields(name='slope+0.000')\nregister_suite('probe-w', [t, 'slope+0.050'])", ("taken",)),
         ("register_suite(generator of names) then suite(train) non-empty",
-         "result = register_suite('probe-gen', (n for n in ['slope+0.000', 'slope+0.050', 'slope+0.100']))\n"
-         "assert suite('probe-gen', 'train')\nresult = len(suite('probe-gen'))", (), "ok", "None if result == 3 else result"),
+         ("result = register_suite('probe-gen', (n for n in ['slope+0.000', 'slope+0.050', 'slope+0.100']))\n"
+          "assert suite('probe-gen', 'train')\nresult = len(suite('probe-gen'))"), (), "ok", "None if result == 3 else result"),
         ("register_suite(one task, held_out=0.5) keeps a train task",
          "register_suite('probe-one', ['slope+0.000'], held_out=0.5)\nresult = len(suite('probe-one', 'train'))",
          (), "ok", "None if result == 1 else f'train split has {result} tasks'"),
@@ -713,7 +715,7 @@ def _step_reward(env: dict[str, str], timeout: float) -> tuple[str, str | None]:
 
 def run_cache(tally: Tally, env: dict[str, str], timeout: float) -> None:
     try:
-        caching = subprocess.run([sys.executable, "-c", "from exo_gym import caching; print(caching.MANIFEST)"],
+        caching = subprocess.run([sys.executable, "-c", "from exo_gym import caching; print(caching.MANIFEST)"], check=False,
                                  capture_output=True, text=True, env=env, timeout=120)
     except subprocess.TimeoutExpired:
         caching = None
@@ -728,22 +730,25 @@ def run_cache(tally: Tally, env: dict[str, str], timeout: float) -> None:
         if cat != "ok":
             tally.add(Outcome("cache", "clean cache: make + step", cat, str(clean)))
             return
-        damages = ["truncate", "garble", "flip64", "delete-nbi", "empty", "folder", "unreadable"]
-        for damage in damages:
+        # a recompile takes 30-90 s: each round damages several files at once, one damage per file
+        for damages in (("truncate", "garble", "flip64", "delete-nbi"), ("empty", "folder", "unreadable")):
             files = sorted(p for p in root.rglob("*") if p.suffix in (".nbc", ".nbi") and p.is_file())
-            if not files:
-                tally.add(Outcome("cache", f"kernel cache: {damage}", "silent", "no .nbc/.nbi files in the cache to damage"))
-                continue
-            _damage(files, damage)
+            done = _damage(files, damages)
             cat, reward = _step_reward(cenv, max(timeout, 600))
             if cat == "ok" and reward != clean:
                 cat, reward = "silent", f"reward {reward} != clean {clean}"
-            tally.add(Outcome("cache", f"kernel cache: {damage}", "ok" if cat == "ok" else cat,
-                              f"reward {reward}" if cat == "ok" else str(reward)))
+            for damage in damages:
+                what = done.get(damage)
+                if what is None:
+                    tally.add(Outcome("cache", f"kernel cache: {damage}", "silent", "no file in the cache to damage so"))
+                    continue
+                together = ", ".join(d for d in damages if d != damage)
+                tally.add(Outcome("cache", f"kernel cache: {damage} ({what}; in one process with {together})", cat,
+                                  f"reward {reward} (clean {clean})"))
             for p in root.rglob("*"):
-                if p.exists():
+                with contextlib.suppress(OSError):
                     p.chmod(0o700 if p.is_dir() else 0o600)
-        gaits = [p for p in root.rglob("*") if p.is_file() and "numba" not in p.parts and p.suffix != ".json"]
+        gaits = sorted(root.rglob("gait-*.npz")) or [p for p in root.rglob("*.npz") if p.is_file()]
         if gaits:
             target = gaits[0]
             target.unlink()
@@ -762,35 +767,38 @@ def run_cache(tally: Tally, env: dict[str, str], timeout: float) -> None:
         shutil.rmtree(root, ignore_errors=True)
 
 
-def _damage(files: list[Path], damage: str) -> None:
-    nbc = [p for p in files if p.suffix == ".nbc"] or files
-    nbi = [p for p in files if p.suffix == ".nbi"] or files
-    if damage == "truncate":
-        for p in nbc[:3]:
-            p.write_bytes(p.read_bytes()[: max(1, p.stat().st_size // 2)])
-    elif damage == "garble":
-        for p in nbi[:3] + nbc[:3]:
-            p.write_bytes(os.urandom(p.stat().st_size or 64))
-    elif damage == "flip64":
-        p = max(nbc, key=lambda q: q.stat().st_size)
-        b = bytearray(p.read_bytes())
-        rng = __import__("random").Random(64)
-        for i in rng.sample(range(len(b)), min(64, len(b))):
-            b[i] ^= 0xFF
-        p.write_bytes(bytes(b))
-    elif damage == "delete-nbi":
-        for p in nbi[:3]:
+def _damage(files: list[Path], damages: tuple[str, ...]) -> dict[str, str]:
+    """Damage a distinct file of the kernel cache in each way of ``damages``: {damage: which file}."""
+    nbc = [p for p in files if p.suffix == ".nbc"]
+    nbi = [p for p in files if p.suffix == ".nbi"]
+    done: dict[str, str] = {}
+    for damage in damages:
+        pool = nbi if damage in ("garble", "delete-nbi", "empty") else nbc
+        if not pool:
+            continue
+        p = max(pool, key=lambda q: q.stat().st_size) if damage == "flip64" else pool[0]
+        pool.remove(p)
+        data = p.read_bytes()
+        if damage == "truncate":
+            p.write_bytes(data[: max(1, len(data) // 2)])
+        elif damage == "garble":
+            p.write_bytes(os.urandom(len(data) or 64))
+        elif damage == "flip64":
+            b = bytearray(data)
+            for i in random.Random(64).sample(range(len(b)), min(64, len(b))):
+                b[i] ^= 0xFF
+            p.write_bytes(bytes(b))
+        elif damage == "delete-nbi":
             p.unlink()
-    elif damage == "empty":
-        for p in nbc[:2] + nbi[:2]:
+        elif damage == "empty":
             p.write_bytes(b"")
-    elif damage == "folder":
-        p = nbc[0]
-        p.unlink()
-        p.mkdir()
-    elif damage == "unreadable":
-        for p in nbc[:2]:
+        elif damage == "folder":
+            p.unlink()
+            p.mkdir()
+        elif damage == "unreadable":
             p.chmod(0)
+        done[damage] = p.name
+    return done
 
 
 # -- stores and workers --------------------------------------------------------------------------------
@@ -798,7 +806,7 @@ def _damage(files: list[Path], damage: str) -> None:
 def _tracks(env: dict[str, str]) -> bool:
     """Whether branch tracks' ``exo-gym bench optimisers`` has landed."""
     return (ROOT / "agents" / "cli" / "__init__.py").exists() and "optimisers" in subprocess.run(
-        [sys.executable, "-c", f"import sys; from {cli_module()} import main; sys.exit(main(['bench', '--help']))"],
+        [sys.executable, "-c", f"import sys; from {cli_module()} import main; sys.exit(main(['bench', '--help']))"], check=False,
         capture_output=True, text=True, env=env, timeout=120).stdout
 
 
