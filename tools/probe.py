@@ -136,6 +136,8 @@ def worker() -> int:
     os.dup2(2, 1)  # anything the library prints goes to stderr
     ns: dict = {}
     exec(PRELUDE, ns)  # noqa: S102 - the probe runs its own case code
+    # compile (or load) the kernels before the first timed case, so a cold cache is not a "hang"
+    exec("step(cached(), np.zeros(cached().action_space.shape))", ns)  # noqa: S102
     ExoGymError = ns["ExoGymError"]
     out.write(json.dumps({"ready": True}) + "\n")
     for line in sys.stdin:
@@ -197,7 +199,7 @@ class Worker:
         self.proc = subprocess.Popen([sys.executable, __file__, "--worker"], stdin=subprocess.PIPE,
                                      stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=self.env,
                                      cwd=ROOT)
-        ready = self._read(300)
+        ready = self._read(900)  # a cold kernel cache compiles for 30-90 s, longer on a loaded machine
         if ready is None or not ready.get("ready"):
             raise RuntimeError("the probe's worker did not start")
 
@@ -380,7 +382,7 @@ def env_cases() -> list[Case]:
     cs.append(Case(K, "restore_experiment({participant_level: nan})",
                    "cached(measurement='metabolic').unwrapped.restore_experiment("
                    "{'participant_level': float('nan'), 'participant_exposure': 0})", ("participant_level",)))
-    cs.append(Case(K, "evaluate_params(nan)", f"cached().unwrapped.evaluate_params(np.full({d}, np.nan))", ("x",)))
+    cs.append(Case(K, "evaluate_params(nan)", f"cached().unwrapped.evaluate_params(np.full({d}, np.nan))", ("x", "parameters")))
     cs.append(Case(K, "action_to_params('a')", "cached().unwrapped.action_to_params('a')", ("action",)))
     return cs
 
@@ -506,10 +508,10 @@ def trial_cases() -> list[Case]:
         ("evaluate(99)", "evaluate(99)", ("strategy",)),
         ("evaluate('nope')", "evaluate('nope')", ("strategy", "nope")),
         ("evaluate(None)", "evaluate(None)", ("strategy",)),
-        ("evaluate(2, x=nan)", "evaluate(2, np.full(exo_gym.get_strategy(2).dim, np.nan))", ("x",)),
-        ("evaluate(2, x wrong shape)", "evaluate(2, np.zeros(99))", ("x",)),
+        ("evaluate(2, x=nan)", "evaluate(2, np.full(exo_gym.get_strategy(2).dim, np.nan))", ("x", "parameters")),
+        ("evaluate(2, x wrong shape)", "evaluate(2, np.zeros(99))", ("x", "parameters")),
         ("evaluate(2, x='a')", "evaluate(2, 'a')", ("x",)),
-        ("evaluate(2, x=1e300)", "evaluate(2, np.full(exo_gym.get_strategy(2).dim, 1e300))", ("x",)),
+        ("evaluate(2, x=1e300)", "evaluate(2, np.full(exo_gym.get_strategy(2).dim, 1e300))", ("x", "parameters")),
         ("evaluate(2, task='slope+0.000')", "evaluate(2, task='slope+0.000')", ("task",)),
         ("evaluate(2, task=3)", "evaluate(2, task=3)", ("task",)),
         ("evaluate(2, task=..., params=...)", "evaluate(2, task=base_task(), params=base_task().params)", ("task", "params")),
