@@ -18,11 +18,13 @@ networks, and frequent small updates instead of long rollouts.
 from __future__ import annotations
 
 import copy
+import inspect
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 
+from exo_gym.errors import ArgumentError
 from exo_gym.validation import mapping, positive
 
 from .common.base import Agent, require
@@ -66,6 +68,10 @@ class _SB3Agent(Agent):
         for key in ("env", "seed", "verbose", "device", "tensorboard_log", "_init_setup_model"):
             if key in hyperparams:
                 raise ValueError(f"hyperparams[{key!r}] is set by the agent")
+        known = set(inspect.signature(getattr(self._sb3, self.algo)).parameters)
+        unknown = sorted(k for k in hyperparams if k not in known)
+        if unknown:
+            raise ArgumentError(f"hyperparams: unknown {self.algo} argument(s) {unknown}; known: {sorted(known)}")
         # a deep copy: SB3 writes into policy_kwargs, which must not reach the class defaults
         self.hyperparams = copy.deepcopy({**self.DEFAULTS, **hyperparams})
         self.model: Any = None

@@ -120,3 +120,10 @@ def test_cmaes_names_an_unknown_cma_option_at_make():
     with pytest.raises(ArgumentError, match=r"options: unknown CMA-ES option\(s\) \['bogus_option'\]"):
         _make("cmaes", options={"bogus_option": 1})
     assert _make("cmaes", options={"CMA_diagonal": True}).cma_options == {"CMA_diagonal": True}
+
+
+@pytest.mark.parametrize("name", ["ppo", "sac", "td3"])
+def test_rl_agents_name_an_unknown_hyperparameter_at_make(name):
+    with pytest.raises(ArgumentError, match=r"hyperparams: unknown [A-Z0-9]+ argument\(s\) \['bogus'\]"):
+        _make(name, hyperparams={"bogus": 1})
+    assert _make(name, hyperparams={"gamma": 0.5}).hyperparams["gamma"] == 0.5
