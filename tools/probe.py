@@ -542,7 +542,7 @@ def agents_cases() -> list[Case]:
     specific = {
         "random": {"batch_size": ["0", "-1", "'x'", "True", "10**9"]},
         "cmaes": {"popsize": ["0", "1", "-1", "'x'", "True", "10**9"], "sigma0": ["0", "-1", "float('nan')", "1e300", "'x'"],
-                  "x0": ["'x'", "np.zeros(99)", "np.full(1, np.nan)"], "algorithm1": ["'yes'", "2"],
+                  "x0": ["'x'", "np.full(1, np.nan)"], "algorithm1": ["'yes'", "2"],
                   "max_repeats": ["-1", "'x'"], "infeasible_slope": ["float('nan')", "-1", "'x'"],
                   "recommend": ["'x'", "3"], "options": ["'x'", "{'bogus_option': 1}", "3"]},
         "adaptive-cmaes": {"base_time": ["0", "-1", "float('nan')", "1e300", "'x'"],
@@ -554,8 +554,8 @@ def agents_cases() -> list[Case]:
                       "deterministic_objective": ["'yes'"], "constraints": ["2"], "x0": ["'x'"]},
         "cbo": {"n_initial_points": ["0", "-1"], "beta": ["-1", "float('nan')", "'x'"],
                 "reward_floor": ["float('nan')", "1"], "num_restarts": ["0", "-1"], "raw_samples": ["0", "-1"]},
-        "ppo": {"hyperparams": ["'x'", "{'bogus': 1}", "{'learning_rate': -1}", "{'n_steps': 0}", "3"]},
-        "sac": {"hyperparams": ["'x'", "{'bogus': 1}", "{'batch_size': 0}"]},
+        "ppo": {"hyperparams": ["'x'", "{'bogus': 1}", "3"]},
+        "sac": {"hyperparams": ["'x'", "{'bogus': 1}"]},
         "td3": {"hyperparams": ["'x'", "{'bogus': 1}"], "action_noise_sigma": ["-1", "float('nan')", "'x'"]},
     }
     for name, opts in specific.items():
@@ -563,6 +563,12 @@ def agents_cases() -> list[Case]:
             for v in vals:
                 cs.append(Case(K, f"agents.make({name!r}, {opt}={v})", f"import agents\nagents.make({name!r}, {opt}={v})",
                                (opt,)))
+    # values only an env can check: at the run's setup
+    for name, opt, v in [("cmaes", "x0", "np.zeros(99)"), ("bo", "x0", "np.zeros(99)"), ("ppo", "hyperparams", "{'n_steps': 0}"),
+                         ("ppo", "hyperparams", "{'learning_rate': -1}"), ("sac", "hyperparams", "{'batch_size': 0}")]:
+        cs.append(Case(K, f"agents.run(agents.make({name!r}, {opt}={v}), env, budget=2)",
+                       f"import agents\nagents.run(agents.make({name!r}, {opt}={v}), cached(), budget=2, seed=0)",
+                       (opt, *((v.split("'")[1],) if "'" in v else ()))))
     cs.append(Case(K, "agents.make('cmaes') then run(budget=0)",
                    "import agents\nagents.run(agents.make('random'), cached(), budget=0, seed=0)", ("budget",)))
     cs.append(Case(K, "agents.run(agent, env, budget='x')",
