@@ -120,6 +120,14 @@ def reward_problem(out):
     return None
 def base_task():
     return get_task("slope+0.000")
+def run_agent(agent, e, **kw):
+    """agents.run, its recorded error raised again (the runner records an agent's error in the result)."""
+    import agents
+    r = agents.run(agent, e, **kw)
+    if r.error is not None:
+        package = r.error.type in ("ArgumentError", "ArgumentTypeError", "MissingDependencyError")
+        raise (ExoGymError if package else RuntimeError)(f"{r.error.type} at {r.error.stage}: {r.error.message}")
+    return r
 def task_fields(**changes):
     t = base_task()
     kw = dict(name="probe-task", kind="user", subject="model", params=t.params, gains=t.gains,
@@ -567,15 +575,15 @@ def agents_cases() -> list[Case]:
     for name, opt, v in [("cmaes", "x0", "np.zeros(99)"), ("bo", "x0", "np.zeros(99)"), ("ppo", "hyperparams", "{'n_steps': 0}"),
                          ("ppo", "hyperparams", "{'learning_rate': -1}"), ("sac", "hyperparams", "{'batch_size': 0}")]:
         cs.append(Case(K, f"agents.run(agents.make({name!r}, {opt}={v}), env, budget=2)",
-                       f"import agents\nagents.run(agents.make({name!r}, {opt}={v}), cached(), budget=2, seed=0)",
+                       f"import agents\nrun_agent(agents.make({name!r}, {opt}={v}), cached(), budget=2, seed=0)",
                        (opt, *((v.split("'")[1],) if "'" in v else ()))))
     cs.append(Case(K, "agents.make('cmaes') then run(budget=0)",
-                   "import agents\nagents.run(agents.make('random'), cached(), budget=0, seed=0)", ("budget",)))
+                   "import agents\nrun_agent(agents.make('random'), cached(), budget=0, seed=0)", ("budget",)))
     cs.append(Case(K, "agents.run(agent, env, budget='x')",
-                   "import agents\nagents.run(agents.make('random'), cached(), budget='x', seed=0)", ("budget",)))
-    cs.append(Case(K, "agents.run(agent, 'env')", "import agents\nagents.run(agents.make('random'), 'env', budget=2)",
+                   "import agents\nrun_agent(agents.make('random'), cached(), budget='x', seed=0)", ("budget",)))
+    cs.append(Case(K, "agents.run(agent, 'env')", "import agents\nrun_agent(agents.make('random'), 'env', budget=2)",
                    ("env",)))
-    cs.append(Case(K, "agents.run('random', env)", "import agents\nagents.run('random', cached(), budget=2)", ("agent",)))
+    cs.append(Case(K, "agents.run('random', env)", "import agents\nrun_agent('random', cached(), budget=2)", ("agent",)))
     cs.append(Case(K, "agents.register(3, factory)", "import agents\nagents.register(3, lambda: None)", ("name",)))
     return cs
 
