@@ -748,7 +748,8 @@ def run_cache(tally: Tally, env: dict[str, str], timeout: float) -> None:
             return
         # a recompile takes 30-90 s: each round damages several files at once, one damage per file
         for damages in (("truncate", "garble", "flip64", "delete-nbi"), ("empty", "folder", "unreadable")):
-            files = sorted(p for p in root.rglob("*") if p.suffix in (".nbc", ".nbi") and p.is_file())
+            files = sorted(p for p in root.rglob("*") if p.suffix in (".nbc", ".nbi") and p.is_file()
+                           and not any(".damaged-" in part for part in p.parts))  # not a folder set aside
             done = _damage(files, damages)
             cat, reward = _step_reward(cenv, max(timeout, 600))
             if cat == "ok" and reward != clean:
