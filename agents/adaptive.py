@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from exo_gym.errors import ArgumentError
 from exo_gym.measurement import MAX_EVALUATION_TIME
 from exo_gym.validation import real
 
@@ -48,7 +49,7 @@ class AdaptiveCMAES(CMAES):
 
     def __init__(self, *, base_time: float = 60.0, extend_time: float = 120.0, **kwargs: Any) -> None:
         if kwargs.get("algorithm1"):
-            raise ValueError("adaptive-cmaes does not support algorithm1 (it evaluates candidates more than once)")
+            raise ArgumentError("adaptive-cmaes does not support algorithm1 (it evaluates candidates more than once)")
         base_time, extend_time = (real(f"{name} [s]", value, low=0.0, low_open=True, high=MAX_EVALUATION_TIME)
                                   for name, value in (("base_time", base_time), ("extend_time", extend_time)))
         super().__init__(**kwargs)
@@ -66,7 +67,7 @@ class AdaptiveCMAES(CMAES):
 
     def _setup(self, batch_size: int | None) -> None:
         if batch_size not in (None, 1):
-            raise ValueError("adaptive-cmaes decides each evaluation after the last one: use a single env")
+            raise ArgumentError("adaptive-cmaes decides each evaluation after the last one: use a single env")
         super()._setup(None)
         self._threshold = -1.0
         self._first: tuple[np.ndarray, float, float] | None = None  # (action, reward, std) awaiting extension
@@ -76,7 +77,7 @@ class AdaptiveCMAES(CMAES):
 
     def _ask(self, n: int, obs: np.ndarray | None) -> list[np.ndarray]:
         if n != 1:
-            raise ValueError(f"adaptive-cmaes asks one action at a time, got ask({n})")
+            raise ArgumentError(f"adaptive-cmaes asks one action at a time, got ask({n})")
         if self._first is not None:
             self.next_evaluation_time = self.extend_time
             return [self._first[0].copy()]

@@ -41,7 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 from .caching import Memo
 from .cost import step_cost
 from .dynamics import mass_matrix
-from .errors import ArgumentError, ArgumentTypeError
+from .errors import ArgumentError, ArgumentTypeError, SimulationError
 from .gait import nominal_gait, step_length
 from .kernels.outcomes import NOT_PD
 from .limit_cycle import broyden_update, fixed_point, krylov_jacobian, poincare_jacobian
@@ -401,7 +401,8 @@ def passive_trial(
     gains = HumanGains() if gains is None else gains
     options = SimOptions(u_max=SATURATION) if options is None else options
     method = one_of("method", method, METHODS)
-    key = (params, gains.key(), n_steps, options, method)
+    start = None if guess is None else np.asarray(guess, dtype=np.float64).tobytes()
+    key = (params, gains.key(), n_steps, options, method, start)  # the search's start changes the gait's last digits
 
     def walk_passive() -> tuple[NDArray[np.float64], float, MetabolicCost]:
         fast = dataclasses.replace(options, record=False)
@@ -409,7 +410,7 @@ def passive_trial(
         w = _walk(gait.state, params, gains, None, fast, dataclasses.replace(options, record=True), n_steps, False,
                   method, gait.jacobian)
         if w.last is None:
-            raise RuntimeError(f"the passive gait fails as a trial: {w.fail[1].reason if w.fail else 'no step'}")
+            raise SimulationError(f"the passive gait fails as a trial: {w.fail[1].reason if w.fail else 'no step'}")
         per_joint = step_cost(w.last, params)
         return per_joint, float(per_joint.sum()), metabolic_cost(w.last, params)
 

@@ -24,10 +24,10 @@ from agents.benchmark.analysis import (
     table_iii_runs,
     time_split,
 )
-from agents.benchmark.cli import main as cli_main
 from agents.benchmark.figures import seed_bars
 from agents.benchmark.report import headline, write_report
 from agents.benchmark.store import Store
+from agents.cli import main as cli_main
 
 AGENTS = ("random", "bo-optuna", "cmaes")
 STRATEGIES = ("3", "6")
@@ -197,9 +197,7 @@ def test_headline_lines_are_the_fig2_values_best_first(store_dir, capsys):
     printed = capsys.readouterr().out.splitlines()
     assert printed[0] == f"report: {out / 'report.md'}" and printed[1:-1] == lines
     assert printed[-1].startswith("idle workers: not recorded")  # a hand-made store: no invocation recorded
-    with pytest.raises(SystemExit) as exc:
-        cli_main(["report", str(out), "--targets", "0.05,abc"])
-    assert exc.value.code == 2
+    assert cli_main(["report", str(out), "--targets", "0.05,abc"]) == 2
     assert "--targets" in capsys.readouterr().err
 
 

@@ -18,8 +18,9 @@ from exo_gym.validation import mapping
 
 def _task(**changes) -> Task:
     t = get_task("slope+0.000")
-    kw = dict(name="probe-task", kind="user", subject="model", params=t.params, gains=t.gains, state=np.array(t.state),
-              speed=t.speed, period=t.period, step_length=t.step_length, max_abs_eig=t.max_abs_eig, meta=dict(t.meta))
+    kw = {"name": "probe-task", "kind": "user", "subject": "model", "params": t.params, "gains": t.gains,
+          "state": np.array(t.state), "speed": t.speed, "period": t.period, "step_length": t.step_length,
+          "max_abs_eig": t.max_abs_eig, "meta": dict(t.meta)}
     kw.update(changes)
     return Task(**kw)
 
