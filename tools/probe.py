@@ -827,12 +827,14 @@ def _tracks(env: dict[str, str]) -> bool:
         capture_output=True, text=True, env=env, timeout=120).stdout
 
 
-def _digest(folder: Path) -> str:
+def _digest(db: Path) -> str:
+    """The store's bytes (the SQLite file; a folder in its place by its listing). A report's figures and
+    SQLite's -wal/-shm side files are not the store."""
     h = hashlib.sha256()
-    for p in sorted(folder.rglob("*")):
-        h.update(str(p.relative_to(folder)).encode())
-        if p.is_file():
-            h.update(p.read_bytes())
+    if db.is_dir():
+        h.update(repr(sorted(q.name for q in db.iterdir())).encode())
+    elif db.exists():
+        h.update(db.read_bytes())
     return h.hexdigest()
 
 
@@ -866,7 +868,7 @@ def run_store(tally: Tally, env: dict[str, str], timeout: float) -> None:
                 con = sqlite3.connect(db)
                 tables = [r[0] for r in con.execute("select name from sqlite_master where type='table'")]
                 if damage == "drop-table":
-                    con.execute(f"drop table {tables[-1]}")
+                    con.execute(f"drop table {tables[0]}")
                 elif damage == "drop-column":
                     t = tables[0]
                     cols = [r[1] for r in con.execute(f"pragma table_info({t})")]
@@ -882,10 +884,10 @@ def run_store(tally: Tally, env: dict[str, str], timeout: float) -> None:
             else:
                 db.unlink()
                 db.mkdir()
-            before = _digest(d)
+            before = _digest(db)
             for cmd in (["report", str(d)], SMALL_BENCH + ["--out", str(d)]):
                 o = cli_outcome("store", f"{damage}: {' '.join(cmd[:2])}", base + cmd, env, timeout)
-                if _digest(d) != before:
+                if _digest(db) != before:
                     o = Outcome("store", o.label, "data lost", f"the store changed ({o.category}: {o.detail})", o.code)
                 tally.add(o)
     finally:
