@@ -16,6 +16,8 @@ adaptive-cmaes CMA-ES choosing each candidate's evaluation  pycma (``cma``)
 bo             GP Bayesian optimisation, optional Alg. 2    scikit-optimize
 bo-optuna      GP Bayesian optimisation (logEI)             Optuna ``GPSampler`` (torch)
 cbo            contextual GP-UCB over action x task         BoTorch (torch)
+ccmaes         contextual CMA-ES over a linear map from     pycma (``cma``)
+               task features to actions
 ppo/sac/td3    RL baselines, one episode = one evaluation   stable-baselines3 (torch)
 ============== ============================================ =============================
 

@@ -22,6 +22,7 @@ FAST = {
             "reward_floor": None}, 14),  # the toy's feasible rewards reach -5: no floor
     "bo-optuna": ({"n_startup_trials": 6}, 16),
     "cbo": ({"n_initial_points": 6, "reward_floor": -10.0, "beta": 0.5}, 20),
+    "ccmaes": ({"popsize": 6, "scout_trials": 2}, 38),
     "ppo": ({}, 48),
     "sac": ({}, 40),
     "td3": ({}, 40),

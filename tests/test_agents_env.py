@@ -8,8 +8,9 @@ import pytest
 
 import agents
 
-#: Small budgets that still leave room to learn; skopt's GP is slow, so it starts modelling earlier.
-SETTINGS = {"bo": ({"n_initial_points": 4}, 14)}
+#: Small budgets that still leave room to learn; skopt's GP is slow, so it starts modelling earlier; on one task
+#: ccmaes' scouting trials (x0 only) are spent for nothing, so it scouts 2.
+SETTINGS = {"bo": ({"n_initial_points": 4}, 14), "ccmaes": ({"scout_trials": 2}, 16)}
 #: At a CI budget the RL baselines are still exploring (SAC and TD3 act uniformly at random for their first
 #: 10 trials, PPO samples a wide Gaussian), so whether one of 16 trials beats the passive gait is luck (about a
 #: quarter of random strategy-3 actions walk): they are checked to run the real env end to end here, and to

@@ -13,7 +13,7 @@ import agents
 from agents.common import registry
 
 ROOT = Path(__file__).resolve().parents[1]
-BUILTINS = {"random", "cmaes", "adaptive-cmaes", "bo", "bo-optuna", "cbo", "ppo", "sac", "td3"}
+BUILTINS = {"random", "cmaes", "adaptive-cmaes", "bo", "bo-optuna", "cbo", "ccmaes", "ppo", "sac", "td3"}
 
 
 class _Const(agents.Agent):
