@@ -33,6 +33,9 @@ class ContextualBO(Agent):
     :param reward_floor: rewards below it are told as it (infeasible penalties would dominate the GP)
     :param num_restarts: L-BFGS restarts of the acquisition optimisation
     :param raw_samples: random points that seed the restarts
+    :param refit_every: the GP's hyperparameters are fitted (marginal likelihood, L-BFGS) when this many
+        trials were told since the last fit; in between the GP is conditioned on the new trials with the
+        last fitted hyperparameters (1: fitted at every step; a context range that grew refits)
     """
 
     name = "cbo"
@@ -50,6 +53,7 @@ class ContextualBO(Agent):
         reward_floor: float = -1.5,
         num_restarts: int = 2,
         raw_samples: int = 64,
+        refit_every: int = 1,
     ) -> None:
         super().__init__(seed=seed, budget=budget)
         require("botorch", self.name, "botorch (after torch==2.13.0)")
@@ -58,11 +62,12 @@ class ContextualBO(Agent):
         self.reward_floor = real("reward_floor", reward_floor)
         self.num_restarts = integer("num_restarts", num_restarts, low=1)
         self.raw_samples = integer("raw_samples", raw_samples, low=1)
+        self.refit_every = integer("refit_every", refit_every, low=1)
 
     @property
     def options(self) -> dict[str, Any]:
         return {"n_initial_points": self.n_initial_points, "beta": self.beta, "reward_floor": self.reward_floor,
-                "num_restarts": self.num_restarts, "raw_samples": self.raw_samples}
+                "num_restarts": self.num_restarts, "raw_samples": self.raw_samples, "refit_every": self.refit_every}
 
     def _setup(self, batch_size: int | None) -> None:
         from scipy.stats import qmc
@@ -76,7 +81,9 @@ class ContextualBO(Agent):
         self._C: list[np.ndarray] = []
         self._y: list[float] = []
         self._model: Any = None
-        self._n_fitted = -1
+        self._n_fitted = -1  # trials the model holds
+        self._n_hyper = -1  # trials when its hyperparameters were last fitted
+        self.n_hyperparameter_fits = 0
 
     # -- the GP -------------------------------------------------------------------------------------
     def _context(self, obs: np.ndarray) -> np.ndarray:
@@ -94,8 +101,12 @@ class ContextualBO(Agent):
 
         C = np.array(self._C)
         span = C.max(axis=0) - C.min(axis=0)
-        self._cols = np.flatnonzero(span > 1e-9)
-        self._lo, self._span = C.min(axis=0)[self._cols], span[self._cols]
+        cols = np.flatnonzero(span > 1e-9)
+        lo, span = C.min(axis=0)[cols], span[cols]
+        refit = (self._model is None or len(self._y) - self._n_hyper >= self.refit_every
+                 or not (np.array_equal(cols, self._cols) and np.array_equal(lo, self._lo)
+                         and np.array_equal(span, self._span)))
+        self._cols, self._lo, self._span = cols, lo, span
         low, high = self.action_space.low.astype(float), self.action_space.high.astype(float)
         X = (np.array(self._X) - low) / (high - low)
         Z = np.hstack([X, np.array([self._context(c) for c in self._C]).reshape(len(X), -1)])
@@ -103,7 +114,14 @@ class ContextualBO(Agent):
         torch.manual_seed(0 if self.seed is None else self.seed)
         gp = SingleTaskGP(torch.tensor(Z, dtype=torch.float64), torch.tensor(y, dtype=torch.float64),
                           outcome_transform=Standardize(m=1))
-        fit_gpytorch_mll(ExactMarginalLogLikelihood(gp.likelihood, gp))
+        if refit:
+            fit_gpytorch_mll(ExactMarginalLogLikelihood(gp.likelihood, gp))
+            self._n_hyper = len(self._y)
+            self.n_hyperparameter_fits += 1
+        else:  # the new data with the last fitted hyperparameters (the outcome scaling is the new data's)
+            for part in ("likelihood", "mean_module", "covar_module"):
+                getattr(gp, part).load_state_dict(getattr(self._model, part).state_dict())
+            gp.eval()
         self._model, self._n_fitted = gp, len(self._y)
         return gp
 
