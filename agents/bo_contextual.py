@@ -33,9 +33,11 @@ class ContextualBO(Agent):
     :param reward_floor: rewards below it are told as it (infeasible penalties would dominate the GP)
     :param num_restarts: L-BFGS restarts of the acquisition optimisation
     :param raw_samples: random points that seed the restarts
-    :param refit_every: the GP's hyperparameters are fitted (marginal likelihood, L-BFGS) when this many
-        trials were told since the last fit; in between the GP is conditioned on the new trials with the
-        last fitted hyperparameters (1: fitted at every step; a context range that grew refits)
+    :param refit_growth: the GP's hyperparameters are fitted (marginal likelihood, L-BFGS) when the told
+        trials have grown by this fraction since the last fit (at least one trial); in between the GP is
+        conditioned on the new trials with the last fitted hyperparameters. 0: fitted at every step;
+        0.2: about ``log(n / n0) / log 1.2`` fits over a run, every step early, rarely late. A context
+        range that grew always refits.
     """
 
     name = "cbo"
@@ -53,7 +55,7 @@ class ContextualBO(Agent):
         reward_floor: float = -1.5,
         num_restarts: int = 2,
         raw_samples: int = 64,
-        refit_every: int = 1,
+        refit_growth: float = 0.0,
     ) -> None:
         super().__init__(seed=seed, budget=budget)
         require("botorch", self.name, "botorch (after torch==2.13.0)")
@@ -62,12 +64,12 @@ class ContextualBO(Agent):
         self.reward_floor = real("reward_floor", reward_floor)
         self.num_restarts = integer("num_restarts", num_restarts, low=1)
         self.raw_samples = integer("raw_samples", raw_samples, low=1)
-        self.refit_every = integer("refit_every", refit_every, low=1)
+        self.refit_growth = positive("refit_growth", refit_growth, zero=True)
 
     @property
     def options(self) -> dict[str, Any]:
         return {"n_initial_points": self.n_initial_points, "beta": self.beta, "reward_floor": self.reward_floor,
-                "num_restarts": self.num_restarts, "raw_samples": self.raw_samples, "refit_every": self.refit_every}
+                "num_restarts": self.num_restarts, "raw_samples": self.raw_samples, "refit_growth": self.refit_growth}
 
     def _setup(self, batch_size: int | None) -> None:
         from scipy.stats import qmc
@@ -103,7 +105,7 @@ class ContextualBO(Agent):
         span = C.max(axis=0) - C.min(axis=0)
         cols = np.flatnonzero(span > 1e-9)
         lo, span = C.min(axis=0)[cols], span[cols]
-        refit = (self._model is None or len(self._y) - self._n_hyper >= self.refit_every
+        refit = (self._model is None or len(self._y) >= self._n_hyper * (1.0 + self.refit_growth)
                  or not (np.array_equal(cols, self._cols) and np.array_equal(lo, self._lo)
                          and np.array_equal(span, self._span)))
         self._cols, self._lo, self._span = cols, lo, span

@@ -31,6 +31,11 @@ OPTIONS = [
     ("cbo", "raw_samples", None, 0),
     ("cbo", "beta", "0.5", -0.1),
     ("cbo", "reward_floor", 1j, float("-inf")),
+    ("cbo", "refit_growth", "0.2", -0.5),
+    ("ccmaes", "popsize", 6.0, 1),
+    ("ccmaes", "sigma0", "0.3", -0.3),
+    ("ccmaes", "scout_trials", 2.5, 0),
+    ("ccmaes", "n_components", True, -1),
     ("td3", "action_noise_sigma", "0.2", -0.1),
 ]
 

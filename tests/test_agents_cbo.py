@@ -1,0 +1,44 @@
+"""cbo's hyperparameter schedule (``refit_growth``): which steps fit the GP, and what the others keep."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import agents
+
+pytest.importorskip("botorch")
+
+
+def _run(refit_growth: float, budget: int = 24) -> tuple[agents.Agent, list[int]]:
+    """Toy contextual bandit: 2 tasks, optimum 0.3 + 0.2 task; the told count at each hyperparameter fit."""
+    agent = agents.make("cbo", seed=0, n_initial_points=6, refit_growth=refit_growth)
+    agent.setup(gym.spaces.Box(-1, 1, (1,)), gym.spaces.Box(-1, 1, (2,)))
+    fits = []
+    for n in range(budget):
+        task = (-0.8, 0.8)[n % 2]
+        before = agent.n_hyperparameter_fits
+        a = agent.ask(1, np.array([[0.1, task]]))[0]
+        if agent.n_hyperparameter_fits > before:
+            fits.append(n)
+        agent.tell([a], [-1.0 - float((a[0] - 0.3 - 0.2 * task) ** 2)])
+    return agent, fits
+
+
+@pytest.mark.slow
+def test_refit_growth_zero_fits_at_every_step_and_growth_fits_geometrically():
+    every, fits_every = _run(0.0)
+    assert fits_every == list(range(6, 24))  # the GP from the 7th ask on, refitted at each
+    sparse, fits_sparse = _run(0.5)
+    assert fits_sparse == [6, 9, 14, 21]  # each when the data grew by half since the last fit
+    # between fits the GP holds every trial with the last fitted hyperparameters
+    gp = sparse._model
+    assert gp.train_inputs[0].shape[0] == 23
+    refitted, _ = _run(0.5, budget=22)  # its last fit was at 21 trials, as sparse's
+    np.testing.assert_array_equal(gp.covar_module.state_dict()["raw_lengthscale"].numpy(),
+                                  refitted._model.covar_module.state_dict()["raw_lengthscale"].numpy())
+    # and both still tell the two tasks apart
+    for agent in (every, sparse):
+        lo, hi = agent.recommend(np.array([0.1, -0.8]))[0], agent.recommend(np.array([0.1, 0.8]))[0]
+        assert hi - lo > 0.1
