@@ -4,7 +4,10 @@ Two fresh interpreters run the same tiny seeded run of every agent: the second w
 thread settings and another hash seed, as a benchmark worker on another machine slot would. Their
 actions, rewards and recommendations must be bit-identical. Contextual agents (``agent.contextual``)
 train on two toy tasks drawn at random (``TaskSetEnv(mode="sample")``), so their context path runs too;
-the budgets are just large enough that every agent's model is fitted or trained at least once.
+the budgets are just large enough that every agent's model is fitted or trained at least once. The toy
+(tests/toy_env.py's bowl) sums in Python floats, so its rewards do not depend on the BLAS kernels: the
+same script run with other kernels forced (``OPENBLAS_CORETYPE``, ``ATEN_CPU_CAPABILITY``) shows which
+agents' own arithmetic depends on the CPU.
 """
 
 from __future__ import annotations
@@ -37,14 +40,42 @@ TINY = {
 }
 
 _SCRIPT = r"""
-import json, sys, warnings
+import json, math, sys, warnings
 import gymnasium as gym
 import numpy as np
 import agents
 from agents.benchmark.transfer_tasks import TaskSetEnv, TaskSpec
-from tests.toy_env import TOY_ID, ToyEnv
 
 warnings.simplefilter("ignore")
+
+
+class ExactToy(gym.Env):
+    # tests/toy_env.py's bowl with Python-float sums (numpy's dot would bring BLAS and its CPU kernels into
+    # the env's rewards): reward -(1 + |a - t|^2 - |t|^2) times measurement noise, t = 0.3 (1, -1, ..) + 0.2 task
+    metadata = {"render_modes": [], "autoreset_mode": gym.vector.AutoresetMode.SAME_STEP}
+
+    def __init__(self, task=0.0, dim=4):
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (dim,), np.float32)
+        self.observation_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+        self.task, self.target = task, [0.3 * (-1) ** i + 0.2 * task for i in range(dim)]
+
+    def obs(self):
+        return np.array([0.1, -0.2 + self.task, 0.15], np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return self.obs(), {}
+
+    def step(self, action):
+        a = [float(x) for x in np.asarray(action, dtype=np.float32)]
+        j = 1.0 + math.fsum((x - t) ** 2 for x, t in zip(a, self.target)) - math.fsum(t * t for t in self.target)
+        j *= 1.0 + 0.01 * float(self.np_random.standard_normal())
+        feasible = a[0] <= 0.7
+        info = {"feasible": feasible, "reason": "" if feasible else "unstable", "reduction": 1.0 - j if feasible else 0.0}
+        return self.obs(), (-j if feasible else -1.5 - abs(a[0] - 0.7)), True, False, info
+
+
+gym.register("exo_gym_test/ExactToy-v0", entry_point=ExactToy)
 settings = json.loads(sys.argv[1])
 out = {}
 for name, (kwargs, budget) in settings.items():
@@ -54,12 +85,12 @@ for name, (kwargs, budget) in settings.items():
         out[name] = {"skip": str(exc)}
         continue
     if agent.contextual:
-        tasks = [TaskSpec("lo", {"task": 0.0, "noise": 0.01}), TaskSpec("hi", {"task": 1.0, "noise": 0.01})]
-        env = TaskSetEnv(tasks, "sample", env_id=TOY_ID)
+        tasks = [TaskSpec("lo", {"task": 0.0}), TaskSpec("hi", {"task": 1.0})]
+        env = TaskSetEnv(tasks, "sample", env_id="exo_gym_test/ExactToy-v0")
     else:
-        env = gym.make(TOY_ID, noise=0.01)
+        env = gym.make("exo_gym_test/ExactToy-v0")
     res = agents.run(agent, env, budget=budget, seed=11, on_error="raise")
-    rec = [agent.recommend(ToyEnv(task=v)._obs()) for v in (0.0, 0.5)] if agent.contextual else [res.recommendation]
+    rec = [agent.recommend(ExactToy(task=v).obs()) for v in (0.0, 0.5)] if agent.contextual else [res.recommendation]
     out[name] = {"actions": [[float(x).hex() for x in a] for a in res.actions],
                  "rewards": [float(r).hex() for r in res.rewards],
                  "recommend": [[float(x).hex() for x in a] for a in rec]}
@@ -67,21 +98,32 @@ print(json.dumps(out))
 """
 
 
-def _run(extra_env: dict[str, str]) -> dict:
+def _start(extra_env: dict[str, str]) -> subprocess.Popen:
     settings = {n: TINY.get(n, ({}, 8)) for n in agents.available()}
     env = {**os.environ, "PYTHONPATH": str(ROOT), **extra_env}
-    proc = subprocess.run([sys.executable, "-c", _SCRIPT, json.dumps(settings)], check=False, cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=1800)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    return subprocess.Popen([sys.executable, "-c", _SCRIPT, json.dumps(settings)], cwd=ROOT, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _result(proc: subprocess.Popen) -> dict:
+    out, err = proc.communicate(timeout=1800)
+    assert proc.returncode == 0, err[-3000:]
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def run_in_subprocess(extra_env: dict[str, str]) -> dict:
+    """The tiny runs of every agent in a fresh interpreter with ``extra_env``: name -> hex floats."""
+    return _result(_start(extra_env))
 
 
 @functools.cache
 def two_processes() -> tuple[dict, dict]:
-    first = _run({"PYTHONHASHSEED": "0", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"})
-    second = _run({"PYTHONHASHSEED": "12345", "OMP_NUM_THREADS": "2", "OPENBLAS_NUM_THREADS": "2",
-                   "MKL_NUM_THREADS": "2"})
-    return first, second
+    """The two interpreters run side by side (the 2-core machine's both cores)."""
+    first = _start({"PYTHONHASHSEED": "0", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+                    "MKL_NUM_THREADS": "1"})
+    second = _start({"PYTHONHASHSEED": "12345", "OMP_NUM_THREADS": "2", "OPENBLAS_NUM_THREADS": "2",
+                     "MKL_NUM_THREADS": "2"})
+    return _result(first), _result(second)
 
 
 @pytest.mark.slow

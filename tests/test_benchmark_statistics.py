@@ -107,3 +107,11 @@ def test_bad_arguments():
         bootstrap_ci({"a": 1.0})
     with pytest.raises(ArgumentTypeError, match="sequence of numbers"):
         bootstrap_ci(3.0)
+    with pytest.raises(ArgumentTypeError, match="real number"):
+        bootstrap_ci([1.0, None])
+
+
+def test_accepts_arrays_and_pandas_series():
+    pd = pytest.importorskip("pandas")
+    x = np.array([0.1, 0.4, 0.2, 0.9, 0.5])
+    assert bootstrap_ci(pd.Series(x)) == bootstrap_ci(x) == bootstrap_ci(list(x))

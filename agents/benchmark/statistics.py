@@ -124,8 +124,9 @@ def _observations(name: str, values: Values) -> tuple[np.ndarray, int | None, in
                 raise ArgumentTypeError(f"{name} must be keyed by (task, seed) pairs, got the key {k!r}")
         raw = [values[k] for k in keys]
         n_tasks, n_seeds = len({k[0] for k in keys}), len({k[1] for k in keys})
-    elif isinstance(values, (Sequence, np.ndarray)) and not isinstance(values, (str, bytes)):
-        keys, raw = [None] * len(values), list(np.asarray(values).reshape(-1)) if len(values) else []
+    elif (isinstance(values, Sequence) or hasattr(values, "__array__")) and not isinstance(values, (str, bytes)):
+        raw = list(np.asarray(values).reshape(-1))  # a list, an array, a pandas Series
+        keys = [None] * len(raw)
         n_tasks = n_seeds = None
     else:
         raise ArgumentTypeError(
@@ -180,8 +181,8 @@ def bootstrap_ci(values: Values, statistic: str = "mean", *, confidence: float =
                  seed: int = 0) -> Interval:
     """A bootstrap confidence interval of ``statistic`` over the observations.
 
-    :param values: (n,) numbers (or bools, for a share), or a mapping ``(task, seed) -> number`` (the
-        result then counts its seeds and tasks)
+    :param values: (n,) numbers (or bools, for a share: a list, an array, a pandas Series), or a mapping
+        ``(task, seed) -> number`` (the result then counts its seeds and tasks)
     :param statistic: "mean", "median" or "share" (the mean of 0/1 values)
     :param confidence: the confidence level in (0, 1)
     :param n_resamples: bootstrap resamples (>= 100)
