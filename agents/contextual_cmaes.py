@@ -23,7 +23,11 @@ tasks):
    reward over the tasks does); actions clipped to the box add ``1e-3 x`` the distance clipped (ties
    broken towards the box). A task first seen during a generation joins from the next one.
 
-``recommend(obs)`` maps ``obs`` by the distribution mean (``xfavorite``): the action for a held-out task.
+``recommend(obs)`` maps ``obs`` by the best candidate (``recommend="best"``: of highest mean reward
+over the tasks, among the candidates that walked every task of their generation; the tasks' set
+growing starts the comparison afresh), or by the distribution mean (``"mean"``, pycma's
+``xfavorite``, which no trial has walked: on the real env's non-convex feasible set the mean of
+feasible candidates can be infeasible): the action for a held-out task.
 With one task (constant observation) the map is the bias only: plain CMA-ES on the action.
 """
 
@@ -34,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from exo_gym.errors import ArgumentError
-from exo_gym.validation import integer, positive, real_array
+from exo_gym.validation import integer, one_of, positive, real_array
 
 from .common.base import Agent, require
 
@@ -61,6 +65,7 @@ class ContextualCMAES(Agent):
     :param x0: (d,) the bias' start (the one set before any learning), default the box centre
     :param scout_trials: trials of ``x0`` before the search (they fix the feature transform)
     :param n_components: leading principal components of the features kept (p); None: all of rank > 0
+    :param recommend: "best" (the best candidate walked on every task) or "mean" (the distribution mean)
     :param options: extra ``cma.CMAOptions`` (e.g. ``{"CMA_diagonal": True}``); popsize and the random
         source are set by this class
     """
@@ -80,6 +85,7 @@ class ContextualCMAES(Agent):
         x0: np.ndarray | None = None,
         scout_trials: int = 8,
         n_components: int | None = 2,
+        recommend: str = "best",
         options: dict[str, Any] | None = None,
     ) -> None:
         super().__init__(seed=seed, budget=budget)
@@ -89,6 +95,7 @@ class ContextualCMAES(Agent):
         self.x0 = None if x0 is None else real_array("x0", x0)
         self.scout_trials = integer("scout_trials", scout_trials, low=1)
         self.n_components = None if n_components is None else integer("n_components", n_components, low=0)
+        self._recommend_mode = one_of("recommend", recommend, ["best", "mean"])
         if options is not None and not isinstance(options, dict):
             raise ArgumentError(f"options must be a dict of cma.CMAOptions, got {type(options).__name__}")
         options = dict(options or {})
@@ -110,6 +117,7 @@ class ContextualCMAES(Agent):
             "x0": None if self.x0 is None else self.x0.tolist(),
             "scout_trials": self.scout_trials,
             "n_components": self.n_components,
+            "recommend": self._recommend_mode,
             "options": self.cma_options,
         }
 
@@ -131,6 +139,7 @@ class ContextualCMAES(Agent):
         self._results: list[list[tuple[bytes, float, float]]] = []  # per candidate: (task, reward, clipped)
         self._n_asked = 0  # trials asked in this generation
         self.n_generations = 0
+        self._best: tuple[float, np.ndarray, frozenset[bytes]] | None = None  # mean reward, theta, its tasks
         # the feature transform, fixed when scouting ends
         self._cols = np.zeros(0, dtype=int)
         self._mu = self._sd = np.zeros(0)
@@ -266,13 +275,20 @@ class ContextualCMAES(Agent):
                 by_task.setdefault(k, []).append(r)
         base = {k: float(np.mean(v)) for k, v in by_task.items()}
         fitness = []
-        for res in self._results:
+        tasks = frozenset(self._tasks)
+        if self._best is not None and self._best[2] != tasks:
+            self._best = None  # more tasks: earlier scores are not comparable
+        for theta, res in zip(self._generation, self._results):
             per_task: dict[bytes, list[float]] = {}
             for k, r, _ in res:
-                per_task.setdefault(k, []).append(r - base[k])
-            gain = float(np.mean([np.mean(v) for v in per_task.values()])) if per_task else 0.0
+                per_task.setdefault(k, []).append(r)
+            gain = float(np.mean([np.mean(v) - base[k] for k, v in per_task.items()])) if per_task else 0.0
             clipped = float(np.mean([c for _, _, c in res])) if res else 0.0
             fitness.append(-gain + _OUTSIDE_SLOPE * clipped)
+            if tasks <= set(per_task):
+                score = float(np.mean([np.mean(per_task[k]) for k in self._tasks]))
+                if self._best is None or score > self._best[0]:
+                    self._best = (score, theta.copy(), tasks)
         self.es.tell([x.tolist() for x in self._generation], fitness)
         self._generation, self._assigned, self._results = [], [], []
         self.n_generations += 1
@@ -294,7 +310,9 @@ class ContextualCMAES(Agent):
         return self._recommend_for(self._default_obs)
 
     def _recommend_for(self, obs: np.ndarray) -> np.ndarray:
-        """The mean policy's action for the task observed as ``obs`` (``x0`` before the search)."""
+        """The best (or the mean) policy's action for the task observed as ``obs`` (``x0`` before the search)."""
         if self.es is None:
             return self._x0.copy()
+        if self._recommend_mode == "best" and self._best is not None:
+            return np.clip(self._policy(self._best[1], obs), *self._bounds())
         return np.clip(self._policy(self.theta, obs), *self._bounds())

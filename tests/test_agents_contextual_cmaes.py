@@ -67,6 +67,17 @@ def test_every_candidate_walks_every_task_each_generation():
         assert {v: len({a for u, a in gen if u == v}) for v in seen} == dict.fromkeys(seen, 4)
 
 
+def test_recommends_the_best_walked_candidate_or_the_mean():
+    best, trials = train(seed=2, budget=150, popsize=4)
+    mean, _ = train(seed=2, budget=150, popsize=4, recommend="mean")
+    for v in TRAIN:  # the best candidate walked every training task: its action there is one of the asked ones
+        a = best.recommend(obs_of(v))
+        assert any(u == v and np.array_equal(a, x) for u, x, _ in trials)
+        z = ((obs_of(v)[mean._cols] - mean._mu) / mean._sd) @ mean._proj  # (1,): the whitened component
+        np.testing.assert_array_equal(mean.recommend(obs_of(v)), np.clip(mean.theta[:2] + mean.theta[2:] * z, -1, 1))
+    assert not np.array_equal(best.recommend(obs_of(0.0)), mean.recommend(obs_of(0.0)))
+
+
 def test_same_seed_same_trials_other_seed_other():
     a, ta = train(seed=3, budget=80, popsize=4)
     b, tb = train(seed=3, budget=80, popsize=4)
@@ -115,6 +126,7 @@ def test_recommend_before_the_search_is_x0():
         ({"sigma0": 0.0}, "sigma0"),
         ({"scout_trials": 0}, "scout_trials"),
         ({"n_components": -1}, "n_components"),
+        ({"recommend": "median"}, "recommend"),
         ({"options": {"popsize": 4}}, "set by the agent"),
         ({"options": {"not_an_option": 1}}, "not cma.CMAOptions"),
         ({"options": [("CMA_diagonal", True)]}, "options must be a dict"),
