@@ -31,10 +31,11 @@ feasible candidates can be infeasible): the action for a held-out task.
 With one task (constant observation) the map is the bias only: plain CMA-ES on the action.
 
 Cost: a generation takes at least ``popsize x K`` trials on K training tasks (as a generation of the
-one-set CMA-ES, whose candidates walk every task), over ``n = d (1 + p)`` parameters instead of d
-(strategy 3, p = 2: n = 12, pycma's popsize 11): it needs more generations than the one set to
-converge, so at the transfer track's contextual budget (``budget x K`` trials) it runs about
-``budget / (1.3 popsize)`` generations; ``popsize`` and ``n_components`` trade that off.
+one-set CMA-ES, whose candidates walk every task), and with the tasks drawn at random about 1.5 times
+that (measured: 1.4-1.6 on 3-5 toy tasks), over ``n = d (1 + p)`` parameters instead of d (strategy 3,
+p = 2: n = 12, pycma's popsize 11). So at the transfer track's contextual budget (``budget x K``
+trials) it runs about ``budget / (1.5 popsize)`` generations, and needs more than the one set to
+converge; ``popsize`` and ``n_components`` trade that off.
 """
 
 from __future__ import annotations
