@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from exo_gym.validation import integer, positive, real
+from exo_gym.validation import boolean, integer, positive, real
 
 from .common.base import Agent, feasible_of, require
 
@@ -38,6 +38,8 @@ class ContextualBO(Agent):
         conditioned on the new trials with the last fitted hyperparameters. 0: fitted at every step;
         0.2: about ``log(n / n0) / log 1.2`` fits over a run, every step early, rarely late. A context
         range that grew always refits.
+    :param fit_from_last: start each hyperparameter fit from the last fitted values (False: from
+        gpytorch's defaults); L-BFGS then ends at about the same optimum in fewer iterations
     """
 
     name = "cbo"
@@ -56,6 +58,7 @@ class ContextualBO(Agent):
         num_restarts: int = 2,
         raw_samples: int = 64,
         refit_growth: float = 0.0,
+        fit_from_last: bool = False,
     ) -> None:
         super().__init__(seed=seed, budget=budget)
         require("botorch", self.name, "botorch (after torch==2.13.0)")
@@ -65,11 +68,13 @@ class ContextualBO(Agent):
         self.num_restarts = integer("num_restarts", num_restarts, low=1)
         self.raw_samples = integer("raw_samples", raw_samples, low=1)
         self.refit_growth = positive("refit_growth", refit_growth, zero=True)
+        self.fit_from_last = boolean("fit_from_last", fit_from_last)
 
     @property
     def options(self) -> dict[str, Any]:
         return {"n_initial_points": self.n_initial_points, "beta": self.beta, "reward_floor": self.reward_floor,
-                "num_restarts": self.num_restarts, "raw_samples": self.raw_samples, "refit_growth": self.refit_growth}
+                "num_restarts": self.num_restarts, "raw_samples": self.raw_samples, "refit_growth": self.refit_growth,
+                "fit_from_last": self.fit_from_last}
 
     def _setup(self, batch_size: int | None) -> None:
         from scipy.stats import qmc
@@ -116,13 +121,16 @@ class ContextualBO(Agent):
         torch.manual_seed(0 if self.seed is None else self.seed)
         gp = SingleTaskGP(torch.tensor(Z, dtype=torch.float64), torch.tensor(y, dtype=torch.float64),
                           outcome_transform=Standardize(m=1))
+        same_inputs = self._model is not None and self._model.train_inputs[0].shape[-1] == Z.shape[1]
+        if same_inputs and (self.fit_from_last or not refit):
+            # the last fitted hyperparameters (the outcome scaling is the new data's); a new context column refits
+            for part in ("likelihood", "mean_module", "covar_module"):
+                getattr(gp, part).load_state_dict(getattr(self._model, part).state_dict())
         if refit:
             fit_gpytorch_mll(ExactMarginalLogLikelihood(gp.likelihood, gp))
             self._n_hyper = len(self._y)
             self.n_hyperparameter_fits += 1
-        else:  # the new data with the last fitted hyperparameters (the outcome scaling is the new data's)
-            for part in ("likelihood", "mean_module", "covar_module"):
-                getattr(gp, part).load_state_dict(getattr(self._model, part).state_dict())
+        else:
             gp.eval()
         self._model, self._n_fitted = gp, len(self._y)
         return gp

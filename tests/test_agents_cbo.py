@@ -11,9 +11,9 @@ import agents
 pytest.importorskip("botorch")
 
 
-def _run(refit_growth: float, budget: int = 24) -> tuple[agents.Agent, list[int]]:
+def _run(refit_growth: float, budget: int = 24, **kwargs) -> tuple[agents.Agent, list[int]]:
     """Toy contextual bandit: 2 tasks, optimum 0.3 + 0.2 task; the told count at each hyperparameter fit."""
-    agent = agents.make("cbo", seed=0, n_initial_points=6, refit_growth=refit_growth)
+    agent = agents.make("cbo", seed=0, n_initial_points=6, refit_growth=refit_growth, **kwargs)
     agent.setup(gym.spaces.Box(-1, 1, (1,)), gym.spaces.Box(-1, 1, (2,)))
     fits = []
     for n in range(budget):
@@ -42,3 +42,13 @@ def test_refit_growth_zero_fits_at_every_step_and_growth_fits_geometrically():
     for agent in (every, sparse):
         lo, hi = agent.recommend(np.array([0.1, -0.8]))[0], agent.recommend(np.array([0.1, 0.8]))[0]
         assert hi - lo > 0.1
+
+
+@pytest.mark.slow
+def test_fit_from_last_fits_every_step_to_about_the_same_hyperparameters():
+    cold, _ = _run(0.0, budget=16)
+    warm, fits = _run(0.0, budget=16, fit_from_last=True)
+    assert fits == list(range(6, 16))
+    ls = [a._model.covar_module.lengthscale.detach().numpy() for a in (cold, warm)]
+    assert not np.array_equal(*ls)  # another start of L-BFGS ...
+    np.testing.assert_allclose(*ls, rtol=0.1)  # ... to about the same optimum
