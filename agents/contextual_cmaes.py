@@ -12,7 +12,10 @@ tasks):
 
 1. *Scouting*: the first ``scout_trials`` trials walk ``x0`` on whatever tasks come. The distinct
    observations seen fix the feature transform (features that never varied are dropped, as ``cbo``
-   does, and at most ``n_components`` principal components are kept).
+   does, and at most ``n_components`` principal components are kept). Given the training tasks'
+   observations (``contexts``), the agent needs no scouting: the transform is theirs, and every
+   generation walks all of them (a task missed while scouting joins later, and restarts the search
+   for the best candidate).
 2. *Generations*: the agent chooses which candidate walks each incoming task, so that every candidate
    of a generation walks every task known at its start (common random numbers: the candidates are
    compared on the same tasks, as the one-set objective compares its candidates). A trial goes to a
@@ -61,6 +64,11 @@ _MAX_TRIALS_FACTOR = 3
 _MIN_SPREAD = 1e-9
 
 
+def _key(obs: np.ndarray) -> bytes:
+    """A task's identity: its observation at the env's float32 precision."""
+    return np.asarray(obs, dtype=np.float32).tobytes()
+
+
 class ContextualCMAES(Agent):
     """CMA-ES over ``theta = [b (d,), W (d, p)]`` of the policy ``a = clip(b + W z(obs))``.
 
@@ -70,7 +78,10 @@ class ContextualCMAES(Agent):
     :param sigma0: initial step size of theta: of the bias in action units, of a weight in action
         units per standard deviation of a component over the training tasks
     :param x0: (d,) the bias' start (the one set before any learning), default the box centre
-    :param scout_trials: trials of ``x0`` before the search (they fix the feature transform)
+    :param scout_trials: trials of ``x0`` before the search (they fix the feature transform); unused
+        with ``contexts``
+    :param contexts: (K, k) the training tasks' observations (e.g. ``TaskSetEnv.obs_of(i)`` of each),
+        or None to learn them by scouting
     :param n_components: leading principal components of the features kept (p); None: all of rank > 0
     :param recommend: "best" (the best candidate walked on every task) or "mean" (the distribution mean)
     :param options: extra ``cma.CMAOptions`` (e.g. ``{"CMA_diagonal": True}``); popsize and the random
@@ -91,6 +102,7 @@ class ContextualCMAES(Agent):
         sigma0: float = 0.3,
         x0: np.ndarray | None = None,
         scout_trials: int = 8,
+        contexts: np.ndarray | None = None,
         n_components: int | None = 2,
         recommend: str = "best",
         options: dict[str, Any] | None = None,
@@ -101,6 +113,9 @@ class ContextualCMAES(Agent):
         self.sigma0 = positive("sigma0", sigma0)
         self.x0 = None if x0 is None else real_array("x0", x0)
         self.scout_trials = integer("scout_trials", scout_trials, low=1)
+        self.contexts = None if contexts is None else real_array("contexts", contexts)
+        if self.contexts is not None and (self.contexts.ndim != 2 or len(self.contexts) == 0):
+            raise ArgumentError(f"contexts must be a (K, k) array of K >= 1 observations, got shape {self.contexts.shape}")
         self.n_components = None if n_components is None else integer("n_components", n_components, low=0)
         self._recommend_mode = one_of("recommend", recommend, ["best", "mean"])
         if options is not None and not isinstance(options, dict):
@@ -123,6 +138,7 @@ class ContextualCMAES(Agent):
             "sigma0": self.sigma0,
             "x0": None if self.x0 is None else self.x0.tolist(),
             "scout_trials": self.scout_trials,
+            "contexts": None if self.contexts is None else self.contexts.tolist(),
             "n_components": self.n_components,
             "recommend": self._recommend_mode,
             "options": self.cma_options,
@@ -152,6 +168,14 @@ class ContextualCMAES(Agent):
         self._mu = self._sd = np.zeros(0)
         self._proj = np.zeros((0, 0))
         self.n_features_used = 0
+        if self.contexts is not None:
+            if self.observation_space is not None and self.contexts.shape[1:] != self.observation_space.shape:
+                raise ArgumentError(f"contexts must hold observations of shape {self.observation_space.shape}, "
+                                    f"got shape {self.contexts.shape[1:]}")
+            for o in self.contexts:
+                self._seen.setdefault(_key(o), o.copy())
+            self._scouted = [o.copy() for o in self.contexts]
+            self._start_search()
 
     @property
     def batch_size(self) -> int:
@@ -169,7 +193,7 @@ class ContextualCMAES(Agent):
 
     def _fit_transform(self) -> None:
         """Feature columns, standardisation and whitened principal axes from the distinct scouted tasks."""
-        F = np.array(list({o.tobytes(): o for o in self._scouted}.values()), dtype=float)  # (K, k), each task once
+        F = np.array(list({_key(o): o for o in self._scouted}.values()), dtype=float)  # (K, k), each task once
         spread = F.max(axis=0) - F.min(axis=0)
         self._cols = np.flatnonzero(spread > _MIN_SPREAD)
         self.n_features_used = int(self._cols.size)
@@ -223,7 +247,7 @@ class ContextualCMAES(Agent):
         out = []
         low, high = self._bounds()
         for o in self._obs_rows(n, obs):
-            key = o.tobytes()
+            key = _key(o)
             self._seen.setdefault(key, o)
             if self.es is None:
                 if len(self._asked) + len(self._scouted) >= self.scout_trials:
@@ -270,7 +294,7 @@ class ContextualCMAES(Agent):
                 continue
             raw = self._policy(self._generation[i], o)
             clipped = float(np.linalg.norm(raw - np.clip(raw, low, high)))
-            self._results[i].append((o.tobytes(), float(r), clipped))
+            self._results[i].append((_key(o), float(r), clipped))
             if not self._asked and (self._covered(pending=False) or self._n_asked >= self._max_trials()):
                 self._end_generation()
 

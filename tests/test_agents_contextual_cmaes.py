@@ -78,6 +78,22 @@ def test_recommends_the_best_walked_candidate_or_the_mean():
     assert not np.array_equal(best.recommend(obs_of(0.0)), mean.recommend(obs_of(0.0)))
 
 
+def test_given_contexts_skip_the_scouting():
+    contexts = np.array([obs_of(v) for v in TRAIN])
+    agent, trials = train(seed=1, budget=120, popsize=4, contexts=contexts)
+    assert not np.array_equal(trials[0][1], np.zeros(2))  # a candidate from the first trial on
+    for g in range(agent.n_generations):
+        gen = [(v, tuple(a)) for v, a, n in trials if n == g]
+        assert {v: len({a for u, a in gen if u == v}) for v in TRAIN} == dict.fromkeys(TRAIN, 4)
+    learnt, _ = train(seed=0, popsize=6, contexts=contexts)
+    for v in HELD_OUT:
+        np.testing.assert_allclose(learnt.recommend(obs_of(v)), target(v), atol=0.05)
+    with pytest.raises(ArgumentError, match="contexts must be a \\(K, k\\) array"):
+        agents.make("ccmaes", contexts=[0.1, 0.2])
+    with pytest.raises(ArgumentError, match="observations of shape \\(4,\\)"):
+        agents.make("ccmaes", contexts=[[0.1, 0.2]]).setup(gym.spaces.Box(-1, 1, (2,)), gym.spaces.Box(-1, 1, (4,)))
+
+
 def test_same_seed_same_trials_other_seed_other():
     a, ta = train(seed=3, budget=80, popsize=4)
     b, tb = train(seed=3, budget=80, popsize=4)
