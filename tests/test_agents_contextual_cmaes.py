@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 import agents
-from agents.benchmark.transfer_tasks import TaskSetEnv, TaskSpec
+from agents.benchmark.transfer_tasks import TaskSetEnv
 from exo_gym.errors import ArgumentError
-from tests.toy_env import TOY_ID, ToyEnv
+from exo_gym.tasks import register_suite
+from tests.toy_env import TOY_ID, ToyEnv, toy_task
 
 pytest.importorskip("cma")
 
@@ -114,10 +115,10 @@ def test_one_task_is_plain_cmaes_on_the_action():
 
 
 def test_trains_on_a_task_set_env_and_predicts_held_out_tasks():
-    tasks = [TaskSpec(f"t{v}", {"task": v}) for v in (-1.0, 0.0, 1.0)]
+    register_suite("ccmaes-toy", [toy_task(v) for v in (-1.0, 0.0, 1.0)], held_out=0.0, overwrite=True)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # the toy's task observation leaves its declared box
-        env = TaskSetEnv(tasks, "sample", env_id=TOY_ID)
+        env = TaskSetEnv(["t-1.0", "t0.0", "t1.0"], "sample", env_id=TOY_ID)
         agent = agents.make("ccmaes", popsize=4, scout_trials=6)
         res = agents.run(agent, env, budget=60, seed=0, on_error="raise")
     assert res.completed and agent.n_generations >= 2

@@ -44,7 +44,7 @@ import json, math, sys, warnings
 import gymnasium as gym
 import numpy as np
 import agents
-from agents.benchmark.transfer_tasks import TaskSetEnv, TaskSpec
+from agents.benchmark.transfer_tasks import TaskSetEnv
 
 warnings.simplefilter("ignore")
 
@@ -55,6 +55,7 @@ class ExactToy(gym.Env):
     metadata = {"render_modes": [], "autoreset_mode": gym.vector.AutoresetMode.SAME_STEP}
 
     def __init__(self, task=0.0, dim=4):
+        task = {"lo": 0.0, "hi": 1.0}.get(task, task)  # TaskSetEnv passes its tasks' names
         self.action_space = gym.spaces.Box(-1.0, 1.0, (dim,), np.float32)
         self.observation_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
         self.task, self.target = task, [0.3 * (-1) ** i + 0.2 * task for i in range(dim)]
@@ -85,8 +86,7 @@ for name, (kwargs, budget) in settings.items():
         out[name] = {"skip": str(exc)}
         continue
     if agent.contextual:
-        tasks = [TaskSpec("lo", {"task": 0.0}), TaskSpec("hi", {"task": 1.0})]
-        env = TaskSetEnv(tasks, "sample", env_id="exo_gym_test/ExactToy-v0")
+        env = TaskSetEnv(["lo", "hi"], "sample", env_id="exo_gym_test/ExactToy-v0")
     else:
         env = gym.make("exo_gym_test/ExactToy-v0")
     res = agents.run(agent, env, budget=budget, seed=11, on_error="raise")
