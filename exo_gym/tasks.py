@@ -345,7 +345,7 @@ def _shipped() -> tuple[dict[str, Task], tuple[Mapping[str, str], ...]]:
     with resources.files("exo_gym").joinpath("data", "tasks.json").open("r", encoding="utf-8") as f:
         data = json.load(f)
     if data.get("version") != 1:
-        raise ValueError(f"exo_gym/data/tasks.json: unsupported version {data.get('version')!r} (expected 1)")
+        raise ArgumentError(f"exo_gym/data/tasks.json: unsupported version {data.get('version')!r} (expected 1)")
     if str(data.get("model_version")) != str(MODEL_VERSION):
         warnings.warn(
             f"exo_gym/data/tasks.json was built for model version {data.get('model_version')!r}, this is "
@@ -356,7 +356,7 @@ def _shipped() -> tuple[dict[str, Task], tuple[Mapping[str, str], ...]]:
     for record in data["tasks"]:
         task = Task.from_record(record)
         if task.name in tasks:
-            raise ValueError(f"exo_gym/data/tasks.json: duplicate task name {task.name!r}")
+            raise ArgumentError(f"exo_gym/data/tasks.json: duplicate task name {task.name!r}")
         tasks[task.name] = task
     failed = tuple(MappingProxyType(dict(r)) for r in data.get("failed", []))
     return tasks, failed
