@@ -22,7 +22,7 @@ ppo/sac/td3    RL baselines, one episode = one evaluation   stable-baselines3 (t
 ============== ============================================ =============================
 
 The libraries are imported when an agent is made, so a missing optional one raises
-:class:`MissingDependencyError` naming the pip line.
+:class:`~exo_gym.errors.MissingDependencyError` naming the pip line.
 """
 
 from .common import (

@@ -15,7 +15,7 @@ promising it looks, instead of a fixed time for all. Our rule, for a measured (n
 
 Unpromising candidates thus cost ``base_time`` and the candidates that decide the selection get the
 longer, less noisy measurement. The agent sets each trial's evaluation time through
-``next_evaluation_time``, which :func:`agents.run` passes to the env's ``set_evaluation_time`` before
+``next_evaluation_time``, which :func:`~agents.common.runner.run` passes to the env's ``set_evaluation_time`` before
 the step (single env only; an env without a measurement has no evaluation time, and the agent is then
 plain CMA-ES with candidates re-asked when promising).
 """

@@ -6,7 +6,7 @@ TD3's deterministic actor plus Gaussian action noise, and uniform actions during
 ``learning_starts``); ``tell`` puts each trial into SB3's rollout buffer (PPO) or replay buffer
 (SAC, TD3) as a terminal transition and calls the algorithm's own ``train()`` when SB3 would (PPO:
 when the rollout is full; SAC/TD3: every ``train_freq`` evaluations after ``learning_starts``). So
-:func:`agents.run` stays the driver, each evaluation is one episode, the history has the same shape as
+:func:`~agents.common.runner.run` stays the driver, each evaluation is one episode, the history has the same shape as
 every other agent's, and interrupting or failing leaves no thread behind. ``recommend()`` is the
 policy's deterministic action for the task's observation; ``recommend(obs)`` for another task's.
 

@@ -8,8 +8,6 @@ constants read from the code at build time, and measured figures from ``docs/_nu
 
 from __future__ import annotations
 
-import logging
-import re
 import sys
 from pathlib import Path
 
@@ -50,12 +48,12 @@ numbers_source.write_generated(DOCS / "_generated")
 
 # Internal links: every cross-reference must resolve, except into third-party packages (no intersphinx
 # offline: their names are left as text).
-nitpicky = True  # unresolved references are errors on the pages; inside docstrings see DOCSTRING_REPORT
+nitpicky = True  # unresolved references are errors, on the pages and in the docstrings
 nitpick_ignore_regex = [
     (r"py:.*", (r"(numpy|np|gymnasium|gym|pandas|pd|scipy|cma|skopt|optuna|torch|botorch|stable_baselines3|"
                 r"sklearn|distributed|dask|matplotlib|h5py|numba|argparse|pathlib|collections|typing|"
                 r"typing_extensions|concurrent|sqlite3|logging|threading|multiprocessing|os|io|enum|abc|"
-                r"dataclasses|types|datetime|tqdm)(\..*)?")),
+                r"dataclasses|types|datetime|importlib|tqdm)(\..*)?")),
     (r"py:.*", (r"(optional|callable|array-like|array_like|ndarray|NDArray|Self|Any|Callable|Iterable|"
                 r"Iterator|Sequence|Mapping|Generator|Path|Literal|TypeVar|ParamSpec|Protocol|Union|T)")),
     (r"py:class", r"(int|float|str|string|bool|bytes|dict|list|tuple|set|object|None|type|function|ModuleType)"),
@@ -103,50 +101,5 @@ def _escape_bars(app, what, name, obj, options, lines: list[str]) -> None:
             lines[i] = line.replace("|", "\\|")
 
 
-#: Warnings raised *inside the package's docstrings* (their reST formatting, owned by the modules) are
-#: collected here instead of failing the build; every other warning (the pages, the gallery, the CLI
-#: reference, links) is an error under -W. Empty this file's list by fixing the docstrings, then delete
-#: the filter.
-DOCSTRING_REPORT = "docstring-warnings.txt"
-
-
-class _DocstringWarnings(logging.Filter):
-    def __init__(self) -> None:
-        super().__init__()
-        self.lines: dict[str, None] = {}  # in order, once
-        self.locate = lambda record: None  # set in setup(): the location as "path:line"
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        self.locate(record)
-        where = str(getattr(record, "location", "") or "")
-        # autosummary parses each member's first sentence with no source: docutils then says ":1: (WARNING/2)"
-        sourceless = not where and re.match(r":\d+: \(\w+/\d\)", record.getMessage()) is not None
-        if record.levelno >= logging.WARNING and (sourceless or any(s in where for s in (
-                ".py:docstring of", "<autosummary>", "/_autosummary/"))):
-            self.lines[f"{where}: {record.getMessage()}"] = None
-            return False
-        return True
-
-
-def _write_docstring_report(app, exception) -> None:
-    report = Path(app.outdir) / DOCSTRING_REPORT
-    report.write_text("\n".join(_FILTER.lines) + ("\n" if _FILTER.lines else ""), encoding="utf-8")
-    if _FILTER.lines:
-        print(f"docs: {len(_FILTER.lines)} warnings inside package docstrings, listed in {report}")
-
-
-_FILTER = _DocstringWarnings()
-
-
 def setup(app) -> None:
     app.connect("autodoc-process-docstring", _escape_bars)
-    app.connect("build-finished", _write_docstring_report)
-    # first on the warning handler (before Sphinx counts or raises), with the location made "path:line" as
-    # Sphinx's own translator does
-    from sphinx.util.logging import SphinxLogRecordTranslator, WarningLogRecordTranslator, WarningStreamHandler
-
-    where = WarningLogRecordTranslator(app)
-    _FILTER.locate = lambda record: SphinxLogRecordTranslator.filter(where, record)
-    for handler in logging.getLogger("sphinx").handlers:
-        if isinstance(handler, WarningStreamHandler):
-            handler.filters.insert(0, _FILTER)

@@ -16,7 +16,7 @@ Mapping onto the planar 7-body biped (:class:`~exo_gym.model.BipedParams`):
   foot at the model's height (the pivot is the ball of the foot, not the toe tip).
 - ``hip_mass`` = everything above the hips (head, trunk, both arms) = body mass minus both legs.
 - The model puts the shank and thigh COM at the segment middle and the foot COM half-way up the
-  heel -> ankle line (:meth:`BipedParams.bodies`); de Leva's COMs are elsewhere (thigh 41 %/36 % of
+  heel -> ankle line (:meth:`BipedParams.bodies <exo_gym.model.BipedParams.bodies>`); de Leva's COMs are elsewhere (thigh 41 %/36 % of
   its length from the hip, male/female). We keep the model's layout and give each segment the
   inertia *about the model's COM point* of the real segment, by the parallel-axis theorem,
   ``I = m (r_g L)^2 + m d^2`` with ``d`` the distance between de Leva's COM and the model's point
@@ -168,7 +168,7 @@ def subject_params(
     :param sex: ``"male"`` or ``"female"`` (which de Leva table)
     :param proportions: multipliers of segment lengths / masses (:data:`PROPORTION_KEYS`, each within
         :data:`PROPORTION_LIMITS`); the upper body takes up the mass the legs gain or lose
-    :returns: the subject's :class:`BipedParams` (model default slope and g)
+    :returns: the subject's :class:`~exo_gym.model.BipedParams` (model default slope and g)
     """
     height = real("height [m]", height, low=_HEIGHT_RANGE[0], high=_HEIGHT_RANGE[1])
     mass = real("mass [kg]", mass, low=_MASS_RANGE[0], high=_MASS_RANGE[1])

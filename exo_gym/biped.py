@@ -42,7 +42,7 @@ class Biped:
     [m], heel-ankle segment angle from the vertical, then the five joint angles [rad]. The dynamics
     are ``M(q) q'' + C(q, q') q' + N(q) + A^T lambda = tau``.
 
-    :param params: bodies and environment; default :class:`BipedParams` (MODEL.md's numbers)
+    :param params: bodies and environment; default :class:`~exo_gym.model.BipedParams` (MODEL.md's numbers)
     """
 
     #: Names of :meth:`points`' keys.

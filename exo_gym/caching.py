@@ -297,7 +297,7 @@ def _locked(path: Path) -> Iterator[None]:
 
 class KernelCache:
     """A process's use of a kernel cache folder (from :func:`prepare_kernel_cache`): it holds a shared lock
-    on ``<folder>.users`` until :meth:`close`, and remembers what the folder held when it was checked."""
+    on ``<folder>.users`` until :meth:`~exo_gym.caching.KernelCache.close`, and remembers what the folder held when it was checked."""
 
     def __init__(self, folder: Path, users: int, seen: dict[str, int]) -> None:
         self.folder, self._users, self._seen = folder, users, seen

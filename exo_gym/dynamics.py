@@ -1,7 +1,7 @@
 """The rigid-body dynamics of the 8-DOF planar biped: M(q), dM/dq, C(q, dq), N(q), named points, energy.
 
 The terms are compiled kernels (:mod:`exo_gym.kernels.dynamics`, where their derivation is); this module
-is their public face, with the names of :func:`points`' rows. Every function reads the packed
+is their public face, with the names of :func:`~exo_gym.kernels.dynamics.points`' rows. Every function reads the packed
 parameter vector ``p`` of :meth:`~exo_gym.model.BipedParams.pack`; :class:`~exo_gym.biped.Biped` is the
 validated Python API over them.
 """
@@ -41,7 +41,7 @@ __all__ = [
     "swing_heel_jacobian",
 ]
 
-#: The rows of :func:`points`, in order.
+#: The rows of :func:`~exo_gym.kernels.dynamics.points`, in order.
 POINT_NAMES = (
     "heel",
     "ankle",

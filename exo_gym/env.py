@@ -55,20 +55,22 @@ class EnergyShapingEnv(gym.Env):
     affinely from [min, max] below to [-1, 1], the same shape for every task. The bounds hold for
     every task (:class:`exo_gym.tasks.Task` checks them).
 
-    | index | feature | min | max | unit | meaning |
-    |---|---|---|---|---|---|
-    | 0 | ``slope`` | -0.2 | 0.3 | rad | ground slope, positive downhill |
-    | 1 | ``speed`` | 0.0 | 3.0 | m/s | walking speed of the passive nominal gait |
-    | 2 | ``period`` | 0.0 | 2.0 | s | step period of the passive nominal gait |
-    | 3 | ``height`` | 1.0 | 2.5 | m | stature (the de Leva male stature of the leg length when unknown) |
-    | 4 | ``mass`` | 20.0 | 200.0 | kg | body mass |
-    | 5 | ``leg_length`` | 0.4 | 1.4 | m | hip to ankle, ls + lt |
-    | 6 | ``thigh_shank_ratio`` | 0.5 | 1.5 | - | lt / ls |
-    | 7 | ``leg_mass_fraction`` | 0.1 | 0.7 | - | mass of both legs (feet included) / body mass |
-    | 8 | ``weak_ankle`` | 0.0 | 1.0 | - | 1 if an ankle's gains are weakened |
-    | 9 | ``weak_knee`` | 0.0 | 1.0 | - | 1 if a knee's gains are weakened |
-    | 10 | ``weak_hip`` | 0.0 | 1.0 | - | 1 if the hip's gains are weakened |
-    | 11 | ``strength`` | 0.0 | 1.0 | - | the weak joint's gain factor (1 = not weak) |
+    =====  =====================  ====  =====  ====  =================================================================
+    index  feature                min   max    unit  meaning
+    =====  =====================  ====  =====  ====  =================================================================
+    0      ``slope``              -0.2  0.3    rad   ground slope, positive downhill
+    1      ``speed``              0.0   3.0    m/s   walking speed of the passive nominal gait
+    2      ``period``             0.0   2.0    s     step period of the passive nominal gait
+    3      ``height``             1.0   2.5    m     stature (the de Leva male stature of the leg length when unknown)
+    4      ``mass``               20.0  200.0  kg    body mass
+    5      ``leg_length``         0.4   1.4    m     hip to ankle, ls + lt
+    6      ``thigh_shank_ratio``  0.5   1.5    -     lt / ls
+    7      ``leg_mass_fraction``  0.1   0.7    -     mass of both legs (feet included) / body mass
+    8      ``weak_ankle``         0.0   1.0    -     1 if an ankle's gains are weakened
+    9      ``weak_knee``          0.0   1.0    -     1 if a knee's gains are weakened
+    10     ``weak_hip``           0.0   1.0    -     1 if the hip's gains are weakened
+    11     ``strength``           0.0   1.0    -     the weak joint's gain factor (1 = not weak)
+    =====  =====================  ====  =====  ====  =================================================================
 
     ## Rewards
     ``-J / J_passive`` for a feasible trial (the passive gait scores -1, a 30 % torque reduction
@@ -100,7 +102,7 @@ class EnergyShapingEnv(gym.Env):
     leg_scale=None, task_distribution=None, trial=None, warm_start=False, measurement=None,
     measurement_options=None, evaluation_time=None, render_mode=None)``
 
-    * ``strategy``: a Table II number or a registered name (or a :class:`Strategy`)
+    * ``strategy``: a Table II number or a registered name (or a :class:`~exo_gym.strategies.Strategy`)
     * ``task``: a :class:`exo_gym.tasks.Task` or a task's name (:func:`exo_gym.tasks.get_task`: shipped,
       of a built-in or a registered suite); default MODEL.md's biped scaled by ``slope``, ``mass_scale``,
       ``leg_scale`` (:meth:`exo_gym.tasks.Task.scaled`, each in :data:`~exo_gym.tasks.SCALED_RANGES`,
@@ -134,6 +136,7 @@ class EnergyShapingEnv(gym.Env):
     ``commit_warm_start``, ``restore_experiment``).
 
     ## Version History
+
     * v0: initial release
     * v0, exo_gym 0.2.0: a trial scores its gait's limit cycle (``trial_method="newton"``, the default;
       rewards move by a median 6e-5 from 0.1.0's); ``trial_method="fixed"`` gives 0.1.0's trial (the
@@ -298,6 +301,7 @@ class EnergyShapingEnv(gym.Env):
         return self._obs.copy(), {"task": self.task.name}
 
     def step(self, action):
+        """Walk one trial with ``action`` (see the class docstring: action space, reward, episode end, info)."""
         if self._needs_reset:
             raise StateError("one trial per episode: call reset() before step()")
         a = real_array("action", action, self.action_space.shape)
@@ -334,8 +338,8 @@ class EnergyShapingEnv(gym.Env):
 
     @property
     def measurement(self) -> MeasurementModel | LogNormalCost | None:
-        """What a trial measures: a timed :class:`MeasurementModel` (its ``stride_time`` is set per
-        task), a :class:`LogNormalCost`, or None (the noise-free model)."""
+        """What a trial measures: a timed :class:`~exo_gym.measurement.MeasurementModel` (its ``stride_time`` is set per
+        task), a :class:`~exo_gym.measurement.LogNormalCost`, or None (the noise-free model)."""
         return self.experiment.model
 
     def set_evaluation_time(self, seconds: float) -> None:
@@ -363,6 +367,8 @@ class EnergyShapingEnv(gym.Env):
         return self._last
 
     def render(self):
+        """The stick figure of the last trial: an RGB array (``render_mode="rgb_array"``), shown in a
+        matplotlib window (``"human"``), or None with a warning without a render mode."""
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
             return None

@@ -35,9 +35,9 @@ __all__ = ["DEFAULT_EVALUATION_TIME", "MAX_EXPOSURE", "MAX_LEVEL", "Experiment"]
 
 #: Default evaluation time per measurement [s].
 DEFAULT_EVALUATION_TIME = {"metabolic": 120.0, "torque": 20.0}
-#: The bounds of a restored participant (:meth:`Experiment.restore`): the cost level over the passive
-#: gait's, and the time walked in the device [s] (about 30 years).
+#: The bound of a restored participant's cost level over the passive gait's (:meth:`Experiment.restore`).
 MAX_LEVEL = 100.0
+#: The bound of a restored participant's time walked in the device [s] (about 30 years).
 MAX_EXPOSURE = 1e9
 
 
@@ -79,7 +79,7 @@ class Experiment:
     def checked_time(self, seconds: Any) -> float:
         """``seconds`` as a float if it is a usable evaluation time (see ``evaluation_time``).
 
-        :raises ArgumentError: out of bounds, or no timed measurement; :class:`ArgumentTypeError`: not a real
+        :raises ArgumentError: out of bounds, or no timed measurement; :class:`~exo_gym.errors.ArgumentTypeError`: not a real
         """
         if not isinstance(self.model, MeasurementModel):
             raise ArgumentError("evaluation_time needs a timed measurement ('metabolic' or 'torque'), got "
@@ -99,7 +99,7 @@ class Experiment:
         """Set the participant's state to the one after a stored trial (``info`` of that trial): its
         ``participant_level`` in [0, :data:`MAX_LEVEL`] and ``participant_exposure`` in [0, :data:`MAX_EXPOSURE`] s.
 
-        :raises ArgumentError: a missing key or a value out of bounds; :class:`ArgumentTypeError`: not a dict
+        :raises ArgumentError: a missing key or a value out of bounds; :class:`~exo_gym.errors.ArgumentTypeError`: not a dict
         """
         if not isinstance(info, Mapping):
             raise ArgumentTypeError(f"info must be a trial's info dict, got {type(info).__name__} {show(info)}")
@@ -113,7 +113,7 @@ class Experiment:
 
     def observe(self, r: TrialResult, stride_time: float, rng: np.random.Generator) -> tuple[float, dict[str, Any]]:
         """The reward the experimenter sees and the experiment's info keys for trial ``r`` (``measured_cost``
-        and those of :meth:`_info`).
+        and those of ``_info``).
 
         :param r: the trial's noise-free result
         :param stride_time: the nominal stride (two steps) of the task [s]

@@ -114,7 +114,7 @@ class MeasurementModel:
     :param settle_time: torque samples discarded after a change of condition [s], in [0, 600]
     :param adaptation: extra relative cost of a participant new to the device (0: off), in [0, 10]
     :param adaptation_time: time constant of getting used to the device [s], in [1, 86400]
-    :raises ArgumentError: a value out of its bounds; :class:`ArgumentTypeError` one of the wrong kind
+    :raises ArgumentError: a value out of its bounds; :class:`~exo_gym.errors.ArgumentTypeError` one of the wrong kind
     """
 
     kind: str = "metabolic"
@@ -153,7 +153,7 @@ class MeasurementModel:
         """``seconds`` as a float if it is a usable evaluation time of this model, in [:attr:`min_duration`,
         :data:`MAX_EVALUATION_TIME`] (with a stride of ``stride_time`` s, the task's, for torques).
 
-        :raises ArgumentError: out of bounds (naming ``name``); :class:`ArgumentTypeError` not a real
+        :raises ArgumentError: out of bounds (naming ``name``); :class:`~exo_gym.errors.ArgumentTypeError` not a real
         """
         model = self if stride_time is None else self.replace(stride_time=stride_time)
         return real(name, seconds, low=model.min_duration, high=MAX_EVALUATION_TIME)
@@ -164,7 +164,7 @@ class LogNormalCost:
     """An untimed measurement of the torque cost with multiplicative log-normal noise.
 
     :param rel_std: the relative standard deviation of a measured cost, in [0, :data:`MAX_NOISE`)
-    :raises ArgumentError: out of bounds; :class:`ArgumentTypeError` not a real
+    :raises ArgumentError: out of bounds; :class:`~exo_gym.errors.ArgumentTypeError` not a real
     """
 
     rel_std: float = 0.0

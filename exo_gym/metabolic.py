@@ -2,7 +2,7 @@
 
 ``E_walking = E_3LP + E_CR + E_GC + E_WS`` [J per step], adapted to the planar 8-DOF biped as the paper
 (§IV-C2, eq. 14) and issue 7 state. Every term is computed from a completed step's record
-(:attr:`StepResult.record`, rows at the integrator's accepted steps, phase coordinates as simulated):
+(:attr:`StepResult.record <exo_gym.simulation.StepResult.record>`, rows at the integrator's accepted steps, phase coordinates as simulated):
 
 * **E_3LP** (swing and body dynamics) = (P_swing + P_body) / eta, where ``P_x`` is the sum of the
   positive sample-to-sample increments of the mechanical energy (kinetic + potential) of a group of
@@ -17,7 +17,7 @@
   distance from the hip to the stance heel, ``h`` the hip height above the stance heel.
 * **E_GC** (ground clearance) = m_leg g (h_legCOM / h) 2 dh / eta: ``m_leg`` the mass of one leg
   (thigh + shank + foot), ``h_legCOM`` the height of that leg's COM above the sole and ``h`` the hip
-  height, both for the straight leg standing (la + ls/2 ... from :class:`BipedParams`), and ``dh`` the
+  height, both for the straight leg standing (la + ls/2 ... from :class:`~exo_gym.model.BipedParams`), and ``dh`` the
   swing foot's actual peak lift: the largest height, over the step, of the lower of the swing heel and
   swing toe above the ground line (zero if the foot never rises).
 * **E_WS** (weight support by the stance knee) = sum over the record of
@@ -69,7 +69,7 @@ ETA = 0.25
 #: Maximum knee angular speed of the Alexander-Minetti curve [rad/s].
 OMEGA_MAX = 16.0
 
-#: Indices of the swing-leg bodies in :meth:`BipedParams.bodies` (swing thigh, shank, foot).
+#: Indices of the swing-leg bodies in :meth:`BipedParams.bodies <exo_gym.model.BipedParams.bodies>` (swing thigh, shank, foot).
 SWING_BODIES = (4, 5, 6)
 
 
@@ -184,7 +184,7 @@ def _frame_offset(phases: NDArray[np.int64], params: BipedParams) -> NDArray[np.
 def body_energies(
     q: ArrayLike, dq: ArrayLike, params: BipedParams, offset: ArrayLike | None = None
 ) -> NDArray[np.float64]:
-    """Mechanical energy (kinetic + potential) of each body of :meth:`BipedParams.bodies` (n, 7) [J].
+    """Mechanical energy (kinetic + potential) of each body of :meth:`BipedParams.bodies <exo_gym.model.BipedParams.bodies>` (n, 7) [J].
 
     :param q, dq: (n, 8) configurations and rates
     :param offset: (n, 2) shift of the origin per row [m] (potential energy only); default none
@@ -251,8 +251,8 @@ def metabolic_cost(
 ) -> MetabolicCost:
     """E_walking of one completed step with its record.
 
-    :param step: a :class:`StepResult` simulated with ``SimOptions(record=True)`` (the default)
-    :param params: the biped it was simulated with (default :class:`BipedParams`)
+    :param step: a :class:`~exo_gym.simulation.StepResult` simulated with ``SimOptions(record=True)`` (the default)
+    :param params: the biped it was simulated with (default :class:`~exo_gym.model.BipedParams`)
     :raises ValueError: when the step failed (the reason is in the message), has no record, or the
         record is not of the 8-DOF model
     """

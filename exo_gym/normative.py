@@ -360,7 +360,8 @@ def load_embry(
     Strides with a non-finite sample are dropped; right and left strides are paired by index (the
     shorter list sets the count) and the left leg is moved onto the right's cycle by half a cycle.
 
-    :param mass, leg_length: override (or supply) the subject's mass [kg] and leg length [m]
+    :param mass: override (or supply) the subject's mass [kg]
+    :param leg_length: override (or supply) the subject's leg length [m]
     :raises ValueError: for a file of another format, a missing subject / trial / group (named), or
         moments without a known mass
     """
@@ -530,7 +531,7 @@ def model_trajectory(
 
     :param stride: which stride of ``data`` (see also :meth:`GaitData.mean`)
     :param stride_time: [s]; default the data's stride time (Embry); required when the data has none (Fukuchi)
-    :param params: the model before scaling (default :class:`BipedParams`); it is scaled by the subject's
+    :param params: the model before scaling (default :class:`~exo_gym.model.BipedParams`); it is scaled by the subject's
         mass and leg length when known and gets ``slope = -incline``
     :param use_foot: phi from the measured foot angle when present (else from pelvis + hip, knee, ankle)
     :raises ValueError: for a missing stride time, a bad stride index, no way to get phi, or bad bounds

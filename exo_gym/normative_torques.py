@@ -33,6 +33,7 @@ PARAMS = ("table3-cmaes", "table3-bo")
 
 _log = logging.getLogger(__name__)
 
+#: The columns of ``normative.csv``: per condition and gait-cycle percent, each joint's mean and SD torque.
 CSV_COLUMNS = ("condition", "percent", "n_strides") + tuple(
     f"{who}_{joint}_{stat}" for joint in ("ankle", "knee") for who in ("human", "exo") for stat in ("mean", "sd")
 )

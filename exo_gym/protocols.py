@@ -1,6 +1,6 @@
 """The hooks an agent or a runner may call on an env beyond Gymnasium's API, as a typed protocol.
 
-:class:`ExperimentEnv` is what :func:`agents.run` looks for on ``env.unwrapped`` (an ``isinstance``
+:class:`ExperimentEnv` is what :func:`~agents.common.runner.run` looks for on ``env.unwrapped`` (an ``isinstance``
 check, so any env class that has these members qualifies, without inheriting from anything):
 :class:`exo_gym.env.EnergyShapingEnv` implements it, and so do the benchmark's replaying wrapper and the
 tests' toy env.
@@ -23,7 +23,7 @@ class ExperimentEnv(Protocol):
 
     @property
     def measurement(self) -> MeasurementModel | LogNormalCost | None:
-        """What a trial measures: a timed :class:`MeasurementModel`, an untimed :class:`LogNormalCost`,
+        """What a trial measures: a timed :class:`~exo_gym.measurement.MeasurementModel`, an untimed :class:`~exo_gym.measurement.LogNormalCost`,
         or None (the noise-free model)."""
         ...
 

@@ -170,7 +170,7 @@ class StepResult:
     """Outcome of one step.
 
     :param ok: True when the step ended in a heel strike
-    :param reason: "ok" or why the step failed (:data:`REASONS`)
+    :param reason: "ok" or why the step failed (:data:`~exo_gym.kernels.outcomes.REASONS`)
     :param duration: time of heel strike, or of the failure [s]
     :param phase_times: start of heel, flat and toe phases and the heel strike [s] (NaN if not reached)
     :param state_pre: full state (16,) just before heel strike (toe-phase coordinates, IRF at the toe)
@@ -263,8 +263,8 @@ def simulate_step(
     """Simulate one step from a post-heel-strike state.
 
     :param state: (16,) = (q, dq) right after heel strike, px = py = dpx = dpy = 0 (heel at the origin)
-    :param params: the biped (default :class:`BipedParams`)
-    :param gains: the human PD (default :class:`HumanGains`)
+    :param params: the biped (default :class:`~exo_gym.model.BipedParams`)
+    :param gains: the human PD (default :class:`~exo_gym.model.HumanGains`)
     :param exo: None for the passive gait; :class:`~exo_gym.shaping.ShapingParams` for the
         energy-shaping law (10), evaluated in compiled code; or a Python callable
         ``u(q, dq, phase)`` (5,) [N m], called from the compiled loop (a few microseconds per call).

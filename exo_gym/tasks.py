@@ -1,7 +1,7 @@
 """Walking tasks: a condition (slope, speed) plus a subject plus that subject's human controller.
 
-A :class:`Task` is one value object: the biped's bodies (:class:`BipedParams`, slope included), the
-human PD (:class:`HumanGains`, per contact phase), the post-impact state of its passive nominal gait
+A :class:`Task` is one value object: the biped's bodies (:class:`~exo_gym.model.BipedParams`, slope included), the
+human PD (:class:`~exo_gym.model.HumanGains`, per contact phase), the post-impact state of its passive nominal gait
 and that gait's figures, and the features an agent may observe (:meth:`Task.features`). The shipped
 tasks are read from ``exo_gym/data/tasks.json`` (written by ``exo-gym tasks build``, which
 synthesises each task's controller); a task's gait is found from its shipped state in one or two
@@ -94,6 +94,7 @@ FEATURE_BOUNDS: Mapping[str, tuple[float, float, str, str]] = MappingProxyType(
         "strength": (0.0, 1.0, "-", "the weak joint's gain factor (1 = not weak)"),
     }
 )
+#: The observable features' names, in the order of :func:`feature_vector`.
 FEATURES: tuple[str, ...] = tuple(FEATURE_BOUNDS)
 
 _WEAK = {"ankle": "ankle", "stance_ankle": "ankle", "swing_ankle": "ankle", "knee": "knee",
@@ -156,10 +157,10 @@ class Task:
     :param gains: the human PD of this task (per contact phase)
     :param state: (16,) post-impact state of the passive nominal gait
     :param speed: its speed [m/s]; ``period`` [s]; ``step_length`` [m]; ``max_abs_eig`` its largest
-        |Poincaré eigenvalue|
+        Poincaré eigenvalue in magnitude
     :param meta: what else is known (``sex``, ``height`` [m], ``mass`` [kg], ``weak_joint``,
         ``weak_factor``, ``speed_factor``, ``setpoint_change`` [rad], ``mass_scale``, ``leg_scale``)
-    :raises ArgumentTypeError: a field of the wrong kind; :class:`ArgumentError`: a field out of bounds
+    :raises ArgumentTypeError: a field of the wrong kind; :class:`~exo_gym.errors.ArgumentError`: a field out of bounds
     """
 
     name: str
@@ -292,7 +293,7 @@ class Task:
     @classmethod
     def from_record(cls, record: Mapping[str, Any]) -> Task:
         """A task from one entry of ``tasks.json``: ``name``, ``kind``, ``subject``, ``slope``, ``body`` (the
-        :class:`BipedParams` fields but the slope), ``gains`` (``kp``, ``kd``, ``setpoint``, (3, 5) or
+        :class:`~exo_gym.model.BipedParams` fields but the slope), ``gains`` (``kp``, ``kd``, ``setpoint``, (3, 5) or
         (5,)), ``state`` (16), ``speed``, ``period``, ``step_length``, ``max_abs_eig``, ``meta``.
 
         :raises ArgumentError: naming the task and the field that is missing or invalid
@@ -513,7 +514,7 @@ def __getattr__(name: str) -> Any:  # SUITES stays current as users register sui
 def suite(name: str, split: str | None = None) -> list[Task]:
     """The tasks of a suite, or of its ``"train"`` or ``"held-out"`` split (a fixed split).
 
-    :raises ArgumentError: for an unknown suite or split; :class:`ArgumentTypeError` for a name that is
+    :raises ArgumentError: for an unknown suite or split; :class:`~exo_gym.errors.ArgumentTypeError` for a name that is
         not a string
     """
     if not isinstance(name, str):

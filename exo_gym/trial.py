@@ -138,7 +138,7 @@ class TrialResult:
     :param series: the last step's time series: ``t`` (n,), ``phase`` (n,), ``tau_h`` (n, 5),
         ``u`` (n, 5), ``q``, ``dq`` (n, 8) (empty arrays if it was not completed)
     :param wall_time: seconds this evaluation took
-    :param method: how the scored step was found (:data:`METHODS`)
+    :param method: how the scored step was found (:data:`~exo_gym.trial_config.METHODS`)
     :param steps_walked: every step simulated, perturbed ones included (the trial's cost)
     :param converged: the scored step starts on the limit cycle (``fixed_point_residual`` below
         :data:`FIXED_POINT_TOL`): the remaining steps of ``n_steps`` would repeat it
@@ -442,19 +442,19 @@ def evaluate(
     guess: ArrayLike | None = None,
     config: TrialConfig = DEFAULT_CONFIG,
 ) -> TrialResult:
-    """Run one trial of ``strategy`` at parameters ``x`` (physical units, :attr:`Strategy.names`).
+    """Run one trial of ``strategy`` at parameters ``x`` (physical units, :attr:`Strategy.names <exo_gym.strategies.Strategy.names>`).
 
-    :param strategy: a :class:`Strategy`, or a registered name / Table II number
+    :param strategy: a :class:`~exo_gym.strategies.Strategy`, or a registered name / Table II number
     :param x: the free parameters (default: the strategy's default, no shaping)
     :param task: the task (:class:`exo_gym.tasks.Task`: its bodies, gains and gait search start); or
-        give ``params``, ``gains`` (default :class:`BipedParams`, :class:`HumanGains`) and ``guess``
+        give ``params``, ``gains`` (default :class:`~exo_gym.model.BipedParams`, :class:`~exo_gym.model.HumanGains`) and ``guess``
     :param start: post-impact state (16,) to walk from (default: the task's nominal gait)
     :param guess: where the search for the nominal gait of ``params`` / ``gains`` starts (16,)
         (default the reference cycle's post-impact state)
     :param config: the trial's protocol (:class:`~exo_gym.trial_config.TrialConfig`: method, steps,
         saturation, stability check, integrator options), checked when it was made
     :raises ArgumentError: for invalid values (shape, NaN, out of bounds, unknown strategy, ``task``
-        with ``params``, ``gains`` or ``guess``); :class:`ArgumentTypeError` for arguments of the wrong
+        with ``params``, ``gains`` or ``guess``); :class:`~exo_gym.errors.ArgumentTypeError` for arguments of the wrong
         kind (a string or bool for a number, ...); never for a bad outcome
     """
     t_start = time.perf_counter()

@@ -5,20 +5,20 @@
 ====================  ====================================================================================
 module                what
 ====================  ====================================================================================
-``config``            :class:`TrackConfig`, the optimiser track's :class:`OptimiserConfig`, its presets
-``hil``               :class:`HilConfig`: optimisers against a measured participant (experiment minutes)
-``transfer``          :class:`TransferConfig` and the transfer track (one set vs per-task vs contextual)
+``config``            :class:`~agents.benchmark.config.TrackConfig`, the optimiser track's :class:`~agents.benchmark.config.OptimiserConfig`, its presets
+``hil``               :class:`~agents.benchmark.hil.HilConfig`: optimisers against a measured participant (experiment minutes)
+``transfer``          :class:`~agents.benchmark.transfer.TransferConfig` and the transfer track (one set vs per-task vs contextual)
 ``transfer_tasks``    the transfer track's suites and its env over a task set
-``track``             the :class:`Track` protocol (plan units, run one, record it) and the :class:`Summary`
-``optimisers``        the optimiser (and hil) track: one cell = one :func:`agents.run`
-``driver``            :func:`run_track`: lock, record the invocation, run each phase's units
+``track``             the :class:`~agents.benchmark.track.Track` protocol (plan units, run one, record it) and the :class:`~agents.benchmark.track.Summary`
+``optimisers``        the optimiser (and hil) track: one cell = one :func:`~agents.common.runner.run`
+``driver``            :func:`~agents.benchmark.driver.run_track`: lock, record the invocation, run each phase's units
 ``executor``          in-process / local processes (a lost worker replaced) / Dask
 ``worker``            a worker process's start (the simulator loaded once), death with its parent
-``replay``            :class:`ReplayEnv`: resume a unit by replaying its stored trials
+``replay``            :class:`~agents.benchmark.replay.ReplayEnv`: resume a unit by replaying its stored trials
 ``sinks``             where a unit's trials go: the SQLite file or a Dask queue
 ``progress``          the one-time compile announced, the progress bar
 ``provenance``        package versions, the env's spec, the git commit
-``store``             :class:`Store`: the SQLite store of a results folder, checked whole when opened
+``store``             :class:`~agents.benchmark.store.Store`: the SQLite store of a results folder, checked whole when opened
 ``transfer_store``    the transfer track's units and trials in the store
 ``lock``              one bench per results folder
 ``settings``          agent and env keyword arguments checked against their signatures

@@ -40,6 +40,7 @@ def seed_bars(path: Path, agents: Sequence[str], strategies: Sequence[str], valu
 
     :param values: (n_seeds,) per-seed fractions per key (nan = not measured: no dot)
     :param stats: (mean, sd) per key, fractions
+
     The legend names each agent with its number of seeds n (a range if it differs between strategies).
     """
     fig, axes = _figure(7.0, 4.0)

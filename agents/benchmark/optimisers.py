@@ -1,5 +1,5 @@
 """The optimiser track (and the hil track, whose cells are built by :class:`.hil.HilConfig`): each unit is a
-**cell**, one :func:`agents.run` of one agent on one strategy for one seed, on a fresh env and a fresh agent.
+**cell**, one :func:`~agents.common.runner.run` of one agent on one strategy for one seed, on a fresh env and a fresh agent.
 
 Its trials are committed to the store one by one as they end (:mod:`.sinks`); a cell killed mid-way is
 resumed by replay (:mod:`.replay`): no finished trial is repeated or lost, the rows' primary key
@@ -94,7 +94,7 @@ def run_cell(spec: CellSpec, cell_id: int, run_id: int, prior: Sequence[Mapping[
 
 
 def evaluation_row(spec: CellSpec, cell_id: int, run_id: int, ev: Any, agent_version: str) -> dict[str, Any]:
-    """The store row of an :class:`agents.Evaluation` (one trial)."""
+    """The store row of an :class:`~agents.common.runner.Evaluation` (one trial)."""
     info = ev.info
     return {
         "cell_id": cell_id,

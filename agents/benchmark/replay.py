@@ -44,11 +44,14 @@ class ReplayEnv(gym.Wrapper):
         self._obs: Any = None
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Reset the wrapped env (its observation is the one a replayed step returns)."""
         obs, info = self.env.reset(seed=seed, options=options)
         self._obs = obs
         return obs, info
 
     def step(self, action):
+        """The next stored trial if one is left (its action must match, else :class:`ReplayMismatchError`),
+        else a live step of the wrapped env."""
         i = self.n_replayed
         if i < len(self.prior):
             row = self.prior[i]

@@ -38,6 +38,7 @@ AGENT_SECONDS: dict[str, float] = {"bo": 3.0, "bo-optuna": 0.15, "cbo": 0.5, "pp
 #: Agents whose time per trial grows (about linearly) with the number of trials told, and with the number of
 #: parameters d as ``1 + (d - 4) / 32`` (1.6x at d = 24, as measured for ``bo``): GP models.
 GROWING = frozenset({"bo", "bo-optuna", "cbo"})
+#: The budget [trials] at which :data:`AGENT_SECONDS` were measured.
 REFERENCE_BUDGET = 150
 
 T = TypeVar("T")

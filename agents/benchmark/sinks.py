@@ -17,7 +17,7 @@ __all__ = ["CellQueueSink", "CellStoreSink", "TransferSink", "cell_sink"]
 
 
 class CellStoreSink:
-    """A cell's rows in the SQLite file (an :class:`agents.TrialSink`)."""
+    """A cell's rows in the SQLite file (an :class:`~agents.common.callbacks.TrialSink`)."""
 
     def __init__(self, path: str, row: Callable[[Any], dict[str, Any]], cell_id: int, n_prior: int) -> None:
         from .store import Store
@@ -39,7 +39,7 @@ class CellStoreSink:
 
 
 class CellQueueSink:
-    """A cell's rows sent through a Dask queue to the client, the store's only writer (an :class:`agents.TrialSink`)."""
+    """A cell's rows sent through a Dask queue to the client, the store's only writer (an :class:`~agents.common.callbacks.TrialSink`)."""
 
     def __init__(self, name: str, row: Callable[[Any], dict[str, Any]], cell_id: int, n_prior: int) -> None:
         from distributed import Queue

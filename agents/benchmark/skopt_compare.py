@@ -3,7 +3,7 @@
 For every strategy and seed it runs ``bo`` once per variant on the same env and seed (skopt's defaults,
 :data:`~.config.FAST_BO`, :data:`~.config.WARM_BO`), reversing the order on every other seed, and
 prints per run the best feasible torque reduction and the optimiser's own time per evaluation (ask +
-tell, measured by :func:`agents.run`): its median over the GP-driven evaluations and over the last 10.
+tell, measured by :func:`~agents.common.runner.run`): its median over the GP-driven evaluations and over the last 10.
 One process, one thread per process is up to the caller (``OMP_NUM_THREADS=1``).
 """
 

@@ -13,9 +13,8 @@ Tables (``SCHEMA_VERSION`` 1):
     threads) the invocation ran its cells on. Stores without ``pid`` or ``workers`` get the column.
 ``cells(cell_id, agent, strategy, seed, budget, agent_kwargs, env_kwargs, env_id, status, error, provenance, wall_time, run_id)``
     one row per (agent, strategy, seed); ``status`` is ``pending``, ``done``, ``failed`` or ``interrupted``.
-``evaluations(cell_id, idx, agent, agent_version, strategy, seed, batch, action, params, reward, best_reward,
-cost, reduction, feasible, reason, metabolic_cost, passive_metabolic_cost, eval_time, agent_time, wall_clock, run_id, info)``
-    one row per walking trial, committed as soon as the trial ends; primary key ``(cell_id, idx)``, so an
+``evaluations(...)``
+    the columns of :data:`EVAL_COLUMNS`; one row per walking trial, committed as soon as the trial ends; primary key ``(cell_id, idx)``, so an
     evaluation can never be stored twice. ``params`` (physical values by name), ``action`` and ``info``
     (the env's whole info dict) are JSON. A cost that was not measured (the trial fell) and a metabolic
     cost that was not measured (``info["metabolic_cost"] == -1.0``) are NULL.
@@ -136,6 +135,7 @@ def _columns(ddl: str) -> dict[str, set[str]]:
     finally:
         conn.close()
 
+#: The columns of the ``evaluations`` table, in order.
 EVAL_COLUMNS = (
     "cell_id", "idx", "agent", "agent_version", "strategy", "seed", "batch", "action", "params", "reward",
     "best_reward", "cost", "reduction", "feasible", "reason", "metabolic_cost", "passive_metabolic_cost",
@@ -427,6 +427,7 @@ class Store:
         """The cells' ids, creating new ones, all in one transaction (a refusal changes nothing).
 
         :param cells: dicts of ``agent, strategy, seed, budget, agent_kwargs, env_kwargs, env_id``
+
         An existing cell must have the same agent and env settings (its evaluations are replayed on
         resume), unless it holds no evaluation: then it takes the new settings. Its budget may grow, or
         shrink down to the evaluations it holds.

@@ -91,6 +91,8 @@ class TaskSetEnv(gym.Env):
         self.current = 0
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Reset every task's env (task i with ``seed + i``; mode "sample" first draws the current task); the
+        current task's observation and ``{"task_name": ...}``."""
         super().reset(seed=seed)
         if self.mode == "sample":
             self.current = int(self.np_random.integers(len(self.envs)))
@@ -102,6 +104,7 @@ class TaskSetEnv(gym.Env):
         return obs, {"task_name": self.tasks[self.current]}
 
     def step(self, action):
+        """Walk ``action`` on the current task (mode "sample") or on every task (mode "all", see the class)."""
         if self.mode == "sample":
             env = self.envs[self.current]
             obs, reward, term, trunc, info = env.step(action)

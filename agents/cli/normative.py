@@ -21,7 +21,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     data = parser.add_argument_group("the data")
     data.add_argument("--format", required=True, choices=("fukuchi", "embry"), help="the dataset's format")
     data.add_argument("--path", required=True, nargs="+", type=cli_args.existing_path,
-                      help="fukuchi: *ang.txt files or folders of them; embry: InclineExperiment.mat")
+                      help="fukuchi: the ...ang.txt files or folders of them; embry: InclineExperiment.mat")
     data.add_argument("--subject", default=None, help="embry: subject (default: the first)")
     data.add_argument("--trial", nargs="*", default=None, help="embry: trials, e.g. s1i10 s1x2i0 s0x8d10 (default: all)")
     subject = parser.add_argument_group("the subject")

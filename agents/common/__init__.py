@@ -1,4 +1,4 @@
-"""The core every agent shares: the :class:`Agent` contract, the registry and the runner."""
+"""The core every agent shares: the :class:`~agents.common.base.Agent` contract, the registry and the runner."""
 
 from .base import Agent, MissingDependencyError
 from .callbacks import RunCallback, TrialSink

@@ -10,7 +10,7 @@ The caller owns the loop (pycma / scikit-optimize / Optuna / Nevergrad style)::
     agent.recommend()                               # (d,) the agent's best guess
     agent.recommend(obs)                            # a contextual agent's guess for another task (k,)
 
-:func:`agents.run` is that loop with timing, history and error handling. A plugin fills in
+:func:`~agents.common.runner.run` is that loop with timing, history and error handling. A plugin fills in
 ``_setup``, ``_ask``, ``_tell`` and ``_recommend``; the public methods check the contract.
 """
 
@@ -38,7 +38,7 @@ __all__ = ["Agent", "MissingDependencyError"]
 
 
 def require(module: str, agent: str, pip: str) -> Any:
-    """Import ``module`` or raise :class:`MissingDependencyError` naming the agent and the pip line."""
+    """Import ``module`` or raise :class:`~exo_gym.errors.MissingDependencyError` naming the agent and the pip line."""
     import importlib
 
     try:

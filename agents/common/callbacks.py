@@ -1,4 +1,4 @@
-"""Hooks into :func:`agents.run`: callbacks that watch or stop a run, and a sink that stores its evaluations.
+"""Hooks into :func:`~agents.common.runner.run`: callbacks that watch or stop a run, and a sink that stores its evaluations.
 
 A :class:`RunCallback` (as stable-baselines3's callbacks or Optuna's trial callbacks) sees each evaluation as it
 ends, each ``tell`` with the agent's time, and the result. Returning True from :meth:`RunCallback.on_evaluation`
@@ -6,7 +6,7 @@ or :meth:`RunCallback.on_tell` stops the run: the evaluations done are told, the
 result has ``stopped=True``. A :class:`TrialSink` is storage (the benchmark's SQLite store, a Dask queue): the
 runner writes every evaluation to it as it ends, before the callbacks see it, and adds the agent's ``tell``
 time afterwards. An exception raised by a callback or a sink is not the agent's or the env's: it propagates to
-the caller of :func:`agents.run`.
+the caller of :func:`~agents.common.runner.run`.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ class RunCallback:
     """Base class of run callbacks; each hook does nothing by default, override the ones you need."""
 
     def on_evaluation(self, evaluation: Evaluation) -> bool | None:
-        """Called with each :class:`~agents.Evaluation` as it ends; return True to stop the run after it."""
+        """Called with each :class:`~agents.common.runner.Evaluation` as it ends; return True to stop the run after it."""
         return None
 
     def on_tell(self, evaluations: Sequence[Evaluation], seconds: float) -> bool | None:

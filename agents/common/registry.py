@@ -108,7 +108,7 @@ def _registry() -> dict[str, Factory]:
 
 
 def _check_class(name: str, found: object, where: str) -> None:
-    """An :class:`Agent` subclass must carry its registry name as ``name``."""
+    """An :class:`~agents.common.base.Agent` subclass must carry its registry name as ``name``."""
     if isinstance(found, type):
         if not issubclass(found, Agent):
             raise ArgumentTypeError(f"agent {name!r} ({where}) is the class {found.__name__}, not an agents.Agent subclass")
@@ -120,7 +120,7 @@ def _check_class(name: str, found: object, where: str) -> None:
 
 
 def register(name: str, factory: Factory, *, overwrite: bool = False) -> None:
-    """Register an agent factory for this session: an :class:`Agent` subclass whose ``name`` is ``name``,
+    """Register an agent factory for this session: an :class:`~agents.common.base.Agent` subclass whose ``name`` is ``name``,
     a callable returning such an agent, or ``"module:attribute"`` of one (imported on first use).
 
     :raises ValueError: the name is empty, not a string, taken (unless ``overwrite``), or not the class's name
@@ -154,7 +154,7 @@ def make(name: str, **kwargs: Any) -> Agent:
 
     :raises UnknownAgentError: no agent of that name (the message lists the known ones)
     :raises MissingDependencyError: the agent's library is not installed (the message says what to install)
-    :raises TypeError: the factory did not return an :class:`Agent`
+    :raises TypeError: the factory did not return an :class:`~agents.common.base.Agent`
     :raises ValueError: the agent's ``name`` is not the name it was made by
     """
     agent = factory(name)(**kwargs)

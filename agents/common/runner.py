@@ -1,12 +1,12 @@
 """``run(agent, env, budget)``: drive an agent against an env and keep the whole history.
 
 One evaluation is one episode of the one-step env: ``reset`` then one ``step``. With a single env the
-runner asks the agent for its preferred batch (:attr:`Agent.batch_size`, e.g. the CMA-ES population)
+runner asks the agent for its preferred batch (:attr:`Agent.batch_size <agents.common.base.Agent.batch_size>`, e.g. the CMA-ES population)
 and evaluates it trial by trial; with a vector env (``autoreset_mode=SAME_STEP``) one ask of
 ``num_envs`` actions is one batched ``step``.
 
 :class:`Runner` holds one run's state; :func:`run` is ``Runner(...).run()``. Callers plug in through
-:class:`~agents.RunCallback` (watch each evaluation and tell, stop the run) and :class:`~agents.TrialSink`
+:class:`~agents.common.callbacks.RunCallback` (watch each evaluation and tell, stop the run) and :class:`~agents.common.callbacks.TrialSink`
 (store each evaluation as it ends), never by replacing the agent's methods.
 """
 
@@ -103,7 +103,7 @@ class RunResult:
     :param error: the exception that ended the run early, if any
     :param warm_start_commits: evaluation indices whose gait became the warm start (Algorithms 1, 2)
     :param wall_time: whole run [s]
-    :param stopped: a callback stopped the run early (:meth:`~agents.RunCallback.on_evaluation` returned True)
+    :param stopped: a callback stopped the run early (:meth:`agents.RunCallback.on_evaluation <agents.common.callbacks.RunCallback.on_evaluation>` returned True)
     """
 
     agent: dict[str, Any]
@@ -205,9 +205,9 @@ def _guard(source: Literal["agent", "env"], stage: str, n_done: int, fn: Callabl
 class Runner:
     """One run of ``agent`` on ``env``: ask, evaluate, tell until the budget is spent; see :func:`run`.
 
-    :param callbacks: :class:`~agents.RunCallback` objects (or plain callables of each evaluation), called in
+    :param callbacks: :class:`~agents.common.callbacks.RunCallback` objects (or plain callables of each evaluation), called in
         order after the sink
-    :param sink: a :class:`~agents.TrialSink` that stores every evaluation as it ends
+    :param sink: a :class:`~agents.common.callbacks.TrialSink` that stores every evaluation as it ends
     """
 
     def __init__(
@@ -450,8 +450,8 @@ def run(
         ``result.error`` with its traceback; "warn" also warns (:class:`AgentRunWarning`), "raise"
         re-raises it
     :param callback: a plain callable, called with each :class:`Evaluation` as it completes (its return value
-        is ignored), or a :class:`~agents.RunCallback` (which may stop the run), or a sequence of them
-    :param sink: a :class:`~agents.TrialSink` that stores each evaluation as it completes, and the agent's tell
+        is ignored), or a :class:`~agents.common.callbacks.RunCallback` (which may stop the run), or a sequence of them
+    :param sink: a :class:`~agents.common.callbacks.TrialSink` that stores each evaluation as it completes, and the agent's tell
         time after it
     :return: the :class:`RunResult`; a KeyboardInterrupt returns what was done (``interrupted=True``), a
         callback's stop likewise (``stopped=True``)

@@ -7,11 +7,11 @@ The kinetic energy of the chain written in the absolute coordinates ``(px, py, a
 
     T = 1/2 m |p'|^2 + sum_k b_k alpha_k' u'(alpha_k).p' + 1/2 sum_kl D_kl cos(alpha_k - alpha_l) alpha_k' alpha_l'
 
-and the potential ``V = g (m py + sum_k b_k cos alpha_k)`` (``b``, ``D`` from :meth:`BipedParams.chain`).
+and the potential ``V = g (m py + sum_k b_k cos alpha_k)`` (``b``, ``D`` from :meth:`BipedParams.chain <exo_gym.model.BipedParams.chain>`).
 Since ``(p, alpha) = T q`` with a constant matrix ``T``, ``M(q) = T^T M_abs T``, and the Coriolis
 vector and gravity transform with ``T^T``. ``C`` is built from the Christoffel symbols of ``M`` so
 that ``dM/dt - 2C`` is skew-symmetric. Every kernel reads the packed parameter vector ``p`` of
-:meth:`BipedParams.pack`.
+:meth:`BipedParams.pack <exo_gym.model.BipedParams.pack>`.
 """
 
 from __future__ import annotations
@@ -255,7 +255,7 @@ def kinetic_energy(q, dq, p):
 
 @nb.njit(**JIT)
 def points(q, p):
-    """Named points (10, 2) [m], rows as in :data:`POINT_NAMES`: heel, ankle, knee, hip, swing knee,
+    """Named points (10, 2) [m], rows as in :data:`~exo_gym.dynamics.POINT_NAMES`: heel, ankle, knee, hip, swing knee,
     swing ankle, swing heel, toe, swing toe, and the whole-body COM."""
     la, ls, lt, lf = p[P_LA], p[P_LS], p[P_LT], p[P_LF]
     coef = (la, ls, lt, -lt, -ls, -la)

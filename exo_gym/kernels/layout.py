@@ -142,7 +142,7 @@ STATE = Layout("integrated state", [("z", 6), ("dz", 6), ("tau_h_sq", 5), ("u_sq
 OPTIONS = Layout("options", [("rtol", 1), ("atol", 1), ("t_max", 1), ("h_max", 1), ("hip_min", 1),
                              ("knee_max", 1), ("u_max", 1), ("record", 1), ("h0", 1)])
 #: One step's counters (dynamics evaluations, accepted and rejected integrator steps) and the largest
-#: |u_j| applied and asked for before saturation [N m].
+#: abs(u_j) applied and asked for before saturation [N m].
 STATS = Layout("step statistics", [("evals", 1), ("accepted", 1), ("rejected", 1), ("u_abs_max", 5),
                                    ("u_request_max", 5)])
 #: One record row: time [s], phase (0 heel, 1 flat, 2 toe), q, dq (8,) in the phase's coordinates, the
