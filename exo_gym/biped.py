@@ -1,4 +1,4 @@
-"""The :class:`Biped`: the model's dynamics terms, contact constraints and impacts as a Python API.
+"""The :class:`~exo_gym.biped.Biped`: the model's dynamics terms, contact constraints and impacts as a Python API.
 
 Every method validates its input (shapes, finite values) and raises :class:`ValueError` naming the
 problem; the work is done by the compiled kernels of :mod:`exo_gym.dynamics` and :mod:`exo_gym.contact`.

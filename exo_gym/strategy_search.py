@@ -1,4 +1,4 @@
-"""A seeded (1+1)-ES with the 1/5 success rule (:func:`one_plus_one`), the search of ``exo-gym strategies``.
+"""A seeded (1+1)-ES with the 1/5 success rule (:func:`~exo_gym.strategy_search.one_plus_one`), the search of ``exo-gym strategies``.
 
 The search is a model check, not one of the benchmark's optimisers (those are the agents of
 ``exo-gym bench``): it needs nothing beyond :func:`exo_gym.trial.evaluate`.

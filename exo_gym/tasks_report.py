@@ -1,5 +1,5 @@
-"""The tables of ``exo-gym tasks``: every suite's tasks (:func:`table`), and one shaping point across a
-suite's tasks (:func:`spread`)."""
+"""The tables of ``exo-gym tasks``: every suite's tasks (:func:`~exo_gym.tasks_report.table`), and one shaping
+point across a suite's tasks (:func:`~exo_gym.tasks_report.spread`)."""
 
 from __future__ import annotations
 

@@ -24,7 +24,7 @@ module                what
 ``settings``          agent and env keyword arguments checked against their signatures
 ``schedule``          longest first; ``--estimate``'s projected wall time
 ``analysis``          the store as pandas tables, the report's analysis
-``report``            the optimiser (and hil) report: Markdown and :mod:`figures`' PNGs
+``report``            the optimiser (and hil) report: Markdown and :mod:`~agents.benchmark.figures`' PNGs
 ``hil_report``        the hil section of the report (experiment minutes to target)
 ``transfer_report``   the transfer report (``transfer.md``)
 ``timing``            idle share of the workers

@@ -1,5 +1,5 @@
-"""What a track runs: one config base (:class:`TrackConfig`), the optimiser track's :class:`OptimiserConfig`
-with its cells (agent x strategy x seed) and its ``quick`` and ``paper`` presets.
+"""What a track runs: one config base (:class:`~agents.benchmark.config.TrackConfig`), the optimiser track's
+:class:`~agents.benchmark.config.OptimiserConfig` with its cells (agent x strategy x seed) and its ``quick`` and ``paper`` presets.
 
 The hil track's config is :class:`.hil.HilConfig`, the transfer track's :class:`.transfer.TransferConfig`;
 both derive from :class:`TrackConfig`.

@@ -1,4 +1,4 @@
-"""Names to agent factories: the ``exo_gym.agents`` entry points (plus :func:`register` in a session).
+"""Names to agent factories: the ``exo_gym.agents`` entry points (plus :func:`~agents.common.registry.register` in a session).
 
 The entry points are the registry. exo_gym's own agents are the ``exo_gym.agents`` table of its
 ``pyproject.toml``; a third-party package lists its agents the same way in its own::
