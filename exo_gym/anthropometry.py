@@ -16,8 +16,8 @@ Mapping onto the planar 7-body biped (:class:`~exo_gym.model.BipedParams`):
   foot at the model's height (the pivot is the ball of the foot, not the toe tip).
 - ``hip_mass`` = everything above the hips (head, trunk, both arms) = body mass minus both legs.
 - The model puts the shank and thigh COM at the segment middle and the foot COM half-way up the
-  heel -> ankle line (:meth:`BipedParams.bodies <exo_gym.model.BipedParams.bodies>`); de Leva's COMs are elsewhere (thigh 41 %/36 % of
-  its length from the hip, male/female). We keep the model's layout and give each segment the
+  heel -> ankle line (:meth:`BipedParams.bodies <exo_gym.model.BipedParams.bodies>`); de Leva's COMs are elsewhere
+  (thigh 41 %/36 % of its length from the hip, male/female). We keep the model's layout and give each segment the
   inertia *about the model's COM point* of the real segment, by the parallel-axis theorem,
   ``I = m (r_g L)^2 + m d^2`` with ``d`` the distance between de Leva's COM and the model's point
   (for the foot: the COM lies ``c L_foot`` ahead of the heel along the sole, so ``d = c L_foot``).

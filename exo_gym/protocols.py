@@ -23,8 +23,8 @@ class ExperimentEnv(Protocol):
 
     @property
     def measurement(self) -> MeasurementModel | LogNormalCost | None:
-        """What a trial measures: a timed :class:`~exo_gym.measurement.MeasurementModel`, an untimed :class:`~exo_gym.measurement.LogNormalCost`,
-        or None (the noise-free model)."""
+        """What a trial measures: a timed :class:`~exo_gym.measurement.MeasurementModel`, an untimed
+        :class:`~exo_gym.measurement.LogNormalCost`, or None (the noise-free model)."""
         ...
 
     def set_evaluation_time(self, seconds: float) -> None:

@@ -146,5 +146,6 @@ class ShapingParams:
 
 
 def _body_b(params: BipedParams) -> NDArray[np.float64]:
-    """Each body's share m_i c_i (7, 6) of the chain constant b (order of :meth:`BipedParams.bodies <exo_gym.model.BipedParams.bodies>`)."""
+    """Each body's share m_i c_i (7, 6) of the chain constant b (order of
+    :meth:`BipedParams.bodies <exo_gym.model.BipedParams.bodies>`)."""
     return np.array([m * c for _, m, _, _, c in params.bodies()])

@@ -45,7 +45,8 @@ _FIRST_CALL = (
 
 
 def first_call_time(cache_dir: str) -> float:
-    """Wall time [s] of the first :func:`~exo_gym.simulation.simulate_step` in a fresh process whose numba cache is ``cache_dir``."""
+    """Wall time [s] of the first :func:`~exo_gym.simulation.simulate_step` in a fresh process whose numba cache
+    is ``cache_dir``."""
     env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
     out = subprocess.run([sys.executable, "-c", _FIRST_CALL], env=env, capture_output=True, text=True, check=True)
     return float(out.stdout.strip().splitlines()[-1])

@@ -14,9 +14,9 @@ Tables (``SCHEMA_VERSION`` 1):
 ``cells(cell_id, agent, strategy, seed, budget, agent_kwargs, env_kwargs, env_id, status, error, provenance, wall_time, run_id)``
     one row per (agent, strategy, seed); ``status`` is ``pending``, ``done``, ``failed`` or ``interrupted``.
 ``evaluations(...)``
-    the columns of :data:`EVAL_COLUMNS`; one row per walking trial, committed as soon as the trial ends; primary key ``(cell_id, idx)``, so an
-    evaluation can never be stored twice. ``params`` (physical values by name), ``action`` and ``info``
-    (the env's whole info dict) are JSON. A cost that was not measured (the trial fell) and a metabolic
+    the columns of :data:`EVAL_COLUMNS`; one row per walking trial, committed as soon as the trial ends; primary key
+    ``(cell_id, idx)``, so an evaluation can never be stored twice. ``params`` (physical values by name), ``action`` and
+    ``info`` (the env's whole info dict) are JSON. A cost that was not measured (the trial fell) and a metabolic
     cost that was not measured (``info["metabolic_cost"] == -1.0``) are NULL.
 ``cell_spans(cell_id, run_id, started, finished)``
     when a cell ran in an invocation (epoch seconds, in its worker), one row per cell and invocation that

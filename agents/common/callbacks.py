@@ -26,7 +26,8 @@ class RunCallback:
     """Base class of run callbacks; each hook does nothing by default, override the ones you need."""
 
     def on_evaluation(self, evaluation: Evaluation) -> bool | None:
-        """Called with each :class:`~agents.common.runner.Evaluation` as it ends; return True to stop the run after it."""
+        """Called with each :class:`~agents.common.runner.Evaluation` as it ends; return True to stop the run
+        after it."""
         return None
 
     def on_tell(self, evaluations: Sequence[Evaluation], seconds: float) -> bool | None:

@@ -120,8 +120,8 @@ def _check_class(name: str, found: object, where: str) -> None:
 
 
 def register(name: str, factory: Factory, *, overwrite: bool = False) -> None:
-    """Register an agent factory for this session: an :class:`~agents.common.base.Agent` subclass whose ``name`` is ``name``,
-    a callable returning such an agent, or ``"module:attribute"`` of one (imported on first use).
+    """Register an agent factory for this session: an :class:`~agents.common.base.Agent` subclass whose ``name`` is
+    ``name``, a callable returning such an agent, or ``"module:attribute"`` of one (imported on first use).
 
     :raises ValueError: the name is empty, not a string, taken (unless ``overwrite``), or not the class's name
     """

@@ -1,13 +1,13 @@
 """``run(agent, env, budget)``: drive an agent against an env and keep the whole history.
 
 One evaluation is one episode of the one-step env: ``reset`` then one ``step``. With a single env the
-runner asks the agent for its preferred batch (:attr:`Agent.batch_size <agents.common.base.Agent.batch_size>`, e.g. the CMA-ES population)
-and evaluates it trial by trial; with a vector env (``autoreset_mode=SAME_STEP``) one ask of
+runner asks the agent for its preferred batch (:attr:`Agent.batch_size <agents.common.base.Agent.batch_size>`, e.g. the
+CMA-ES population) and evaluates it trial by trial; with a vector env (``autoreset_mode=SAME_STEP``) one ask of
 ``num_envs`` actions is one batched ``step``.
 
 :class:`Runner` holds one run's state; :func:`run` is ``Runner(...).run()``. Callers plug in through
-:class:`~agents.common.callbacks.RunCallback` (watch each evaluation and tell, stop the run) and :class:`~agents.common.callbacks.TrialSink`
-(store each evaluation as it ends), never by replacing the agent's methods.
+:class:`~agents.common.callbacks.RunCallback` (watch each evaluation and tell, stop the run) and
+:class:`~agents.common.callbacks.TrialSink` (store each evaluation as it ends), never by replacing the agent's methods.
 """
 
 from __future__ import annotations
@@ -205,8 +205,8 @@ def _guard(source: Literal["agent", "env"], stage: str, n_done: int, fn: Callabl
 class Runner:
     """One run of ``agent`` on ``env``: ask, evaluate, tell until the budget is spent; see :func:`run`.
 
-    :param callbacks: :class:`~agents.common.callbacks.RunCallback` objects (or plain callables of each evaluation), called in
-        order after the sink
+    :param callbacks: :class:`~agents.common.callbacks.RunCallback` objects (or plain callables of each evaluation),
+        called in order after the sink
     :param sink: a :class:`~agents.common.callbacks.TrialSink` that stores every evaluation as it ends
     """
 
@@ -451,8 +451,8 @@ def run(
         re-raises it
     :param callback: a plain callable, called with each :class:`Evaluation` as it completes (its return value
         is ignored), or a :class:`~agents.common.callbacks.RunCallback` (which may stop the run), or a sequence of them
-    :param sink: a :class:`~agents.common.callbacks.TrialSink` that stores each evaluation as it completes, and the agent's tell
-        time after it
+    :param sink: a :class:`~agents.common.callbacks.TrialSink` that stores each evaluation as it completes, and the
+        agent's tell time after it
     :return: the :class:`RunResult`; a KeyboardInterrupt returns what was done (``interrupted=True``), a
         callback's stop likewise (``stopped=True``)
     """

@@ -7,9 +7,9 @@ The kinetic energy of the chain written in the absolute coordinates ``(px, py, a
 
     T = 1/2 m |p'|^2 + sum_k b_k alpha_k' u'(alpha_k).p' + 1/2 sum_kl D_kl cos(alpha_k - alpha_l) alpha_k' alpha_l'
 
-and the potential ``V = g (m py + sum_k b_k cos alpha_k)`` (``b``, ``D`` from :meth:`BipedParams.chain <exo_gym.model.BipedParams.chain>`).
-Since ``(p, alpha) = T q`` with a constant matrix ``T``, ``M(q) = T^T M_abs T``, and the Coriolis
-vector and gravity transform with ``T^T``. ``C`` is built from the Christoffel symbols of ``M`` so
+and the potential ``V = g (m py + sum_k b_k cos alpha_k)`` (``b``, ``D`` from
+:meth:`BipedParams.chain <exo_gym.model.BipedParams.chain>`). Since ``(p, alpha) = T q`` with a constant matrix
+``T``, ``M(q) = T^T M_abs T``, and the Coriolis vector and gravity transform with ``T^T``. ``C`` is built from the Christoffel symbols of ``M`` so
 that ``dM/dt - 2C`` is skew-symmetric. Every kernel reads the packed parameter vector ``p`` of
 :meth:`BipedParams.pack <exo_gym.model.BipedParams.pack>`.
 """

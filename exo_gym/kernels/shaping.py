@@ -126,8 +126,8 @@ def shaping_law_into(phase, ep, q, dq, p, M, trig, Mr, rr, u, Mt, V, B):
     ``rr`` (6,) holds ``-E^T (C q' + N + M E' z')``, the reduced forces before any torque, ``Mr`` the
     reduced inertia (both as built by :func:`~exo_gym.kernels.rhs.rhs_into`). Returns
     ``(status, residual^2)``: status 0 = ok, 1 = M~ (reduced) not positive definite, 2 = Mr not
-    positive definite. ``ep`` (3, N_EXO_PAR) from :meth:`ShapingParams.pack <exo_gym.shaping.ShapingParams.pack>`; Mt, V, B scratch from
-    :func:`make_shaping_workspace`."""
+    positive definite. ``ep`` (3, N_EXO_PAR) from :meth:`ShapingParams.pack <exo_gym.shaping.ShapingParams.pack>`; Mt,
+    V, B scratch from :func:`make_shaping_workspace`."""
     # V rows: 0 dh, 1 x, 2 r_f, 3 and 4 the columns of L^T, 7 scratch of shaped_terms_into
     ph = phase
     off = 1 if phase == FLAT else 0
