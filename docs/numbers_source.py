@@ -158,6 +158,24 @@ def _write(path: Path, text: str) -> None:
 
 NUMBER = re.compile(r"(?<![\w.])[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
 
+#: A figure the README quotes: its value, then ``<!-- number: KEY -->`` naming its key in :data:`NUMBERS`.
+MARKED = re.compile(r"([-+]?\d(?:[\d.:eE-]*\d)?)<!-- number: (\w+) -->")
+#: The README's block of the quick benchmark's output (the recorded ``quick_report``).
+OUTPUT_BLOCK = re.compile(r"(In the last CI run it printed:\n\n```text\n)(.*?)(```)", re.DOTALL)
+
+
+def update_readme(path: Path) -> bool:
+    """Rewrite the README's quoted figures and output block from :data:`NUMBERS` (after ``.ci/run`` recorded
+    them); returns whether the file changed. A quoted key that nothing recorded is left as it is."""
+    numbers = measured()
+    text = path.read_text(encoding="utf-8")
+    new = MARKED.sub(lambda m: f"{numbers.get(m.group(2), m.group(1))}<!-- number: {m.group(2)} -->", text)
+    if "quick_report" in numbers:
+        new = OUTPUT_BLOCK.sub(lambda m: m.group(1) + numbers["quick_report"] + m.group(3), new)
+    if new != text:
+        path.write_text(new, encoding="utf-8")
+    return new != text
+
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -169,6 +187,8 @@ def main(argv: list[str] | None = None) -> int:
     f.add_argument("key", choices=sorted(MEASURED))
     f.add_argument("file", type=Path)
     sub.add_parser("show", help="print the measured figures")
+    u = sub.add_parser("readme", help="rewrite README.md's quoted figures and output block from the recorded ones")
+    u.add_argument("file", type=Path, nargs="?", default=DOCS.parent / "README.md")
     args = parser.parse_args(argv)
     if args.action == "record":
         value: Any = args.value
@@ -177,6 +197,8 @@ def main(argv: list[str] | None = None) -> int:
         record(args.key, value)
     elif args.action == "record-file":
         record(args.key, args.file.read_text(encoding="utf-8"))
+    elif args.action == "readme":
+        print(f"{args.file}: {'updated' if update_readme(args.file) else 'already current'}")
     else:
         json.dump(measured(), sys.stdout, indent=2, ensure_ascii=False)
         print()
