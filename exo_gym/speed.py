@@ -25,7 +25,7 @@ from collections.abc import Callable
 import gymnasium as gym
 import numpy as np
 
-from .gait import poincare_jacobian
+from .limit_cycle import poincare_jacobian
 from .simulation import SimOptions, simulate_step, walk
 from .strategies import TABLE_III, get_strategy
 from .trial import TrialResult, evaluate

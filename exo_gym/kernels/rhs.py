@@ -11,14 +11,13 @@ from contextlib import contextmanager
 import numba as nb
 import numpy as np
 
-from ..dynamics import dynamics_into
-from ..errors import ArgumentError
-from ..model import FLAT, PHASES, TOE
-from ..shaping import make_shaping_workspace, shaping_law_into
 from . import JIT
+from .dynamics import dynamics_into
 from .layout import N_Y, NZ, P_LF, P_SLOPE, Q_RES, Q_SAT, Q_TH, Q_U
 from .linalg import cholesky_factor_into, cholesky_solve_factored
 from .outcomes import NONFINITE, NOT_PD, OK
+from .phases import FLAT, PHASES, TOE
+from .shaping import make_shaping_workspace, shaping_law_into
 
 __all__ = ["EXO_CALLBACK", "EXO_NONE", "EXO_SHAPING", "exo_callback", "make_workspace", "rhs_into"]
 
@@ -51,7 +50,7 @@ def _exo_torque(q, dq, phase):
 def _call_exo(q, dq, phase):
     u = np.asarray(_EXO.fn(q.copy(), dq.copy(), PHASES[phase]), dtype=np.float64)
     if u.shape != (5,) or not np.all(np.isfinite(u)):
-        raise ArgumentError(f"exoskeleton torque must be 5 finite values [N m], got {u!r}")
+        raise ValueError(f"exoskeleton torque must be 5 finite values [N m], got {u!r}")
     return u.copy()
 
 
