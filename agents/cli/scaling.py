@@ -42,13 +42,15 @@ def _hms(seconds: float) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Measure and print the figures; returns the exit status."""
-    from agents.benchmark.config import PRESETS, BenchConfig
+    from agents.benchmark.config import PRESETS
     from agents.benchmark.scaling import extrapolate, scaling
+
+    config = type(PRESETS["paper"])  # the optimiser track's configuration
 
     print(f"load average before: {os.getloadavg()[0]:.2f} ({os.cpu_count()} CPUs)")
     result = {"speedup": None}
     if not args.skip_scaling:
-        cells = BenchConfig(agents=("cmaes", "random"), strategies=("3", "6"), seeds=(0, 1), budget=args.scaling_budget)
+        cells = config(agents=("cmaes", "random"), strategies=("3", "6"), seeds=(0, 1), budget=args.scaling_budget)
         result = scaling(cells)
         print(f"scaling: {len(cells.cells())} cells (cmaes, random x strategies 3, 6 x 2 seeds, budget "
               f"{args.scaling_budget}): 1 worker {result['wall_1']:.1f} s, 2 workers {result['wall_2']:.1f} s, "
