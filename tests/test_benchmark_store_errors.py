@@ -18,13 +18,13 @@ from pathlib import Path
 
 import pytest
 
-from agents.benchmark.cli import main
 from agents.benchmark.store import DB_NAME, Store, StoreWriteError
+from agents.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 FAST = ["--agents", "random", "--strategies", "3", "--seeds", "1", "--workers", "1", "--no-progress",
         "--env-kwargs", json.dumps({"trial": {"n_steps": 1, "stability": False}})]
-CLI = [sys.executable, "-m", "agents.benchmark.cli"]
+CLI = [sys.executable, "-c", "import sys; from agents.cli import main; sys.exit(main())"]
 
 
 def _namespace_prefix() -> list[str]:
@@ -50,7 +50,7 @@ def _cli(*args: str | Path) -> str:
 def test_out_that_is_a_file_is_one_clear_error(tmp_path, capsys):
     out = tmp_path / "notes.txt"
     out.write_text("mine\n")
-    assert main(["bench", *FAST, "--budget", "2", "--out", str(out)]) == 2
+    assert main(["bench", "optimisers", *FAST, "--budget", "2", "--out", str(out)]) == 2
     assert main(["report", str(out)]) == 2
     err = capsys.readouterr().err
     assert f"{out} is a file, not a results folder" in err
@@ -59,7 +59,7 @@ def test_out_that_is_a_file_is_one_clear_error(tmp_path, capsys):
 
 def test_a_store_path_that_is_a_folder_is_one_clear_error(tmp_path, capsys):
     (tmp_path / DB_NAME).mkdir()
-    assert main(["bench", *FAST, "--budget", "2", "--out", str(tmp_path)]) == 2
+    assert main(["bench", "optimisers", *FAST, "--budget", "2", "--out", str(tmp_path)]) == 2
     assert main(["report", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err.count(f"{tmp_path / DB_NAME} is a folder, not a benchmark store file") == 2
@@ -91,19 +91,19 @@ def test_a_full_disk_stops_the_bench_with_one_line_and_a_consistent_store(tmp_pa
     check = ("from agents.benchmark.store import Store; s = Store(%r, read_only=True); "
              "print('rows', len(s.evaluations()), s.conn.execute('PRAGMA integrity_check').fetchone()[0])" % str(disk))
     r = _in_namespace(f"mount -t tmpfs -o size=128k tmpfs {disk} && "
-                      f"{_cli('bench', *FAST, '--budget', '300', '--out', disk)}; echo rc=$?; "
+                      f"{_cli('bench', 'optimisers', *FAST, '--budget', '300', '--out', disk)}; echo rc=$?; "
                       f"{shlex.join([sys.executable, '-c', check])}")
     assert "rc=0" not in r.stdout and "rc=" in r.stdout, r.stdout + r.stderr
     assert "Traceback" not in r.stderr, r.stderr
     errors = [ln for ln in r.stderr.splitlines() if ln.startswith("exo-gym bench:")]
-    assert errors == [f"exo-gym bench: cannot write {disk / DB_NAME}: database or disk is full"], r.stderr
+    assert errors == [f"exo-gym bench: error: cannot write {disk / DB_NAME}: database or disk is full"], r.stderr
     assert r.stdout.rstrip().endswith(" ok"), r.stdout  # the rows that made it are intact
 
 
 @pytest.fixture(scope="module")
 def finished_store(tmp_path_factory):
     out = tmp_path_factory.mktemp("finished")
-    assert main(["bench", *FAST, "--budget", "3", "--out", str(out)]) == 0
+    assert main(["bench", "optimisers", *FAST, "--budget", "3", "--out", str(out)]) == 0
     return out
 
 
@@ -115,16 +115,16 @@ def test_report_reads_a_store_on_a_read_only_filesystem(finished_store, tmp_path
     r = _in_namespace(f"mount --bind {out} {out} && mount -o remount,ro,bind {out} && "
                       f"{_cli('report', out)}; echo rc=$?; "
                       f"{_cli('report', out, '--report-out', elsewhere)}; echo rc=$?; "
-                      f"{_cli('bench', *FAST, '--budget', '3', '--out', out)}; echo rc=$?")
+                      f"{_cli('bench', 'optimisers', *FAST, '--budget', '3', '--out', out)}; echo rc=$?")
     assert "Traceback" not in r.stderr, r.stderr
     assert r.stdout.count("rc=") == 3 and r.stdout.count("rc=2") == 2 and "rc=0" in r.stdout, r.stdout + r.stderr
-    assert (f"exo-gym report: cannot write report.md into {out}: Read-only file system; pass --report-out FOLDER"
-            in r.stderr), r.stderr
+    assert (f"exo-gym report: error: cannot write the report into {out}: Read-only file system; pass --report-out "
+            "FOLDER" in r.stderr), r.stderr
     assert f"report: {elsewhere / 'report.md'}" in r.stdout
     md = (elsewhere / "report.md").read_text()
     assert "## Fig. 2" in md and "## Provenance" in md and (elsewhere / "convergence.png").exists()
-    bench_err = [ln for ln in r.stderr.splitlines() if ln.startswith("exo-gym bench:")]
-    assert len(bench_err) == 1 and str(out) in bench_err[0] and "Read-only file system" in bench_err[0], r.stderr
+    bench_err = [ln for ln in r.stderr.splitlines() if ln.startswith("exo-gym bench")]
+    assert len(bench_err) == 1 and f"argument --out: cannot write into {out}" in bench_err[0], r.stderr
     assert sorted(p.name for p in out.iterdir()) == before  # nothing written into the store's folder
 
 

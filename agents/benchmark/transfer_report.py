@@ -13,7 +13,7 @@ Definitions (every number is read back from the store; nothing is re-run):
   of the trials so far or 0 (the exoskeleton off, always at hand), so a prediction worse than passive
   costs R* here but more in the zero-shot table; trials until it reaches 90 % of R* (runs that never do
   are counted at their budget and marked), and its regret against trials.
-- Time: per job kind, the jobs' summed wall time [s] and its share per trial (the full preset's cost is
+- Time: per unit kind, the units' summed wall time [s] and its share per trial (the full preset's cost is
   estimated from it).
 """
 
@@ -30,12 +30,19 @@ from typing import Any
 
 import numpy as np
 
-from .transfer import TransferStore
+from exo_gym.errors import ExoGymError
+
+from .store import Store
+from .transfer_store import TransferStore
 from .transfer_tasks import CVAR_ALPHA
 
-__all__ = ["TransferResults", "load_transfer", "write_transfer_report"]
+__all__ = ["NoTransferError", "TransferResults", "load_transfer", "transfer_headline", "write_transfer_report"]
 
 TARGET = 0.9
+
+
+class NoTransferError(ExoGymError, LookupError):
+    """The results folder holds no finished transfer unit."""
 
 
 def _eff(row: Mapping[str, Any]) -> float:
@@ -56,7 +63,7 @@ class TransferResults:
     methods: dict[tuple[str, str, int], dict[str, Any]]  # (method, strategy, seed) -> per-task walks, trials
     adapt: dict[tuple[str, str, str, int, str], np.ndarray]  # (agent, start, strategy, seed, task) -> best so far
     cvar_alpha: float = CVAR_ALPHA  # the one-set CVaR's tail fraction
-    times: dict[tuple[str, str], list[float]] = dataclasses.field(default_factory=dict)  # (strategy, job) -> [jobs, trials, wall s]
+    times: dict[tuple[str, str], list[float]] = dataclasses.field(default_factory=dict)  # (strategy, unit kind) -> [units, trials, wall s]
 
     @property
     def strategies(self) -> list[str]:
@@ -112,20 +119,21 @@ class TransferResults:
 
 
 def load_transfer(directory: str | os.PathLike[str]) -> TransferResults:
-    """Read the transfer jobs of a results folder.
+    """Read the transfer units of a results folder.
 
-    :raises FileNotFoundError: no store; :raises ValueError: no finished transfer job
+    :raises FileNotFoundError: no store; :raises NoTransferError: no finished transfer unit
     """
-    store = TransferStore(directory, create=False, read_only=True)
+    store = TransferStore(Store(directory, create=False, read_only=True))
     try:
-        jobs = store.jobs()
+        jobs = store.units()
         evals = {j["job_id"]: store.evaluations(j["job_id"]) for j in jobs}
         config = next((r["config"] for r in reversed(store.store.runs())
                        if (r["config"] or {}).get("track") == "transfer"), None)
     finally:
         store.close()
     if not any(j["status"] == "done" for j in jobs) or config is None:
-        raise ValueError(f"{directory} holds no finished transfer job: run exo-gym bench --track transfer first")
+        raise NoTransferError(f"{directory} holds no finished transfer unit: run exo-gym bench transfer --out {directory} "
+                              "first")
     from exo_gym.tasks import suite
 
     train = [t.name for t in suite(config["suite"], "train")]
@@ -159,6 +167,23 @@ def load_transfer(directory: str | os.PathLike[str]) -> TransferResults:
             if a == b:
                 res.optimum_self[(s, seed, a)] = red
     return res
+
+
+def transfer_headline(res: TransferResults) -> list[str]:
+    """What ``exo-gym report`` prints for a transfer folder: per strategy, the held-out tasks' own optimum and
+    each method's zero-shot regret (mean and worst, points of reduction) with its learning trials."""
+    lines = [(f"transfer: train tasks {', '.join(res.train)}; held-out {', '.join(res.held_out)}; zero-shot regret "
+              "on the held-out tasks [points of torque reduction below their own optimum]:")]
+    methods = sorted({k[0] for k in res.methods}, key=lambda m: (not m.startswith("oneset"), m))
+    for s in res.strategies:
+        opt = [res.optimum[k] for k in res.optimum if k[0] == s and k[2] in res.held_out]
+        parts = [f"per-task optimum {_fmt(100 * np.mean(opt))} %"]
+        for m in methods:
+            r = res.regret(m, s)
+            if r:
+                parts.append(f"{m} {_fmt(r['mean'])} (worst {_fmt(r['worst'])}, {_fmt(r['trials'], 0)} trials)")
+        lines.append(f"strategy {s}: " + ", ".join(parts))
+    return lines
 
 
 def _fmt(x: float, d: int = 1) -> str:
@@ -267,9 +292,9 @@ def write_transfer_report(directory: str | os.PathLike[str], out: str | os.PathL
         plt.close(fig)
         md.append("\n![regret against trials](transfer_adapt.png)\n")
     md.append("## Time\n")
-    md.append("Summed wall time of the finished jobs (each in one worker process; a job resumed after a kill counts "
+    md.append("Summed wall time of the finished units (each in one worker process; a unit resumed after a kill counts "
               "both parts).\n")
-    md.append("| strategy | job | jobs | trials | wall [s] | s per trial |")
+    md.append("| strategy | unit | units | trials | wall [s] | s per trial |")
     md.append("|---|---|---|---|---|---|")
     for (s, label), (n_jobs, n_trials, wall) in sorted(res.times.items()):
         md.append(f"| {s} | {label} | {n_jobs} | {n_trials} | {_fmt(wall)} | {_fmt(wall / max(n_trials, 1), 3)} |")
