@@ -59,7 +59,7 @@ from typing import Generic, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import ExoGymWarning
+from .errors import ArgumentError, ExoGymWarning
 
 try:
     import fcntl
@@ -210,7 +210,7 @@ def _read_manifest(folder: Path) -> dict[str, list] | None:
     except FileNotFoundError:
         return None
     if not stat.S_ISREG(st.st_mode):
-        raise ValueError("the manifest is not a regular file")
+        raise ArgumentError("the manifest is not a regular file")
     try:
         data = json.loads(path.read_bytes())
         files = data["files"]
@@ -219,9 +219,9 @@ def _read_manifest(folder: Path) -> dict[str, list] | None:
             and isinstance(v, list) and len(v) == 3 for k, v in files.items()
         )
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
-        raise ValueError(f"the manifest is unreadable ({type(e).__name__})") from e
+        raise ArgumentError(f"the manifest is unreadable ({type(e).__name__})") from e
     if not ok:
-        raise ValueError("the manifest is malformed")
+        raise ArgumentError("the manifest is malformed")
     return files
 
 
@@ -503,7 +503,7 @@ class Memo(Generic[V]):
 
     def __init__(self, name: str) -> None:
         if name in _REGISTRY:
-            raise ValueError(f"a memo named {name!r} exists already")
+            raise ArgumentError(f"a memo named {name!r} exists already")
         self.name = name
         self._values: dict[Hashable, V] = {}
         _REGISTRY[name] = self

@@ -19,7 +19,6 @@ __all__ = [
     "MissingDependencyError",
     "SimulationError",
     "StateError",
-    "UnknownNameError",
 ]
 
 
@@ -33,13 +32,6 @@ class ArgumentError(ExoGymError, ValueError):
 
 class ArgumentTypeError(ExoGymError, TypeError):
     """An argument is of the wrong kind (a string where a number is due, a bool, a dict, ...)."""
-
-
-class UnknownNameError(ExoGymError, KeyError):
-    """A name that is not among the known ones (a layout's field or column); the message lists them."""
-
-    def __str__(self) -> str:  # the message as given, not KeyError's repr of it
-        return str(self.args[0]) if self.args else ""
 
 
 class StateError(ExoGymError, RuntimeError):
