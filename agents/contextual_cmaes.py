@@ -47,7 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from exo_gym.errors import ArgumentError
+from exo_gym.errors import ArgumentError, StateError
 from exo_gym.validation import integer, one_of, positive, real_array
 
 from .common.base import Agent, require
@@ -251,14 +251,14 @@ class ContextualCMAES(Agent):
             self._seen.setdefault(key, o)
             if self.es is None:
                 if len(self._asked) + len(self._scouted) >= self.scout_trials:
-                    raise RuntimeError("agent 'ccmaes': tell the scouting trials before asking more")
+                    raise StateError("agent 'ccmaes': tell the scouting trials before asking more")
                 self._asked.append((-1, o))
                 out.append(self._x0.copy())
                 continue
             if not self._generation:
                 self._new_generation()
             if self._covered(pending=True) or self._n_asked >= self._max_trials():
-                raise RuntimeError("agent 'ccmaes': tell this generation's trials before asking more")
+                raise StateError("agent 'ccmaes': tell this generation's trials before asking more")
             i = min(range(self._popsize), key=lambda c: (self._assigned[c].get(key, 0),
                                                           sum(self._assigned[c].values()), c))
             self._assigned[i][key] = self._assigned[i].get(key, 0) + 1
