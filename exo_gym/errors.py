@@ -17,6 +17,7 @@ __all__ = [
     "ExoGymError",
     "ExoGymWarning",
     "MissingDependencyError",
+    "UnknownFieldError",
     "SimulationError",
     "StateError",
 ]
@@ -28,6 +29,10 @@ class ExoGymError(Exception):
 
 class ArgumentError(ExoGymError, ValueError):
     """An argument has the right kind but a value the package cannot use (NaN, out of range, a bad shape)."""
+
+
+class UnknownFieldError(ExoGymError, KeyError):
+    """A name that a fixed table does not hold (a field or column of a packed vector's layout)."""
 
 
 class ArgumentTypeError(ExoGymError, TypeError):

@@ -233,8 +233,6 @@ BUILTIN = {"ValueError", "TypeError", "RuntimeError", "SystemExit", "KeyError", 
 def test_every_raise_uses_the_package_exceptions():
     offenders = []
     for path in [*(ROOT / "exo_gym").rglob("*.py"), *(ROOT / "agents").rglob("*.py")]:
-        if path.relative_to(ROOT).parts[:2] in (("agents", "benchmark"), ("exo_gym", "kernels")):
-            continue  # the benchmark's own conversion; the kernels import nothing of exo_gym, not even its errors
         for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
             if isinstance(node, ast.Raise) and node.exc is not None:
                 target = node.exc.func if isinstance(node.exc, ast.Call) else node.exc

@@ -19,6 +19,8 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
+from exo_gym.errors import ArgumentError
+
 __all__ = ["CRITERIA", "CVAR_ALPHA", "TaskSetEnv", "aggregate"]
 
 
@@ -40,12 +42,12 @@ def aggregate(rewards: Sequence[float], criterion: str, alpha: float = CVAR_ALPH
     :raises ValueError: unknown criterion, no rewards, or ``alpha`` outside (0, 1]
     """
     if criterion not in CRITERIA:
-        raise ValueError(f"criterion must be one of {CRITERIA}, got {criterion!r}")
+        raise ArgumentError(f"criterion must be one of {CRITERIA}, got {criterion!r}")
     if not (isinstance(alpha, (int, float)) and 0.0 < float(alpha) <= 1.0):
-        raise ValueError(f"alpha (CVaR's tail fraction) must be in (0, 1], got {alpha!r}")
+        raise ArgumentError(f"alpha (CVaR's tail fraction) must be in (0, 1], got {alpha!r}")
     r = np.sort(np.asarray(rewards, dtype=float).reshape(-1))
     if r.size == 0:
-        raise ValueError("rewards must hold at least one task's reward")
+        raise ArgumentError("rewards must hold at least one task's reward")
     if criterion == "mean":
         return float(r.mean())
     if criterion == "worst":
@@ -76,18 +78,18 @@ class TaskSetEnv(gym.Env):
                  alpha: float = CVAR_ALPHA, env_kwargs: Mapping[str, Any] | None = None,
                  make: Callable[..., gym.Env] = gym.make) -> None:
         if mode not in ("all", "sample"):
-            raise ValueError(f"mode must be 'all' or 'sample', got {mode!r}")
+            raise ArgumentError(f"mode must be 'all' or 'sample', got {mode!r}")
         aggregate([0.0], criterion, alpha)  # validates the criterion and alpha
         self.tasks = list(tasks)
         if not self.tasks:
-            raise ValueError("TaskSetEnv needs at least one task")
+            raise ArgumentError("TaskSetEnv needs at least one task")
         self.mode, self.criterion, self.alpha = mode, criterion, float(alpha)
         self.envs = [make(env_id, **dict(env_kwargs or {}), task=t) for t in self.tasks]
         self.action_space = self.envs[0].action_space
         self.observation_space = self.envs[0].observation_space
         for t, e in zip(self.tasks, self.envs):
             if e.action_space != self.action_space or e.observation_space != self.observation_space:
-                raise ValueError(f"task {t!r} has other spaces than task {self.tasks[0]!r}")
+                raise ArgumentError(f"task {t!r} has other spaces than task {self.tasks[0]!r}")
         self.current = 0
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):

@@ -28,6 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..errors import ArgumentError, UnknownFieldError
+
 __all__ = ["EXO_PAR", "LAYOUTS", "MODEL", "OPTIONS", "RECORD", "STATE", "STATS", "Field", "Layout"]
 
 
@@ -59,22 +61,22 @@ class Layout:
         offset = 0
         for fname, spec in fields:
             if fname in out:
-                raise ValueError(f"layout {name!r}: field {fname!r} declared twice")
+                raise ArgumentError(f"layout {name!r}: field {fname!r} declared twice")
             if isinstance(spec, int):
                 if spec < 1:
-                    raise ValueError(f"layout {name!r}: field {fname!r} needs a size >= 1, got {spec}")
+                    raise ArgumentError(f"layout {name!r}: field {fname!r} needs a size >= 1, got {spec}")
                 cols = (fname,) if spec == 1 else tuple(f"{fname}{i}" for i in range(spec))
             else:
                 cols = tuple(spec)
                 if not cols:
-                    raise ValueError(f"layout {name!r}: field {fname!r} names no column")
+                    raise ArgumentError(f"layout {name!r}: field {fname!r} names no column")
             out[fname] = Field(fname, offset, len(cols), cols)
             offset += len(cols)
         self.fields: Mapping[str, Field] = out
         self.size = offset
         self.columns: tuple[str, ...] = tuple(c for f in out.values() for c in f.columns)
         if len(set(self.columns)) != len(self.columns):
-            raise ValueError(f"layout {name!r}: column names repeat")
+            raise ArgumentError(f"layout {name!r}: column names repeat")
 
     def __repr__(self) -> str:
         return f"Layout({self.name!r}, size={self.size}, fields={list(self.fields)})"
@@ -83,7 +85,7 @@ class Layout:
         try:
             return self.fields[name]
         except KeyError:
-            raise KeyError(f"layout {self.name!r} has no field {name!r}; its fields: {list(self.fields)}") from None
+            raise UnknownFieldError(f"layout {self.name!r} has no field {name!r}; its fields: {list(self.fields)}") from None
 
     def offset(self, name: str) -> int:
         """Index of the field's first entry."""
@@ -98,20 +100,20 @@ class Layout:
         try:
             return self.columns.index(name)
         except ValueError:
-            raise KeyError(f"layout {self.name!r} has no column {name!r}; its columns: {list(self.columns)}") from None
+            raise UnknownFieldError(f"layout {self.name!r} has no column {name!r}; its columns: {list(self.columns)}") from None
 
     def pack(self, **values: ArrayLike) -> NDArray[np.float64]:
         """The vector (size,) from one value per field (scalars for size-1 fields, arrays of the field's size)."""
         missing = [f for f in self.fields if f not in values]
         extra = [k for k in values if k not in self.fields]
         if missing or extra:
-            raise ValueError(f"layout {self.name!r}: missing fields {missing}, unknown fields {extra}")
+            raise ArgumentError(f"layout {self.name!r}: missing fields {missing}, unknown fields {extra}")
         vec = np.zeros(self.size)
         for fname, v in values.items():
             f = self.fields[fname]
             arr = np.asarray(v, dtype=np.float64).ravel()
             if arr.size != f.size:
-                raise ValueError(f"layout {self.name!r}: field {fname!r} takes {f.size} values, got {arr.size}")
+                raise ArgumentError(f"layout {self.name!r}: field {fname!r} takes {f.size} values, got {arr.size}")
             vec[f.slice] = arr
         return vec
 
@@ -119,7 +121,7 @@ class Layout:
         """Field name -> value (float for size-1 fields, a copy (size,) otherwise) of a packed vector."""
         arr = np.asarray(vec, dtype=np.float64)
         if arr.shape != (self.size,):
-            raise ValueError(f"layout {self.name!r}: expected a vector of shape ({self.size},), got {arr.shape}")
+            raise ArgumentError(f"layout {self.name!r}: expected a vector of shape ({self.size},), got {arr.shape}")
         return {n: float(arr[f.offset]) if f.size == 1 else arr[f.slice].copy() for n, f in self.fields.items()}
 
 

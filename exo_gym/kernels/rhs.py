@@ -11,6 +11,7 @@ from contextlib import contextmanager
 import numba as nb
 import numpy as np
 
+from ..errors import ArgumentError
 from . import JIT
 from .dynamics import dynamics_into
 from .layout import N_Y, NZ, P_LF, P_SLOPE, Q_RES, Q_SAT, Q_TH, Q_U
@@ -50,7 +51,7 @@ def _exo_torque(q, dq, phase):
 def _call_exo(q, dq, phase):
     u = np.asarray(_EXO.fn(q.copy(), dq.copy(), PHASES[phase]), dtype=np.float64)
     if u.shape != (5,) or not np.all(np.isfinite(u)):
-        raise ValueError(f"exoskeleton torque must be 5 finite values [N m], got {u!r}")
+        raise ArgumentError(f"exoskeleton torque must be 5 finite values [N m], got {u!r}")
     return u.copy()
 
 
