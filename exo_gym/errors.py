@@ -17,9 +17,9 @@ __all__ = [
     "ExoGymError",
     "ExoGymWarning",
     "MissingDependencyError",
+    "UnknownFieldError",
     "SimulationError",
     "StateError",
-    "UnknownNameError",
 ]
 
 
@@ -31,15 +31,12 @@ class ArgumentError(ExoGymError, ValueError):
     """An argument has the right kind but a value the package cannot use (NaN, out of range, a bad shape)."""
 
 
+class UnknownFieldError(ExoGymError, KeyError):
+    """A name that a fixed table does not hold (a field or column of a packed vector's layout)."""
+
+
 class ArgumentTypeError(ExoGymError, TypeError):
     """An argument is of the wrong kind (a string where a number is due, a bool, a dict, ...)."""
-
-
-class UnknownNameError(ExoGymError, KeyError):
-    """A name that is not among the known ones (a layout's field or column); the message lists them."""
-
-    def __str__(self) -> str:  # the message as given, not KeyError's repr of it
-        return str(self.args[0]) if self.args else ""
 
 
 class StateError(ExoGymError, RuntimeError):

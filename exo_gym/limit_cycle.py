@@ -25,6 +25,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from .errors import ArgumentError
 from .model import BipedParams, HumanGains
 from .simulation import Exo, SimOptions, reduced_to_state, simulate_step, state_to_reduced
 
@@ -180,7 +181,7 @@ def fixed_point(
             r = r + dr
         return FixedPoint(r, F, J, res, False, "max_iter", payload, max_iter)
     if update != "broyden":
-        raise ValueError(f"update must be 'newton' or 'broyden', got {update!r}")
+        raise ArgumentError(f"update must be 'newton' or 'broyden', got {update!r}")
     J = np.asarray(jacobian)
     w = np.ones(12) if weights is None else weights
     res = math.nan

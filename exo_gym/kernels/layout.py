@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import ArgumentError, UnknownNameError
+from ..errors import ArgumentError, UnknownFieldError
 
 __all__ = ["EXO_PAR", "LAYOUTS", "MODEL", "OPTIONS", "RECORD", "STATE", "STATS", "Field", "Layout"]
 
@@ -85,7 +85,7 @@ class Layout:
         try:
             return self.fields[name]
         except KeyError:
-            raise UnknownNameError(f"layout {self.name!r} has no field {name!r}; its fields: {list(self.fields)}") from None
+            raise UnknownFieldError(f"layout {self.name!r} has no field {name!r}; its fields: {list(self.fields)}") from None
 
     def offset(self, name: str) -> int:
         """Index of the field's first entry."""
@@ -100,7 +100,7 @@ class Layout:
         try:
             return self.columns.index(name)
         except ValueError:
-            raise UnknownNameError(f"layout {self.name!r} has no column {name!r}; its columns: {list(self.columns)}") from None
+            raise UnknownFieldError(f"layout {self.name!r} has no column {name!r}; its columns: {list(self.columns)}") from None
 
     def pack(self, **values: ArrayLike) -> NDArray[np.float64]:
         """The vector (size,) from one value per field (scalars for size-1 fields, arrays of the field's size)."""
