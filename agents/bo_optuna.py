@@ -13,7 +13,7 @@ import numpy as np
 
 from exo_gym.validation import boolean, integer
 
-from .common.base import Agent, feasible_of, require
+from .common.base import MAX_BATCH, Agent, feasible_of, require
 from .common.start_point import initial_point, x0_option
 
 
@@ -26,7 +26,7 @@ class OptunaBO(Agent):
     :param seed: the sampler's seed (its random start sampler gets the same)
     :param budget: planned evaluations (unused)
     :param n_startup_trials: random trials before the GP is used
-    :param batch_size: trials per ``ask`` on a single env (asked before telling: q-batch EI)
+    :param batch_size: trials per ``ask`` on a single env (asked before telling: q-batch EI), in [1, ``MAX_BATCH``]
     :param deterministic_objective: fix the GP's noise at its minimum (for a noise-free env)
     :param constraints: pass feasibility to the sampler as a constraint
     :param x0: (d,) the first trial (enqueued), default (None) the box centre (the passive gait);
@@ -52,7 +52,7 @@ class OptunaBO(Agent):
         self._optuna = require("optuna", self.name, "optuna torch==2.13.0")
         require("torch", self.name, "torch==2.13.0")  # GPSampler's GP
         self.n_startup_trials = integer("n_startup_trials", n_startup_trials, low=1)
-        self._batch_size = integer("batch_size", batch_size, low=1)
+        self._batch_size = integer("batch_size", batch_size, low=1, high=MAX_BATCH)
         self.deterministic_objective = boolean("deterministic_objective", deterministic_objective)
         self.constraints = boolean("constraints", constraints)
         self.x0 = x0_option(x0)

@@ -21,7 +21,7 @@ import numpy as np
 from exo_gym.errors import AgentError, ArgumentError
 from exo_gym.validation import boolean, integer, real
 
-from .common.base import Agent, feasible_of, require
+from .common.base import MAX_BATCH, Agent, feasible_of, require
 from .common.start_point import initial_point, x0_option
 
 ACQ_FUNCS = ("gp_hedge", "EI")
@@ -83,7 +83,7 @@ class SkoptBO(Agent):
     :param n_initial_points: random points before the GP is used
     :param acq_func: "gp_hedge" (portfolio of EI, PI, LCB) or "EI"
     :param acq_optimizer: "lbfgs" (skopt's default for a GP) or "sampling" (cheaper)
-    :param batch_size: points per ``ask`` on a single env (constant-liar batches when > 1)
+    :param batch_size: points per ``ask`` on a single env (constant-liar batches when > 1), in [1, ``MAX_BATCH``]
     :param batch_strategy: the constant liar, "cl_min", "cl_mean" or "cl_max"
     :param algorithm2: the paper's warm-start rule
     :param x0: (d,) the first point evaluated (Algorithm 2's ``f_min = f(X)``), default (None) the box
@@ -132,7 +132,7 @@ class SkoptBO(Agent):
             raise ArgumentError(f"acq_func must be one of {ACQ_FUNCS} (the tested ones), got {acq_func!r}")
         if acq_optimizer not in ACQ_OPTIMIZERS:
             raise ArgumentError(f"acq_optimizer must be one of {ACQ_OPTIMIZERS}, got {acq_optimizer!r}")
-        batch_size = integer("batch_size", batch_size, low=1)
+        batch_size = integer("batch_size", batch_size, low=1, high=MAX_BATCH)
         if batch_strategy not in BATCH_STRATEGIES:
             raise ArgumentError(f"batch_strategy must be one of {BATCH_STRATEGIES}, got {batch_strategy!r}")
         if algorithm2 and batch_size != 1:

@@ -12,9 +12,9 @@ from typing import Any
 import numpy as np
 
 from exo_gym.errors import ArgumentError
-from exo_gym.validation import boolean, integer, mapping, positive, real_array
+from exo_gym.validation import boolean, integer, mapping, positive, real, real_array
 
-from .common.base import Agent, feasible_of, require
+from .common.base import MAX_BATCH, MAX_SIGMA0, Agent, feasible_of, require
 
 
 class CMAES(Agent):
@@ -34,8 +34,9 @@ class CMAES(Agent):
         ``numpy.random`` state is left alone)
     :param budget: planned evaluations (unused: the runner stops)
     :param popsize: population size lambda (default pycma's ``4 + 3 ln d``, rounded up to a multiple
-        of a vector env's ``num_envs``)
-    :param sigma0: initial step size, in action units (the box is [-1, 1], so 0.3 spans about a third)
+        of a vector env's ``num_envs``), in [2, ``MAX_BATCH``] (10 000)
+    :param sigma0: initial step size, in action units (the box is [-1, 1], so 0.3 spans about a third),
+        in (0, ``MAX_SIGMA0``] (2, the box's width)
     :param x0: (d,) initial mean, default the box centre (action 0, the passive gait)
     :param algorithm1: the paper's accept-only-stable-means rule
     :param max_repeats: Algorithm 1: accept a generation anyway after this many repeats (None: never)
@@ -75,8 +76,8 @@ class CMAES(Agent):
         reserved = {"bounds", "popsize", "seed", "randn"} & set(options)
         if reserved:
             raise ArgumentError(f"options {sorted(reserved)} are set by the agent; use its keyword arguments")
-        self._popsize_opt = None if popsize is None else integer("popsize", popsize, low=2)
-        self.sigma0 = positive("sigma0", sigma0)
+        self._popsize_opt = None if popsize is None else integer("popsize", popsize, low=2, high=MAX_BATCH)
+        self.sigma0 = real("sigma0", sigma0, low=0.0, high=MAX_SIGMA0, low_open=True)
         self.x0 = None if x0 is None else real_array("x0", x0)
         self.algorithm1 = boolean("algorithm1", algorithm1)
         self.max_repeats = None if max_repeats is None else integer("max_repeats", max_repeats, low=0)

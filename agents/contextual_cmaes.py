@@ -48,9 +48,9 @@ from typing import Any
 import numpy as np
 
 from exo_gym.errors import ArgumentError
-from exo_gym.validation import integer, one_of, positive, real_array
+from exo_gym.validation import integer, one_of, real, real_array
 
-from .common.base import Agent, require
+from .common.base import MAX_BATCH, MAX_SIGMA0, Agent, require
 
 __all__ = ["ContextualCMAES"]
 
@@ -74,9 +74,10 @@ class ContextualCMAES(Agent):
 
     :param seed: seed of the sampler (a numpy Generator passed to pycma as ``randn``)
     :param budget: planned evaluations (unused: the runner stops)
-    :param popsize: candidates per generation (default pycma's ``4 + 3 ln n``, n = d (1 + p))
+    :param popsize: candidates per generation (default pycma's ``4 + 3 ln n``, n = d (1 + p)), in
+        [2, ``MAX_BATCH``] (10 000)
     :param sigma0: initial step size of theta: of the bias in action units, of a weight in action
-        units per standard deviation of a component over the training tasks
+        units per standard deviation of a component over the training tasks; in (0, ``MAX_SIGMA0``] (2)
     :param x0: (d,) the bias' start (the one set before any learning), default the box centre
     :param scout_trials: trials of ``x0`` before the search (they fix the feature transform); unused
         with ``contexts``
@@ -109,8 +110,8 @@ class ContextualCMAES(Agent):
     ) -> None:
         super().__init__(seed=seed, budget=budget)
         self._cma = require("cma", self.name, "cma")
-        self._popsize_opt = None if popsize is None else integer("popsize", popsize, low=2)
-        self.sigma0 = positive("sigma0", sigma0)
+        self._popsize_opt = None if popsize is None else integer("popsize", popsize, low=2, high=MAX_BATCH)
+        self.sigma0 = real("sigma0", sigma0, low=0.0, high=MAX_SIGMA0, low_open=True)
         self.x0 = None if x0 is None else real_array("x0", x0)
         self.scout_trials = integer("scout_trials", scout_trials, low=1)
         self.contexts = None if contexts is None else real_array("contexts", contexts)

@@ -8,7 +8,7 @@ import numpy as np
 
 from exo_gym.validation import integer
 
-from .common.base import Agent, feasible_of
+from .common.base import MAX_BATCH, Agent, feasible_of
 
 
 class RandomSearch(Agent):
@@ -18,7 +18,7 @@ class RandomSearch(Agent):
 
     :param seed: seed of the sampler
     :param budget: planned evaluations (unused)
-    :param batch_size: actions per ``ask`` on a single env (any size works)
+    :param batch_size: actions per ``ask`` on a single env, in [1, ``MAX_BATCH``] (10 000)
     """
 
     name = "random"
@@ -27,7 +27,7 @@ class RandomSearch(Agent):
 
     def __init__(self, *, seed: int | None = None, budget: int | None = None, batch_size: int = 1) -> None:
         super().__init__(seed=seed, budget=budget)
-        self._batch_size = integer("batch_size", batch_size, low=1)
+        self._batch_size = integer("batch_size", batch_size, low=1, high=MAX_BATCH)
 
     @property
     def batch_size(self) -> int:

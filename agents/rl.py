@@ -25,9 +25,9 @@ import gymnasium as gym
 import numpy as np
 
 from exo_gym.errors import ArgumentError, StateError
-from exo_gym.validation import mapping, positive
+from exo_gym.validation import integer, mapping, positive, real
 
-from .common.base import Agent, require
+from .common.base import MAX_BATCH, Agent, require
 
 
 class _TaskEnv(gym.Env):
@@ -44,13 +44,58 @@ class _TaskEnv(gym.Env):
         raise StateError("this env only carries the spaces; agents.run evaluates the actions")
 
 
+#: Bounds of the numeric SB3 hyperparameters, checked when the agent is made (SB3 itself checks
+#: some only in its constructor, at setup, with an AssertionError): (integer?, low, high, low open).
+#: Sizes are in evaluations (one-step episodes) and at most ``MAX_BATCH`` except ``buffer_size``
+#: (10**6, a replay buffer SB3 allocates whole); ``learning_rate`` may also be a schedule (callable),
+#: SAC's ``ent_coef`` a string (``"auto"``, SB3 checks it).
+_BOUNDS: dict[str, tuple[bool, float, float, bool]] = {
+    "learning_rate": (False, 0.0, 1.0, True),
+    "n_steps": (True, 2, MAX_BATCH, False),
+    "batch_size": (True, 1, MAX_BATCH, False),
+    "n_epochs": (True, 1, 1000, False),
+    "gamma": (False, 0.0, 1.0, False),
+    "gae_lambda": (False, 0.0, 1.0, False),
+    "ent_coef": (False, 0.0, 1e3, False),
+    "vf_coef": (False, 0.0, 1e3, False),
+    "max_grad_norm": (False, 0.0, 1e6, True),
+    "learning_starts": (True, 0, MAX_BATCH, False),
+    "train_freq": (True, 1, MAX_BATCH, False),
+    "gradient_steps": (True, 1, MAX_BATCH, False),
+    "buffer_size": (True, 1, 10**6, False),
+    "tau": (False, 0.0, 1.0, True),
+    "policy_delay": (True, 1, MAX_BATCH, False),
+    "target_policy_noise": (False, 0.0, 10.0, False),
+    "target_noise_clip": (False, 0.0, 10.0, False),
+}
+
+
+def _check_hyperparam(algo: str, key: str, value: Any) -> None:
+    """Raise :class:`ArgumentError` / ``ArgumentTypeError`` naming ``hyperparams[key]`` if out of ``_BOUNDS``."""
+    if key not in _BOUNDS or (key == "learning_rate" and callable(value)) or (key == "ent_coef" and isinstance(value, str)):
+        return
+    is_int, low, high, low_open = _BOUNDS[key]
+    name = f"hyperparams[{key!r}]"
+    if is_int:
+        integer(name, value, low=int(low) + (algo == "PPO" and key == "batch_size"), high=int(high))
+    else:
+        real(name, value, low=low, high=high, low_open=low_open)
+
+
 class _SB3Agent(Agent):
     """Common part of the SB3 agents.
 
     :param seed: SB3's seed (torch, numpy and Python global seeds and the action space, SB3's convention)
     :param budget: planned evaluations (the replay buffer is sized to it)
     :param hyperparams: SB3 constructor keyword arguments overriding this agent's defaults
-        (``DEFAULTS``), e.g. ``{"learning_rate": 1e-3, "policy_kwargs": {"net_arch": [32, 32]}}``
+        (``DEFAULTS``), e.g. ``{"learning_rate": 1e-3, "policy_kwargs": {"net_arch": [32, 32]}}``.
+        Numeric ones are bounded when the agent is made: ``learning_rate`` in (0, 1] (or a
+        schedule), ``gamma``, ``gae_lambda`` in [0, 1], ``tau`` in (0, 1]; ``n_steps`` in [2, 10 000],
+        ``batch_size`` in [1, 10 000] (PPO: [2, 10 000]), ``n_epochs`` in [1, 1000],
+        ``learning_starts`` in [0, 10 000], ``train_freq``, ``gradient_steps``, ``policy_delay`` in
+        [1, 10 000] (integers, in evaluations), ``buffer_size`` in [1, 10**6]; ``ent_coef``,
+        ``vf_coef`` in [0, 1000], ``max_grad_norm`` in (0, 10**6], ``target_policy_noise``,
+        ``target_noise_clip`` in [0, 10]; SAC's ``ent_coef`` may be ``"auto"``.
     """
 
     library = "stable_baselines3"
@@ -72,6 +117,8 @@ class _SB3Agent(Agent):
         unknown = sorted(k for k in hyperparams if k not in known)
         if unknown:
             raise ArgumentError(f"hyperparams: unknown {self.algo} argument(s) {unknown}; known: {sorted(known)}")
+        for key, value in hyperparams.items():
+            _check_hyperparam(self.algo, key, value)
         # a deep copy: SB3 writes into policy_kwargs, which must not reach the class defaults
         self.hyperparams = copy.deepcopy({**self.DEFAULTS, **hyperparams})
         self.model: Any = None
@@ -177,8 +224,6 @@ class _OffPolicyAgent(_SB3Agent):
     def _constructor_kwargs(self) -> dict[str, Any]:
         kwargs = dict(self.hyperparams)
         self._train_freq = kwargs.pop("train_freq", 1)
-        if isinstance(self._train_freq, bool) or not isinstance(self._train_freq, int) or self._train_freq < 1:
-            raise ArgumentError(f"train_freq must be an integer >= 1 (evaluations), got {self._train_freq!r}")
         kwargs.setdefault("buffer_size", max(1000, 2 * (self.budget or 0)))
         return kwargs
 

@@ -128,3 +128,51 @@ def test_rl_agents_name_an_unknown_hyperparameter_at_make(name):
     with pytest.raises(ArgumentError, match=r"hyperparams: unknown [A-Z0-9]+ argument\(s\) \['bogus'\]"):
         _make(name, hyperparams={"bogus": 1})
     assert _make(name, hyperparams={"gamma": 0.5}).hyperparams["gamma"] == 0.5
+
+
+@pytest.mark.parametrize("name, kwargs, match", [
+    ("random", {"batch_size": 10**9}, r"^batch_size must be an integer in \[1, 10000\]"),
+    ("bo-optuna", {"batch_size": 10**9}, r"^batch_size must be an integer in \[1, 10000\]"),
+    ("cmaes", {"popsize": 10**9}, r"^popsize must be an integer in \[2, 10000\]"),
+    ("cmaes", {"sigma0": 1e300}, r"^sigma0 must be in \(0, 2\]"),
+    ("cmaes", {"sigma0": 0.0}, r"^sigma0 must be in \(0, 2\]"),
+    ("ccmaes", {"popsize": 10**9}, r"^popsize must be an integer in \[2, 10000\]"),
+    ("ccmaes", {"sigma0": float("inf")}, r"^sigma0 must be finite"),
+    ("ppo", {"hyperparams": {"n_steps": 0}}, r"^hyperparams\['n_steps'\] must be an integer in \[2, 10000\]"),
+    ("ppo", {"hyperparams": {"batch_size": 1}}, r"^hyperparams\['batch_size'\] must be an integer in \[2, 10000\]"),
+    ("ppo", {"hyperparams": {"learning_rate": -1}}, r"^hyperparams\['learning_rate'\] must be in \(0, 1\]"),
+    ("sac", {"hyperparams": {"batch_size": 0}}, r"^hyperparams\['batch_size'\] must be an integer in \[1, 10000\]"),
+    ("sac", {"hyperparams": {"train_freq": 0}}, r"^hyperparams\['train_freq'\] must be an integer in \[1, 10000\]"),
+    ("td3", {"hyperparams": {"tau": 0.0}}, r"^hyperparams\['tau'\] must be in \(0, 1\]"),
+    ("td3", {"hyperparams": {"buffer_size": 10**9}}, r"^hyperparams\['buffer_size'\]"),
+])
+def test_agents_sizes_and_steps_are_bounded_at_make(name, kwargs, match):
+    with pytest.raises(ArgumentError, match=match):
+        _make(name, **kwargs)
+
+
+@pytest.mark.parametrize("name, kwargs", [
+    ("random", {"batch_size": 10_000}), ("cmaes", {"sigma0": 2.0}), ("cmaes", {"popsize": 6}),
+    ("cmaes", {"sigma0": 0.15}), ("ccmaes", {"sigma0": 0.3, "popsize": 10_000}),
+    ("sac", {"hyperparams": {"ent_coef": "auto", "learning_rate": 1.0}}),
+])
+def test_agents_bounds_keep_the_presets_and_sb3_s_own_forms(name, kwargs):
+    options = _make(name, **kwargs).options
+    for key, value in kwargs.items():
+        if key == "hyperparams":
+            assert value.items() <= options["hyperparams"].items()
+        else:
+            assert options[key] == value
+
+
+def test_ppo_takes_a_learning_rate_schedule():
+    def schedule(progress: float) -> float:
+        return 1e-3 * progress
+
+    assert _make("ppo", hyperparams={"learning_rate": schedule}).hyperparams["learning_rate"] is schedule
+
+
+@pytest.mark.parametrize("env", ["env", None, 3])
+def test_run_names_an_env_that_is_not_one(env):
+    with pytest.raises(ArgumentTypeError, match=r"^env must be a gymnasium\.Env .* got (str|NoneType|int)"):
+        agents.run(agents.make("random"), env, budget=2)

@@ -36,6 +36,14 @@ else:  # pragma: no cover - Python 3.10
 
 __all__ = ["Agent", "MissingDependencyError"]
 
+#: Largest ``batch_size`` (actions per ``ask``) and CMA-ES ``popsize`` an agent accepts: a
+#: generation or batch is held in memory and evaluated before the next, and a benchmark budget
+#: is hundreds of trials, so more than this is a typo (``10**9`` would allocate 8 d GB).
+MAX_BATCH = 10_000
+#: Largest CMA-ES ``sigma0`` in action units: the action box [-1, 1] is 2 wide, so a larger
+#: initial step only samples the box's bounds.
+MAX_SIGMA0 = 2.0
+
 
 def require(module: str, agent: str, pip: str) -> Any:
     """Import ``module`` or raise :class:`MissingDependencyError` naming the agent and the pip line."""

@@ -223,6 +223,10 @@ class Runner:
     ) -> None:
         if not isinstance(agent, Agent):
             raise ArgumentTypeError(f"run needs an agents.Agent, got {type(agent).__name__}")
+        if not isinstance(env, (gym.Env, gym.vector.VectorEnv)):
+            raise ArgumentTypeError(
+                f"env must be a gymnasium.Env (e.g. gym.make('exo_gym/EnergyShaping-v0')) or a "
+                f"gymnasium.vector.VectorEnv of them, got {type(env).__name__} {env!r:.60}")
         if on_error not in ("warn", "raise"):
             raise ArgumentError(f"on_error must be 'warn' or 'raise', got {on_error!r}")
         budget = agent.budget if budget is None else budget
