@@ -176,3 +176,25 @@ def test_ppo_takes_a_learning_rate_schedule():
 def test_run_names_an_env_that_is_not_one(env):
     with pytest.raises(ArgumentTypeError, match=r"^env must be a gymnasium\.Env .* got (str|NoneType|int)"):
         agents.run(agents.make("random"), env, budget=2)
+
+
+@pytest.mark.parametrize("address", ["nope://x", "", "tcp://127.0.0.1:notaport", "tcp://a b:1"])
+def test_a_bad_scheduler_address_is_refused_before_anything_is_stored(address, tmp_path, capsys):
+    from agents.benchmark.executor import make_executor
+    from agents.cli import main
+
+    with pytest.raises(ArgumentError, match=r"^scheduler must be a Dask scheduler address"):
+        make_executor(scheduler=address)
+    out = tmp_path / "store"
+    assert main(["bench", "optimisers", "--scheduler", address, "--budget", "2", "--seeds", "1",
+                 "--agents", "random", "--out", str(out)]) == 2
+    assert "scheduler must be a Dask scheduler address" in capsys.readouterr().err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("address", ["tcp://127.0.0.1:8786", "127.0.0.1:8786", "tls://sched.example.org:8786",
+                                     "tcp://[::1]:8786", "scheduler"])
+def test_a_scheduler_address_of_dask_s_forms_is_taken(address):
+    from agents.benchmark.executor import DaskExecutor
+
+    assert DaskExecutor(address).scheduler == address

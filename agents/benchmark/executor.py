@@ -33,7 +33,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
 
-from exo_gym.errors import ExoGymError
+from exo_gym.errors import ArgumentError, ExoGymError
 
 from .worker import init_worker, run_reported
 
@@ -51,6 +51,9 @@ U = TypeVar("U")
 Sink = tuple[str, str]
 Call = Callable[[U, Sink], tuple[Callable[..., dict[str, Any]], tuple]]
 _UNSAFE = re.compile(r"[^\w.-]+")  # what a Dask task key should not hold
+#: A Dask scheduler address: ``[scheme://]host[:port]``, scheme one of Dask's network transports,
+#: host a name, an IPv4 or a bracketed IPv6 address.
+_ADDRESS = re.compile(r"^(?:(?:tcp|tls|ws|wss|ucx)://)?(?:[\w.-]+|\[[0-9A-Fa-f:.]+\])(?::\d{1,5})?$")
 #: Reruns of a unit whose local worker was lost before the unit fails.
 MAX_RETRIES = 2
 
@@ -243,6 +246,11 @@ class DaskExecutor(Executor):
     """Units as Dask tasks on ``scheduler`` (an address ``tcp://host:port`` or a ``distributed.Client``)."""
 
     def __init__(self, scheduler: Any, timeout: float = 10.0, warm: bool = True) -> None:
+        """:raises ArgumentError: ``scheduler`` is a string that is not a ``[tcp|tls|ws|wss|ucx://]host[:port]``
+        address (checked here, before anything connects or is stored)"""
+        if isinstance(scheduler, str) and not _ADDRESS.match(scheduler):
+            raise ArgumentError(f"scheduler must be a Dask scheduler address [tcp|tls|ws|wss|ucx://]host[:port] "
+                                f"(e.g. tcp://127.0.0.1:8786), got {scheduler!r}")
         self.scheduler = scheduler
         self.warm = warm
         self.timeout = timeout
