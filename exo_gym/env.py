@@ -125,7 +125,12 @@ class EnergyShapingEnv(gym.Env):
       run, :data:`~exo_gym.measurement.MAX_EVALUATION_TIME`]; one trial can be given another by
       ``reset(options={"evaluation_time": s})`` or ``set_evaluation_time(s)`` (that trial only), with
       the same bounds
-    * ``render_mode``: None, ``"rgb_array"`` or ``"human"`` (:mod:`exo_gym.rendering`)
+    * ``render_mode``: None, ``"rgb_array"`` or ``"human"`` (:mod:`exo_gym.rendering`); through
+      ``gym.make`` also ``"rgb_array_list"`` (gymnasium's ``RenderCollection`` of ``"rgb_array"``).
+      A string not among them is an :class:`~exo_gym.errors.ArgumentError` from here; a value that is
+      not a string (``render_mode=3``) fails inside ``gym.make`` itself (an ``AttributeError`` on
+      ``.endswith`` in gymnasium's ``registration.py``, before this class is called: gymnasium reads
+      ``metadata["render_modes"]`` first, and this env keeps it so that ``"rgb_array_list"`` works)
 
     Every argument is checked here, once, so ``gym.make`` raises (:class:`~exo_gym.errors.ArgumentTypeError`
     for the wrong kind, :class:`~exo_gym.errors.ArgumentError` for the wrong value or two arguments that
