@@ -403,3 +403,24 @@ def test_contextual_bo_maps_the_task_to_its_optimum():
     # the toy's optimum is a = 0.3 + 0.2 task: 0.14 on "lo", 0.46 on "hi"
     assert hi - lo > 0.15
     assert abs(lo - 0.14) < 0.15 and abs(hi - 0.46) < 0.15
+
+
+def test_ccmaes_trains_on_the_training_tasks_observations_and_is_walked_on_the_held_out(tmp_path):
+    out = tmp_path / "ccmaes"
+    summary = run_track(_config(context_agents=("ccmaes",), agent_kwargs={"ccmaes": {"popsize": 4}}, budget=8,
+                                criteria=("mean",), adapt_from=()), out, workers=1, progress=False)
+    assert summary.status == "done", summary.failed
+    units = {j["key"]: j for j in TransferStore(Store(out, create=False, read_only=True)).units()}
+    context = units["context|s3|seed0|ccmaes"]
+    assert context["status"] == "done" and context["spec"]["agent_kwargs"] == {"popsize": 4}
+    train_obs = [TaskSetEnv([t], "sample", env_id=TOY).obs_of(0).tolist() for t in TRAIN_NAMES]
+    assert context["result"]["provenance"]["options"]["contexts"] == train_obs  # given, not scouted
+    assert set(context["result"]["recommend_for"]) == set(TRAIN_NAMES + [t.name for t in HELD])
+    assert units["heldout|s3|seed0|ccmaes"]["status"] == "done"
+    assert load_transfer(out).regret("ccmaes", "3") is not None
+
+
+def test_the_track_gives_ccmaes_its_contexts():
+    with pytest.raises(ArgumentError, match=r"agent_kwargs\['ccmaes'\]\['contexts'\] is set by the track"):
+        run_track(_config(context_agents=("ccmaes",), agent_kwargs={"ccmaes": {"contexts": [[0.0, 0.0, 0.0]]}}),
+                  "/nonexistent/never-made", workers=1, progress=False)

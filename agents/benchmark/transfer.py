@@ -7,9 +7,10 @@ For each strategy and seed, on a suite's train/held-out split (:func:`exo_gym.ta
 3. ``oneset``: one action for all training tasks by CMA-ES on the mean, the worst task's or the CVaR
    (the mean over the worst ``cvar_alpha`` fraction of the tasks) of the rewards (``budget`` candidates,
    each walking every training task: ``budget x n_train`` trials), walked on the held-out tasks.
-4. ``context``: contextual agents (PPO, SAC, contextual BO) trained on the training tasks drawn at random
-   (``budget x n_train`` trials, the one-set budget) with the task as observation; ``recommend(obs)`` of
-   each held-out task is walked on it (zero-shot).
+4. ``context``: contextual agents (PPO, SAC, contextual BO, contextual CMA-ES) trained on the training tasks
+   drawn at random (``budget x n_train`` trials, the one-set budget) with the task as observation;
+   ``recommend(obs)`` of each held-out task is walked on it (zero-shot). An agent that takes ``contexts``
+   (``ccmaes``) is given the training tasks' observations (so it needs no scouting trials).
 5. ``adapt``: on each held-out task each of ``adapt_agents`` (CMA-ES, GP-BO) for ``adapt_budget`` trials
    from a cold start (x0 = 0, the passive gait) and from each one-set and contextual prediction (x0 = that
    action). CMA-ES: sigma0 0.3 cold, 0.15 warm; ``bo-optuna``: x0 is its first trial, then
@@ -70,7 +71,9 @@ class TransferConfig(TrackConfig):
     :param suite: a suite name of :func:`exo_gym.tasks.suite`, with a non-empty held-out split
     :param budget: trials of each per-task CMA-ES run, and candidates of each one-set run
     :param adapt_budget: trials of each adaptation run
-    :param context_agents: contextual agents (registered, ``contextual``: ppo, sac, td3, cbo)
+    :param context_agents: contextual agents (registered, ``contextual``: ppo, sac, td3, cbo, ccmaes); not
+        ``ccmaes`` in the presets: at their budgets (``budget x n_train`` trials) it runs about
+        ``budget / 16`` generations of its 12-parameter search (strategy 3), 1 at ``quick``'s, 4 at ``full``'s
     :param criteria: one-set objectives ("mean", "worst", "cvar"; :func:`.transfer_tasks.aggregate`)
     :param cvar_alpha: CVaR's tail fraction in (0, 1]: the mean reward over the worst ``alpha`` of the training
         tasks (0.5: the worst half)
@@ -299,6 +302,8 @@ def _run_agent(unit: TransferUnit, unit_id: int, out: TransferSink, prior: list[
     kwargs = dict(spec["agent_kwargs"])
     if "x0" in kwargs:
         kwargs["x0"] = np.asarray(kwargs["x0"], dtype=float)
+    if _takes_contexts(spec["agent"]):
+        kwargs["contexts"] = _observations(spec["tasks"], spec, unit.strategy)
     agent = agents.make(spec["agent"], **kwargs)
     env = ReplayEnv(base, [{"action": r["action"], "reward": r["reward"], "info": r["info"]} for r in prior])
     n_prior = len(prior)
@@ -318,14 +323,31 @@ def _run_agent(unit: TransferUnit, unit_id: int, out: TransferSink, prior: list[
                            "provenance": result.agent}
     if "recommend_for" in spec:
         res["recommend_for"] = {}
-        for t in spec["recommend_for"]:
-            task_env = TaskSetEnv([t], "sample", env_id=spec["env_id"],
-                                  env_kwargs={"strategy": unit.strategy, **dict(spec["env_kwargs"])})
-            obs = task_env.obs_of(0)
-            task_env.close()
+        for t, obs in zip(spec["recommend_for"], _observations(spec["recommend_for"], spec, unit.strategy)):
             res["recommend_for"][t] = [float(x) for x in agent.recommend(obs)]
     base.close()
     return res
+
+
+def _observations(tasks: Sequence[str], spec: Mapping[str, Any], strategy: str) -> np.ndarray:
+    """(K, k) the observations of the K ``tasks`` on the unit's env (each from a fresh env: the unit's own
+    env is not reset)."""
+    out = []
+    for t in tasks:
+        task_env = TaskSetEnv([t], "sample", env_id=spec["env_id"],
+                              env_kwargs={"strategy": strategy, **dict(spec["env_kwargs"])})
+        out.append(task_env.obs_of(0))
+        task_env.close()
+    return np.asarray(out)
+
+
+def _takes_contexts(agent: str) -> bool:
+    """Whether the agent's factory takes the training tasks' observations (``contexts=``, as ``ccmaes``)."""
+    import inspect
+
+    from agents.common.registry import factory
+
+    return "contexts" in inspect.signature(factory(agent)).parameters
 
 
 def _trials(unit: TransferUnit) -> int:
@@ -371,6 +393,11 @@ class TransferTrack:
         if plain:
             raise ArgumentError(f"context_agents: {', '.join(plain)} not contextual (it recommends one action for "
                                 "every task); contextual agents: " + ", ".join(_contextual_agents()))
+        given = [a for a in self.config.context_agents
+                 if _takes_contexts(a) and "contexts" in self.config.agent_kwargs.get(a, {})]
+        if given:
+            raise ArgumentError(f"agent_kwargs[{given[0]!r}]['contexts'] is set by the track (the training tasks' "
+                                "observations)")
         check_settings(self.config)
 
     def prepare(self, store: Store) -> None:
