@@ -24,7 +24,7 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from exo_gym.errors import AgentError, ArgumentError, MissingDependencyError, StateError
 from exo_gym.validation import integer
@@ -286,12 +286,25 @@ def feasible_of(info: Mapping[str, Any]) -> bool:
     return bool(info.get("feasible", True))
 
 
+_controller: tuple[int, ThreadpoolController] | None = None
+
+
+def _threadpools() -> ThreadpoolController:
+    """threadpoolctl's controller of the loaded BLAS/OpenMP libraries, rescanned only when a module was imported
+    since (building one scans every loaded shared library: about 3 ms; a native library arrives with a module)."""
+    global _controller
+    if _controller is None or _controller[0] != len(sys.modules):
+        _controller = (len(sys.modules), ThreadpoolController())
+    return _controller[1]
+
+
 class limit_threads:
     """Context manager: at most ``n`` BLAS/OpenMP threads (threadpoolctl) and torch threads inside.
 
     The optimisers' matrices are small, so one thread is fastest and leaves the cores to the
     simulator (on the project's 2-core machine skopt's GP step was 4-7x slower with the default
-    thread count while trials ran beside it). ``n=None`` changes nothing.
+    thread count while trials ran beside it). ``n=None`` changes nothing. The libraries' controller
+    is cached (:func:`_threadpools`), so entering costs microseconds, not a rescan.
     """
 
     def __init__(self, n: int | None) -> None:
@@ -302,7 +315,7 @@ class limit_threads:
     def __enter__(self) -> Self:
         if self.n is None:
             return self
-        self._ctx = threadpool_limits(limits=self.n)
+        self._ctx = _threadpools().limit(limits=self.n)
         torch = sys.modules.get("torch")
         if torch is not None:
             self._torch_threads = torch.get_num_threads()
