@@ -190,13 +190,21 @@ def _file_digest(path: Path) -> tuple[int, str, int]:
 
 
 def _cache_files(folder: Path) -> Iterator[tuple[str, os.stat_result]]:
-    """(path relative to ``folder``, lstat) of every entry under it but folders and the manifest."""
+    """(path relative to ``folder``, lstat) of every entry under it but folders and the manifest.
+
+    An entry that vanishes between the listing and its ``lstat`` (a temporary another process renamed into
+    place meanwhile: numba's ``*.tmp.*``, the manifest's) is not there, not an error."""
     for parent, dirs, files in os.walk(folder):
         for name in files + [d for d in dirs if os.path.islink(os.path.join(parent, d))]:
             path = Path(parent, name)
             rel = path.relative_to(folder).as_posix()
-            if rel != MANIFEST:
-                yield rel, path.lstat()
+            if rel == MANIFEST:
+                continue
+            try:
+                st = path.lstat()
+            except FileNotFoundError:
+                continue
+            yield rel, st
 
 
 def _read_manifest(folder: Path) -> dict[str, list] | None:

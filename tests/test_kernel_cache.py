@@ -34,11 +34,23 @@ def compiled(gait) -> Path:
     return caching._ACTIVE.folder
 
 
+_TEMPORARIES = shutil.ignore_patterns("*.tmp.*", ".manifest-*.tmp")  # numba's and the manifest's
+
+
+def _snapshot(compiled: Path, dest: Path) -> None:
+    """Copy the live folder (other processes of this machine may be compiling into it) under its lock (no
+    manifest rewritten meanwhile), without temporaries, and bring the copy's manifest up to its files (a
+    file numba renamed over after the last record is the copy's own, not damage)."""
+    with caching._locked(compiled.with_name(compiled.name + ".lock")):
+        shutil.copytree(compiled, dest, symlinks=True, ignore=_TEMPORARIES)
+    caching.KernelCache(dest, -1, {}).record()
+
+
 @pytest.fixture()
 def copy(compiled, tmp_path) -> Path:
-    """A copy of the compiled cache folder under a folder of its own (new inodes: checked by content)."""
+    """A whole copy of the compiled cache folder under a folder of its own (new inodes: checked by content)."""
     dest = tmp_path / "numba" / compiled.name
-    shutil.copytree(compiled, dest, symlinks=True, ignore=shutil.ignore_patterns("*.tmp.*"))
+    _snapshot(compiled, dest)
     return dest
 
 
@@ -146,6 +158,19 @@ def test_each_damage_is_found(copy, kind):
     assert problem is not None and why in problem
 
 
+def test_an_entry_that_vanishes_while_listed_is_not_damage(copy, monkeypatch):
+    """Another process's temporary, renamed into place between ``os.walk`` and ``lstat``, is not there."""
+    real_walk = os.walk
+
+    def walk_with_a_vanished_temporary(top, *args, **kwargs):
+        for parent, dirs, files in real_walk(top, *args, **kwargs):
+            yield parent, dirs, files + ["index.nbi.tmp.0123456789abcdef"]
+
+    monkeypatch.setattr(caching.os, "walk", walk_with_a_vanished_temporary)
+    assert inspect_kernel_cache(copy, alone=False) is None
+    assert inspect_kernel_cache(copy, alone=True) is None
+
+
 def test_an_unreadable_file_is_found(copy, monkeypatch):
     """(root reads any file whatever its mode, so the refusal is simulated at the open)."""
     victim = _files(copy, ".nbc")[0]
@@ -185,7 +210,7 @@ def test_a_second_damage_gets_the_next_name(copy, compiled):
     with pytest.warns(CacheWarning):
         prepare_kernel_cache(copy).close()
     shutil.rmtree(copy)
-    shutil.copytree(compiled, copy, ignore=shutil.ignore_patterns("*.tmp.*"))
+    _snapshot(compiled, copy)
     _truncate(copy)
     with pytest.warns(CacheWarning, match=r"damaged-2"):
         prepare_kernel_cache(copy).close()
