@@ -31,7 +31,8 @@ class ContextualBO(Agent):
     :param budget: planned evaluations (unused: the runner stops)
     :param n_initial_points: evaluations by scrambled Sobol before the GP is used
     :param beta: UCB's exploration weight (mean + sqrt(beta) sd)
-    :param reward_floor: rewards below it are told as it (infeasible penalties would dominate the GP)
+    :param reward_floor: rewards below it are told as it (infeasible penalties would dominate the GP); < 0
+        (the env's rewards are <= 0, -1 the passive gait: a floor >= 0 would tell every trial as the floor)
     :param num_restarts: L-BFGS restarts of the acquisition optimisation
     :param raw_samples: random points that seed the restarts
     :param refit_growth: the GP's hyperparameters are fitted (marginal likelihood, L-BFGS) when the told
@@ -65,7 +66,7 @@ class ContextualBO(Agent):
         require("botorch", self.name, "botorch (after torch==2.13.0)")
         self.n_initial_points = integer("n_initial_points", n_initial_points, low=1)
         self.beta = positive("beta", beta, zero=True)
-        self.reward_floor = real("reward_floor", reward_floor)
+        self.reward_floor = real("reward_floor", reward_floor, high=0.0, high_open=True)
         self.num_restarts = integer("num_restarts", num_restarts, low=1)
         self.raw_samples = integer("raw_samples", raw_samples, low=1)
         self.refit_growth = positive("refit_growth", refit_growth, zero=True)

@@ -100,7 +100,8 @@ class SkoptBO(Agent):
     :param reward_floor: rewards below it are told to the GP as the floor (None: as they are). The
         env's graded penalties for infeasible trials (-1.25 .. -5) span far more than the feasible
         rewards (about -1.1 .. -0.5); left as they are, they dominate the GP's fit and hide the
-        small improvements near the passive gait.
+        small improvements near the passive gait. < 0: the env's rewards are <= 0, so a floor >= 0 would
+        tell every trial as the floor.
     """
 
     name = "bo"
@@ -126,7 +127,7 @@ class SkoptBO(Agent):
     ) -> None:
         super().__init__(seed=seed, budget=budget)
         self._skopt = require("skopt", self.name, "scikit-optimize")
-        self.reward_floor = None if reward_floor is None else real("reward_floor", reward_floor)
+        self.reward_floor = None if reward_floor is None else real("reward_floor", reward_floor, high=0.0, high_open=True)
         n_initial_points = integer("n_initial_points", n_initial_points, low=1)
         if acq_func not in ACQ_FUNCS:
             raise ArgumentError(f"acq_func must be one of {ACQ_FUNCS} (the tested ones), got {acq_func!r}")

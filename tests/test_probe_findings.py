@@ -198,3 +198,11 @@ def test_a_scheduler_address_of_dask_s_forms_is_taken(address):
     from agents.benchmark.executor import DaskExecutor
 
     assert DaskExecutor(address).scheduler == address
+
+
+@pytest.mark.parametrize("name", ["bo", "cbo"])
+@pytest.mark.parametrize("floor", [0.0, 1.0])
+def test_a_reward_floor_at_or_above_every_reward_is_refused(name, floor):
+    with pytest.raises(ArgumentError, match=r"^reward_floor must be in \(-inf, 0\), got"):
+        _make(name, reward_floor=floor)
+    assert _make(name, reward_floor=-1.5).reward_floor == -1.5
