@@ -595,13 +595,3 @@ def register_suite(
     _USER_TASKS.update({t.name: t for t in members if t.name not in shipped and t.name not in _SCALED_TASKS})
     _USER_SUITES[name] = _Suite(tuple(names), held)
     return list(members)
-
-
-if __name__ == "__main__":
-    import sys
-
-    from . import tasks_report
-    from .command_line import deprecated_entry_point, run_command
-
-    deprecated_entry_point("python -m exo_gym.tasks", "exo-gym tasks")
-    sys.exit(run_command(tasks_report, "exo-gym tasks"))
