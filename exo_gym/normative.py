@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import math
 import re
+import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -210,7 +211,9 @@ def _read_table(path: Path, kind: str) -> tuple[list[str], NDArray[np.float64]]:
     try:
         with open(path, encoding="ascii") as fh:
             header = fh.readline().rstrip("\r\n").split("\t")
-            data = np.loadtxt(fh, delimiter="\t", ndmin=2)
+            with warnings.catch_warnings():  # a file with no rows is refused below, not warned about
+                warnings.simplefilter("ignore", UserWarning)
+                data = np.loadtxt(fh, delimiter="\t", ndmin=2)
     except (OSError, UnicodeDecodeError, ValueError) as exc:
         raise ArgumentError(
             f"{path} is not a Fukuchi {kind} file (tab-separated, one header line, numbers): {exc}"
