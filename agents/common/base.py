@@ -304,7 +304,7 @@ class limit_threads:
     The optimisers' matrices are small, so one thread is fastest and leaves the cores to the
     simulator (on the project's 2-core machine skopt's GP step was 4-7x slower with the default
     thread count while trials ran beside it). ``n=None`` changes nothing. The libraries' controller
-    is cached (:func:`_threadpools`), so entering costs microseconds, not a rescan.
+    is cached (``_threadpools``), so entering costs microseconds, not a rescan.
     """
 
     def __init__(self, n: int | None) -> None:
