@@ -32,7 +32,7 @@ def bench_dir(tmp_path_factory):
 def test_bench_stores_one_row_per_trial_with_metadata(bench_dir):
     out, _ = bench_dir
     with Store(out, create=False) as store:
-        rows, cells, runs = store.evaluations(), store.cells(), store.runs()
+        rows, cells, runs = store.trials(), store.cells(), store.invocations()
     assert len(cells) == 2 * 2 * 2 and all(c["status"] == "done" for c in cells)
     assert sorted((r["agent"], r["strategy"], r["seed"], r["idx"]) for r in rows) == sorted(
         (a, s, seed, i) for a in ("random", "cmaes") for s in ("3", "6") for seed in (0, 1) for i in range(BUDGET))
@@ -55,7 +55,7 @@ def test_bench_again_runs_nothing(bench_dir, capsys):
     assert main(argv) == 0
     assert "8/8 units done (8 were already done), 0 new trials" in capsys.readouterr().out
     with Store(out) as store:
-        assert len(store.evaluations(with_info=False)) == 2 * 2 * 2 * BUDGET
+        assert len(store.trials(with_info=False)) == 2 * 2 * 2 * BUDGET
 
 
 def test_report_writes_markdown_and_figures(bench_dir, capsys):
@@ -73,7 +73,7 @@ def test_report_writes_markdown_and_figures(bench_dir, capsys):
         assert f"]({png})" in md
     # Fig. 2's table is the mean over seeds of each run's best feasible reduction
     with Store(out) as store:
-        rows = store.evaluations(with_info=False)
+        rows = store.trials(with_info=False)
     best = [max([r["reduction"] for r in rows if r["agent"] == "cmaes" and r["strategy"] == "3" and r["seed"] == seed
                  and r["feasible"]] + [0.0]) for seed in (0, 1)]  # floored at the passive gait
     line = next(ln for ln in md.splitlines() if ln.startswith("| 3 | "))

@@ -57,14 +57,14 @@ def test_setting_typos_are_refused_before_anything_runs(tmp_path, capsys, flag, 
 
 def _cell(store: Store, budget: int, **agent_kwargs) -> int:
     return store.ensure_cell(agent="cmaes", strategy="3", seed=0, budget=budget, agent_kwargs=agent_kwargs,
-                             env_kwargs={}, env_id="x", run_id=None)
+                             env_kwargs={}, env_id="x", invocation_id=None)
 
 
-def _row(cell_id: int, idx: int) -> dict:
-    return {"cell_id": cell_id, "idx": idx, "agent": "cmaes", "agent_version": "1", "strategy": "3", "seed": 0,
+def _row(unit_id: int, idx: int) -> dict:
+    return {"unit_id": unit_id, "idx": idx, "agent": "cmaes", "agent_version": "1", "strategy": "3", "seed": 0,
             "batch": 0, "action": [0.0], "params": {"k": 1.0}, "reward": -1.0, "best_reward": -1.0, "cost": 1.0,
             "reduction": 0.0, "feasible": 1, "reason": "", "metabolic_cost": None, "passive_metabolic_cost": None,
-            "eval_time": 0.01, "agent_time": 0.0, "wall_clock": 0.0, "run_id": 1, "info": {}}
+            "eval_time": 0.01, "agent_time": 0.0, "wall_clock": 0.0, "invocation_id": 1, "info": {}}
 
 
 def test_a_run_with_no_trials_takes_new_settings_one_with_trials_does_not(tmp_path):
@@ -74,7 +74,7 @@ def test_a_run_with_no_trials_takes_new_settings_one_with_trials_does_not(tmp_pa
         assert _cell(store, 4, popsize=8) == cid
         (cell,) = store.cells()
         assert cell["agent_kwargs"] == {"popsize": 8} and cell["status"] == "pending" and cell["error"] is None
-        store.add_evaluation(_row(cid, 0))
+        store.add_trial(_row(cid, 0))
         with pytest.raises(ArgumentError, match="holds 1 trials .* other settings"):
             _cell(store, 4, popsize=6)
         assert store.cells()[0]["agent_kwargs"] == {"popsize": 8}
@@ -84,7 +84,7 @@ def test_shrinking_the_budget_below_the_stored_trials_is_refused(tmp_path, capsy
     with Store(tmp_path) as store:
         cid = _cell(store, 4)
         for i in range(3):
-            store.add_evaluation(_row(cid, i))
+            store.add_trial(_row(cid, i))
         with pytest.raises(ArgumentError, match="holds 3 trials .* more than --budget 2"):
             _cell(store, 2)
         assert store.cells()[0]["budget"] == 4  # a refusal changes nothing

@@ -29,21 +29,21 @@ def test_bench_on_local_cluster_writes_every_evaluation_once_and_resumes(tmp_pat
         assert {o["pid"] for o in outcomes} <= worker_pids and os.getpid() not in worker_pids
 
         with Store(tmp_path) as store:
-            rows = store.evaluations()
-            assert sorted((r["cell_id"], r["idx"]) for r in rows) == sorted(
-                (c["cell_id"], i) for c in store.cells() for i in range(10))
+            rows = store.trials()
+            assert sorted((r["unit_id"], r["idx"]) for r in rows) == sorted(
+                (c["unit_id"], i) for c in store.cells() for i in range(10))
             assert all(c["status"] == "done" for c in store.cells())
-            first = {(r["cell_id"], r["idx"]): r["reward"] for r in rows}
+            first = {(r["unit_id"], r["idx"]): r["reward"] for r in rows}
             # lose the second half of every cell, as if the client had died: the next run replays 5, simulates 5
             with store.transaction() as conn:
-                conn.execute("DELETE FROM evaluations WHERE idx >= 5")
-                conn.execute("UPDATE cells SET status = 'pending'")
+                conn.execute("DELETE FROM trials WHERE idx >= 5")
+                conn.execute("UPDATE units SET status = 'pending'")
 
         outcomes = []
         summary = run_track(config, tmp_path, scheduler=client, progress=False, on_outcome=outcomes.append)
         assert summary.status == "done", summary.failed
         assert sorted((o["n_replayed"], o["n_live"]) for o in outcomes) == [(5, 5)] * 4
     with Store(tmp_path) as store:
-        again = {(r["cell_id"], r["idx"]): r["reward"] for r in store.evaluations()}
+        again = {(r["unit_id"], r["idx"]): r["reward"] for r in store.trials()}
     assert again == first  # deterministic agents: the resumed cells found exactly what the first run found
 

@@ -77,11 +77,11 @@ def hil_dir(tmp_path_factory):
 def test_hil_bench_stores_experiment_time_and_true_reduction(hil_dir):
     out, _ = hil_dir
     with Store(out, create=False) as store:
-        cells = {c["cell_id"]: c for c in store.cells()}
-        rows = store.evaluations()
+        cells = {c["unit_id"]: c for c in store.cells()}
+        rows = store.trials()
     counts = {}
     for r in rows:
-        c = cells[r["cell_id"]]
+        c = cells[r["unit_id"]]
         counts[c["agent"]] = counts.get(c["agent"], 0) + 1
         if c["agent"] != "cmaes@reference":
             assert r["info"]["experiment_time"] == c["env_kwargs"]["evaluation_time"]
@@ -93,11 +93,11 @@ def test_report_reads_the_recommendation_back_from_the_rows(hil_dir):
     out, _ = hil_dir
     runs, optimum = load_hil_runs(out)
     with Store(out, create=False) as store:
-        cells = {c["cell_id"]: c for c in store.cells()}
-        rows = store.evaluations()
+        cells = {c["unit_id"]: c for c in store.cells()}
+        rows = store.trials()
     assert optimum["3"] == max(r["info"]["true_reduction"] for r in rows if r["feasible"])
     for run in runs:
-        mine = [r for r in rows if cells[r["cell_id"]]["agent"] == run.label and cells[r["cell_id"]]["seed"] == run.seed]
+        mine = [r for r in rows if cells[r["unit_id"]]["agent"] == run.label and cells[r["unit_id"]]["seed"] == run.seed]
         np.testing.assert_allclose(run.minutes, np.cumsum([r["info"]["experiment_time"] for r in mine]) / 60)
         best = max((r for r in mine if r["feasible"]), key=lambda r: r["reward"])  # the last recommendation
         assert run.recommended[-1] == best["info"]["true_reduction"]

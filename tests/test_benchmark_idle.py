@@ -27,13 +27,13 @@ def test_idle_share_is_unused_over_available_worker_time():
 
 
 def test_store_idle_sums_worker_seconds_over_invocations_and_clips_spans():
-    runs = [{"run_id": 1, "workers": 2, "started": 100.0, "finished": 110.0},
-            {"run_id": 2, "workers": 2, "started": 200.0, "finished": 204.0},
-            {"run_id": 3, "workers": None, "started": 300.0, "finished": 301.0},  # an old invocation: no record
-            {"run_id": 4, "workers": 2, "started": 400.0, "finished": None}]  # still running
-    spans = [{"run_id": 1, "started": 100.5, "finished": 110.0}, {"run_id": 1, "started": 100.5, "finished": 105.5},
-             {"run_id": 2, "started": 199.0, "finished": 203.0},  # another host's clock: clipped to the window
-             {"run_id": 3, "started": 300.0, "finished": 301.0}, {"run_id": 4, "started": 400.0, "finished": 401.0}]
+    runs = [{"invocation_id": 1, "workers": 2, "started": 100.0, "finished": 110.0},
+            {"invocation_id": 2, "workers": 2, "started": 200.0, "finished": 204.0},
+            {"invocation_id": 3, "workers": None, "started": 300.0, "finished": 301.0},  # an old invocation: no record
+            {"invocation_id": 4, "workers": 2, "started": 400.0, "finished": None}]  # still running
+    spans = [{"invocation_id": 1, "started": 100.5, "finished": 110.0}, {"invocation_id": 1, "started": 100.5, "finished": 105.5},
+             {"invocation_id": 2, "started": 199.0, "finished": 203.0},  # another host's clock: clipped to the window
+             {"invocation_id": 3, "started": 300.0, "finished": 301.0}, {"invocation_id": 4, "started": 400.0, "finished": 401.0}]
     idle = store_idle(runs, spans)
     assert (idle.available, idle.busy, idle.n_runs, idle.n_unrecorded) == (28.0, 9.5 + 5.0 + 3.0, 2, 2)
     assert idle.share == pytest.approx(1 - 17.5 / 28.0)
@@ -52,10 +52,10 @@ def _toy_run(out, workers: int) -> None:
 def test_a_toy_run_records_workers_and_spans_and_the_report_shows_the_share(tmp_path, capsys):
     _toy_run(tmp_path, workers=2)
     with Store(tmp_path, create=False) as s:
-        runs, cells, spans = s.runs(), s.cells(), s.cell_spans()
+        runs, cells, spans = s.invocations(), s.cells(), s.unit_spans()
     assert runs[0]["workers"] == 2 and len(spans) == len(cells) == 4
     for span in spans:
-        cell = next(c for c in cells if c["cell_id"] == span["cell_id"])
+        cell = next(c for c in cells if c["unit_id"] == span["unit_id"])
         assert span["finished"] - span["started"] == pytest.approx(cell["wall_time"], abs=0.05)
     idle = store_idle(runs, spans)
     wall = runs[0]["finished"] - runs[0]["started"]
@@ -69,17 +69,15 @@ def test_a_toy_run_records_workers_and_spans_and_the_report_shows_the_share(tmp_
 
 
 @pytest.mark.slow
-def test_an_old_store_without_the_record_still_opens_and_reports(tmp_path, capsys):
+def test_a_store_without_the_record_reports_it_not_recorded(tmp_path, capsys):
     _toy_run(tmp_path, workers=1)
-    conn = sqlite3.connect(tmp_path / "results.sqlite")  # as a store written before the record existed
-    conn.execute("DROP TABLE cell_spans")
-    conn.execute("ALTER TABLE runs DROP COLUMN workers")
+    conn = sqlite3.connect(tmp_path / "results.sqlite")  # as a store upgraded from one written before the record
+    conn.execute("DELETE FROM unit_spans")
+    conn.execute("UPDATE invocations SET workers = NULL")
     conn.commit()
     conn.close()
-    with Store(tmp_path, create=False, read_only=True) as s:  # read-only: nothing is added
-        assert s.cell_spans() == [] and "workers" not in s.runs()[0]
+    with Store(tmp_path, create=False, read_only=True) as s:
+        assert s.unit_spans() == [] and s.invocations()[0]["workers"] is None and len(s.cells()) == 4
     assert "Idle workers: not recorded" in write_report(tmp_path).read_text()
     assert main(["report", str(tmp_path)]) == 0
     assert "idle workers: not recorded" in capsys.readouterr().out
-    with Store(tmp_path, create=False) as s:  # read-write: the column and the table are added, the rows kept
-        assert s.cell_spans() == [] and s.runs()[0]["workers"] is None and len(s.cells()) == 4

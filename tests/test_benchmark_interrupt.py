@@ -45,7 +45,7 @@ def test_a_second_bench_on_the_same_folder_says_who_holds_it(tmp_path, capsys):
 def _rows(out: Path) -> int:
     try:
         with Store(out, create=False, read_only=True) as s:
-            return len(s.evaluations(with_info=False))
+            return len(s.trials(with_info=False))
     except (FileNotFoundError, StoreError, sqlite3.Error):
         return 0
 
@@ -79,8 +79,8 @@ def test_a_signal_stops_the_workers_at_once_and_marks_the_run_interrupted(tmp_pa
         proc.stderr.close()
     assert "Traceback" not in err and "interrupted; run the same command again to resume" in err, err
     with Store(out, create=False, read_only=True) as s:
-        runs, cells, rows = s.runs(), s.cells(), s.evaluations(with_info=False)
-    raw = sqlite3.connect(out / DB_NAME).execute("SELECT status FROM runs").fetchall()
+        runs, cells, rows = s.invocations(), s.cells(), s.trials(with_info=False)
+    raw = sqlite3.connect(out / DB_NAME).execute("SELECT status FROM invocations").fetchall()
     assert [r["status"] for r in runs] == ["interrupted"] and raw == [("interrupted",)]
     assert [c["status"] for c in cells] == ["interrupted"]
     assert [r["idx"] for r in rows] == list(range(len(rows))) and 3 <= len(rows) < 2000  # a gap-free prefix
@@ -94,16 +94,16 @@ def test_a_run_whose_process_died_reads_as_interrupted_and_the_next_bench_marks_
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait(30)
     with Store(tmp_path) as store:
-        live = store.start_run(command="alive", preset=None, config={}, versions={}, env_spec={}, git_commit=None,
+        live = store.start_invocation(command="alive", preset=None, config={}, versions={}, env_spec={}, git_commit=None,
                                host=socket.gethostname(), python="3")
-        gone = store.start_run(command="killed", preset=None, config={}, versions={}, env_spec={}, git_commit=None,
+        gone = store.start_invocation(command="killed", preset=None, config={}, versions={}, env_spec={}, git_commit=None,
                                host=socket.gethostname(), python="3")
         with store.transaction() as conn:
-            conn.execute("UPDATE runs SET pid = ? WHERE run_id = ?", (dead.pid, gone))
-        assert {r["run_id"]: r["status"] for r in store.runs()} == {live: "running", gone: "interrupted"}
+            conn.execute("UPDATE invocations SET pid = ? WHERE invocation_id = ?", (dead.pid, gone))
+        assert {r["invocation_id"]: r["status"] for r in store.invocations()} == {live: "running", gone: "interrupted"}
         # a bench holds the folder's lock, so every 'running' invocation it finds is a dead one
-        assert store.mark_stale_runs() == 2
-        raw = dict(store.conn.execute("SELECT run_id, status FROM runs"))
+        assert store.mark_stale_invocations() == 2
+        raw = dict(store.conn.execute("SELECT invocation_id, status FROM invocations"))
     assert raw == {live: "interrupted", gone: "interrupted"}
 
 

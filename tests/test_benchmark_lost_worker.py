@@ -77,7 +77,7 @@ def test_optimisers_a_killed_worker_is_replaced_and_its_run_rerun_from_the_store
     assert "worker replaced, the unit reruns from its stored trials" in caplog.text  # a warning, on stderr
     # every trial once, and the same trials as an uninterrupted run (deterministic agents, replayed state)
     assert run_track(config, tmp_path / "ref", workers=1, progress=False).status == "done"
-    sql = "SELECT agent, seed, idx, action, reward FROM evaluations"
+    sql = "SELECT agent, seed, idx, action, reward FROM trials"
     assert _rows(tmp_path / "lost", sql) == _rows(tmp_path / "ref", sql)
 
 
@@ -87,7 +87,7 @@ def test_transfer_a_killed_worker_is_replaced_and_its_unit_rerun_from_the_store(
                             context_agents=(), criteria=("mean", "worst"), adapt_agents=("cmaes",), env_id=TOY,
                             env_kwargs=SLOW_TOY)
     stop = threading.Event()
-    killer = _kill_one_worker_after(tmp_path / "lost", "transfer_evaluations", 10, stop)
+    killer = _kill_one_worker_after(tmp_path / "lost", "trials", 10, stop)
     try:
         summary = run_track(config, tmp_path / "lost", workers=2, progress=False)
     finally:
@@ -96,7 +96,7 @@ def test_transfer_a_killed_worker_is_replaced_and_its_unit_rerun_from_the_store(
     assert summary.status == "done", summary.failed
     assert summary.n_retried >= 1
     assert run_track(config, tmp_path / "ref", workers=1, progress=False).status == "done"
-    sql = "SELECT j.key, e.idx, e.action, e.reward FROM transfer_evaluations e JOIN transfer_jobs j USING (job_id)"
+    sql = "SELECT j.key, e.idx, e.action, e.reward FROM trials e JOIN units j USING (unit_id)"
     assert _rows(tmp_path / "lost", sql) == _rows(tmp_path / "ref", sql)
 
 

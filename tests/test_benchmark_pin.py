@@ -67,15 +67,12 @@ def stored_trials(out: Path) -> list[list]:
     """Every stored trial as [unit, idx, action, reward, feasible, reduction], in a fixed order."""
     conn = sqlite3.connect(out / "results.sqlite")
     try:
-        tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-        rows = []
-        if "transfer_jobs" in tables:
-            rows += conn.execute(
-                "SELECT j.key, e.idx, e.action, e.reward, e.feasible, e.reduction FROM transfer_evaluations e "
-                "JOIN transfer_jobs j USING (job_id)").fetchall()
+        rows = conn.execute(
+            "SELECT j.key, e.idx, e.action, e.reward, e.feasible, e.reduction FROM trials e "
+            "JOIN units j USING (unit_id) WHERE j.kind != 'cell'").fetchall()
         rows += conn.execute(
-            "SELECT c.agent || ' s' || c.strategy || ' seed ' || c.seed, e.idx, e.action, e.reward, e.feasible, "
-            "e.reduction FROM evaluations e JOIN cells c USING (cell_id)").fetchall()
+            "SELECT c.method || ' s' || c.strategy || ' seed ' || c.seed, e.idx, e.action, e.reward, e.feasible, "
+            "e.reduction FROM trials e JOIN units c USING (unit_id) WHERE c.kind = 'cell'").fetchall()
     finally:
         conn.close()
     return sorted([unit, idx, json.loads(action), reward, bool(feasible), reduction]

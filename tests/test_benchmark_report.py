@@ -45,14 +45,14 @@ def _rewards(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
 
 def _fill(store: Store, agent: str, strategy: str, seed: int, rewards, feasible, *, budget: int = BUDGET) -> None:
     cid = store.ensure_cell(agent=agent, strategy=strategy, seed=seed, budget=budget, agent_kwargs={}, env_kwargs={},
-                            env_id="toy", run_id=None)
+                            env_id="toy", invocation_id=None)
     for i, (r, f) in enumerate(zip(rewards, feasible)):
-        store.add_evaluation({
-            "cell_id": cid, "idx": i, "agent": agent, "agent_version": "1", "strategy": strategy, "seed": seed,
+        store.add_trial({
+            "unit_id": cid, "idx": i, "agent": agent, "agent_version": "1", "strategy": strategy, "seed": seed,
             "batch": i, "action": [0.0], "params": {"k3_heel": float(r)}, "reward": float(r), "best_reward": None,
             "cost": 2.0 * -r if f else None, "reduction": 1.0 + r if f else None, "feasible": int(f),
             "reason": "" if f else "fell", "metabolic_cost": 5.0 * -r if f else None, "passive_metabolic_cost": 5.0,
-            "eval_time": T_FEASIBLE if f else T_INFEASIBLE, "agent_time": 0.01, "wall_clock": 0.0, "run_id": None,
+            "eval_time": T_FEASIBLE if f else T_INFEASIBLE, "agent_time": 0.01, "wall_clock": 0.0, "invocation_id": None,
             "info": {},
         })
     store.set_cell(cid, status="done")
@@ -219,7 +219,7 @@ def test_the_trial_table_has_one_row_per_trial_with_the_runs_columns(store_dir):
     out, data = store_dir
     t = load_tables(out).trials
     assert len(t) == len(AGENTS) * len(STRATEGIES) * len(SEEDS) * BUDGET
-    for col in ("run_id", "cell_id", "agent", "strategy", "seed", "budget", "status", "index", "batch", "reward",
+    for col in ("invocation_id", "unit_id", "agent", "strategy", "seed", "budget", "status", "index", "batch", "reward",
                 "reduction", "feasible", "reason", "cost", "metabolic_cost", "eval_time", "agent_time", "best_so_far",
                 "best_so_far_reduction", "param.k3_heel"):
         assert col in t.columns, col

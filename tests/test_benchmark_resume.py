@@ -39,14 +39,14 @@ def _count(path: Path) -> int:
         return 0
     try:
         with Store(path.parent, create=False) as s:
-            return len(s.evaluations(with_info=False))
+            return len(s.trials(with_info=False))
     except (sqlite3.Error, StoreError, OSError):  # the first process is still creating the file
         return 0
 
 
 def _rows(out: Path) -> dict[tuple[str, int], dict]:
     with Store(out, create=False) as s:
-        return {(r["agent"], r["idx"]): r for r in s.evaluations()}
+        return {(r["agent"], r["idx"]): r for r in s.trials()}
 
 
 @pytest.mark.slow
@@ -92,13 +92,13 @@ def test_sigkill_mid_run_then_resume_repeats_and_loses_nothing(tmp_path):
     # before the kill untouched, and only the missing evaluations simulated
     assert sorted(after) == sorted((a, i) for a in CONFIG.agents for i in range(BUDGET))
     for key, row in before.items():
-        assert after[key]["wall_clock"] == row["wall_clock"] and after[key]["run_id"] == row["run_id"]
-    new_run = summary.run_id
+        assert after[key]["wall_clock"] == row["wall_clock"] and after[key]["invocation_id"] == row["invocation_id"]
+    new_run = summary.invocation_id
     for o in outcomes:
         agent = o["label"].split()[0]
         n_prior = len(per_agent[agent])
         assert (o["n_replayed"], o["n_live"]) == (n_prior, BUDGET - n_prior)
-        assert sum(r["run_id"] == new_run for (a, _), r in after.items() if a == agent) == BUDGET - n_prior
+        assert sum(r["invocation_id"] == new_run for (a, _), r in after.items() if a == agent) == BUDGET - n_prior
 
     # the resumed runs are the runs an uninterrupted benchmark makes (deterministic agents, replayed state)
     env = gym.make(CONFIG.env_id, strategy="3", **ENV)
@@ -110,11 +110,11 @@ def test_sigkill_mid_run_then_resume_repeats_and_loses_nothing(tmp_path):
     # an agent that asks something else than the stored run did is refused, not mixed with it
     with Store(out) as s:
         cell = next(c for c in s.cells() if c["agent"] == "random")
-        prior = [r for r in s.evaluations(cell["cell_id"]) if r["idx"] < 5]
+        prior = [r for r in s.trials(cell["unit_id"]) if r["idx"] < 5]
     prior[2]["action"] = [0.5, 0.5, 0.5, 0.5]
     spec = next(c for c in CONFIG.cells() if c.agent == "random")
     with pytest.warns(agents.AgentRunWarning, match="not deterministic"):
-        outcome = run_cell(spec, cell["cell_id"], 99, prior, ("store", str(out)))
+        outcome = run_cell(spec, cell["unit_id"], 99, prior, ("store", str(out)))
     assert outcome["status"] == "failed" and "ReplayMismatchError" in outcome["error"]
     assert outcome["n_live"] == 0 and len(_rows(out)) == 2 * BUDGET  # nothing simulated, nothing written
 
@@ -127,8 +127,8 @@ def test_resuming_a_store_of_another_exo_gym_version_warns(tmp_path):
         warnings.simplefilter("error", MixedVersionsWarning)
         assert run_track(small, tmp_path, workers=1, progress=False).status == "done"
     with sqlite3.connect(tmp_path / "results.sqlite") as db:  # as if an older release had written that run
-        (versions,) = db.execute("SELECT versions FROM runs").fetchone()
-        db.execute("UPDATE runs SET versions = ?", (json.dumps({**json.loads(versions), "exo_gym": "0.0.1"}),))
+        (versions,) = db.execute("SELECT versions FROM invocations").fetchone()
+        db.execute("UPDATE invocations SET versions = ?", (json.dumps({**json.loads(versions), "exo_gym": "0.0.1"}),))
     bigger = OptimiserConfig(agents=("random",), strategies=("3",), seeds=(0,), budget=3, env_kwargs=ENV)
     with pytest.warns(MixedVersionsWarning, match=r"exo_gym 0\.0\.1; new trials come from exo_gym " + exo_gym.__version__):
         assert run_track(bigger, tmp_path, workers=1, progress=False).status == "done"

@@ -89,7 +89,7 @@ def test_measured_costs_take_only_done_runs_of_the_same_settings():
 
 def _runs(out) -> tuple[list[dict], list[dict], list[dict]]:
     with Store(out, create=False) as s:
-        return s.runs(), s.cells(), s.cell_spans()
+        return s.invocations(), s.cells(), s.unit_spans()
 
 
 @pytest.mark.slow
@@ -103,12 +103,12 @@ def test_the_runner_starts_the_longest_remaining_run_first(tmp_path):
     assert [c.agent for c in second.cells()] == ["bo", "random"]
     assert run_track(second, tmp_path, workers=1, progress=False).status == "done"
     runs, cells, spans = _runs(tmp_path)
-    agent_of = {c["cell_id"]: c["agent"] for c in cells}
+    agent_of = {c["unit_id"]: c["agent"] for c in cells}
     assert [r["workers"] for r in runs] == [1, 1]
-    second_run = [s for s in spans if s["run_id"] == runs[1]["run_id"]]
-    assert [agent_of[s["cell_id"]] for s in sorted(second_run, key=lambda s: s["started"])] == ["random", "bo"]
+    second_run = [s for s in spans if s["invocation_id"] == runs[1]["invocation_id"]]
+    assert [agent_of[s["unit_id"]] for s in sorted(second_run, key=lambda s: s["started"])] == ["random", "bo"]
     for s in spans:  # each span inside its invocation's window
-        run = next(r for r in runs if r["run_id"] == s["run_id"])
+        run = next(r for r in runs if r["invocation_id"] == s["invocation_id"])
         assert run["started"] <= s["started"] < s["finished"] <= run["finished"]
 
 

@@ -69,18 +69,18 @@ def test_a_refused_write_is_a_store_write_error_and_the_store_stays_consistent(t
     # SQLite's own "database or disk is full", from a page limit on this connection
     with Store(tmp_path) as store:
         cid = store.ensure_cell(agent="random", strategy="3", seed=0, budget=50, agent_kwargs={}, env_kwargs={},
-                                env_id="x", run_id=None)
-        row = {"cell_id": cid, "idx": 0, "agent": "random", "strategy": "3", "seed": 0, "action": [0.0],
+                                env_id="x", invocation_id=None)
+        row = {"unit_id": cid, "idx": 0, "agent": "random", "strategy": "3", "seed": 0, "action": [0.0],
                "params": {}, "reward": -1.0, "feasible": 1, "info": {"pad": "x" * 2000}}
-        store.add_evaluation(row)
+        store.add_trial(row)
         pages = store.conn.execute("PRAGMA page_count").fetchone()[0]
         store.conn.execute(f"PRAGMA max_page_count = {pages}")
         with pytest.raises(StoreWriteError, match=f"cannot write {store.path}: database or disk is full"):
             for i in range(1, 50):
-                store.add_evaluation({**row, "idx": i})
-        n = len(store.evaluations())
+                store.add_trial({**row, "idx": i})
+        n = len(store.trials())
     with Store(tmp_path, read_only=True) as store:
-        assert len(store.evaluations()) == n >= 1
+        assert len(store.trials()) == n >= 1
         assert store.conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
 
 
@@ -89,7 +89,7 @@ def test_a_full_disk_stops_the_bench_with_one_line_and_a_consistent_store(tmp_pa
     disk = tmp_path / "disk"
     disk.mkdir()
     check = ("from agents.benchmark.store import Store; s = Store(%r, read_only=True); "
-             "print('rows', len(s.evaluations()), s.conn.execute('PRAGMA integrity_check').fetchone()[0])" % str(disk))
+             "print('rows', len(s.trials()), s.conn.execute('PRAGMA integrity_check').fetchone()[0])" % str(disk))
     r = _in_namespace(f"mount -t tmpfs -o size=128k tmpfs {disk} && "
                       f"{_cli('bench', 'optimisers', *FAST, '--budget', '300', '--out', disk)}; echo rc=$?; "
                       f"{shlex.join([sys.executable, '-c', check])}")
@@ -133,7 +133,7 @@ def test_report_on_a_read_only_folder_after_a_kill_says_why_it_cannot_read(tmp_p
     # a killed writer leaves its last commits in the -wal file, which needs the -shm index to be read
     out = tmp_path / "killed"
     code = ("import os, sys; from agents.benchmark.store import Store; s = Store(sys.argv[1]); "
-            "s.conn.execute('PRAGMA wal_autocheckpoint = 0'); s.mark_stale_runs(); os._exit(0)")
+            "s.conn.execute('PRAGMA wal_autocheckpoint = 0'); s.mark_stale_invocations(); os._exit(0)")
     subprocess.run([sys.executable, "-c", code, str(out)], cwd=ROOT, check=True, timeout=60)
     (out / (DB_NAME + "-shm")).unlink()
     assert (out / (DB_NAME + "-wal")).stat().st_size > 0
@@ -148,10 +148,10 @@ def test_read_only_store_opening_writes_nothing(finished_store):
     path = finished_store / DB_NAME
     before = path.read_bytes()
     with Store(finished_store, read_only=True) as store:
-        assert store.evaluations(with_info=False)
+        assert store.trials(with_info=False)
         with pytest.raises(StoreWriteError, match="opened read-only"):
-            store.mark_stale_runs()
+            store.mark_stale_invocations()
     assert path.read_bytes() == before
     with pytest.raises(sqlite3.OperationalError):  # the connection itself is read-only too
         with Store(finished_store, read_only=True) as store:
-            store.conn.execute("DELETE FROM evaluations")
+            store.conn.execute("DELETE FROM trials")

@@ -12,7 +12,6 @@ from agents.benchmark.driver import run_track
 from agents.benchmark.store import Store
 from agents.benchmark.transfer import TransferConfig
 from agents.benchmark.transfer_report import load_transfer, write_transfer_report
-from agents.benchmark.transfer_store import TransferStore
 from agents.benchmark.transfer_tasks import TaskSetEnv, aggregate
 from exo_gym.errors import ArgumentError
 from exo_gym.tasks import register_suite, suite
@@ -129,14 +128,14 @@ def test_taskset_sample_observes_the_task():
 
 @pytest.mark.slow
 def test_matrix_diagonal_is_the_optimum_own_evaluation(quick_dir):
-    store = TransferStore(Store(quick_dir, create=False))
-    jobs = {j["key"]: j for j in store.units()}
+    store = Store(quick_dir, create=False)
+    jobs = {j["key"]: j for j in store.units(track="transfer")}
     for t in TRAIN + HELD:
         opt = jobs[f"optimum|s3|seed0|{t.name}"]
-        rows = store.evaluations(opt["job_id"])
+        rows = store.trials(opt["unit_id"])
         best = max((r for r in rows if r["feasible"]), key=lambda r: r["reward"])
         assert np.allclose(opt["result"]["recommendation"], best["action"], atol=1e-6)
-        walks = {r["task"]: r for r in store.evaluations(jobs[f"matrix|s3|seed0|{t.name}"]["job_id"])}
+        walks = {r["task"]: r for r in store.trials(jobs[f"matrix|s3|seed0|{t.name}"]["unit_id"])}
         assert set(walks) == {u.name for u in TRAIN + HELD}  # every pair
         assert walks[t.name]["reward"] == best["reward"] and walks[t.name]["reduction"] == best["reduction"]
     store.close()
@@ -170,23 +169,23 @@ def test_regret_and_trials(quick_dir):
 
 @pytest.mark.slow
 def test_bo_adaptation_starts_from_the_prediction(quick_dir):
-    store = TransferStore(Store(quick_dir, create=False))
-    jobs = {j["key"]: j for j in store.units()}
+    store = Store(quick_dir, create=False)
+    jobs = {j["key"]: j for j in store.units(track="transfer")}
     for t in HELD:
         for m in ("oneset-mean", "ppo"):
-            walk = {r["task"]: r for r in store.evaluations(jobs[f"heldout|s3|seed0|{m}"]["job_id"])}[t.name]
-            rows = store.evaluations(jobs[f"adapt|s3|seed0|{t.name}|{m}|bo-optuna"]["job_id"])
+            walk = {r["task"]: r for r in store.trials(jobs[f"heldout|s3|seed0|{m}"]["unit_id"])}[t.name]
+            rows = store.trials(jobs[f"adapt|s3|seed0|{t.name}|{m}|bo-optuna"]["unit_id"])
             # the prediction is BO's first trial, walked on the same task: the zero-shot walk again
             assert np.allclose(rows[0]["action"], walk["action"], atol=1e-6)
             assert rows[0]["reward"] == pytest.approx(walk["reward"])
-        cold = store.evaluations(jobs[f"adapt|s3|seed0|{t.name}|cold|bo-optuna"]["job_id"])
+        cold = store.trials(jobs[f"adapt|s3|seed0|{t.name}|cold|bo-optuna"]["unit_id"])
         assert np.allclose(cold[0]["action"], 0.0) and cold[0]["reward"] == pytest.approx(-1.0)  # the passive gait
     store.close()
 
 
 @pytest.mark.slow
 def test_oneset_objectives_are_mean_worst_and_cvar_over_training_tasks(quick_dir):
-    store = TransferStore(Store(quick_dir, create=False))
+    store = Store(quick_dir, create=False)
     assert _config().cvar_alpha == 0.5 and len(TRAIN) == 3  # CVaR: the worst task and half the second worst
 
     def cvar(x):
@@ -194,14 +193,14 @@ def test_oneset_objectives_are_mean_worst_and_cvar_over_training_tasks(quick_dir
         return (x[0] + 0.5 * x[1]) / 1.5
 
     for c, of in (("mean", np.mean), ("worst", np.min), ("cvar", cvar)):
-        job = next(j for j in store.units() if j["key"] == f"oneset|s3|seed0|{c}")
-        rows = store.evaluations(job["job_id"])
+        job = next(j for j in store.units(track="transfer") if j["key"] == f"oneset|s3|seed0|{c}")
+        rows = store.trials(job["unit_id"])
         assert len(rows) == 12
         for r in rows:
             per = r["info"]["per_task"]
             assert set(per) == {t.name for t in TRAIN}
             assert r["reward"] == pytest.approx(of([p["reward"] for p in per.values()]))
-            assert r["trials"] == len(TRAIN)
+            assert r["walks"] == len(TRAIN)
     store.close()
 
 
@@ -214,8 +213,8 @@ def test_report_writes_markdown_and_figures(quick_dir):
     assert (quick_dir / "transfer_adapt.png").stat().st_size > 0
     # the time table: every job once, with its trials and its stored wall time
     res = load_transfer(quick_dir)
-    store = TransferStore(Store(quick_dir, create=False))
-    jobs = store.units()
+    store = Store(quick_dir, create=False)
+    jobs = store.units(track="transfer")
     store.close()
     n_jobs, n_trials, wall = res.times[("3", "per-task optimum (cmaes)")]
     optima = [j for j in jobs if j["kind"] == "optimum"]
@@ -244,19 +243,19 @@ def test_resume_replays_a_killed_job(quick_dir, tmp_path):
     before = load_transfer(out)
     db = out / "results.sqlite"
     con = sqlite3.connect(db)
-    (job_id,) = con.execute("SELECT job_id FROM transfer_jobs WHERE key = 'oneset|s3|seed0|mean'").fetchone()
-    rows_before = con.execute("SELECT idx, action, reward FROM transfer_evaluations WHERE job_id = ? ORDER BY idx",
-                              (job_id,)).fetchall()
+    (unit_id,) = con.execute("SELECT unit_id FROM units WHERE key = 'oneset|s3|seed0|mean'").fetchone()
+    rows_before = con.execute("SELECT idx, action, reward FROM trials WHERE unit_id = ? ORDER BY idx",
+                              (unit_id,)).fetchall()
     # a kill after 5 trials: the rest of that job and everything of phase 2 that depends on it is gone
-    con.execute("DELETE FROM transfer_evaluations WHERE job_id = ? AND idx >= 5", (job_id,))
-    con.execute("UPDATE transfer_jobs SET status = 'pending', result = NULL WHERE job_id = ?", (job_id,))
+    con.execute("DELETE FROM trials WHERE unit_id = ? AND idx >= 5", (unit_id,))
+    con.execute("UPDATE units SET status = 'pending', result = NULL WHERE unit_id = ?", (unit_id,))
     con.commit()
     con.close()
     summary = run_track(_config(), out, workers=1, progress=False)
     assert summary.status == "done" and summary.n_done - summary.n_already_done == 1  # only the killed unit ran
     con = sqlite3.connect(db)
-    rows_after = con.execute("SELECT idx, action, reward FROM transfer_evaluations WHERE job_id = ? ORDER BY idx",
-                             (job_id,)).fetchall()
+    rows_after = con.execute("SELECT idx, action, reward FROM trials WHERE unit_id = ? ORDER BY idx",
+                             (unit_id,)).fetchall()
     con.close()
     assert rows_after == rows_before
     after = load_transfer(out)
@@ -281,11 +280,11 @@ def test_an_interrupt_marks_the_run_interrupted_and_leaves_its_jobs_to_resume(tm
     with pytest.raises(KeyboardInterrupt):
         run_track(config, tmp_path, workers=1, progress=False)
     with Store(tmp_path, create=False, read_only=True) as s:
-        assert [r["status"] for r in s.runs()] == ["interrupted"]
-    store = TransferStore(Store(tmp_path, create=False, read_only=True))
-    jobs = store.units()
+        assert [r["status"] for r in s.invocations()] == ["interrupted"]
+    store = Store(tmp_path, create=False, read_only=True)
+    jobs = store.units(track="transfer")
     assert jobs and all(j["status"] == "pending" for j in jobs)  # none marked failed or done
-    assert all(len(store.evaluations(j["job_id"])) <= 3 for j in jobs)
+    assert all(len(store.trials(j["unit_id"])) <= 3 for j in jobs)
     store.close()
 
 
@@ -300,12 +299,12 @@ def test_transfer_takes_the_folders_bench_lock_and_marks_dead_runs(tmp_path):
         run_track(config, tmp_path, workers=1, progress=False)
     assert not (tmp_path / DB_NAME).exists()
     with Store(tmp_path) as s:  # a dead invocation: started, never finished
-        s.start_run(command="killed", preset=None, config={}, versions={}, env_spec={}, git_commit=None,
+        s.start_invocation(command="killed", preset=None, config={}, versions={}, env_spec={}, git_commit=None,
                     host="elsewhere", python="3")
     summary = run_track(config, tmp_path, workers=1, progress=False)
     assert summary.status == "done", summary.failed
     with Store(tmp_path, create=False, read_only=True) as s:
-        assert [r["status"] for r in s.runs()] == ["interrupted", "done"]
+        assert [r["status"] for r in s.invocations()] == ["interrupted", "done"]
 
 
 def test_config_bad_input():
@@ -350,7 +349,7 @@ def test_cli_passes_the_scheduler_to_the_transfer_track(monkeypatch, tmp_path, c
 
     def fake_run(config, out, **kw):
         seen.update(kw, config=config)
-        return Summary(out=tmp_path, run_id=1, track="transfer", n_units=0, n_done=0, n_already_done=0,
+        return Summary(out=tmp_path, invocation_id=1, track="transfer", n_units=0, n_done=0, n_already_done=0,
                        n_new_trials=0, n_replayed=0, n_retried=0, wall_time=0.0, status="done")
 
     monkeypatch.setattr(driver, "run_track", fake_run)

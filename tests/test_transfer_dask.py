@@ -11,7 +11,6 @@ from agents.benchmark.driver import run_track
 from agents.benchmark.store import Store
 from agents.benchmark.transfer import TransferConfig
 from agents.benchmark.transfer_report import load_transfer
-from agents.benchmark.transfer_store import TransferStore
 
 distributed = pytest.importorskip("distributed")
 
@@ -22,10 +21,10 @@ CONFIG = TransferConfig(suite="toy-dask", strategies=("3",), seeds=(0,), budget=
 
 def _rows(out) -> dict[tuple[str, int], tuple]:
     """Every stored trial: (job key, idx) -> (task, action, reward, feasible, trials)."""
-    store = TransferStore(Store(out, create=False, read_only=True))
+    store = Store(out, create=False, read_only=True)
     try:
-        return {(j["key"], r["idx"]): (r["task"], r["action"], r["reward"], r["feasible"], r["trials"])
-                for j in store.units() for r in store.evaluations(j["job_id"])}
+        return {(j["key"], r["idx"]): (r["task"], r["action"], r["reward"], r["feasible"], r["walks"])
+                for j in store.units(track="transfer") for r in store.trials(j["unit_id"])}
     finally:
         store.close()
 
@@ -50,9 +49,9 @@ def test_transfer_on_local_cluster_matches_local_workers_and_resumes(tmp_path):
 
         # a client killed after 3 trials of one job: the next run replays them on the cluster and walks the rest
         con = sqlite3.connect(out / "results.sqlite")
-        (job_id,) = con.execute("SELECT job_id FROM transfer_jobs WHERE key = 'oneset|s3|seed0|cvar'").fetchone()
-        con.execute("DELETE FROM transfer_evaluations WHERE job_id = ? AND idx >= 3", (job_id,))
-        con.execute("UPDATE transfer_jobs SET status = 'pending', result = NULL WHERE job_id = ?", (job_id,))
+        (unit_id,) = con.execute("SELECT unit_id FROM units WHERE key = 'oneset|s3|seed0|cvar'").fetchone()
+        con.execute("DELETE FROM trials WHERE unit_id = ? AND idx >= 3", (unit_id,))
+        con.execute("UPDATE units SET status = 'pending', result = NULL WHERE unit_id = ?", (unit_id,))
         con.commit()
         con.close()
         again = run_track(CONFIG, out, scheduler=client, progress=False)

@@ -6,8 +6,8 @@ plain store rows. The **trial table** has one row per walking trial:
 =======================  ==================================================================================
 column                   what
 =======================  ==================================================================================
-run_id                   the ``exo-gym bench`` invocation that simulated the trial
-cell_id, agent,          the run (cell) it belongs to: agent x strategy x seed, its budget and status
+invocation_id                   the ``exo-gym bench`` invocation that simulated the trial
+unit_id, agent,          the run (cell) it belongs to: agent x strategy x seed, its budget and status
 strategy, seed, budget,
 status
 index, batch             0-based evaluation number in the run, and its ask/tell round
@@ -61,7 +61,7 @@ TABLE_III_ROWS: tuple[str, ...] = tuple(dict.fromkeys(n.rsplit("_", 1)[0] for n 
 #: The paper's column order (Table III: CMA-ES / BO); other agents follow by name, random search last.
 PAPER_AGENT_ORDER = ("cmaes", "bo", "bo-optuna")
 
-_RUN_COLUMNS = ("cell_id", "agent", "strategy", "seed", "budget", "status")
+_RUN_COLUMNS = ("unit_id", "agent", "strategy", "seed", "budget", "status")
 _FLOAT_COLUMNS = ("reward", "reduction", "cost", "metabolic_cost", "passive_metabolic_cost", "eval_time",
                   "agent_time")
 
@@ -70,16 +70,16 @@ _FLOAT_COLUMNS = ("reward", "reduction", "cost", "metabolic_cost", "passive_meta
 class StoreTables:
     """What a results folder holds: the trial table, and the store's cells and invocations as read.
 
-    :param trials: one row per trial (see the module's table), in (cell_id, index) order
+    :param trials: one row per trial (see the module's table), in (unit_id, index) order
     :param cells: the store's cells (all of them, also those without a trial yet)
-    :param runs: the store's invocations (``exo-gym bench`` runs), oldest first
+    :param invocations: the store's ``exo-gym bench`` invocations, oldest first
     :param path: the SQLite file
-    :param spans: when each run of a cell started and finished (``Store.cell_spans``; empty for old stores)
+    :param spans: when each run of a cell started and finished (``Store.unit_spans``; empty for old stores)
     """
 
     trials: pd.DataFrame
     cells: list[dict[str, Any]]
-    runs: list[dict[str, Any]]
+    invocations: list[dict[str, Any]]
     path: Path
     spans: list[dict[str, Any]] = field(default_factory=list)
 
@@ -91,9 +91,9 @@ def load_tables(directory: str | os.PathLike[str]) -> StoreTables:
     :raises StoreError: the store is foreign or corrupt
     """
     with Store(directory, create=False, read_only=True) as store:
-        rows, cells, runs, path = store.evaluations(with_info=False), store.cells(), store.runs(), store.path
-        spans = store.cell_spans()
-    return StoreTables(trial_table(rows, cells), cells, runs, path, spans)
+        rows, cells, invocations, path = store.trials(with_info=False), store.cells(), store.invocations(), store.path
+        spans = store.unit_spans()
+    return StoreTables(trial_table(rows, cells), cells, invocations, path, spans)
 
 
 def trial_table(rows: Iterable[Mapping[str, Any]], cells: Iterable[Mapping[str, Any]]) -> pd.DataFrame:
@@ -102,20 +102,20 @@ def trial_table(rows: Iterable[Mapping[str, Any]], cells: Iterable[Mapping[str, 
     cell_cols = pd.DataFrame([{k: c[k] for k in _RUN_COLUMNS} for c in cells], columns=list(_RUN_COLUMNS))
     records = []
     for r in rows:
-        rec = {"run_id": r.get("run_id"), "cell_id": r["cell_id"], "index": int(r["idx"]), "batch": r.get("batch"),
+        rec = {"invocation_id": r.get("invocation_id"), "unit_id": r["unit_id"], "index": int(r["idx"]), "batch": r.get("batch"),
                "feasible": bool(r["feasible"]), "reason": r.get("reason") or ""}
         rec.update({k: r.get(k) for k in _FLOAT_COLUMNS})
         rec.update({f"param.{k}": v for k, v in (r.get("params") or {}).items()})
         records.append(rec)
-    base = ["run_id", "cell_id", "index", "batch", "feasible", "reason", *_FLOAT_COLUMNS]
+    base = ["invocation_id", "unit_id", "index", "batch", "feasible", "reason", *_FLOAT_COLUMNS]
     t = pd.DataFrame.from_records(records, columns=base + sorted({k for rec in records for k in rec} - set(base)))
     for k in _FLOAT_COLUMNS:
         t[k] = pd.to_numeric(t[k], errors="coerce").astype(float)
     t["eval_time"] = t["eval_time"].fillna(0.0)
     t["agent_time"] = t["agent_time"].fillna(0.0)
     t["feasible"] = t["feasible"].astype(bool)
-    t = cell_cols.astype({"seed": int, "budget": int}).merge(t, on="cell_id", how="inner")
-    t = t.sort_values(["cell_id", "index"], kind="stable").reset_index(drop=True)
+    t = cell_cols.astype({"seed": int, "budget": int}).merge(t, on="unit_id", how="inner")
+    t = t.sort_values(["unit_id", "index"], kind="stable").reset_index(drop=True)
     t["best_so_far"], t["best_so_far_reduction"] = _best_so_far(t)
     return t
 
@@ -124,7 +124,7 @@ def _best_so_far(t: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     """Per trial: best feasible reward so far in its run, and that trial's reduction floored at 0."""
     best = np.full(len(t), np.nan)
     best_red = np.zeros(len(t))
-    for pos in t.groupby("cell_id", sort=False).indices.values():
+    for pos in t.groupby("unit_id", sort=False).indices.values():
         masked = np.where(t["feasible"].to_numpy()[pos], t["reward"].to_numpy()[pos], -np.inf)
         bsf = np.maximum.accumulate(masked)
         # the best feasible trial so far (the first of equal rewards, as argmax picks)
@@ -139,14 +139,14 @@ def _best_so_far(t: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
 def run_table(trials: pd.DataFrame) -> pd.DataFrame:
     """One row per run (cell), in agent, strategy, seed order.
 
-    Columns: the run's (cell_id, agent, strategy, seed, budget, status), ``n`` trials, ``n_feasible``,
+    Columns: the run's (unit_id, agent, strategy, seed, budget, status), ``n`` trials, ``n_feasible``,
     ``best_index`` (its best feasible trial, the first of equals; -1 without one), ``best_reward`` (NaN
     without), ``reduction`` (of that trial, floored at 0; 0 without one), ``metabolic_reduction``
     (1 - E/E_passive of that trial; 0 without one, NaN when not measured), ``passive_metabolic_cost`` (of that
     trial), ``best_reward_any`` (penalties included), ``eval_time`` and ``agent_time`` summed [s].
     """
     out = []
-    for _, g in trials.groupby("cell_id", sort=False):
+    for _, g in trials.groupby("unit_id", sort=False):
         first = g.iloc[0]
         feas = g[g["feasible"]]
         rec = {k: first[k] for k in _RUN_COLUMNS}
@@ -242,7 +242,7 @@ def table_iii_runs(runs: pd.DataFrame, trials: pd.DataFrame) -> dict[str, pd.Ser
     for a in agent_order(six["agent"]):
         mine = six[six["agent"] == a]
         top = mine.loc[mine["best_reward"].idxmax()]
-        out[a] = trials[(trials["cell_id"] == top["cell_id"]) & (trials["index"] == top["best_index"])].iloc[0]
+        out[a] = trials[(trials["unit_id"] == top["unit_id"]) & (trials["index"] == top["best_index"])].iloc[0]
     return out
 
 

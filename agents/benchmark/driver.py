@@ -94,23 +94,23 @@ def run_track(config: TrackConfig, out: str | os.PathLike[str], *, workers: int 
 
 def _run_locked(track: Track, store: Store, out: Path, executor: Executor, progress: bool, command: str,
                 t_start: float, on_outcome: Callable[[Mapping[str, Any]], None] | None, simulated: bool) -> Summary:
-    store.mark_stale_runs()  # we hold the folder's lock: a 'running' invocation is a dead one
+    store.mark_stale_invocations()  # we hold the folder's lock: a 'running' invocation is a dead one
     track.prepare(store)  # refuses changed settings or a shrunk budget before the invocation is recorded
     record = track.run_record()
     versions = package_versions()
-    _warn_mixed_versions(store.runs(), versions["exo_gym"], out)
-    run_id = store.start_run(
+    _warn_mixed_versions(store.invocations(), versions["exo_gym"], out)
+    invocation_id = store.start_invocation(
         command=command, preset=record["preset"], config=record["config"], versions=versions,
         env_spec=env_spec(record["env_id"]), git_commit=git_commit(), host=socket.gethostname(),
         python=platform.python_version(),
     )
-    summary = Summary(out=out, run_id=run_id, track=track.name, n_units=0, n_done=0, n_already_done=0,
+    summary = Summary(out=out, invocation_id=invocation_id, track=track.name, n_units=0, n_done=0, n_already_done=0,
                       n_new_trials=0, n_replayed=0, n_retried=0, wall_time=0.0, status="done")
     status = "failed"  # an error (store, settings) fails the invocation; an interrupt marks it below
     warmed = not simulated  # an env that does not use the simulator (a test's) needs no warm-up
     try:
         for phase in range(1, track.phases + 1):
-            todo, n_units = track.plan(store, run_id, phase)
+            todo, n_units = track.plan(store, invocation_id, phase)
             summary.n_units += n_units
             summary.n_already_done += n_units - len(todo)
             if not todo:
@@ -118,7 +118,7 @@ def _run_locked(track: Track, store: Store, out: Path, executor: Executor, progr
             if not warmed and (isinstance(executor, InProcessExecutor) or (not _remote(executor) and not compiled())):
                 warm_up()  # the one-time compile here, before the workers start and the bar shows its ETA
                 warmed = True
-            _run_phase(track, store, run_id, executor, todo, progress, summary, on_outcome)
+            _run_phase(track, store, invocation_id, executor, todo, progress, summary, on_outcome)
         summary.n_done += summary.n_already_done
         status = "done" if summary.n_done == summary.n_units and not summary.failed else "incomplete"
     except KeyboardInterrupt:
@@ -126,7 +126,7 @@ def _run_locked(track: Track, store: Store, out: Path, executor: Executor, progr
         raise
     finally:
         try:  # best effort: after a write error (disk full) this may fail too, and the first error counts
-            store.finish_run(run_id, status)
+            store.finish_invocation(invocation_id, status)
         except StoreError:
             if status not in ("failed", "interrupted"):
                 raise
@@ -146,14 +146,14 @@ def _remote(executor: Executor) -> bool:
     return isinstance(executor, DaskExecutor)
 
 
-def _run_phase(track: Track, store: Store, run_id: int, executor: Executor, todo: Sequence[Any], progress: bool,
+def _run_phase(track: Track, store: Store, invocation_id: int, executor: Executor, todo: Sequence[Any], progress: bool,
                summary: Summary, on_outcome: Callable[[Mapping[str, Any]], None] | None) -> None:
     n, total, _ = track.progress(store, todo)
     bar = ProgressBar(total, n, progress, desc=f"bench {track.name}")
     finished: set[str] = set()
 
     def on_done(unit: Any, outcome: Mapping[str, Any]) -> None:
-        track.finish(store, run_id, unit, outcome)
+        track.finish(store, invocation_id, unit, outcome)
         finished.add(unit.key)
         if outcome["status"] == "done":
             summary.n_done += 1
@@ -170,9 +170,9 @@ def _run_phase(track: Track, store: Store, run_id: int, executor: Executor, todo
 
     def on_lost(lost: LostWorker) -> None:
         summary.n_retried += 1
-        store.note_retry(run_id, lost.key, lost.describe())
+        store.note_retry(invocation_id, lost.key, lost.describe())
 
-    store.set_run_workers(run_id, max(1, min(executor.workers, len(todo))) if executor.workers else 0)
+    store.set_invocation_workers(invocation_id, max(1, min(executor.workers, len(todo))) if executor.workers else 0)
     try:
         executor.run(todo, lambda u: u.key, track.call, str(store.path), on_done=on_done, on_crash=track.crashed,
                      on_item=lambda item: track.on_item(store, item), on_tick=on_tick, on_lost=on_lost)
@@ -182,7 +182,7 @@ def _run_phase(track: Track, store: Store, run_id: int, executor: Executor, todo
     finally:
         bar.close()
     if _remote(executor):
-        store.set_run_workers(run_id, executor.workers)
+        store.set_invocation_workers(invocation_id, executor.workers)
 
 
 def _warn_mixed_versions(runs: Sequence[Mapping[str, Any]], now: str | None, out: Any) -> None:

@@ -47,11 +47,11 @@ def load_hil_runs(directory: str | os.PathLike[str]) -> tuple[list[HilRun], dict
 
     store = Store(directory, create=False, read_only=True)
     try:
-        cells = {c["cell_id"]: c for c in store.cells() if (c["env_kwargs"] or {}).get("measurement")}
+        cells = {c["unit_id"]: c for c in store.cells() if (c["env_kwargs"] or {}).get("measurement")}
         rows_by: dict[int, list[dict[str, Any]]] = defaultdict(list)
-        for r in store.evaluations():
-            if r["cell_id"] in cells:
-                rows_by[r["cell_id"]].append(r)
+        for r in store.trials():
+            if r["unit_id"] in cells:
+                rows_by[r["unit_id"]].append(r)
     finally:
         store.close()
     optimum: dict[str, float] = {}

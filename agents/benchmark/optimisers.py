@@ -3,7 +3,7 @@
 
 Its trials are committed to the store one by one as they end (:mod:`.sinks`); a cell killed mid-way is
 resumed by replay (:mod:`.replay`): no finished trial is repeated or lost, the rows' primary key
-``(cell_id, idx)`` makes a repeat impossible rather than unlikely.
+``(unit_id, idx)`` makes a repeat impossible rather than unlikely.
 """
 
 from __future__ import annotations
@@ -27,14 +27,14 @@ from .settings import check_settings
 from .sinks import cell_sink
 from .store import Store, finite_or_none
 
-__all__ = ["OptimiserTrack", "evaluation_row", "run_cell"]
+__all__ = ["OptimiserTrack", "run_cell", "trial_row"]
 
 
 class ResumeError(ExoGymError, RuntimeError):
     """A cell's stored trials cannot be replayed (a gap, or a warm start that is not stored)."""
 
 
-def run_cell(spec: CellSpec, cell_id: int, run_id: int, prior: Sequence[Mapping[str, Any]],
+def run_cell(spec: CellSpec, unit_id: int, invocation_id: int, prior: Sequence[Mapping[str, Any]],
              sink: tuple[str, str]) -> dict[str, Any]:
     """Run (or finish) one cell; every new trial goes to ``sink`` as it ends.
 
@@ -59,7 +59,7 @@ def run_cell(spec: CellSpec, cell_id: int, run_id: int, prior: Sequence[Mapping[
             f"{spec.label}: the agent moves the warm start (Algorithm 1/2) during the replayed trials; the "
             "env's start state is not stored, so this cell cannot be resumed mid-way"
         )
-    out = cell_sink(sink, lambda ev: evaluation_row(spec, cell_id, run_id, ev, agent.version), cell_id, n_prior)
+    out = cell_sink(sink, lambda ev: trial_row(spec, unit_id, invocation_id, ev, agent.version), unit_id, n_prior)
     env = ReplayEnv(gym.make(spec.env_id, strategy=spec.strategy, **dict(spec.env_kwargs)), prior)
     try:
         result = agents.run(agent, env, budget=spec.budget, seed=spec.seed, on_error="warn", sink=out)
@@ -74,7 +74,7 @@ def run_cell(spec: CellSpec, cell_id: int, run_id: int, prior: Sequence[Mapping[
         status, error = "done", None
     best = result.best
     return {
-        "cell_id": cell_id,
+        "unit_id": unit_id,
         "label": spec.label,
         "pid": os.getpid(),
         "host": socket.gethostname(),
@@ -93,11 +93,11 @@ def run_cell(spec: CellSpec, cell_id: int, run_id: int, prior: Sequence[Mapping[
     }
 
 
-def evaluation_row(spec: CellSpec, cell_id: int, run_id: int, ev: Any, agent_version: str) -> dict[str, Any]:
+def trial_row(spec: CellSpec, unit_id: int, invocation_id: int, ev: Any, agent_version: str) -> dict[str, Any]:
     """The store row of an :class:`agents.Evaluation` (one trial)."""
     info = ev.info
     return {
-        "cell_id": cell_id,
+        "unit_id": unit_id,
         "idx": int(ev.index),
         "agent": spec.agent,
         "agent_version": str(agent_version),
@@ -117,7 +117,7 @@ def evaluation_row(spec: CellSpec, cell_id: int, run_id: int, ev: Any, agent_ver
         "eval_time": float(ev.eval_time),
         "agent_time": float(ev.agent_time),
         "wall_clock": time.time(),
-        "run_id": int(run_id),
+        "invocation_id": int(invocation_id),
         "info": info,
     }
 
@@ -125,10 +125,10 @@ def evaluation_row(spec: CellSpec, cell_id: int, run_id: int, ev: Any, agent_ver
 class _Cell:
     """A cell to run: its spec and store id."""
 
-    __slots__ = ("cell_id", "spec")
+    __slots__ = ("spec", "unit_id")
 
-    def __init__(self, spec: CellSpec, cell_id: int) -> None:
-        self.spec, self.cell_id = spec, cell_id
+    def __init__(self, spec: CellSpec, unit_id: int) -> None:
+        self.spec, self.unit_id = spec, unit_id
 
     @property
     def key(self) -> str:
@@ -146,7 +146,7 @@ class OptimiserTrack:
         self._specs = config.cells()
         self._ids: list[int] = []
         self._store: Store | None = None
-        self._run_id = 0
+        self._invocation_id = 0
 
     def check(self) -> None:
         check_settings(self.config)
@@ -154,45 +154,45 @@ class OptimiserTrack:
     def prepare(self, store: Store) -> None:
         self._ids = store.ensure_cells(
             [dict(agent=s.agent, strategy=s.strategy, seed=s.seed, budget=s.budget, agent_kwargs=s.agent_kwargs,
-                  env_kwargs=s.env_kwargs, env_id=s.env_id) for s in self._specs], None)
+                  env_kwargs=s.env_kwargs, env_id=s.env_id) for s in self._specs], None, track=self.name)
 
     def run_record(self) -> dict[str, Any]:
         return {"preset": self.config.preset, "config": self.config.as_dict(), "env_id": self.config.env_id}
 
-    def plan(self, store: Store, run_id: int, phase: int) -> tuple[list[_Cell], int]:
-        self._store, self._run_id = store, run_id
+    def plan(self, store: Store, invocation_id: int, phase: int) -> tuple[list[_Cell], int]:
+        self._store, self._invocation_id = store, invocation_id
         todo: list[tuple[_Cell, int]] = []
-        cells_now = {c["cell_id"]: c for c in store.cells()}
+        cells_now = {c["unit_id"]: c for c in store.cells()}
         counts = store.trial_counts(self._ids)
         for spec, cid in zip(self._specs, self._ids):
             n = counts.get(cid, 0)
             if n >= spec.budget:
                 if cells_now[cid]["status"] != "done":  # killed after its last trial: nothing left to simulate
-                    store.set_cell(cid, status="done", run_id=run_id)
+                    store.set_cell(cid, status="done", invocation_id=invocation_id)
                 continue
             todo.append((_Cell(spec, cid), n))
         todo = longest_first(todo, lambda t: expected_cost(t[0].spec, done=t[1]))  # LPT: the long GP runs first
         return [c for c, _ in todo], len(self._specs)
 
     def call(self, cell: _Cell, sink: tuple[str, str]):
-        prior = self._store.evaluations(cell.cell_id)  # read at each (re)submission: a rerun replays them
-        return run_cell, (cell.spec, cell.cell_id, self._run_id, prior, sink)
+        prior = self._store.trials(cell.unit_id)  # read at each (re)submission: a rerun replays them
+        return run_cell, (cell.spec, cell.unit_id, self._invocation_id, prior, sink)
 
-    def finish(self, store: Store, run_id: int, cell: _Cell, outcome: Mapping[str, Any]) -> None:
-        store.set_cell(cell.cell_id, status=outcome["status"], error=outcome["error"],
-                       provenance=outcome.get("provenance"), wall_time=outcome.get("wall_time"), run_id=run_id)
+    def finish(self, store: Store, invocation_id: int, cell: _Cell, outcome: Mapping[str, Any]) -> None:
+        store.set_cell(cell.unit_id, status=outcome["status"], error=outcome["error"],
+                       provenance=outcome.get("provenance"), wall_time=outcome.get("wall_time"), invocation_id=invocation_id)
         if outcome.get("started") is not None:
-            store.add_cell_span(cell.cell_id, run_id, outcome["started"], outcome["finished"])
+            store.add_unit_span(cell.unit_id, invocation_id, outcome["started"], outcome["finished"])
 
     def crashed(self, cell: _Cell, exc: BaseException) -> dict[str, Any]:
         tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
-        return {"cell_id": cell.cell_id, "label": cell.key, "status": "failed", "error": f"{type(exc).__name__}: {exc}",
+        return {"unit_id": cell.unit_id, "label": cell.key, "status": "failed", "error": f"{type(exc).__name__}: {exc}",
                 "traceback": tb, "provenance": None, "n_live": 0, "n_replayed": 0, "wall_time": None}
 
     def on_item(self, store: Store, item: tuple) -> None:
         if item[0] == "eval":
             # a task the cluster re-ran after losing a worker sends rows already stored: keep the first
-            store.add_evaluation(item[1], on_duplicate="ignore")
+            store.add_trial(item[1], on_duplicate="ignore")
         else:
             store.add_agent_time(item[1], item[2], item[3])
 
@@ -203,4 +203,4 @@ class OptimiserTrack:
     def interrupted(self, store: Store, units: Sequence[_Cell], finished: set[str]) -> None:
         for cell in units:
             if cell.key not in finished:
-                store.set_cell(cell.cell_id, status="interrupted", error="interrupted (SIGINT/SIGTERM)")
+                store.set_cell(cell.unit_id, status="interrupted", error="interrupted (SIGINT/SIGTERM)")

@@ -130,7 +130,7 @@ def render_markdown(tables: StoreTables, folder: Path, targets: Sequence[float] 
     add = md.append
 
     # -- header -------------------------------------------------------------------------------------
-    last = tables.runs[-1] if tables.runs else {}
+    last = tables.invocations[-1] if tables.invocations else {}
     add("# exo_gym benchmark report\n")
     add(f"Written {time.strftime('%Y-%m-%d %H:%M:%S')} from `{tables.path}`: {d.label()}, "
         f"agents {', '.join(agents)}, strategies {', '.join(strategies)}, seeds {_seed_list(d.seeds)}; "
@@ -299,18 +299,18 @@ def render_markdown(tables: StoreTables, folder: Path, targets: Sequence[float] 
             f"{ms(t.per_feasible_ms)} | {ms(t.per_infeasible_ms)} | {ms(1e3 * sim / t.n)} | {ms(t.optimiser_ms)} | "
             f"{100 * t.optimiser / tot if tot else 0:.0f} % |")
     add("")
-    add(idle_text(store_idle(tables.runs, tables.spans)))
+    add(idle_text(store_idle(tables.invocations, tables.spans)))
     return md
 
 
 def _provenance(tables: StoreTables) -> list[str]:
     md = ["## Provenance\n", "| run | started | status | command | git commit |", "|---|---|---|---|---|"]
-    for r in tables.runs:
+    for r in tables.invocations:
         started = time.strftime("%Y-%m-%d %H:%M", time.localtime(r["started"]))
-        md.append(f"| {r['run_id']} | {started} | {r['status']} | `{r['command'] or ''}` | `{r['git_commit']}` |")
+        md.append(f"| {r['invocation_id']} | {started} | {r['status']} | `{r['command'] or ''}` | `{r['git_commit']}` |")
     md.append("")
-    if tables.runs:
-        last = tables.runs[-1]
+    if tables.invocations:
+        last = tables.invocations[-1]
         versions = last.get("versions") or {}
         md.append("Package versions (last run): " + ", ".join(f"{k} {v}" for k, v in versions.items() if v) + ".\n")
         spec = last.get("env_spec") or {}

@@ -28,7 +28,7 @@ from .store import Store
 
 def _rows(out: str) -> list[dict]:
     with Store(out, create=False) as s:
-        return s.evaluations(with_info=False)
+        return s.trials(with_info=False)
 
 
 def _fit_power(idx: np.ndarray, t: np.ndarray) -> tuple[float, float]:

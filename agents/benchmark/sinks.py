@@ -19,20 +19,20 @@ __all__ = ["CellQueueSink", "CellStoreSink", "TransferSink", "cell_sink"]
 class CellStoreSink:
     """A cell's rows in the SQLite file (an :class:`agents.TrialSink`)."""
 
-    def __init__(self, path: str, row: Callable[[Any], dict[str, Any]], cell_id: int, n_prior: int) -> None:
+    def __init__(self, path: str, row: Callable[[Any], dict[str, Any]], unit_id: int, n_prior: int) -> None:
         from .store import Store
 
         self.store = Store(path, create=False)
-        self.row, self.cell_id, self.n_prior = row, cell_id, n_prior
+        self.row, self.unit_id, self.n_prior = row, unit_id, n_prior
 
     def write(self, evaluation: Any) -> None:
         if evaluation.index >= self.n_prior:
-            self.store.add_evaluation(self.row(evaluation))
+            self.store.add_trial(self.row(evaluation))
 
     def add_agent_time(self, evaluations: Sequence[Any], seconds: float) -> None:
         live = [e.index for e in evaluations if e.index >= self.n_prior]
         if live and seconds > 0:
-            self.store.add_agent_time(self.cell_id, live, seconds / len(evaluations))
+            self.store.add_agent_time(self.unit_id, live, seconds / len(evaluations))
 
     def close(self) -> None:
         self.store.close()
@@ -41,11 +41,11 @@ class CellStoreSink:
 class CellQueueSink:
     """A cell's rows sent through a Dask queue to the client, the store's only writer (an :class:`agents.TrialSink`)."""
 
-    def __init__(self, name: str, row: Callable[[Any], dict[str, Any]], cell_id: int, n_prior: int) -> None:
+    def __init__(self, name: str, row: Callable[[Any], dict[str, Any]], unit_id: int, n_prior: int) -> None:
         from distributed import Queue
 
         self.queue = Queue(name)
-        self.row, self.cell_id, self.n_prior = row, cell_id, n_prior
+        self.row, self.unit_id, self.n_prior = row, unit_id, n_prior
 
     def write(self, evaluation: Any) -> None:
         if evaluation.index >= self.n_prior:
@@ -54,20 +54,20 @@ class CellQueueSink:
     def add_agent_time(self, evaluations: Sequence[Any], seconds: float) -> None:
         live = [e.index for e in evaluations if e.index >= self.n_prior]
         if live and seconds > 0:
-            self.queue.put(("time", self.cell_id, live, seconds / len(evaluations)))
+            self.queue.put(("time", self.unit_id, live, seconds / len(evaluations)))
 
     def close(self) -> None:
         pass
 
 
-def cell_sink(sink: tuple[str, str], row: Callable[[Any], dict[str, Any]], cell_id: int,
+def cell_sink(sink: tuple[str, str], row: Callable[[Any], dict[str, Any]], unit_id: int,
               n_prior: int) -> CellStoreSink | CellQueueSink:
     """The sink ``("store", path)`` or ``("queue", name)`` of one cell."""
     kind, where = sink
     if kind == "store":
-        return CellStoreSink(where, row, cell_id, n_prior)
+        return CellStoreSink(where, row, unit_id, n_prior)
     if kind == "queue":
-        return CellQueueSink(where, row, cell_id, n_prior)
+        return CellQueueSink(where, row, unit_id, n_prior)
     raise ArgumentError(f"sink must be ('store', path) or ('queue', name), got {sink!r}")
 
 
@@ -82,19 +82,19 @@ class TransferSink:
         self.queue: Any = None
         if kind == "store":
             from .store import Store
-            from .transfer_store import TransferStore
 
-            self.store = TransferStore(Store(where, create=False))
+            self.store = Store(where, create=False)
         else:
             from distributed import Queue
 
             self.queue = Queue(where)
 
     def write(self, unit_id: int, idx: int, row: dict[str, Any]) -> None:
+        row = {**row, "unit_id": unit_id, "idx": idx}
         if self.store is not None:
-            self.store.add_evaluation(unit_id, idx, row)
+            self.store.add_trial(row)
         else:
-            self.queue.put(("eval", {**row, "job_id": unit_id, "idx": idx}))
+            self.queue.put(("eval", row))
 
     def close(self) -> None:
         if self.store is not None:

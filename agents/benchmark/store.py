@@ -1,35 +1,44 @@
 """The benchmark's embedded store: one SQLite file (stdlib :mod:`sqlite3`, WAL mode) per results folder.
 
-Tables (``SCHEMA_VERSION`` 1):
+Tables (``SCHEMA_VERSION`` 2; every track's units in one table, every trial in one table):
 
 ``meta(key, value)``
-    ``schema = "exo_gym.benchmark"``, ``schema_version``, ``created``: the marker that tells this store
-    from any other SQLite file (a file without it is refused, never overwritten).
-``runs(run_id, started, finished, status, command, preset, config, versions, env_spec, git_commit, host, python, pid, workers)``
-    one row per ``bench`` invocation: JSON config (the cells' settings), package versions, the env's
+    ``schema = "exo_gym.benchmark"``, ``schema_version``, ``created`` (and ``upgraded_from`` in a store that
+    :mod:`.store_upgrade` copied from an older one): the marker that tells this store from any other SQLite
+    file (a file without it is refused, never overwritten).
+``invocations(invocation_id, started, finished, status, command, preset, config, versions, env_spec, git_commit, host, python, pid, workers)``
+    one row per ``exo-gym bench`` invocation: JSON config (the units' settings), package versions, the env's
     registered spec, the git commit of the checkout (if any), the owner process. ``status`` is ``running``,
     ``done``, ``incomplete`` or ``interrupted`` (SIGINT/SIGTERM; a ``running`` row whose process is gone
     reads as ``interrupted`` and is marked so by the next bench). ``workers``: the worker processes (or Dask
-    threads) the invocation ran its cells on. Stores without ``pid`` or ``workers`` get the column.
-``cells(cell_id, agent, strategy, seed, budget, agent_kwargs, env_kwargs, env_id, status, error, provenance, wall_time, run_id)``
-    one row per (agent, strategy, seed); ``status`` is ``pending``, ``done``, ``failed`` or ``interrupted``.
-``evaluations(cell_id, idx, agent, agent_version, strategy, seed, batch, action, params, reward, best_reward,
-cost, reduction, feasible, reason, metabolic_cost, passive_metabolic_cost, eval_time, agent_time, wall_clock, run_id, info)``
-    one row per walking trial, committed as soon as the trial ends; primary key ``(cell_id, idx)``, so an
-    evaluation can never be stored twice. ``params`` (physical values by name), ``action`` and ``info``
-    (the env's whole info dict) are JSON. A cost that was not measured (the trial fell) and a metabolic
-    cost that was not measured (``info["metabolic_cost"] == -1.0``) are NULL.
-``cell_spans(cell_id, run_id, started, finished)``
-    when a cell ran in an invocation (epoch seconds, in its worker), one row per cell and invocation that
-    returned; stores written before the table get it empty (their idle share reads as not recorded).
-``retries(run_id, unit, note, at)``
-    one row per unit rerun because its worker was lost (SIGKILL, out of memory), saying how (:mod:`.executor`).
-``transfer_jobs``, ``transfer_evaluations`` (:data:`TRANSFER_TABLES`, meta ``transfer_schema_version``)
-    the transfer track's units and trials (:mod:`.transfer_store`), created by its first bench.
+    threads) the invocation ran its units on.
+``units(unit_id, track, key, phase, kind, method, strategy, seed, task, budget, spec, status, error, result, provenance, wall_time, invocation_id)``
+    one row per unit of work of any track, ``key`` unique. ``track`` is ``optimisers``, ``hil`` or
+    ``transfer``; ``kind`` is ``cell`` (an optimiser or hil run: ``method`` is its agent, ``spec`` its
+    ``agent_kwargs``, ``env_kwargs``, ``env_id``, ``budget`` its trials, which may grow on resume) or a transfer
+    unit's kind (``optimum``, ``oneset``, ``context``, ``eval``, ``adapt``: ``spec`` is all its worker needs,
+    ``result`` its JSON outcome). ``status`` is ``pending``, ``done``, ``failed`` or ``interrupted``.
+``trials(unit_id, idx, agent, agent_version, strategy, seed, batch, task, action, params, reward, best_reward, cost,
+reduction, feasible, reason, metabolic_cost, passive_metabolic_cost, walks, eval_time, agent_time, wall_clock, invocation_id, info)``
+    one row per trial of a unit, committed as soon as the trial ends; primary key ``(unit_id, idx)``, so a
+    trial can never be stored twice. ``params`` (physical values by name), ``action`` and ``info`` (the env's
+    whole info dict) are JSON. A cost that was not measured (the trial fell) and a metabolic cost that was
+    not measured (``info["metabolic_cost"] == -1.0``) are NULL. A cell's trials carry their agent, strategy,
+    seed, parameters and timings; a transfer unit's their ``task`` and ``walks`` (the walks a trial took:
+    one per task it walked).
+``unit_spans(unit_id, invocation_id, started, finished)``
+    when a unit ran in an invocation (epoch seconds, in its worker), one row per cell and invocation that
+    returned (the optimiser and hil tracks record them).
+``retries(invocation_id, unit, note, at)``
+    one row per unit (by key) rerun because its worker was lost (SIGKILL, out of memory), saying how
+    (:mod:`.executor`).
+
+A store of an older schema version is refused with a message naming the command that copies it into a new
+one (``exo-gym store upgrade OLD NEW``, :mod:`.store_upgrade`); the old file is never changed.
 
 A store is checked whole when it is opened, before anything is written to it: the marker, the version,
-SQLite's integrity check, and every table and column this exo_gym reads (:meth:`Store._check_tables`); a
-damaged one is refused with :class:`StoreError` and left byte-identical.
+SQLite's integrity check, and every table and column (:meth:`Store._check_tables`); a damaged one is
+refused with :class:`StoreError` and left byte-identical.
 
 Every process opens its own :class:`Store`; writes are short ``BEGIN IMMEDIATE`` transactions and a
 writer waits up to ``timeout`` seconds for another one's lock, so concurrent workers lose nothing. A
@@ -56,17 +65,20 @@ __all__ = [
     "DB_NAME",
     "SCHEMA",
     "SCHEMA_VERSION",
-    "TRANSFER_SCHEMA_VERSION",
-    "TRANSFER_TABLES",
+    "TRIAL_COLUMNS",
+    "UPGRADABLE",
     "NoStoreError",
     "Store",
     "StoreError",
     "StoreWriteError",
+    "cell_key",
     "store_file",
 ]
 
 SCHEMA = "exo_gym.benchmark"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: Older schema versions that :mod:`.store_upgrade` copies into this one.
+UPGRADABLE = frozenset({"1"})
 #: The store's file name inside a results folder.
 DB_NAME = "results.sqlite"
 _SQLITE_MAGIC = b"SQLite format 3\x00"
@@ -74,74 +86,57 @@ _FILE_SUFFIXES = (".sqlite", ".sqlite3", ".db")
 
 _TABLES = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
-CREATE TABLE IF NOT EXISTS runs (
-    run_id INTEGER PRIMARY KEY AUTOINCREMENT,
+CREATE TABLE IF NOT EXISTS invocations (
+    invocation_id INTEGER PRIMARY KEY AUTOINCREMENT,
     started REAL NOT NULL, finished REAL, status TEXT NOT NULL,
     command TEXT, preset TEXT, config TEXT, versions TEXT, env_spec TEXT, git_commit TEXT, host TEXT, python TEXT,
     pid INTEGER, workers INTEGER
 );
-CREATE TABLE IF NOT EXISTS cells (
-    cell_id INTEGER PRIMARY KEY AUTOINCREMENT,
-    agent TEXT NOT NULL, strategy TEXT NOT NULL, seed INTEGER NOT NULL, budget INTEGER NOT NULL,
-    agent_kwargs TEXT NOT NULL, env_kwargs TEXT NOT NULL, env_id TEXT NOT NULL,
-    status TEXT NOT NULL, error TEXT, provenance TEXT, wall_time REAL, run_id INTEGER,
-    UNIQUE (agent, strategy, seed)
+CREATE TABLE IF NOT EXISTS units (
+    unit_id INTEGER PRIMARY KEY AUTOINCREMENT,
+    track TEXT NOT NULL, key TEXT NOT NULL UNIQUE, phase INTEGER NOT NULL, kind TEXT NOT NULL,
+    method TEXT NOT NULL, strategy TEXT NOT NULL, seed INTEGER NOT NULL, task TEXT, budget INTEGER,
+    spec TEXT NOT NULL, status TEXT NOT NULL, error TEXT, result TEXT, provenance TEXT, wall_time REAL,
+    invocation_id INTEGER
 );
-CREATE TABLE IF NOT EXISTS evaluations (
-    cell_id INTEGER NOT NULL REFERENCES cells (cell_id),
+CREATE TABLE IF NOT EXISTS trials (
+    unit_id INTEGER NOT NULL REFERENCES units (unit_id),
     idx INTEGER NOT NULL,
-    agent TEXT NOT NULL, agent_version TEXT, strategy TEXT NOT NULL, seed INTEGER NOT NULL, batch INTEGER,
-    action TEXT NOT NULL, params TEXT NOT NULL,
+    agent TEXT, agent_version TEXT, strategy TEXT, seed INTEGER, batch INTEGER, task TEXT,
+    action TEXT NOT NULL, params TEXT,
     reward REAL NOT NULL, best_reward REAL, cost REAL, reduction REAL, feasible INTEGER NOT NULL, reason TEXT,
-    metabolic_cost REAL, passive_metabolic_cost REAL,
-    eval_time REAL, agent_time REAL, wall_clock REAL, run_id INTEGER, info TEXT NOT NULL,
-    PRIMARY KEY (cell_id, idx)
+    metabolic_cost REAL, passive_metabolic_cost REAL, walks INTEGER NOT NULL DEFAULT 1,
+    eval_time REAL, agent_time REAL, wall_clock REAL, invocation_id INTEGER, info TEXT NOT NULL,
+    PRIMARY KEY (unit_id, idx)
 );
-CREATE TABLE IF NOT EXISTS cell_spans (
-    cell_id INTEGER NOT NULL REFERENCES cells (cell_id), run_id INTEGER NOT NULL,
+CREATE TABLE IF NOT EXISTS unit_spans (
+    unit_id INTEGER NOT NULL REFERENCES units (unit_id), invocation_id INTEGER NOT NULL,
     started REAL NOT NULL, finished REAL NOT NULL
 );
 CREATE TABLE IF NOT EXISTS retries (
-    run_id INTEGER NOT NULL, unit TEXT NOT NULL, note TEXT NOT NULL, at REAL NOT NULL
+    invocation_id INTEGER NOT NULL, unit TEXT NOT NULL, note TEXT NOT NULL, at REAL NOT NULL
 );
 """
-#: The transfer track's tables (meta ``transfer_schema_version``), created by its first bench.
-TRANSFER_TABLES = """
-CREATE TABLE IF NOT EXISTS transfer_jobs (
-    job_id INTEGER PRIMARY KEY AUTOINCREMENT, key TEXT NOT NULL UNIQUE, phase INTEGER NOT NULL,
-    kind TEXT NOT NULL, method TEXT NOT NULL, strategy TEXT NOT NULL, seed INTEGER NOT NULL, task TEXT,
-    spec TEXT NOT NULL, status TEXT NOT NULL, result TEXT, error TEXT, wall_time REAL, run_id INTEGER
-);
-CREATE TABLE IF NOT EXISTS transfer_evaluations (
-    job_id INTEGER NOT NULL REFERENCES transfer_jobs (job_id), idx INTEGER NOT NULL, task TEXT,
-    action TEXT NOT NULL, reward REAL NOT NULL, feasible INTEGER NOT NULL, reduction REAL, reason TEXT,
-    trials INTEGER NOT NULL, eval_time REAL, info TEXT NOT NULL, PRIMARY KEY (job_id, idx)
-)
-"""
-TRANSFER_SCHEMA_VERSION = 1
-#: Tables a store may lack (written before them): created empty on the next write, read as empty.
-_OPTIONAL = frozenset({"cell_spans", "retries"})
-#: Columns a store may lack (written before them): added on the next write.
-_ADDED_COLUMNS = {"runs": ("pid", "workers")}
 
 
-def _columns(ddl: str) -> dict[str, set[str]]:
-    """``{table: column names}`` of ``CREATE TABLE`` statements."""
+def _columns(ddl: str) -> dict[str, list[str]]:
+    """``{table: column names in order}`` of ``CREATE TABLE`` statements."""
     conn = sqlite3.connect(":memory:")
     try:
         conn.executescript(ddl)
         tables = [r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
                   if not r[0].startswith("sqlite_")]
-        return {t: {r[1] for r in conn.execute(f"PRAGMA table_info({t})")} for t in tables}
+        return {t: [r[1] for r in conn.execute(f"PRAGMA table_info({t})")] for t in tables}
     finally:
         conn.close()
 
-EVAL_COLUMNS = (
-    "cell_id", "idx", "agent", "agent_version", "strategy", "seed", "batch", "action", "params", "reward",
-    "best_reward", "cost", "reduction", "feasible", "reason", "metabolic_cost", "passive_metabolic_cost",
-    "eval_time", "agent_time", "wall_clock", "run_id", "info",
-)
-_JSON_EVAL = ("action", "params", "info")
+#: The columns of the ``trials`` table, in order.
+TRIAL_COLUMNS = tuple(_columns(_TABLES)["trials"])
+_JSON_TRIAL = ("action", "params", "info")
+#: The JSON columns of the ``units`` table.
+_JSON_UNIT = ("spec", "result", "provenance")
+#: The keys of a cell's ``spec``.
+_CELL_SPEC = ("agent_kwargs", "env_kwargs", "env_id")
 
 
 class StoreError(ExoGymError, RuntimeError):
@@ -157,6 +152,11 @@ class NoStoreError(StoreError, FileNotFoundError):
 class StoreWriteError(StoreError):
     """SQLite refused a write (disk full, read-only file or folder, locked too long); the message names the file
     and the cause. The transaction was rolled back, so the store stays consistent."""
+
+
+def cell_key(agent: str, strategy: str | int, seed: int) -> str:
+    """The ``units.key`` of an optimiser or hil cell: ``cell|AGENT|sSTRATEGY|seedSEED``."""
+    return f"cell|{agent}|s{strategy}|seed{int(seed)}"
 
 
 def store_file(path: str | os.PathLike[str], *, create: bool = False) -> Path:
@@ -301,7 +301,9 @@ class Store:
         if meta.get("schema_version") != str(SCHEMA_VERSION):
             raise StoreError(
                 f"{self.path} is a benchmark store of schema version {meta.get('schema_version')}, this exo_gym "
-                f"reads version {SCHEMA_VERSION}; it was left untouched."
+                f"reads version {SCHEMA_VERSION}; it was left untouched"
+                + (f". Copy it into a version-{SCHEMA_VERSION} store with `exo-gym store upgrade {self.path.parent} "
+                   "NEW_FOLDER`" if meta.get("schema_version") in UPGRADABLE else "")
             )
         bad = self.conn.execute("PRAGMA quick_check").fetchone()[0]
         if bad != "ok":
@@ -309,26 +311,16 @@ class Store:
         self._check_tables(tables, meta)
 
     def _check_tables(self, tables: set[str], meta: Mapping[str, str]) -> None:
-        """Every table and column this exo_gym reads is there (a store written before an optional table or
-        column is fine); the transfer tables too once the store holds them.
+        """Every table and column of the schema is there.
 
-        :raises StoreError: a table or column is missing, or the transfer tables are of another version
+        :raises StoreError: a table or column is missing
         """
-        expected = dict(_columns(_TABLES))
-        version = meta.get("transfer_schema_version")
-        if version is not None:
-            if version != str(TRANSFER_SCHEMA_VERSION):
-                raise StoreError(f"{self.path} holds transfer tables of version {version}; this exo_gym reads "
-                                 f"version {TRANSFER_SCHEMA_VERSION}; it was left untouched.")
-            expected |= _columns(TRANSFER_TABLES)
-        for table, columns in expected.items():
+        for table, columns in _columns(_TABLES).items():
             if table not in tables:
-                if table in _OPTIONAL:
-                    continue
                 raise StoreError(f"{self.path} is a damaged benchmark store: its table {table!r} is missing; it was "
                                  "left untouched (restore it from a copy, or choose another --out folder).")
             have = {r[1] for r in self.conn.execute(f"PRAGMA table_info({table})")}
-            missing = sorted(columns - have - set(_ADDED_COLUMNS.get(table, ())))
+            missing = [c for c in columns if c not in have]
             if missing:
                 raise StoreError(f"{self.path} is a damaged benchmark store: table {table!r} lacks the column(s) "
                                  f"{', '.join(missing)}; it was left untouched (restore it from a copy, or choose "
@@ -346,19 +338,10 @@ class Store:
             self.conn.execute("INSERT OR IGNORE INTO meta VALUES ('schema', ?)", (SCHEMA,))
             self.conn.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
             self.conn.execute("INSERT OR IGNORE INTO meta VALUES ('created', ?)", (repr(time.time()),))
-            columns = {r[1] for r in self.conn.execute("PRAGMA table_info(runs)")}
-            for name in ("pid", "workers"):  # stores written before the column
-                if name not in columns:
-                    self.conn.execute(f"ALTER TABLE runs ADD COLUMN {name} INTEGER")
 
-    def ensure_transfer_tables(self) -> None:
-        """Create the transfer track's tables (and their version mark) if the store has none yet."""
-        with self.transaction():
-            for stmt in TRANSFER_TABLES.split(";"):
-                if stmt.strip():
-                    self.conn.execute(stmt)
-            self.conn.execute("INSERT OR IGNORE INTO meta VALUES ('transfer_schema_version', ?)",
-                              (str(TRANSFER_SCHEMA_VERSION),))
+    def meta(self) -> dict[str, str]:
+        """The ``meta`` table as ``{key: value}``."""
+        return dict(self.conn.execute("SELECT key, value FROM meta"))
 
     def transaction(self) -> _Transaction:
         """``with store.transaction():`` one ``BEGIN IMMEDIATE`` ... ``COMMIT`` (ROLLBACK on error).
@@ -378,36 +361,40 @@ class Store:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    # -- runs -----------------------------------------------------------------------------------------
-    def start_run(self, *, command: str, preset: str | None, config: Mapping[str, Any], versions: Mapping[str, Any],
-                  env_spec: Mapping[str, Any], git_commit: str | None, host: str, python: str) -> int:
+    # -- invocations ----------------------------------------------------------------------------------
+    def start_invocation(self, *, command: str, preset: str | None, config: Mapping[str, Any],
+                         versions: Mapping[str, Any], env_spec: Mapping[str, Any], git_commit: str | None, host: str,
+                         python: str) -> int:
         with self.transaction():
             cur = self.conn.execute(
-                "INSERT INTO runs (started, status, command, preset, config, versions, env_spec, git_commit, host, "
-                "python, pid) VALUES (?, 'running', ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                "INSERT INTO invocations (started, status, command, preset, config, versions, env_spec, git_commit, "
+                "host, python, pid) VALUES (?, 'running', ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (time.time(), command, preset, dumps(config), dumps(versions), dumps(env_spec), git_commit, host,
                  python, os.getpid()),
             )
             return int(cur.lastrowid)
 
-    def finish_run(self, run_id: int, status: str) -> None:
+    def finish_invocation(self, invocation_id: int, status: str) -> None:
         with self.transaction():
-            self.conn.execute("UPDATE runs SET finished = ?, status = ? WHERE run_id = ?", (time.time(), status, run_id))
+            self.conn.execute("UPDATE invocations SET finished = ?, status = ? WHERE invocation_id = ?",
+                              (time.time(), status, invocation_id))
 
-    def set_run_workers(self, run_id: int, workers: int) -> None:
-        """Record how many workers (processes or Dask threads) the invocation runs its cells on."""
+    def set_invocation_workers(self, invocation_id: int, workers: int) -> None:
+        """Record how many workers (processes or Dask threads) the invocation runs its units on."""
         with self.transaction():
-            self.conn.execute("UPDATE runs SET workers = ? WHERE run_id = ?", (int(workers), run_id))
+            self.conn.execute("UPDATE invocations SET workers = ? WHERE invocation_id = ?",
+                              (int(workers), invocation_id))
 
-    def mark_stale_runs(self) -> int:
+    def mark_stale_invocations(self) -> int:
         """Mark every ``running`` invocation ``interrupted`` (call it holding the folder's bench lock, when no
         other bench can be running); returns how many were marked."""
         with self.transaction():
-            return self.conn.execute("UPDATE runs SET status = 'interrupted' WHERE status = 'running'").rowcount
+            return self.conn.execute(
+                "UPDATE invocations SET status = 'interrupted' WHERE status = 'running'").rowcount
 
-    def runs(self) -> list[dict[str, Any]]:
+    def invocations(self) -> list[dict[str, Any]]:
         """The invocations; a ``running`` one whose process is gone (this host) reads as ``interrupted``."""
-        rows = self._dicts("SELECT * FROM runs ORDER BY run_id")
+        rows = self._dicts("SELECT * FROM invocations ORDER BY invocation_id")
         here = socket.gethostname()
         for r in rows:
             for k in ("config", "versions", "env_spec"):
@@ -416,53 +403,101 @@ class Store:
                 r["status"] = "interrupted"
         return rows
 
-    # -- cells ----------------------------------------------------------------------------------------
+    # -- units ----------------------------------------------------------------------------------------
+    def ensure_unit(self, *, track: str, key: str, phase: int, kind: str, method: str, strategy: str, seed: int,
+                    task: str | None, spec: Mapping[str, Any], invocation_id: int | None) -> int:
+        """The id of the unit ``key``, creating it if new.
+
+        :raises ArgumentError: the key exists with another spec
+        """
+        text = dumps(dict(spec), sort_keys=True)
+        with self.transaction():
+            row = self.conn.execute("SELECT unit_id, spec FROM units WHERE key = ?", (key,)).fetchone()
+            if row is None:
+                cur = self.conn.execute(
+                    "INSERT INTO units (track, key, phase, kind, method, strategy, seed, task, spec, status, "
+                    "invocation_id) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, 'pending', ?)",
+                    (track, key, int(phase), kind, method, str(strategy), int(seed), task, text, invocation_id))
+                return int(cur.lastrowid)
+            if row[1] != text:
+                raise ArgumentError(f"{self.path} holds unit {key!r} with other settings ({row[1]}; now "
+                                    f"{text}): use another --out folder to compare settings")
+            return int(row[0])
+
+    def finish_unit(self, unit_id: int, status: str, result: Any, error: str | None, wall_time: float) -> None:
+        """Record a unit's outcome (``result`` stored as JSON) and add ``wall_time`` [s] to its run time."""
+        with self.transaction():
+            self.conn.execute("UPDATE units SET status = ?, result = ?, error = ?, "
+                              "wall_time = COALESCE(wall_time, 0) + ? WHERE unit_id = ?",
+                              (status, None if result is None else dumps(result), error, wall_time, unit_id))
+
+    def units(self, *, track: str | None = None, kind: str | None = None) -> list[dict[str, Any]]:
+        """The units (of one track, or of one kind), JSON columns decoded, in creation order."""
+        where = [f"{c} = ?" for c, v in (("track", track), ("kind", kind)) if v is not None]
+        args = [v for v in (track, kind) if v is not None]
+        rows = self._dicts("SELECT * FROM units" + (" WHERE " + " AND ".join(where) if where else "")
+                           + " ORDER BY unit_id", args)
+        for r in rows:
+            for k in _JSON_UNIT:
+                r[k] = json.loads(r[k]) if r[k] else None
+        return rows
+
+    def has_units(self, track: str) -> bool:
+        """Whether the store holds units of ``track``."""
+        return self.conn.execute("SELECT 1 FROM units WHERE track = ? LIMIT 1", (track,)).fetchone() is not None
+
+    # -- cells (the optimiser and hil tracks' units) --------------------------------------------------
     def ensure_cell(self, *, agent: str, strategy: str, seed: int, budget: int, agent_kwargs: Mapping[str, Any],
-                    env_kwargs: Mapping[str, Any], env_id: str, run_id: int | None) -> int:
+                    env_kwargs: Mapping[str, Any], env_id: str, invocation_id: int | None,
+                    track: str = "optimisers") -> int:
         """The cell's id, creating it if new (see :meth:`ensure_cells`)."""
         return self.ensure_cells([dict(agent=agent, strategy=strategy, seed=seed, budget=budget,
-                                       agent_kwargs=agent_kwargs, env_kwargs=env_kwargs, env_id=env_id)], run_id)[0]
+                                       agent_kwargs=agent_kwargs, env_kwargs=env_kwargs, env_id=env_id)],
+                                 invocation_id, track=track)[0]
 
-    def ensure_cells(self, cells: Sequence[Mapping[str, Any]], run_id: int | None) -> list[int]:
-        """The cells' ids, creating new ones, all in one transaction (a refusal changes nothing).
+    def ensure_cells(self, cells: Sequence[Mapping[str, Any]], invocation_id: int | None, *,
+                     track: str = "optimisers") -> list[int]:
+        """The cells' unit ids, creating new ones, all in one transaction (a refusal changes nothing).
 
         :param cells: dicts of ``agent, strategy, seed, budget, agent_kwargs, env_kwargs, env_id``
-        An existing cell must have the same agent and env settings (its evaluations are replayed on
-        resume), unless it holds no evaluation: then it takes the new settings. Its budget may grow, or
-        shrink down to the evaluations it holds.
+        :param track: ``optimisers`` or ``hil``
+        An existing cell must have the same agent and env settings (its trials are replayed on resume),
+        unless it holds no trial: then it takes the new settings. Its budget may grow, or shrink down to
+        the trials it holds.
 
-        :raises ArgumentError: a cell exists with other settings and holds evaluations, or holds more
-            evaluations than the new budget
+        :raises ArgumentError: a cell exists with other settings and holds trials, or holds more trials than
+            the new budget
         """
         with self.transaction():
-            return [self._ensure_cell(run_id=run_id, **c) for c in cells]
+            return [self._ensure_cell(invocation_id=invocation_id, track=track, **c) for c in cells]
 
     def _ensure_cell(self, *, agent: str, strategy: str, seed: int, budget: int, agent_kwargs: Mapping[str, Any],
-                     env_kwargs: Mapping[str, Any], env_id: str, run_id: int | None) -> int:
-        ak, ek = dumps(dict(agent_kwargs), sort_keys=True), dumps(dict(env_kwargs), sort_keys=True)
-        row = self.conn.execute(
-            "SELECT cell_id, agent_kwargs, env_kwargs, env_id, budget FROM cells WHERE agent = ? AND strategy = ? "
-            "AND seed = ?", (agent, strategy, int(seed)),
-        ).fetchone()
+                     env_kwargs: Mapping[str, Any], env_id: str, invocation_id: int | None, track: str) -> int:
+        spec = {"agent_kwargs": dict(agent_kwargs), "env_kwargs": dict(env_kwargs), "env_id": env_id}
+        text = dumps(spec, sort_keys=True)
+        key = cell_key(agent, strategy, seed)
+        row = self.conn.execute("SELECT unit_id, spec, budget FROM units WHERE key = ?", (key,)).fetchone()
         if row is None:
             cur = self.conn.execute(
-                "INSERT INTO cells (agent, strategy, seed, budget, agent_kwargs, env_kwargs, env_id, status, run_id) "
-                "VALUES (?, ?, ?, ?, ?, ?, ?, 'pending', ?)",
-                (agent, strategy, int(seed), int(budget), ak, ek, env_id, run_id),
+                "INSERT INTO units (track, key, phase, kind, method, strategy, seed, budget, spec, status, "
+                "invocation_id) VALUES (?, ?, 1, 'cell', ?, ?, ?, ?, ?, 'pending', ?)",
+                (track, key, agent, str(strategy), int(seed), int(budget), text, invocation_id),
             )
             return int(cur.lastrowid)
-        cell_id, old_ak, old_ek, old_env, old_budget = row
-        n = self.conn.execute("SELECT COUNT(*) FROM evaluations WHERE cell_id = ?", (cell_id,)).fetchone()[0]
-        if (old_ak, old_ek, old_env) != (ak, ek, env_id):
+        unit_id, old_text, old_budget = row
+        n = self.conn.execute("SELECT COUNT(*) FROM trials WHERE unit_id = ?", (unit_id,)).fetchone()[0]
+        if old_text != text:
+            old = json.loads(old_text)
             if n:
                 raise ArgumentError(
                     f"{self.path} already holds {n} trials of agent {agent!r} strategy {strategy} seed {seed} with "
-                    f"other settings (agent {old_ak}, env {old_env} {old_ek}; now agent {ak}, env {env_id} {ek}): "
-                    "use another --out folder to compare settings"
+                    f"other settings (agent {dumps(old['agent_kwargs'], sort_keys=True)}, env {old['env_id']} "
+                    f"{dumps(old['env_kwargs'], sort_keys=True)}; now agent {dumps(spec['agent_kwargs'], sort_keys=True)}, "
+                    f"env {env_id} {dumps(spec['env_kwargs'], sort_keys=True)}): use another --out folder to compare "
+                    "settings"
                 )
             self.conn.execute(  # no trial to replay: the run is replaced
-                "UPDATE cells SET agent_kwargs = ?, env_kwargs = ?, env_id = ?, status = 'pending', error = NULL "
-                "WHERE cell_id = ?", (ak, ek, env_id, cell_id),
+                "UPDATE units SET spec = ?, status = 'pending', error = NULL WHERE unit_id = ?", (text, unit_id),
             )
         if n > int(budget):
             raise ArgumentError(
@@ -471,103 +506,106 @@ class Store:
                 "or another --out folder)"
             )
         if int(old_budget) != int(budget):
-            self.conn.execute("UPDATE cells SET budget = ? WHERE cell_id = ?", (int(budget), cell_id))
-        return int(cell_id)
+            self.conn.execute("UPDATE units SET budget = ? WHERE unit_id = ?", (int(budget), unit_id))
+        return int(unit_id)
 
-    def set_cell(self, cell_id: int, *, status: str, error: str | None = None, provenance: Mapping[str, Any] | None = None,
-                 wall_time: float | None = None, run_id: int | None = None) -> None:
+    def set_cell(self, unit_id: int, *, status: str, error: str | None = None,
+                 provenance: Mapping[str, Any] | None = None, wall_time: float | None = None,
+                 invocation_id: int | None = None) -> None:
         with self.transaction():
             self.conn.execute(
-                "UPDATE cells SET status = ?, error = ?, provenance = COALESCE(?, provenance), "
-                "wall_time = COALESCE(wall_time, 0) + COALESCE(?, 0), run_id = COALESCE(?, run_id) WHERE cell_id = ?",
-                (status, error, None if provenance is None else dumps(provenance), wall_time, run_id, cell_id),
+                "UPDATE units SET status = ?, error = ?, provenance = COALESCE(?, provenance), "
+                "wall_time = COALESCE(wall_time, 0) + COALESCE(?, 0), invocation_id = COALESCE(?, invocation_id) "
+                "WHERE unit_id = ?",
+                (status, error, None if provenance is None else dumps(provenance), wall_time, invocation_id, unit_id),
             )
 
-    def add_cell_span(self, cell_id: int, run_id: int, started: float, finished: float) -> None:
-        """Record that a cell ran from ``started`` to ``finished`` (epoch seconds) in invocation ``run_id``."""
-        with self.transaction():
-            self.conn.execute("INSERT INTO cell_spans VALUES (?, ?, ?, ?)",
-                              (cell_id, run_id, float(started), float(finished)))
-
-    def cell_spans(self) -> list[dict[str, Any]]:
-        """Every recorded (cell_id, run_id, started, finished); empty for a store older than the table."""
-        tables = {r[0] for r in self.conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-        if "cell_spans" not in tables:  # an old store opened read-only
-            return []
-        return self._dicts("SELECT * FROM cell_spans ORDER BY run_id, started")
-
     def cells(self) -> list[dict[str, Any]]:
-        rows = self._dicts("SELECT * FROM cells ORDER BY agent, CAST(strategy AS INTEGER), strategy, seed")
+        """The cells (``units`` rows of kind ``cell``), by agent, strategy and seed; each with its ``agent``
+        (the ``method`` column) and its spec's ``agent_kwargs``, ``env_kwargs`` and ``env_id`` as keys."""
+        rows = self._dicts("SELECT * FROM units WHERE kind = 'cell' "
+                           "ORDER BY method, CAST(strategy AS INTEGER), strategy, seed")
         for r in rows:
-            for k in ("agent_kwargs", "env_kwargs", "provenance"):
+            for k in _JSON_UNIT:
                 r[k] = json.loads(r[k]) if r[k] else None
+            r["agent"] = r["method"]
+            r.update({k: r["spec"][k] for k in _CELL_SPEC})
         return rows
 
-    # -- evaluations ----------------------------------------------------------------------------------
-    def add_evaluation(self, row: Mapping[str, Any], *, on_duplicate: str = "error") -> bool:
-        """Commit one evaluation row (keys :data:`EVAL_COLUMNS`; ``action``, ``params``, ``info`` as Python
-        objects). Returns False if ``on_duplicate="ignore"`` and the (cell_id, idx) row was already there.
+    def add_unit_span(self, unit_id: int, invocation_id: int, started: float, finished: float) -> None:
+        """Record that a unit ran from ``started`` to ``finished`` (epoch seconds) in invocation ``invocation_id``."""
+        with self.transaction():
+            self.conn.execute("INSERT INTO unit_spans VALUES (?, ?, ?, ?)",
+                              (unit_id, invocation_id, float(started), float(finished)))
+
+    def unit_spans(self) -> list[dict[str, Any]]:
+        """Every recorded (unit_id, invocation_id, started, finished)."""
+        return self._dicts("SELECT * FROM unit_spans ORDER BY invocation_id, started")
+
+    # -- trials ---------------------------------------------------------------------------------------
+    def add_trial(self, row: Mapping[str, Any], *, on_duplicate: str = "error") -> bool:
+        """Commit one trial row (keys of :data:`TRIAL_COLUMNS`, at least ``unit_id``, ``idx``, ``action``,
+        ``reward``, ``feasible``, ``info``; ``action``, ``params``, ``info`` as Python objects; a missing key is
+        NULL, ``walks`` 1). Returns False if ``on_duplicate="ignore"`` and the (unit_id, idx) row was already there.
 
         :raises sqlite3.IntegrityError: the row exists and ``on_duplicate="error"``
         """
-        values = [dumps(row[c]) if c in _JSON_EVAL else row.get(c) for c in EVAL_COLUMNS]
-        conflict = " ON CONFLICT (cell_id, idx) DO NOTHING" if on_duplicate == "ignore" else ""
-        sql = f"INSERT INTO evaluations ({', '.join(EVAL_COLUMNS)}) VALUES ({', '.join('?' * len(EVAL_COLUMNS))}){conflict}"
+        cols = [c for c in TRIAL_COLUMNS if c in row]
+        values = [dumps(row[c]) if c in _JSON_TRIAL and row[c] is not None else row[c] for c in cols]
+        conflict = " ON CONFLICT (unit_id, idx) DO NOTHING" if on_duplicate == "ignore" else ""
+        sql = f"INSERT INTO trials ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))}){conflict}"
         with self.transaction():
             cur = self.conn.execute(sql, values)
             return cur.rowcount == 1
 
-    def add_agent_time(self, cell_id: int, indices: Sequence[int], seconds_each: float) -> None:
-        """Add the agent's ``tell`` time, shared over the told evaluations, to their rows."""
+    def add_agent_time(self, unit_id: int, indices: Sequence[int], seconds_each: float) -> None:
+        """Add the agent's ``tell`` time, shared over the told trials, to their rows."""
         if not indices:
             return
         with self.transaction():
             self.conn.executemany(
-                "UPDATE evaluations SET agent_time = COALESCE(agent_time, 0) + ? WHERE cell_id = ? AND idx = ?",
-                [(float(seconds_each), cell_id, int(i)) for i in indices],
+                "UPDATE trials SET agent_time = COALESCE(agent_time, 0) + ? WHERE unit_id = ? AND idx = ?",
+                [(float(seconds_each), unit_id, int(i)) for i in indices],
             )
 
-    def evaluations(self, cell_id: int | None = None, *, with_info: bool = True) -> list[dict[str, Any]]:
-        """Evaluation rows as dicts (JSON columns decoded), by cell then index."""
-        cols = ", ".join(c for c in EVAL_COLUMNS if with_info or c != "info")
-        where, args = ("WHERE cell_id = ?", (cell_id,)) if cell_id is not None else ("", ())
-        rows = self._dicts(f"SELECT {cols} FROM evaluations {where} ORDER BY cell_id, idx", args)
+    def trials(self, unit_id: int | None = None, *, with_info: bool = True) -> list[dict[str, Any]]:
+        """Trial rows as dicts (JSON columns decoded), by unit then index."""
+        cols = ", ".join(c for c in TRIAL_COLUMNS if with_info or c != "info")
+        where, args = ("WHERE unit_id = ?", (unit_id,)) if unit_id is not None else ("", ())
+        rows = self._dicts(f"SELECT {cols} FROM trials {where} ORDER BY unit_id, idx", args)
         for r in rows:
-            for k in _JSON_EVAL:
-                if k in r:
+            for k in _JSON_TRIAL:
+                if k in r and r[k] is not None:
                     r[k] = json.loads(r[k])
             r["feasible"] = bool(r["feasible"])
         return rows
 
-    def trial_counts(self, cell_ids: Iterable[int]) -> dict[int, int]:
-        """``{cell_id: stored trials}`` of the cells that hold any."""
-        ids = [int(c) for c in cell_ids]
+    def trial_counts(self, unit_ids: Iterable[int]) -> dict[int, int]:
+        """``{unit_id: stored trials}`` of the units that hold any."""
+        ids = [int(c) for c in unit_ids]
         if not ids:
             return {}
         marks = ", ".join("?" * len(ids))
         return dict(self.conn.execute(
-            f"SELECT cell_id, COUNT(*) FROM evaluations WHERE cell_id IN ({marks}) GROUP BY cell_id", ids).fetchall())
+            f"SELECT unit_id, COUNT(*) FROM trials WHERE unit_id IN ({marks}) GROUP BY unit_id", ids).fetchall())
 
-    def note_retry(self, run_id: int, unit: str, note: str) -> None:
-        """Record that ``unit`` was rerun in invocation ``run_id`` because its worker was lost (``note``: how)."""
+    def note_retry(self, invocation_id: int, unit: str, note: str) -> None:
+        """Record that ``unit`` was rerun in invocation ``invocation_id`` because its worker was lost (``note``: how)."""
         with self.transaction():
-            self.conn.execute("INSERT INTO retries VALUES (?, ?, ?, ?)", (int(run_id), unit, note, time.time()))
+            self.conn.execute("INSERT INTO retries VALUES (?, ?, ?, ?)", (int(invocation_id), unit, note, time.time()))
 
     def retries(self) -> list[dict[str, Any]]:
-        """Every recorded rerun after a lost worker; empty for a store older than the table."""
-        tables = {r[0] for r in self.conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-        if "retries" not in tables:
-            return []
+        """Every recorded rerun after a lost worker."""
         return self._dicts("SELECT * FROM retries ORDER BY at")
 
-    def progress(self, cell_ids: Iterable[int]) -> tuple[int, float | None]:
-        """(number of stored evaluations, best feasible reduction) over the cells."""
-        ids = [int(c) for c in cell_ids]
+    def progress(self, unit_ids: Iterable[int]) -> tuple[int, float | None]:
+        """(number of stored trials, best feasible reduction) over the units."""
+        ids = [int(c) for c in unit_ids]
         if not ids:
             return 0, None
         marks = ", ".join("?" * len(ids))
         n, best = self.conn.execute(
-            f"SELECT COUNT(*), MAX(CASE WHEN feasible THEN reduction END) FROM evaluations WHERE cell_id IN ({marks})",
+            f"SELECT COUNT(*), MAX(CASE WHEN feasible THEN reduction END) FROM trials WHERE unit_id IN ({marks})",
             ids,
         ).fetchone()
         return int(n), best

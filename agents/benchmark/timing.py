@@ -1,7 +1,7 @@
 """Wall time lost to waiting: the share of the workers' time in which they ran no cell.
 
 For one ``bench`` invocation on ``W`` workers that took ``T`` seconds of wall time, the available worker
-time is ``W T``; the busy time is the sum of its cells' run times (:meth:`.store.Store.cell_spans`, each
+time is ``W T``; the busy time is the sum of its cells' run times (:meth:`.store.Store.unit_spans`, each
 clipped to the invocation's window). The idle share is ``(W T - busy) / (W T)``: pool start, the
 workers' warm-up, a tail of one long run while the other worker has nothing left, and the driver's
 own work all count as idle. Over several invocations the worker-seconds are summed.
@@ -58,18 +58,18 @@ class IdleTime:
 
 
 def store_idle(runs: Sequence[Mapping[str, Any]], spans: Sequence[Mapping[str, Any]]) -> IdleTime:
-    """The idle time of a store's invocations (``Store.runs()`` rows, ``Store.cell_spans()`` rows).
+    """The idle time of a store's invocations (``Store.invocations()`` rows, ``Store.unit_spans()`` rows).
 
     An invocation counts when it has ``workers``, ``started`` and ``finished`` and ran at least one cell;
     the others are counted in ``n_unrecorded``.
     """
     by_run: dict[int, list[Mapping[str, Any]]] = {}
     for s in spans:
-        by_run.setdefault(int(s["run_id"]), []).append(s)
+        by_run.setdefault(int(s["invocation_id"]), []).append(s)
     available = busy = 0.0
     n = skipped = 0
     for r in runs:
-        mine = by_run.get(int(r["run_id"]), [])
+        mine = by_run.get(int(r["invocation_id"]), [])
         workers, t0, t1 = r.get("workers"), r.get("started"), r.get("finished")
         if not mine or not workers or t0 is None or t1 is None or t1 <= t0:
             skipped += 1

@@ -44,13 +44,13 @@ class Track(Protocol):
     def run_record(self) -> dict[str, Any]:
         """``preset`` and ``config`` of the invocation's ``runs`` row."""
 
-    def plan(self, store: Store, run_id: int, phase: int) -> tuple[list[Any], int]:
+    def plan(self, store: Store, invocation_id: int, phase: int) -> tuple[list[Any], int]:
         """(the units of ``phase`` (1, 2, ...) still to run, longest first; how many units it has in all)."""
 
     def call(self, unit: Any, sink: tuple[str, str]) -> tuple[Callable[..., dict[str, Any]], tuple]:
         """``(fn, args)``: ``fn(*args)`` runs the unit in a worker (reading its stored trials now)."""
 
-    def finish(self, store: Store, run_id: int, unit: Any, outcome: Mapping[str, Any]) -> None:
+    def finish(self, store: Store, invocation_id: int, unit: Any, outcome: Mapping[str, Any]) -> None:
         """Record a unit's outcome."""
 
     def crashed(self, unit: Any, exc: BaseException) -> dict[str, Any]:
@@ -71,7 +71,7 @@ class Summary:
     """What :func:`.driver.run_track` did (counted in units and trials)."""
 
     out: Path
-    run_id: int
+    invocation_id: int
     track: str
     n_units: int
     n_done: int

@@ -15,8 +15,8 @@ For each strategy and seed, on a suite's train/held-out split (:func:`exo_gym.ta
    action). CMA-ES: sigma0 0.3 cold, 0.15 warm; ``bo-optuna``: x0 is its first trial, then
    ``_BO_STARTUP`` random trials before its GP, the same from either start.
 
-Each of these is a **unit** (:class:`TransferUnit`; stored in ``transfer_jobs``, its trials in
-``transfer_evaluations``, :mod:`.transfer_store`). Phase 1 (1, 3, 4) runs first, then phase 2 (2, the
+Each of these is a **unit** (:class:`TransferUnit`; stored in ``units``, its trials in
+``trials``, :mod:`.store`). Phase 1 (1, 3, 4) runs first, then phase 2 (2, the
 held-out walks, 5), which needs their results; :class:`TransferTrack` gives them to the driver
 (:func:`.driver.run_track`), which runs them over any executor. Resume: run the same command again; done
 units are skipped, a killed one is replayed from its stored trials into a fresh agent (:mod:`.replay`).
@@ -42,7 +42,6 @@ from .replay import ReplayEnv
 from .settings import check_settings
 from .sinks import TransferSink
 from .store import Store
-from .transfer_store import TransferStore
 from .transfer_tasks import CRITERIA, CVAR_ALPHA, TaskSetEnv, aggregate
 
 __all__ = [
@@ -236,7 +235,7 @@ def _row(task: str, action: Any, reward: float, info: Mapping[str, Any], eval_ti
     return {"task": task, "action": [float(x) for x in np.asarray(action).reshape(-1)], "reward": float(reward),
             "feasible": feasible,
             "reduction": float(red) if red is not None and math.isfinite(float(red)) else None,
-            "reason": str(info.get("reason", "")), "trials": int(info.get("trials", 1)), "eval_time": eval_time,
+            "reason": str(info.get("reason", "")), "walks": int(info.get("trials", 1)), "eval_time": eval_time,
             "info": dict(info)}
 
 
@@ -246,7 +245,7 @@ def run_unit(unit: TransferUnit, unit_id: int, prior: Sequence[Mapping[str, Any]
 
     :param prior: the unit's stored trials (index order), replayed before anything is walked
     :param sink: ``("store", path)`` or ``("queue", name)`` (:class:`.sinks.TransferSink`)
-    :return: the outcome: ``key``, ``job_id``, ``status`` ("done" or "failed"), ``error``, ``result``,
+    :return: the outcome: ``key``, ``unit_id``, ``status`` ("done" or "failed"), ``error``, ``result``,
         ``wall_time`` [s], ``n_live`` and ``n_replayed`` (trials); a failed unit is a result with its reason
     :raises KeyboardInterrupt: the unit was interrupted (its trials so far are stored)
     """
@@ -266,7 +265,7 @@ def run_unit(unit: TransferUnit, unit_id: int, prior: Sequence[Mapping[str, Any]
         result, status, error = None, "failed", f"{type(exc).__name__}: {exc}"
     finally:
         out.close()
-    return {"key": unit.key, "job_id": unit_id, "status": status, "error": error, "result": result,
+    return {"key": unit.key, "unit_id": unit_id, "status": status, "error": error, "result": result,
             "wall_time": time.perf_counter() - t0, **counts}
 
 
@@ -360,7 +359,7 @@ class TransferTrack:
 
     def __init__(self, config: TransferConfig) -> None:
         self.config = config
-        self._store: TransferStore | None = None
+        self._store: Store | None = None
         self._ids: list[int] = []
         self._trials = 0
 
@@ -374,43 +373,45 @@ class TransferTrack:
         check_settings(self.config)
 
     def prepare(self, store: Store) -> None:
-        self._store = TransferStore(store)
+        self._store = store
 
     def run_record(self) -> dict[str, Any]:
         return {"preset": f"transfer:{self.config.preset}", "config": {"track": "transfer", **self.config.as_dict()},
                 "env_id": self.config.env_id}
 
-    def plan(self, store: Store, run_id: int, phase: int) -> tuple[list[_Planned], int]:
+    def plan(self, store: Store, invocation_id: int, phase: int) -> tuple[list[_Planned], int]:
         ts = self._store
         if phase == 1:
             units = phase1_units(self.config)
         else:
-            units = phase2_units(self.config, {j["key"]: j["result"] for j in ts.units() if j["status"] == "done"})
-        self._ids = [ts.ensure_unit(u, run_id) for u in units]
+            units = phase2_units(self.config, {j["key"]: j["result"] for j in ts.units(track=self.name) if j["status"] == "done"})
+        self._ids = [ts.ensure_unit(track=self.name, key=u.key, phase=u.phase, kind=u.kind, method=u.method,
+                                     strategy=u.strategy, seed=u.seed, task=u.task, spec=u.spec,
+                                     invocation_id=invocation_id) for u in units]
         self._trials = sum(_trials(u) for u in units)
-        status = {j["job_id"]: j["status"] for j in ts.units()}
+        status = {j["unit_id"]: j["status"] for j in ts.units(track=self.name)}
         todo = [_Planned(u, i) for u, i in zip(units, self._ids) if status[i] != "done"]
         return sorted(todo, key=lambda p: -_trials(p.unit)), len(units)  # the slowest first: a short tail
 
     def call(self, planned: _Planned, sink: tuple[str, str]):
-        prior = self._store.evaluations(planned.unit_id)  # read at each (re)submission: a rerun replays them
+        prior = self._store.trials(planned.unit_id)  # read at each (re)submission: a rerun replays them
         return run_unit, (planned.unit, planned.unit_id, prior, sink)
 
-    def finish(self, store: Store, run_id: int, planned: _Planned, outcome: Mapping[str, Any]) -> None:
+    def finish(self, store: Store, invocation_id: int, planned: _Planned, outcome: Mapping[str, Any]) -> None:
         self._store.finish_unit(planned.unit_id, outcome["status"], outcome["result"], outcome["error"],
                                 outcome["wall_time"] or 0.0)
 
     def crashed(self, planned: _Planned, exc: BaseException) -> dict[str, Any]:
-        return {"key": planned.key, "job_id": planned.unit_id, "status": "failed",
+        return {"key": planned.key, "unit_id": planned.unit_id, "status": "failed",
                 "error": f"{type(exc).__name__}: {exc}", "result": None, "wall_time": None,
                 "traceback": "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))}
 
     def on_item(self, store: Store, item: tuple) -> None:
         row = item[1]  # ("eval", row): a task the cluster re-ran sends rows already stored, kept once
-        self._store.add_evaluation(row["job_id"], row["idx"], row, on_duplicate="ignore")
+        self._store.add_trial(row, on_duplicate="ignore")
 
     def progress(self, store: Store, units: Sequence[_Planned]) -> tuple[int, int, float | None]:
-        return self._store.trial_count(self._ids), self._trials, None
+        return self._store.progress(self._ids)[0], self._trials, None
 
     def interrupted(self, store: Store, units: Sequence[_Planned], finished: set[str]) -> None:
         pass  # an interrupted unit stays pending and resumes by replay

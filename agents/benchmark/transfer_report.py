@@ -33,7 +33,6 @@ import numpy as np
 from exo_gym.errors import ExoGymError
 
 from .store import Store
-from .transfer_store import TransferStore
 from .transfer_tasks import CVAR_ALPHA
 
 __all__ = ["NoTransferError", "TransferResults", "load_transfer", "transfer_headline", "write_transfer_report"]
@@ -123,15 +122,12 @@ def load_transfer(directory: str | os.PathLike[str]) -> TransferResults:
 
     :raises FileNotFoundError: no store; :raises NoTransferError: no finished transfer unit
     """
-    store = TransferStore(Store(directory, create=False, read_only=True))
-    try:
-        jobs = store.units()
-        evals = {j["job_id"]: store.evaluations(j["job_id"]) for j in jobs}
-        config = next((r["config"] for r in reversed(store.store.runs())
+    with Store(directory, create=False, read_only=True) as store:
+        units = store.units(track="transfer")
+        evals = {j["unit_id"]: store.trials(j["unit_id"]) for j in units}
+        config = next((r["config"] for r in reversed(store.invocations())
                        if (r["config"] or {}).get("track") == "transfer"), None)
-    finally:
-        store.close()
-    if not any(j["status"] == "done" for j in jobs) or config is None:
+    if not any(j["status"] == "done" for j in units) or config is None:
         raise NoTransferError(f"{directory} holds no finished transfer unit: run exo-gym bench transfer --out {directory} "
                               "first")
     from exo_gym.tasks import suite
@@ -140,20 +136,20 @@ def load_transfer(directory: str | os.PathLike[str]) -> TransferResults:
     held = [t.name for t in suite(config["suite"], "held-out")]
     res = TransferResults(train, held, {}, {}, {}, defaultdict(dict), {}, {},
                           float(config.get("cvar_alpha", CVAR_ALPHA)))
-    for j in jobs:
+    for j in units:
         if j["status"] != "done":
             continue
-        rows, s, seed = evals[j["job_id"]], j["strategy"], int(j["seed"])
+        rows, s, seed = evals[j["unit_id"]], j["strategy"], int(j["seed"])
         label = {"optimum": "per-task optimum (cmaes)", "oneset": "one set (cmaes)", "eval": "walks (matrix, held-out)",
                  "context": f"contextual ({j['method']})"}.get(j["kind"], f"adaptation ({j['spec'].get('agent')})")
         t = res.times.setdefault((s, label), [0, 0, 0.0])
-        t[0], t[1], t[2] = t[0] + 1, t[1] + sum(r["trials"] for r in rows), t[2] + (j["wall_time"] or 0.0)
+        t[0], t[1], t[2] = t[0] + 1, t[1] + sum(r["walks"] for r in rows), t[2] + (j["wall_time"] or 0.0)
         if j["kind"] == "optimum":
             res.optimum[(s, seed, j["task"])] = max([0.0] + [_eff(r) for r in rows])
-            res.optimum_trials[(s, seed, j["task"])] = sum(r["trials"] for r in rows)
+            res.optimum_trials[(s, seed, j["task"])] = sum(r["walks"] for r in rows)
         elif j["kind"] in ("oneset", "context"):
             entry = res.methods.setdefault((j["method"], s, seed), {"walks": {}, "trials": 0})
-            entry["trials"] += sum(r["trials"] for r in rows)
+            entry["trials"] += sum(r["walks"] for r in rows)
         elif j["kind"] == "eval" and j["method"] == "matrix":
             for r in rows:
                 res.matrix[(s, seed)][(j["task"], r["task"])] = (_eff(r), r["feasible"])

@@ -53,11 +53,10 @@ def write_reports(directory: str, out: str | None, targets: Sequence[float]) -> 
     from agents.benchmark.store import Store, StoreError
     from agents.benchmark.timing import idle_line, store_idle
     from agents.benchmark.transfer_report import load_transfer, transfer_headline, write_transfer_report
-    from agents.benchmark.transfer_store import has_transfer
 
     with Store(directory, create=False, read_only=True) as store:  # checked whole, never written
-        transfer = has_transfer(store)
-        cells = store.conn.execute("SELECT COUNT(*) FROM cells").fetchone()[0]
+        transfer = store.has_units("transfer")
+        cells = bool(store.cells())
     folder = Path(out if out is not None else directory)
     _writable(folder, out is not None)
     try:
@@ -69,7 +68,7 @@ def write_reports(directory: str, out: str | None, targets: Sequence[float]) -> 
             tables = load_tables(directory)
             print(f"report: {path}")
             print("\n".join(headline(run_table(tables.trials))))
-            print(idle_line(store_idle(tables.runs, tables.spans)))
+            print(idle_line(store_idle(tables.invocations, tables.spans)))
     except EmptyStoreError:
         if not transfer:
             raise
