@@ -26,20 +26,20 @@ TOY = "tests.toy_env:exo_gym_test/Toy-v0"
 SLOW_TOY = {"sleep": 0.02}  # 20 ms a trial: a unit lasts long enough to lose its worker mid-way
 
 
-def _trials(out: Path, table: str) -> int:
+def _trials(out: Path) -> int:
     try:
         with sqlite3.connect(f"file:{out / 'results.sqlite'}?mode=ro", uri=True, timeout=30) as db:
-            return db.execute(f"SELECT COUNT(*) FROM {table}").fetchone()[0]
+            return db.execute("SELECT COUNT(*) FROM trials").fetchone()[0]
     except sqlite3.Error:  # not created yet
         return 0
 
 
-def _kill_one_worker_after(out: Path, table: str, n: int, stop: threading.Event) -> threading.Thread:
+def _kill_one_worker_after(out: Path, n: int, stop: threading.Event) -> threading.Thread:
     """A thread that SIGKILLs one worker process once the store holds ``n`` trials (or gives up on ``stop``)."""
 
     def work() -> None:
         while not stop.is_set():
-            if _trials(out, table) >= n:
+            if _trials(out) >= n:
                 workers = [p for p in psutil.Process().children()
                            if "spawn_main" in " ".join(p.cmdline()) and "resource_tracker" not in " ".join(p.cmdline())]
                 if workers:
@@ -62,7 +62,7 @@ def test_optimisers_a_killed_worker_is_replaced_and_its_run_rerun_from_the_store
     config = OptimiserConfig(agents=("random", "cmaes"), strategies=("3",), seeds=(0, 1), budget=30, env_id=TOY,
                              env_kwargs=SLOW_TOY)
     stop = threading.Event()
-    killer = _kill_one_worker_after(tmp_path / "lost", "evaluations", 8, stop)
+    killer = _kill_one_worker_after(tmp_path / "lost", 8, stop)
     try:
         summary = run_track(config, tmp_path / "lost", workers=2, progress=False)
     finally:
@@ -87,7 +87,7 @@ def test_transfer_a_killed_worker_is_replaced_and_its_unit_rerun_from_the_store(
                             context_agents=(), criteria=("mean", "worst"), adapt_agents=("cmaes",), env_id=TOY,
                             env_kwargs=SLOW_TOY)
     stop = threading.Event()
-    killer = _kill_one_worker_after(tmp_path / "lost", "trials", 10, stop)
+    killer = _kill_one_worker_after(tmp_path / "lost", 10, stop)
     try:
         summary = run_track(config, tmp_path / "lost", workers=2, progress=False)
     finally:
