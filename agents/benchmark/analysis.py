@@ -6,11 +6,11 @@ plain store rows. The **trial table** has one row per walking trial:
 =======================  ==================================================================================
 column                   what
 =======================  ==================================================================================
-invocation_id                   the ``exo-gym bench`` invocation that simulated the trial
-unit_id, agent,          the run (cell) it belongs to: agent x strategy x seed, its budget and status
+invocation_id            the ``exo-gym bench`` invocation that simulated the trial
+unit_id, agent,          the run (cell, a unit) it belongs to: agent x strategy x seed, its budget and status
 strategy, seed, budget,
 status
-index, batch             0-based evaluation number in the run, and its ask/tell round
+index, batch             0-based trial number in the run, and its ask/tell round
 reward                   -J/J_passive (passive -1; infeasible < -1, the graded penalty)
 reduction                1 - J/J_passive (NaN when infeasible)
 feasible, reason         feasibility and why not
@@ -74,7 +74,7 @@ class StoreTables:
     :param cells: the store's cells (all of them, also those without a trial yet)
     :param invocations: the store's ``exo-gym bench`` invocations, oldest first
     :param path: the SQLite file
-    :param spans: when each run of a cell started and finished (``Store.unit_spans``; empty for old stores)
+    :param spans: when each run of a cell started and finished (``Store.unit_spans``; empty if not recorded)
     """
 
     trials: pd.DataFrame
@@ -97,7 +97,7 @@ def load_tables(directory: str | os.PathLike[str]) -> StoreTables:
 
 
 def trial_table(rows: Iterable[Mapping[str, Any]], cells: Iterable[Mapping[str, Any]]) -> pd.DataFrame:
-    """The trial table of store rows (``Store.evaluations``) and their cells (``Store.cells``); rows of a cell
+    """The trial table of store rows (``Store.trials``) and their cells (``Store.cells``); rows of a cell
     not in ``cells`` are left out."""
     cell_cols = pd.DataFrame([{k: c[k] for k in _RUN_COLUMNS} for c in cells], columns=list(_RUN_COLUMNS))
     records = []

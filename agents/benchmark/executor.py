@@ -84,7 +84,7 @@ class LostWorker(Generic[U]):
 
 
 class Executor:
-    """Runs units; see the module docstring. ``workers`` is what the runs table records. Use it as a context
+    """Runs units; see the module docstring. ``workers`` is what the ``invocations`` table records. Use it as a context
     manager (``with executor:``): a Dask executor connects on entry, before anything is stored."""
 
     workers: int = 1

@@ -44,7 +44,7 @@ def idle_share(workers: int, wall: float, busy: Iterable[float]) -> float:
 @dataclass(frozen=True)
 class IdleTime:
     """Worker time of the invocations that recorded it: ``available = sum(workers * wall)`` and ``busy``
-    [s]; ``n_runs`` counted, ``n_unrecorded`` skipped (older stores, invocations still running)."""
+    [s]; ``n_runs`` counted, ``n_unrecorded`` skipped (not recorded: a store upgraded from before the record; invocations still running)."""
 
     available: float
     busy: float

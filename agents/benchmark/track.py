@@ -42,7 +42,7 @@ class Track(Protocol):
         """Register the first phase's units before the invocation is recorded (a refused setting changes nothing)."""
 
     def run_record(self) -> dict[str, Any]:
-        """``preset`` and ``config`` of the invocation's ``runs`` row."""
+        """``preset`` and ``config`` of the invocation's ``invocations`` row."""
 
     def plan(self, store: Store, invocation_id: int, phase: int) -> tuple[list[Any], int]:
         """(the units of ``phase`` (1, 2, ...) still to run, longest first; how many units it has in all)."""
