@@ -25,7 +25,7 @@ from exo_gym.errors import ArgumentError
 from .conftest import ROOT
 
 #: Every command the README names (a missing or an extra one fails the listing test).
-NAMES = ("bench", "report", "gait", "speed", "strategies", "tasks", "de-leva", "normative", "scaling",
+NAMES = ("bench", "report", "store", "gait", "speed", "strategies", "tasks", "de-leva", "normative", "scaling",
          "skopt-compare")
 #: ``exo-gym`` run in a fresh interpreter on this tree (the installed console script may be older).
 EXO_GYM = [sys.executable, "-c", "import sys; from agents.cli import main; sys.exit(main())"]

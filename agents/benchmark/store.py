@@ -302,8 +302,9 @@ class Store:
             raise StoreError(
                 f"{self.path} is a benchmark store of schema version {meta.get('schema_version')}, this exo_gym "
                 f"reads version {SCHEMA_VERSION}; it was left untouched"
-                + (f". Copy it into a version-{SCHEMA_VERSION} store with `exo-gym store upgrade {self.path.parent} "
-                   "NEW_FOLDER`" if meta.get("schema_version") in UPGRADABLE else "")
+                + (f". Copy it into a version-{SCHEMA_VERSION} store with `exo-gym store upgrade "
+                   f"{self.path.parent if self.path.name == DB_NAME else self.path} NEW_FOLDER`"
+                   if meta.get("schema_version") in UPGRADABLE else "")
             )
         bad = self.conn.execute("PRAGMA quick_check").fetchone()[0]
         if bad != "ok":
