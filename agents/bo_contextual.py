@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from exo_gym.errors import ArgumentError
-from exo_gym.validation import integer, positive, real
+from exo_gym.validation import boolean, integer, positive, real
 
 from .common.base import Agent, feasible_of, require
 
@@ -34,6 +34,13 @@ class ContextualBO(Agent):
     :param reward_floor: rewards below it are told as it (infeasible penalties would dominate the GP)
     :param num_restarts: L-BFGS restarts of the acquisition optimisation
     :param raw_samples: random points that seed the restarts
+    :param refit_growth: the GP's hyperparameters are fitted (marginal likelihood, L-BFGS) when the told
+        trials have grown by this fraction since the last fit (at least one trial); in between the GP is
+        conditioned on the new trials with the last fitted hyperparameters. 0: fitted at every step;
+        0.2: about ``log(n / n0) / log 1.2`` fits over a run, every step early, rarely late. A context
+        range that grew always refits.
+    :param fit_from_last: start each hyperparameter fit from the last fitted values (False: from
+        gpytorch's defaults); L-BFGS then ends at about the same optimum in fewer iterations
     """
 
     name = "cbo"
@@ -51,6 +58,8 @@ class ContextualBO(Agent):
         reward_floor: float = -1.5,
         num_restarts: int = 2,
         raw_samples: int = 64,
+        refit_growth: float = 0.0,
+        fit_from_last: bool = False,
     ) -> None:
         super().__init__(seed=seed, budget=budget)
         require("botorch", self.name, "botorch (after torch==2.13.0)")
@@ -59,11 +68,14 @@ class ContextualBO(Agent):
         self.reward_floor = real("reward_floor", reward_floor)
         self.num_restarts = integer("num_restarts", num_restarts, low=1)
         self.raw_samples = integer("raw_samples", raw_samples, low=1)
+        self.refit_growth = positive("refit_growth", refit_growth, zero=True)
+        self.fit_from_last = boolean("fit_from_last", fit_from_last)
 
     @property
     def options(self) -> dict[str, Any]:
         return {"n_initial_points": self.n_initial_points, "beta": self.beta, "reward_floor": self.reward_floor,
-                "num_restarts": self.num_restarts, "raw_samples": self.raw_samples}
+                "num_restarts": self.num_restarts, "raw_samples": self.raw_samples, "refit_growth": self.refit_growth,
+                "fit_from_last": self.fit_from_last}
 
     def _setup(self, batch_size: int | None) -> None:
         from scipy.stats import qmc
@@ -77,7 +89,9 @@ class ContextualBO(Agent):
         self._C: list[np.ndarray] = []
         self._y: list[float] = []
         self._model: Any = None
-        self._n_fitted = -1
+        self._n_fitted = -1  # trials the model holds
+        self._n_hyper = -1  # trials when its hyperparameters were last fitted
+        self.n_hyperparameter_fits = 0
 
     # -- the GP -------------------------------------------------------------------------------------
     def _context(self, obs: np.ndarray) -> np.ndarray:
@@ -95,8 +109,12 @@ class ContextualBO(Agent):
 
         C = np.array(self._C)
         span = C.max(axis=0) - C.min(axis=0)
-        self._cols = np.flatnonzero(span > 1e-9)
-        self._lo, self._span = C.min(axis=0)[self._cols], span[self._cols]
+        cols = np.flatnonzero(span > 1e-9)
+        lo, span = C.min(axis=0)[cols], span[cols]
+        refit = (self._model is None or len(self._y) >= self._n_hyper * (1.0 + self.refit_growth)
+                 or not (np.array_equal(cols, self._cols) and np.array_equal(lo, self._lo)
+                         and np.array_equal(span, self._span)))
+        self._cols, self._lo, self._span = cols, lo, span
         low, high = self.action_space.low.astype(float), self.action_space.high.astype(float)
         X = (np.array(self._X) - low) / (high - low)
         Z = np.hstack([X, np.array([self._context(c) for c in self._C]).reshape(len(X), -1)])
@@ -104,7 +122,17 @@ class ContextualBO(Agent):
         torch.manual_seed(0 if self.seed is None else self.seed)
         gp = SingleTaskGP(torch.tensor(Z, dtype=torch.float64), torch.tensor(y, dtype=torch.float64),
                           outcome_transform=Standardize(m=1))
-        fit_gpytorch_mll(ExactMarginalLogLikelihood(gp.likelihood, gp))
+        same_inputs = self._model is not None and self._model.train_inputs[0].shape[-1] == Z.shape[1]
+        if same_inputs and (self.fit_from_last or not refit):
+            # the last fitted hyperparameters (the outcome scaling is the new data's); a new context column refits
+            for part in ("likelihood", "mean_module", "covar_module"):
+                getattr(gp, part).load_state_dict(getattr(self._model, part).state_dict())
+        if refit:
+            fit_gpytorch_mll(ExactMarginalLogLikelihood(gp.likelihood, gp))
+            self._n_hyper = len(self._y)
+            self.n_hyperparameter_fits += 1
+        else:
+            gp.eval()
         self._model, self._n_fitted = gp, len(self._y)
         return gp
 

@@ -18,13 +18,14 @@ networks, and frequent small updates instead of long rollouts.
 from __future__ import annotations
 
 import copy
+import inspect
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 
 from exo_gym.errors import ArgumentError, StateError
-from exo_gym.validation import positive
+from exo_gym.validation import mapping, positive
 
 from .common.base import Agent, require
 
@@ -63,10 +64,14 @@ class _SB3Agent(Agent):
         super().__init__(seed=seed, budget=budget)
         require("torch", self.name, "torch==2.13.0 (first), then stable-baselines3")
         self._sb3 = require("stable_baselines3", self.name, "stable-baselines3 (after torch==2.13.0)")
-        hyperparams = dict(hyperparams or {})
+        hyperparams = mapping("hyperparams", hyperparams)
         for key in ("env", "seed", "verbose", "device", "tensorboard_log", "_init_setup_model"):
             if key in hyperparams:
                 raise ArgumentError(f"hyperparams[{key!r}] is set by the agent")
+        known = set(inspect.signature(getattr(self._sb3, self.algo)).parameters)
+        unknown = sorted(k for k in hyperparams if k not in known)
+        if unknown:
+            raise ArgumentError(f"hyperparams: unknown {self.algo} argument(s) {unknown}; known: {sorted(known)}")
         # a deep copy: SB3 writes into policy_kwargs, which must not reach the class defaults
         self.hyperparams = copy.deepcopy({**self.DEFAULTS, **hyperparams})
         self.model: Any = None

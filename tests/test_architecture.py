@@ -55,7 +55,8 @@ SLOW = pytest.mark.slow
         pytest.param("exo_gym/simulation.py", "from .trial import evaluate", "exo_gym layers", id="simulation-climbs",
                      marks=SLOW),
         pytest.param("exo_gym/trial.py", "import agents", "never imports agents", id="agents", marks=SLOW),
-        pytest.param("exo_gym/stats.py", "from .normative_cli import main", "without a cycle", id="cycle", marks=SLOW),
+        pytest.param("exo_gym/stats.py", "from .normative_torques import CSV_COLUMNS", "without a cycle", id="cycle",
+                     marks=SLOW),
     ],
 )
 def test_a_new_climb_breaks_its_contract(tree, module, line, contract):
