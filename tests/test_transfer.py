@@ -409,7 +409,7 @@ def test_ccmaes_trains_on_the_training_tasks_observations_and_is_walked_on_the_h
     summary = run_track(_config(context_agents=("ccmaes",), agent_kwargs={"ccmaes": {"popsize": 4}}, budget=8,
                                 criteria=("mean",), adapt_from=()), out, workers=1, progress=False)
     assert summary.status == "done", summary.failed
-    units = {j["key"]: j for j in TransferStore(Store(out, create=False, read_only=True)).units()}
+    units = {j["key"]: j for j in Store(out, create=False, read_only=True).units(track="transfer")}
     context = units["context|s3|seed0|ccmaes"]
     assert context["status"] == "done" and context["spec"]["agent_kwargs"] == {"popsize": 4}
     train_obs = [TaskSetEnv([t], "sample", env_id=TOY).obs_of(0).tolist() for t in TRAIN_NAMES]
