@@ -57,6 +57,12 @@ SLOW = pytest.mark.slow
         pytest.param("exo_gym/trial.py", "import agents", "never imports agents", id="agents", marks=SLOW),
         pytest.param("exo_gym/stats.py", "from .normative_torques import CSV_COLUMNS", "without a cycle", id="cycle",
                      marks=SLOW),
+        pytest.param("agents/common/runner.py", "from agents.benchmark import run_track", "agents layers",
+                     id="agents-common-climbs-to-benchmark", marks=SLOW),
+        pytest.param("agents/cmaes.py", "from agents.cli import main", "agents layers", id="plugin-climbs-to-cli",
+                     marks=SLOW),
+        pytest.param("agents/benchmark/config.py", "from .driver import run_track", "agents' modules import each other",
+                     id="agents-cycle", marks=SLOW),
     ],
 )
 def test_a_new_climb_breaks_its_contract(tree, module, line, contract):
