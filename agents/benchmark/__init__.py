@@ -18,7 +18,7 @@ module                what
 ``sinks``             where a unit's trials go: the SQLite file or a Dask queue
 ``progress``          the one-time compile announced, the progress bar
 ``provenance``        package versions, the env's spec, the git commit
-``store``             :class:`Store`: the SQLite store of a results folder (one table of units, one of trials)
+``store``             :class:`~agents.benchmark.store.Store`: the SQLite store of a results folder (one table of units, one of trials)
 ``store_upgrade``     copy a store of an older schema version into a new one (``exo-gym store upgrade``)
 ``lock``              one bench per results folder
 ``settings``          agent and env keyword arguments checked against their signatures

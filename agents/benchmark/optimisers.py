@@ -94,7 +94,7 @@ def run_cell(spec: CellSpec, unit_id: int, invocation_id: int, prior: Sequence[M
 
 
 def trial_row(spec: CellSpec, unit_id: int, invocation_id: int, ev: Any, agent_version: str) -> dict[str, Any]:
-    """The store row of an :class:`agents.Evaluation` (one trial)."""
+    """The store row of an :class:`~agents.common.runner.Evaluation` (one trial)."""
     info = ev.info
     return {
         "unit_id": unit_id,

@@ -18,9 +18,8 @@ Tables (``SCHEMA_VERSION`` 2; every track's units in one table, every trial in o
     ``agent_kwargs``, ``env_kwargs``, ``env_id``, ``budget`` its trials, which may grow on resume) or a transfer
     unit's kind (``optimum``, ``oneset``, ``context``, ``eval``, ``adapt``: ``spec`` is all its worker needs,
     ``result`` its JSON outcome). ``status`` is ``pending``, ``done``, ``failed`` or ``interrupted``.
-``trials(unit_id, idx, agent, agent_version, strategy, seed, batch, task, action, params, reward, best_reward, cost,
-reduction, feasible, reason, metabolic_cost, passive_metabolic_cost, walks, eval_time, agent_time, wall_clock, invocation_id, info)``
-    one row per trial of a unit, committed as soon as the trial ends; primary key ``(unit_id, idx)``, so a
+``trials(...)``
+    the columns of :data:`TRIAL_COLUMNS`; one row per trial of a unit, committed as soon as the trial ends; primary key ``(unit_id, idx)``, so a
     trial can never be stored twice. ``params`` (physical values by name), ``action`` and ``info`` (the env's
     whole info dict) are JSON. A cost that was not measured (the trial fell) and a metabolic cost that was
     not measured (``info["metabolic_cost"] == -1.0``) are NULL. A cell's trials carry their agent, strategy,
@@ -462,6 +461,7 @@ class Store:
 
         :param cells: dicts of ``agent, strategy, seed, budget, agent_kwargs, env_kwargs, env_id``
         :param track: ``optimisers`` or ``hil``
+
         An existing cell must have the same agent and env settings (its trials are replayed on resume),
         unless it holds no trial: then it takes the new settings. Its budget may grow, or shrink down to
         the trials it holds.

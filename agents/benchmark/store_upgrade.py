@@ -2,7 +2,7 @@
 
 Schema 1 kept the optimiser and hil tracks' units in ``cells`` and their trials in ``evaluations``, the
 transfer track's in ``transfer_jobs`` and ``transfer_evaluations``, the ``bench`` invocations in ``runs``
-(``run_id``) and the cells' run times in ``cell_spans``; schema 2 (:mod:`.store`) holds every track's units
+(``run_id``) and the cells' run times in ``cell_spans``; schema 2 (:mod:`agents.benchmark.store`) holds every track's units
 in ``units``, every trial in ``trials``, the invocations in ``invocations`` and the run times in
 ``unit_spans``. The copy is lossless: every value of every row is carried over (a cell keeps its id, the
 transfer units are numbered after the cells, in their order; a cell's ``agent_kwargs``, ``env_kwargs`` and

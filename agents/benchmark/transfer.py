@@ -17,7 +17,7 @@ For each strategy and seed, on a suite's train/held-out split (:func:`exo_gym.ta
    ``_BO_STARTUP`` random trials before its GP, the same from either start.
 
 Each of these is a **unit** (:class:`TransferUnit`; stored in ``units``, its trials in
-``trials``, :mod:`.store`). Phase 1 (1, 3, 4) runs first, then phase 2 (2, the
+``trials``, :mod:`agents.benchmark.store`). Phase 1 (1, 3, 4) runs first, then phase 2 (2, the
 held-out walks, 5), which needs their results; :class:`TransferTrack` gives them to the driver
 (:func:`.driver.run_track`), which runs them over any executor. Resume: run the same command again; done
 units are skipped, a killed one is replayed from its stored trials into a fresh agent (:mod:`.replay`).
