@@ -1,4 +1,4 @@
-"""The :class:`Biped`: the model's dynamics terms, contact constraints and impacts as a Python API.
+"""The :class:`~exo_gym.biped.Biped`: the model's dynamics terms, contact constraints and impacts as a Python API.
 
 Every method validates its input (shapes, finite values) and raises :class:`ValueError` naming the
 problem; the work is done by the compiled kernels of :mod:`exo_gym.dynamics` and :mod:`exo_gym.contact`.
@@ -42,7 +42,7 @@ class Biped:
     [m], heel-ankle segment angle from the vertical, then the five joint angles [rad]. The dynamics
     are ``M(q) q'' + C(q, q') q' + N(q) + A^T lambda = tau``.
 
-    :param params: bodies and environment; default :class:`BipedParams` (MODEL.md's numbers)
+    :param params: bodies and environment; default :class:`~exo_gym.model.BipedParams` (MODEL.md's numbers)
     """
 
     #: Names of :meth:`points`' keys.

@@ -10,7 +10,7 @@ The caller owns the loop (pycma / scikit-optimize / Optuna / Nevergrad style)::
     agent.recommend()                               # (d,) the agent's best guess
     agent.recommend(obs)                            # a contextual agent's guess for another task (k,)
 
-:func:`agents.run` is that loop with timing, history and error handling. A plugin fills in
+:func:`~agents.common.runner.run` is that loop with timing, history and error handling. A plugin fills in
 ``_setup``, ``_ask``, ``_tell`` and ``_recommend``; the public methods check the contract.
 """
 
@@ -46,7 +46,7 @@ MAX_SIGMA0 = 2.0
 
 
 def require(module: str, agent: str, pip: str) -> Any:
-    """Import ``module`` or raise :class:`MissingDependencyError` naming the agent and the pip line."""
+    """Import ``module`` or raise :class:`~exo_gym.errors.MissingDependencyError` naming the agent and the pip line."""
     import importlib
 
     try:
@@ -304,7 +304,7 @@ class limit_threads:
     The optimisers' matrices are small, so one thread is fastest and leaves the cores to the
     simulator (on the project's 2-core machine skopt's GP step was 4-7x slower with the default
     thread count while trials ran beside it). ``n=None`` changes nothing. The libraries' controller
-    is cached (:func:`_threadpools`), so entering costs microseconds, not a rescan.
+    is cached (``_threadpools``), so entering costs microseconds, not a rescan.
     """
 
     def __init__(self, n: int | None) -> None:
