@@ -31,6 +31,19 @@ RESET_OPTIONS = ("evaluation_time",)
 _STRIDE_MARGIN = 1.01
 
 
+class RenderModes(list):
+    """The env's render modes (a list of names) that refuses a mode that is not a string in a membership
+    test: ``gym.make`` tests ``render_mode not in metadata["render_modes"]`` before it builds the env (and
+    would then call ``render_mode.endswith``), so that is where a ``render_mode`` of the wrong kind is first
+    seen."""
+
+    def __contains__(self, mode: object) -> bool:
+        if mode is not None and not isinstance(mode, str):
+            raise ArgumentTypeError(f"render_mode must be None or one of {list(self)}, got {type(mode).__name__} "
+                                    f"{mode!r}")
+        return super().__contains__(mode)
+
+
 class EnergyShapingEnv(gym.Env):
     """Tune the exoskeleton's energy-shaping parameters to reduce the human's joint torques.
 
@@ -130,9 +143,8 @@ class EnergyShapingEnv(gym.Env):
     * ``render_mode``: None, ``"rgb_array"`` or ``"human"`` (:mod:`exo_gym.rendering`); through
       ``gym.make`` also ``"rgb_array_list"`` (gymnasium's ``RenderCollection`` of ``"rgb_array"``).
       A string not among them is an :class:`~exo_gym.errors.ArgumentError` from here; a value that is
-      not a string (``render_mode=3``) fails inside ``gym.make`` itself (an ``AttributeError`` on
-      ``.endswith`` in gymnasium's ``registration.py``, before this class is called: gymnasium reads
-      ``metadata["render_modes"]`` first, and this env keeps it so that ``"rgb_array_list"`` works)
+      not a string (``render_mode=3``) an :class:`~exo_gym.errors.ArgumentTypeError`, raised when
+      ``gym.make`` looks it up in ``metadata["render_modes"]``, before this class is called
 
     Every argument is checked here, once, so ``gym.make`` raises (:class:`~exo_gym.errors.ArgumentTypeError`
     for the wrong kind, :class:`~exo_gym.errors.ArgumentError` for the wrong value or two arguments that
@@ -154,7 +166,7 @@ class EnergyShapingEnv(gym.Env):
     """
 
     metadata: ClassVar[dict[str, Any]] = {
-        "render_modes": ["human", "rgb_array"],
+        "render_modes": RenderModes(["human", "rgb_array"]),
         "render_fps": 4,
         "autoreset_mode": AutoresetMode.SAME_STEP,
     }

@@ -186,12 +186,6 @@ def _bad_calls() -> list[tuple[str, Any]]:
     return [(name, value) for name, values in BAD_KWARGS.items() for value in values]
 
 
-def _gymnasium_reads_it_first(name: str, value: Any) -> bool:
-    """gym.make itself calls ``render_mode.endswith`` on a render mode that is not a string (an
-    AttributeError inside gymnasium 1.x, before the env is constructed): those go to the class only."""
-    return name == "render_mode" and not isinstance(value, str)
-
-
 @pytest.mark.filterwarnings("ignore:.*render_mode.*not in the possible render_modes")
 @pytest.mark.parametrize("make", ["class", "gym.make"])
 def test_bad_constructor_calls_fail_at_construction_with_the_argument_named(make):
@@ -200,8 +194,6 @@ def test_bad_constructor_calls_fail_at_construction_with_the_argument_named(make
     assert len(calls) >= 90 and set(BAD_KWARGS) == arguments  # every argument, a new one too
     other, accepted, unnamed = [], [], []
     for name, value in calls:
-        if make == "gym.make" and _gymnasium_reads_it_first(name, value):
-            continue
         try:
             if make == "class":
                 EnergyShapingEnv(**{name: value})

@@ -873,8 +873,8 @@ def run_store(tally: Tally, env: dict[str, str], timeout: float) -> None:
                     t = tables[0]
                     cols = [r[1] for r in con.execute(f"pragma table_info({t})")]
                     con.execute(f"alter table {t} drop column {cols[-1]}")
-                else:
-                    con.execute("pragma user_version = 999")
+                else:  # the store's own version field (meta.schema_version), as a newer exo_gym would write
+                    con.execute("update meta set value = '999' where key = 'schema_version'")
                 con.commit()
                 con.close()
             elif damage == "garble":
@@ -887,7 +887,10 @@ def run_store(tally: Tally, env: dict[str, str], timeout: float) -> None:
             before = _digest(db)
             for cmd in (["report", str(d)], SMALL_BENCH + ["--out", str(d)]):
                 o = cli_outcome("store", f"{damage}: {' '.join(cmd[:2])}", base + cmd, env, timeout)
-                if _digest(db) != before:
+                if damage == "empty" and cmd[0] != "report" and o.category == "silent":  # exit 0
+                    # a 0-byte file holds nothing (a process killed while SQLite created it): a new store
+                    o = Outcome("store", o.label, "ok", f"an empty file is a new store ({o.detail})", o.code, o.seconds)
+                elif _digest(db) != before:
                     o = Outcome("store", o.label, "data lost", f"the store changed ({o.category}: {o.detail})", o.code)
                 tally.add(o)
     finally:
