@@ -17,6 +17,20 @@ from exo_gym.validation import boolean, integer, mapping, positive, real, real_a
 from .common.base import MAX_BATCH, MAX_SIGMA0, Agent, feasible_of, require
 
 
+def cma_options(cma: Any, options: Any) -> dict[str, Any]:
+    """``options`` as a dict of pycma options, checked: names of ``cma.CMAOptions()`` (case-insensitive, as
+    pycma reads them), none of those the agents set themselves (bounds, popsize, seed, randn)."""
+    options = mapping("options", options)
+    known = {k.lower() for k in cma.CMAOptions()}
+    unknown = sorted(k for k in options if k.lower() not in known)
+    if unknown:
+        raise ArgumentError(f"options: unknown CMA-ES option(s) {unknown} (the names of cma.CMAOptions())")
+    reserved = {"bounds", "popsize", "seed", "randn"} & set(options)
+    if reserved:
+        raise ArgumentError(f"options {sorted(reserved)} are set by the agent; use its keyword arguments")
+    return options
+
+
 class CMAES(Agent):
     """CMA-ES on [low, high]^d (``cma.CMAEvolutionStrategy``), minimising ``-reward``.
 
@@ -68,14 +82,7 @@ class CMAES(Agent):
         self._cma = require("cma", self.name, "cma")
         if recommend not in ("best", "mean"):
             raise ArgumentError(f"recommend must be 'best' or 'mean', got {recommend!r}")
-        options = mapping("options", options)
-        known = {k.lower() for k in self._cma.CMAOptions()}
-        unknown = sorted(k for k in options if k.lower() not in known)
-        if unknown:
-            raise ArgumentError(f"options: unknown CMA-ES option(s) {unknown} (the names of cma.CMAOptions())")
-        reserved = {"bounds", "popsize", "seed", "randn"} & set(options)
-        if reserved:
-            raise ArgumentError(f"options {sorted(reserved)} are set by the agent; use its keyword arguments")
+        options = cma_options(self._cma, options)
         self._popsize_opt = None if popsize is None else integer("popsize", popsize, low=2, high=MAX_BATCH)
         self.sigma0 = real("sigma0", sigma0, low=0.0, high=MAX_SIGMA0, low_open=True)
         self.x0 = None if x0 is None else real_array("x0", x0)

@@ -50,6 +50,7 @@ import numpy as np
 from exo_gym.errors import ArgumentError, StateError
 from exo_gym.validation import integer, one_of, real, real_array
 
+from .cmaes import cma_options
 from .common.base import MAX_BATCH, MAX_SIGMA0, Agent, require
 
 __all__ = ["ContextualCMAES"]
@@ -119,16 +120,7 @@ class ContextualCMAES(Agent):
             raise ArgumentError(f"contexts must be a (K, k) array of K >= 1 observations, got shape {self.contexts.shape}")
         self.n_components = None if n_components is None else integer("n_components", n_components, low=0)
         self._recommend_mode = one_of("recommend", recommend, ["best", "mean"])
-        if options is not None and not isinstance(options, dict):
-            raise ArgumentError(f"options must be a dict of cma.CMAOptions, got {type(options).__name__}")
-        options = dict(options or {})
-        reserved = sorted({"popsize", "seed", "randn", "bounds"} & set(options))
-        if reserved:
-            raise ArgumentError(f"options {reserved} are set by the agent; use its keyword arguments")
-        known = self._cma.CMAOptions()
-        unknown = sorted(k for k in options if k not in known)
-        if unknown:
-            raise ArgumentError(f"options {unknown} are not cma.CMAOptions (see cma.CMAOptions() for the names)")
+        options = cma_options(self._cma, options)
         self.cma_options = options
         self.es: Any = None
 

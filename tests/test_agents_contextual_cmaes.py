@@ -10,7 +10,7 @@ import pytest
 
 import agents
 from agents.benchmark.transfer_tasks import TaskSetEnv
-from exo_gym.errors import ArgumentError
+from exo_gym.errors import ArgumentError, ArgumentTypeError
 from exo_gym.tasks import register_suite
 from tests.toy_env import TOY_ID, ToyEnv, toy_task
 
@@ -145,12 +145,12 @@ def test_recommend_before_the_search_is_x0():
         ({"n_components": -1}, "n_components"),
         ({"recommend": "median"}, "recommend"),
         ({"options": {"popsize": 4}}, "set by the agent"),
-        ({"options": {"not_an_option": 1}}, "not cma.CMAOptions"),
+        ({"options": {"not_an_option": 1}}, "unknown CMA-ES option"),
         ({"options": [("CMA_diagonal", True)]}, "options must be a dict"),
     ],
 )
 def test_bad_options_raise_naming_them(kwargs, match):
-    with pytest.raises(ArgumentError, match=match):
+    with pytest.raises((ArgumentError, ArgumentTypeError), match=match):  # a wrong kind is a TypeError
         agents.make("ccmaes", **kwargs)
 
 
