@@ -18,7 +18,7 @@ bo-optuna      GP Bayesian optimisation (logEI)             Optuna ``GPSampler``
 cbo            contextual GP-UCB over action x task         BoTorch (torch)
 ccmaes         contextual CMA-ES over a linear map from     pycma (``cma``)
                task features to actions
-ppo/sac/td3    RL baselines, one episode = one evaluation   stable-baselines3 (torch)
+ppo/sac/td3    RL baselines, one episode = one trial        stable-baselines3 (torch)
 ============== ============================================ =============================
 
 The libraries are imported when an agent is made, so a missing optional one raises
@@ -29,12 +29,12 @@ from .common import (
     ENTRY_POINT_GROUP,
     Agent,
     AgentRunWarning,
-    Evaluation,
     MissingDependencyError,
     RunCallback,
     RunError,
     Runner,
     RunResult,
+    Trial,
     TrialSink,
     UnknownAgentError,
     available,
@@ -50,12 +50,12 @@ __all__ = [
     "ENTRY_POINT_GROUP",
     "Agent",
     "AgentRunWarning",
-    "Evaluation",
     "MissingDependencyError",
     "RunCallback",
     "RunError",
     "RunResult",
     "Runner",
+    "Trial",
     "TrialSink",
     "UnknownAgentError",
     "__version__",

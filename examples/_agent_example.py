@@ -26,7 +26,7 @@ def run_example(name: str, doc: str, budget: int, **make_kwargs: Any) -> tuple[a
     env = gym.make(args.env, strategy=args.strategy)
     agent = agents.make(name, **make_kwargs)
     result = agents.run(agent, env, budget=args.budget, seed=args.seed)
-    print(f"{agent.name}: {result.n_evaluations} trials, {int((~result.feasible).sum())} infeasible, "
+    print(f"{agent.name}: {result.n_trials} trials, {int((~result.feasible).sum())} infeasible, "
           f"agent time {result.agent_time:.2f} s, trial time {result.eval_time:.2f} s")
     if result.error is not None:
         raise SystemExit(f"run failed: {result.error.type}: {result.error.message}")

@@ -39,7 +39,7 @@ def main() -> None:
         curve = best_so_far(result)
         best = result.best
         cost = best.info["cost"] if best is not None else float("inf")
-        print(f"{name}: {result.n_evaluations} trials, {int(result.feasible.sum())} feasible, "
+        print(f"{name}: {result.n_trials} trials, {int(result.feasible.sum())} feasible, "
               f"best reduction {curve[-1]:.1f} %, its cost {cost:.5g}")
         ax.step(np.arange(1, len(curve) + 1), curve, where="post", label=name)
     ax.set(xlabel="trials walked", ylabel="best torque reduction so far [%]", title="strategy 3, one seed")

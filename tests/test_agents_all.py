@@ -67,7 +67,7 @@ def test_other_seed_other_history(name):
     kwargs, budget = FAST.get(name, ({}, 20))
     a, _ = runs(name)
     c = agents.run(agents.make(name, **kwargs), gym.make(TOY_ID, noise=0.01), budget=min(budget, 6), seed=8)
-    assert not np.array_equal(a.actions[: c.n_evaluations], c.actions)
+    assert not np.array_equal(a.actions[: c.n_trials], c.actions)
 
 
 @pytest.mark.parametrize("name", NAMES)

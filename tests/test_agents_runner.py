@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -51,7 +53,7 @@ class Flaky(agents.Agent):
 def test_history_fields_and_best():
     env = gym.make(TOY_ID)
     res = agents.run(agents.make("random", batch_size=3), env, budget=10, seed=1)
-    assert res.completed and res.n_evaluations == 10 and res.error is None and not res.interrupted
+    assert res.completed and res.n_trials == 10 and res.error is None and not res.interrupted
     assert [e.index for e in res.history] == list(range(10))
     assert [e.batch for e in res.history] == [0, 0, 0, 1, 1, 1, 2, 2, 2, 3]
     e = res.history[0]
@@ -67,7 +69,17 @@ def test_history_fields_and_best():
     assert len(rows) == 10 and rows[3]["param.k2"] == res.history[3].params["k2"]
 
 
-def test_infeasible_evaluations_are_recorded_not_best():
+def test_the_history_holds_trials_under_one_name():
+    res = agents.run(agents.make("random"), gym.make(TOY_ID), budget=3, seed=0)
+    assert agents.Trial is agents.common.Trial is agents.common.runner.Trial
+    assert len(res.history) == res.n_trials == 3 and all(isinstance(t, agents.Trial) for t in res.history)
+    # 0.x renames cleanly: the old names of the trial record and its counters are gone, not aliased
+    assert not hasattr(agents, "Evaluation") and not hasattr(agents.common.runner, "Evaluation")
+    assert not hasattr(agents.RunCallback, "on_evaluation") and not hasattr(agents.RunResult, "n_evaluations")
+    assert "n_trials" in {f.name for f in dataclasses.fields(agents.RunError)}
+
+
+def test_infeasible_trials_are_recorded_not_best():
     env = gym.make(TOY_ID)
     res = agents.run(agents.make("random"), env, budget=40, seed=0)
     bad = [e for e in res.history if not e.feasible]
@@ -82,19 +94,20 @@ def test_keyboard_interrupt_returns_partial_result(k):
     env = gym.make(TOY_ID, interrupt_at=k)
     res = agents.run(agents.make("cmaes", popsize=4), env, budget=12, seed=0)
     assert res.interrupted and res.error is None and not res.completed
-    assert res.n_evaluations == k
+    assert res.n_trials == k
     assert res.recommendation is not None and res.recommendation.shape == (4,)
 
 
 @pytest.mark.parametrize("where, stage, n_done", [("ask", "ask", 2), ("tell", "tell", 3), ("recommend", "recommend", 6)])
 def test_agent_that_raises_is_recorded_and_warned(where, stage, n_done):
     env = gym.make(TOY_ID)
-    with pytest.warns(agents.AgentRunWarning, match="boom"):
+    with pytest.warns(agents.AgentRunWarning, match=f"stopped after {n_done} trials: agent {stage} raised ValueError: boom"):
         res = agents.run(Flaky(fail_at=2, where=where), env, budget=6, seed=0)
     assert res.error is not None and res.error.source == "agent" and res.error.stage == stage
+    assert res.error.n_trials == n_done
     assert res.error.type == "ValueError" and res.error.message == "boom"
     assert "raise ValueError(\"boom\")" in res.error.traceback
-    assert res.n_evaluations == n_done and not res.completed
+    assert res.n_trials == n_done and not res.completed
 
 
 def test_agent_error_can_be_reraised():
@@ -121,7 +134,7 @@ def test_budget_and_argument_errors():
     with pytest.raises(TypeError, match="agents.Agent"):
         agents.run(object(), env, budget=3)
     res = agents.run(agents.make("random", budget=4, seed=2), env)
-    assert res.n_evaluations == 4 and res.seed == 2
+    assert res.n_trials == 4 and res.seed == 2
 
 
 def test_same_seed_same_history_different_seed_differs():
@@ -136,7 +149,7 @@ def test_same_seed_same_history_different_seed_differs():
 def test_sync_vector_env_one_ask_per_batched_step():
     envs = make_vec(4)
     res = agents.run(agents.make("cmaes", seed=0), envs, budget=24)
-    assert res.completed and res.n_evaluations == 24
+    assert res.completed and res.n_trials == 24
     assert [e.batch for e in res.history] == [b for b in range(6) for _ in range(4)]
     # the population is rounded up to a multiple of num_envs (pycma's default 8 in 4-D is one)
     assert res.agent["options"]["popsize"] is None
@@ -152,7 +165,7 @@ def test_async_vector_env_two_envs():
         res = agents.run(agents.make("random", seed=3), envs, budget=6)
     finally:
         envs.close()
-    assert res.completed and res.n_evaluations == 6
+    assert res.completed and res.n_trials == 6
     assert all(set(e.params) == {"k1", "k2", "k3", "k4"} for e in res.history)
     single = agents.run(agents.make("random", seed=3), gym.make(TOY_ID), budget=6)
     np.testing.assert_allclose(res.rewards, single.rewards)
@@ -212,14 +225,14 @@ class SlowTell(agents.Agent):
         return np.zeros(self.dim)
 
 
-def test_a_callback_that_returns_true_stops_the_run_and_the_evaluations_done_are_told():
+def test_a_callback_that_returns_true_stops_the_run_and_the_trials_done_are_told():
     class StopAtFifth(agents.RunCallback):
         def __init__(self):
             self.seen, self.ended = [], []
 
-        def on_evaluation(self, ev):
-            self.seen.append(ev.index)
-            return ev.index == 4  # mid-batch (batches of 3: the 5th evaluation is the 2nd of batch 1)
+        def on_trial(self, trial):
+            self.seen.append(trial.index)
+            return trial.index == 4  # mid-batch (batches of 3: the 5th trial is the 2nd of batch 1)
 
         def on_end(self, result):
             self.ended.append(result)
@@ -228,12 +241,12 @@ def test_a_callback_that_returns_true_stops_the_run_and_the_evaluations_done_are
     agent = SlowTell(pause=0.0)
     res = agents.run(agent, gym.make(TOY_ID), budget=12, seed=0, callback=cb)
     assert res.stopped and not res.interrupted and res.error is None and not res.completed
-    assert res.n_evaluations == 5 and cb.seen == [0, 1, 2, 3, 4]  # the rest of batch 1 is not evaluated
+    assert res.n_trials == 5 and cb.seen == [0, 1, 2, 3, 4]  # the rest of batch 1 does not walk
     assert agent.told == 5 and res.recommendation is not None  # told what was done, then recommended
     assert cb.ended == [res]
-    # a plain callable keeps its old meaning: called with each evaluation, its return value ignored
+    # a plain callable keeps its old meaning: called with each trial, its return value ignored
     seen = []
-    res = agents.run(SlowTell(pause=0.0), gym.make(TOY_ID), budget=6, seed=0, callback=lambda ev: seen.append(ev) or True)
+    res = agents.run(SlowTell(pause=0.0), gym.make(TOY_ID), budget=6, seed=0, callback=lambda trial: seen.append(trial) or True)
     assert res.completed and not res.stopped and [e.index for e in seen] == list(range(6))
 
 
@@ -244,35 +257,35 @@ def test_on_tell_sees_the_agents_time_and_can_stop():
         def __init__(self):
             self.calls = []
 
-        def on_tell(self, evaluations, seconds):
-            self.calls.append(([e.index for e in evaluations], seconds, [e.agent_time for e in evaluations]))
+        def on_tell(self, trials, seconds):
+            self.calls.append(([e.index for e in trials], seconds, [e.agent_time for e in trials]))
             return len(self.calls) == 2
 
     cb = Tells()
     res = agents.run(SlowTell(pause=pause), gym.make(TOY_ID), budget=12, seed=0, callback=[cb])
-    assert res.stopped and res.n_evaluations == 6
+    assert res.stopped and res.n_trials == 6
     assert [c[0] for c in cb.calls] == [[0, 1, 2], [3, 4, 5]]
     for indices, seconds, agent_times in cb.calls:
         assert pause <= seconds < pause + 0.5  # the tell's wall time, the sleep included
-        # each told evaluation's agent time includes its equal share of the tell, also in the result
+        # each told trial's agent time includes its equal share of the tell, also in the result
         assert all(t >= seconds / 3 for t in agent_times)
         assert [res.history[i].agent_time for i in indices] == agent_times
     assert res.agent_time >= 2 * pause
 
 
-def test_a_custom_sink_gets_every_evaluation_then_the_tell_time():
+def test_a_custom_sink_gets_every_trial_then_the_tell_time():
     class ListSink:
         def __init__(self):
             self.rows, self.times, self.log = {}, {}, []
 
-        def write(self, ev):
-            self.rows[ev.index] = ev.reward
-            self.log.append(("write", ev.index))
+        def write(self, trial):
+            self.rows[trial.index] = trial.reward
+            self.log.append(("write", trial.index))
 
-        def add_agent_time(self, evaluations, seconds):
-            for e in evaluations:
-                self.times[e.index] = self.times.get(e.index, 0.0) + seconds / len(evaluations)
-            self.log.append(("tell", tuple(e.index for e in evaluations)))
+        def add_agent_time(self, trials, seconds):
+            for e in trials:
+                self.times[e.index] = self.times.get(e.index, 0.0) + seconds / len(trials)
+            self.log.append(("tell", tuple(e.index for e in trials)))
 
     sink = ListSink()
     assert isinstance(sink, agents.TrialSink)
@@ -281,10 +294,10 @@ def test_a_custom_sink_gets_every_evaluation_then_the_tell_time():
     assert sink.log[:4] == [("write", 0), ("write", 1), ("write", 2), ("tell", (0, 1, 2))]
     assert sink.log[-2:] == [("write", 6), ("tell", (6,))]  # the last batch is cut to the budget
     assert all(sink.times[i] >= 0.01 / 3 for i in range(6)) and sink.times[6] >= 0.01
-    # the sink writes before the callbacks see the evaluation, so a stop keeps the stopping evaluation stored
+    # the sink writes before the callbacks see the trial, so a stop keeps the stopping trial stored
     sink2 = ListSink()
     res = agents.run(SlowTell(pause=0.0), gym.make(TOY_ID), budget=9, seed=1, sink=sink2,
-                     callback=type("Stop", (agents.RunCallback,), {"on_evaluation": lambda self, ev: ev.index == 1})())
+                     callback=type("Stop", (agents.RunCallback,), {"on_trial": lambda self, trial: trial.index == 1})())
     assert res.stopped and sorted(sink2.rows) == [0, 1]
 
 

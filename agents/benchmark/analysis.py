@@ -247,7 +247,7 @@ def table_iii_runs(runs: pd.DataFrame, trials: pd.DataFrame) -> dict[str, pd.Ser
 
 
 def convergence_curves(trials: pd.DataFrame) -> dict[tuple[str, str], np.ndarray]:
-    """(n_seeds, n_evaluations) best-so-far torque reduction (fractions, at least 0) per (agent, strategy), seeds in
+    """(n_seeds, n_trials) best-so-far torque reduction (fractions, at least 0) per (agent, strategy), seeds in
     order; a run shorter than the longest is continued at its last value."""
     curves = {}
     for key, g in trials.groupby(["agent", "strategy"], sort=False):

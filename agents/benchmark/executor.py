@@ -110,7 +110,7 @@ class Executor:
         :param key: a unit's unique label (its store key)
         :param call: ``call(unit, sink) -> (fn, args)``; ``fn(*args)`` runs the unit
         :param store_path: the SQLite file the workers (or this process) write to
-        :param on_item: a queue message of a Dask worker (``("eval", row)``, ...), handled in order
+        :param on_item: a queue message of a Dask worker (``("trial", row)``, ...), handled in order
         :param on_tick: called every half second or so (a progress bar)
         :param on_lost: a unit's local worker died (logged in any case)
         :raises KeyboardInterrupt: SIGINT/SIGTERM (via the command line): the running units are stopped

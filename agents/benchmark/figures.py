@@ -75,7 +75,7 @@ def convergence_figure(path: Path, agents: Sequence[str], strategies: Sequence[s
     """Best-so-far torque reduction (%) against evaluations, one panel per strategy, mean (line) ± 1 sd (band; the
     sample sd, none for one seed) over seeds, with one legend shared by all panels.
 
-    :param curves: (n_seeds, n_evaluations) best-so-far reductions per key, fractions
+    :param curves: (n_seeds, n_trials) best-so-far reductions per key, fractions
     """
     ncols = min(4, len(strategies))
     nrows = math.ceil(len(strategies) / 4)

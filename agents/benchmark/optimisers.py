@@ -59,7 +59,7 @@ def run_cell(spec: CellSpec, unit_id: int, invocation_id: int, prior: Sequence[M
             f"{spec.label}: the agent moves the warm start (Algorithm 1/2) during the replayed trials; the "
             "env's start state is not stored, so this cell cannot be resumed mid-way"
         )
-    out = cell_sink(sink, lambda ev: trial_row(spec, unit_id, invocation_id, ev, agent.version), unit_id, n_prior)
+    out = cell_sink(sink, lambda trial: trial_row(spec, unit_id, invocation_id, trial, agent.version), unit_id, n_prior)
     env = ReplayEnv(gym.make(spec.env_id, strategy=spec.strategy, **dict(spec.env_kwargs)), prior)
     try:
         result = agents.run(agent, env, budget=spec.budget, seed=spec.seed, on_error="warn", sink=out)
@@ -85,7 +85,7 @@ def run_cell(spec: CellSpec, unit_id: int, invocation_id: int, prior: Sequence[M
         "n_prior": n_prior,
         "n_replayed": env.n_replayed,
         "n_live": env.n_live,
-        "n_total": result.n_evaluations,
+        "n_total": result.n_trials,
         "wall_time": time.perf_counter() - t0,
         "started": started,
         "finished": time.time(),
@@ -93,29 +93,29 @@ def run_cell(spec: CellSpec, unit_id: int, invocation_id: int, prior: Sequence[M
     }
 
 
-def trial_row(spec: CellSpec, unit_id: int, invocation_id: int, ev: Any, agent_version: str) -> dict[str, Any]:
-    """The store row of an :class:`~agents.common.runner.Evaluation` (one trial)."""
-    info = ev.info
+def trial_row(spec: CellSpec, unit_id: int, invocation_id: int, trial: Any, agent_version: str) -> dict[str, Any]:
+    """The store row of one :class:`~agents.common.runner.Trial`."""
+    info = trial.info
     return {
         "unit_id": unit_id,
-        "idx": int(ev.index),
+        "idx": int(trial.index),
         "agent": spec.agent,
         "agent_version": str(agent_version),
         "strategy": spec.strategy,
         "seed": int(spec.seed),
-        "batch": int(ev.batch),
-        "action": [float(x) for x in np.asarray(ev.action).reshape(-1)],
-        "params": {k: float(v) for k, v in ev.params.items()},
-        "reward": float(ev.reward),
-        "best_reward": finite_or_none(ev.best_reward),
+        "batch": int(trial.batch),
+        "action": [float(x) for x in np.asarray(trial.action).reshape(-1)],
+        "params": {k: float(v) for k, v in trial.params.items()},
+        "reward": float(trial.reward),
+        "best_reward": finite_or_none(trial.best_reward),
         "cost": finite_or_none(info.get("cost")),
         "reduction": finite_or_none(info.get("reduction")),
-        "feasible": int(bool(ev.feasible)),
-        "reason": str(ev.reason),
+        "feasible": int(bool(trial.feasible)),
+        "reason": str(trial.reason),
         "metabolic_cost": finite_or_none(info.get("metabolic_cost"), missing=-1.0),
         "passive_metabolic_cost": finite_or_none(info.get("passive_metabolic_cost"), missing=-1.0),
-        "eval_time": float(ev.eval_time),
-        "agent_time": float(ev.agent_time),
+        "eval_time": float(trial.eval_time),
+        "agent_time": float(trial.agent_time),
         "wall_clock": time.time(),
         "invocation_id": int(invocation_id),
         "info": info,
@@ -190,7 +190,7 @@ class OptimiserTrack:
                 "traceback": tb, "provenance": None, "n_live": 0, "n_replayed": 0, "wall_time": None}
 
     def on_item(self, store: Store, item: tuple) -> None:
-        if item[0] == "eval":
+        if item[0] == "trial":
             # a task the cluster re-ran after losing a worker sends rows already stored: keep the first
             store.add_trial(item[1], on_duplicate="ignore")
         else:

@@ -25,14 +25,14 @@ class CellStoreSink:
         self.store = Store(path, create=False)
         self.row, self.unit_id, self.n_prior = row, unit_id, n_prior
 
-    def write(self, evaluation: Any) -> None:
-        if evaluation.index >= self.n_prior:
-            self.store.add_trial(self.row(evaluation))
+    def write(self, trial: Any) -> None:
+        if trial.index >= self.n_prior:
+            self.store.add_trial(self.row(trial))
 
-    def add_agent_time(self, evaluations: Sequence[Any], seconds: float) -> None:
-        live = [e.index for e in evaluations if e.index >= self.n_prior]
+    def add_agent_time(self, trials: Sequence[Any], seconds: float) -> None:
+        live = [e.index for e in trials if e.index >= self.n_prior]
         if live and seconds > 0:
-            self.store.add_agent_time(self.unit_id, live, seconds / len(evaluations))
+            self.store.add_agent_time(self.unit_id, live, seconds / len(trials))
 
     def close(self) -> None:
         self.store.close()
@@ -47,14 +47,14 @@ class CellQueueSink:
         self.queue = Queue(name)
         self.row, self.unit_id, self.n_prior = row, unit_id, n_prior
 
-    def write(self, evaluation: Any) -> None:
-        if evaluation.index >= self.n_prior:
-            self.queue.put(("eval", self.row(evaluation)))
+    def write(self, trial: Any) -> None:
+        if trial.index >= self.n_prior:
+            self.queue.put(("trial", self.row(trial)))
 
-    def add_agent_time(self, evaluations: Sequence[Any], seconds: float) -> None:
-        live = [e.index for e in evaluations if e.index >= self.n_prior]
+    def add_agent_time(self, trials: Sequence[Any], seconds: float) -> None:
+        live = [e.index for e in trials if e.index >= self.n_prior]
         if live and seconds > 0:
-            self.queue.put(("time", self.unit_id, live, seconds / len(evaluations)))
+            self.queue.put(("time", self.unit_id, live, seconds / len(trials)))
 
     def close(self) -> None:
         pass
@@ -72,7 +72,7 @@ def cell_sink(sink: tuple[str, str], row: Callable[[Any], dict[str, Any]], unit_
 
 
 class TransferSink:
-    """A transfer unit's trials: into the SQLite file, or as ``("eval", row)`` messages through a Dask queue."""
+    """A transfer unit's trials: into the SQLite file, or as ``("trial", row)`` messages through a Dask queue."""
 
     def __init__(self, sink: tuple[str, str]) -> None:
         kind, where = sink
@@ -94,7 +94,7 @@ class TransferSink:
         if self.store is not None:
             self.store.add_trial(row)
         else:
-            self.queue.put(("eval", row))
+            self.queue.put(("trial", row))
 
     def close(self) -> None:
         if self.store is not None:

@@ -307,11 +307,11 @@ def _run_agent(unit: TransferUnit, unit_id: int, out: TransferSink, prior: list[
     env = ReplayEnv(base, [{"action": r["action"], "reward": r["reward"], "info": r["info"]} for r in prior])
     n_prior = len(prior)
 
-    def callback(ev) -> None:
-        if ev.index < n_prior:
+    def callback(trial) -> None:
+        if trial.index < n_prior:
             return
-        task = ev.info.get("task_name") if spec["mode"] == "sample" else None
-        out.write(unit_id, ev.index, _row(task, ev.action, ev.reward, ev.info, ev.eval_time))
+        task = trial.info.get("task_name") if spec["mode"] == "sample" else None
+        out.write(unit_id, trial.index, _row(task, trial.action, trial.reward, trial.info, trial.eval_time))
 
     result = agents.run(agent, env, budget=int(spec["budget"]), seed=seed, on_error="raise", callback=callback)
     counts["n_live"], counts["n_replayed"] = env.n_live, env.n_replayed
@@ -434,7 +434,7 @@ class TransferTrack:
                 "traceback": "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))}
 
     def on_item(self, store: Store, item: tuple) -> None:
-        row = item[1]  # ("eval", row): a task the cluster re-ran sends rows already stored, kept once
+        row = item[1]  # ("trial", row): a task the cluster re-ran sends rows already stored, kept once
         self._store.add_trial(row, on_duplicate="ignore")
 
     def progress(self, store: Store, units: Sequence[_Planned]) -> tuple[int, int, float | None]:

@@ -3,18 +3,18 @@
 from .base import Agent, MissingDependencyError
 from .callbacks import RunCallback, TrialSink
 from .registry import ENTRY_POINT_GROUP, UnknownAgentError, available, make, register, unregister
-from .runner import AgentRunWarning, Evaluation, RunError, Runner, RunResult, run
+from .runner import AgentRunWarning, RunError, Runner, RunResult, Trial, run
 
 __all__ = [
     "ENTRY_POINT_GROUP",
     "Agent",
     "AgentRunWarning",
-    "Evaluation",
     "MissingDependencyError",
     "RunCallback",
     "RunError",
     "RunResult",
     "Runner",
+    "Trial",
     "TrialSink",
     "UnknownAgentError",
     "available",

@@ -1,10 +1,10 @@
-"""Hooks into :func:`~agents.common.runner.run`: callbacks that watch or stop a run, and a sink that stores its evaluations.
+"""Hooks into :func:`~agents.common.runner.run`: callbacks that watch or stop a run, and a sink that stores its trials.
 
-A :class:`RunCallback` (as stable-baselines3's callbacks or Optuna's trial callbacks) sees each evaluation as it
-ends, each ``tell`` with the agent's time, and the result. Returning True from :meth:`RunCallback.on_evaluation`
-or :meth:`RunCallback.on_tell` stops the run: the evaluations done are told, the agent recommends, and the
+A :class:`RunCallback` (as stable-baselines3's callbacks or Optuna's trial callbacks) sees each trial as it
+ends, each ``tell`` with the agent's time, and the result. Returning True from :meth:`RunCallback.on_trial`
+or :meth:`RunCallback.on_tell` stops the run: the trials done are told, the agent recommends, and the
 result has ``stopped=True``. A :class:`TrialSink` is storage (the benchmark's SQLite store, a Dask queue): the
-runner writes every evaluation to it as it ends, before the callbacks see it, and adds the agent's ``tell``
+runner writes every trial to it as it ends, before the callbacks see it, and adds the agent's ``tell``
 time afterwards. An exception raised by a callback or a sink is not the agent's or the env's: it propagates to
 the caller of :func:`~agents.common.runner.run`.
 """
@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 from exo_gym.errors import ArgumentTypeError
 
 if TYPE_CHECKING:
-    from .runner import Evaluation, RunResult
+    from .runner import RunResult, Trial
 
 __all__ = ["CallbackLike", "RunCallback", "TrialSink", "as_callbacks"]
 
@@ -25,13 +25,13 @@ __all__ = ["CallbackLike", "RunCallback", "TrialSink", "as_callbacks"]
 class RunCallback:
     """Base class of run callbacks; each hook does nothing by default, override the ones you need."""
 
-    def on_evaluation(self, evaluation: Evaluation) -> bool | None:
-        """Called with each :class:`~agents.common.runner.Evaluation` as it ends; return True to stop the run
+    def on_trial(self, trial: Trial) -> bool | None:
+        """Called with each :class:`~agents.common.runner.Trial` as it ends; return True to stop the run
         after it."""
         return None
 
-    def on_tell(self, evaluations: Sequence[Evaluation], seconds: float) -> bool | None:
-        """Called after each ``agent.tell`` with the told evaluations (their ``agent_time`` includes their share)
+    def on_tell(self, trials: Sequence[Trial], seconds: float) -> bool | None:
+        """Called after each ``agent.tell`` with the told trials (their ``agent_time`` includes their share)
         and the tell's wall time [s], shared equally by them; return True to stop the run."""
         return None
 
@@ -43,37 +43,37 @@ class RunCallback:
 
 @runtime_checkable
 class TrialSink(Protocol):
-    """Storage of a run's evaluations, written one by one as they end."""
+    """Storage of a run's trials, written one by one as they end."""
 
-    def write(self, evaluation: Evaluation) -> None:
-        """Store one evaluation (its ``agent_time`` is the ask share; the tell's time comes later)."""
+    def write(self, trial: Trial) -> None:
+        """Store one trial (its ``agent_time`` is the ask share; the tell's time comes later)."""
 
-    def add_agent_time(self, evaluations: Sequence[Evaluation], seconds: float) -> None:
-        """Add a ``tell``'s wall time ``seconds`` [s], shared equally, to the stored ``evaluations``."""
+    def add_agent_time(self, trials: Sequence[Trial], seconds: float) -> None:
+        """Add a ``tell``'s wall time ``seconds`` [s], shared equally, to the stored ``trials``."""
 
 
-#: What ``agents.run(callback=...)`` takes: a plain callable of each evaluation (its return value is ignored, as
+#: What ``agents.run(callback=...)`` takes: a plain callable of each trial (its return value is ignored, as
 #: before the protocol), a :class:`RunCallback`, or a sequence of them.
-CallbackLike = Callable[["Evaluation"], object] | RunCallback | Iterable[Callable[["Evaluation"], object] | RunCallback]
+CallbackLike = Callable[["Trial"], object] | RunCallback | Iterable[Callable[["Trial"], object] | RunCallback]
 
 
 class _PlainCallback(RunCallback):
-    def __init__(self, fn: Callable[[Evaluation], object]) -> None:
+    def __init__(self, fn: Callable[[Trial], object]) -> None:
         self.fn = fn
 
-    def on_evaluation(self, evaluation: Evaluation) -> None:
-        self.fn(evaluation)
+    def on_trial(self, trial: Trial) -> None:
+        self.fn(trial)
 
 
 class _SinkCallback(RunCallback):
     def __init__(self, sink: TrialSink) -> None:
         self.sink = sink
 
-    def on_evaluation(self, evaluation: Evaluation) -> None:
-        self.sink.write(evaluation)
+    def on_trial(self, trial: Trial) -> None:
+        self.sink.write(trial)
 
-    def on_tell(self, evaluations: Sequence[Evaluation], seconds: float) -> None:
-        self.sink.add_agent_time(evaluations, seconds)
+    def on_tell(self, trials: Sequence[Trial], seconds: float) -> None:
+        self.sink.add_agent_time(trials, seconds)
 
 
 def as_callbacks(callback: CallbackLike | None, sink: TrialSink | None = None) -> list[RunCallback]:
@@ -85,7 +85,7 @@ def as_callbacks(callback: CallbackLike | None, sink: TrialSink | None = None) -
     out: list[RunCallback] = []
     if sink is not None:
         if not isinstance(sink, TrialSink):
-            raise ArgumentTypeError(f"sink must have write(evaluation) and add_agent_time(evaluations, seconds), "
+            raise ArgumentTypeError(f"sink must have write(trial) and add_agent_time(trials, seconds), "
                             f"got {type(sink).__name__}")
         out.append(_SinkCallback(sink))
     if callback is None:

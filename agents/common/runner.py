@@ -1,13 +1,13 @@
 """``run(agent, env, budget)``: drive an agent against an env and keep the whole history.
 
-One evaluation is one episode of the one-step env: ``reset`` then one ``step``. With a single env the
+One trial is one episode of the one-step env: ``reset`` then one ``step``. With a single env the
 runner asks the agent for its preferred batch (:attr:`Agent.batch_size <agents.common.base.Agent.batch_size>`, e.g. the
 CMA-ES population) and evaluates it trial by trial; with a vector env (``autoreset_mode=SAME_STEP``) one ask of
 ``num_envs`` actions is one batched ``step``.
 
 :class:`Runner` holds one run's state; :func:`run` is ``Runner(...).run()``. Callers plug in through
-:class:`~agents.common.callbacks.RunCallback` (watch each evaluation and tell, stop the run) and
-:class:`~agents.common.callbacks.TrialSink` (store each evaluation as it ends), never by replacing the agent's methods.
+:class:`~agents.common.callbacks.RunCallback` (watch each trial and tell, stop the run) and
+:class:`~agents.common.callbacks.TrialSink` (store each trial as it ends), never by replacing the agent's methods.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from exo_gym.validation import integer
 from .base import Agent, feasible_of
 from .callbacks import CallbackLike, TrialSink, as_callbacks
 
-__all__ = ["AgentRunWarning", "Evaluation", "RunError", "RunResult", "Runner", "run"]
+__all__ = ["AgentRunWarning", "RunError", "RunResult", "Runner", "Trial", "run"]
 
 
 class AgentRunWarning(ExoGymWarning):
@@ -40,10 +40,15 @@ class AgentRunWarning(ExoGymWarning):
 
 
 @dataclass(frozen=True, eq=False)
-class Evaluation:
-    """One walking trial of a run.
+class Trial:
+    """One walking trial of a run: the agent's record of one env episode, holding the env's ``info``.
 
-    :param index: 0-based evaluation number
+    Not the simulation's result: :class:`exo_gym.trial.TrialResult` is what :func:`exo_gym.trial.evaluate`
+    returns for one set of shaping parameters under one :class:`exo_gym.trial_config.TrialConfig` (the
+    protocol); the env flattens it into ``info``, and this record adds what the run knows (the index, the
+    ask/tell round, the action, the timings, the best reward so far).
+
+    :param index: 0-based trial number in the run
     :param batch: the ask/tell round it belongs to
     :param action: (d,) the evaluated action (the env's dtype)
     :param params: physical parameters by name (``info["params"]``)
@@ -78,7 +83,7 @@ class RunError:
     :param type: the exception's class name
     :param message: ``str(exception)``
     :param traceback: the formatted traceback
-    :param n_evaluations: evaluations done before it
+    :param n_trials: trials done before it
     """
 
     source: Literal["agent", "env"]
@@ -86,31 +91,31 @@ class RunError:
     type: str
     message: str
     traceback: str
-    n_evaluations: int
+    n_trials: int
 
 
 @dataclass(frozen=True, eq=False)
 class RunResult:
-    """What a run produced; ``history`` holds every evaluation, also of interrupted or failed runs.
+    """What a run produced; ``history`` holds every trial, also of interrupted or failed runs.
 
     :param agent: the agent's provenance (name, versions, seed, options)
     :param env_id: the env's registered id, if any
     :param seed: the run's seed
-    :param budget: the planned number of evaluations
-    :param history: the evaluations in order
+    :param budget: the planned number of trials
+    :param history: the trials in order
     :param recommendation: (d,) the agent's recommended action at the end (None if it failed)
     :param interrupted: a KeyboardInterrupt ended the run early
     :param error: the exception that ended the run early, if any
-    :param warm_start_commits: evaluation indices whose gait became the warm start (Algorithms 1, 2)
+    :param warm_start_commits: trial indices whose gait became the warm start (Algorithms 1, 2)
     :param wall_time: whole run [s]
-    :param stopped: a callback stopped the run early (:meth:`agents.RunCallback.on_evaluation <agents.common.callbacks.RunCallback.on_evaluation>` returned True)
+    :param stopped: a callback stopped the run early (:meth:`agents.RunCallback.on_trial <agents.common.callbacks.RunCallback.on_trial>` returned True)
     """
 
     agent: dict[str, Any]
     env_id: str | None
     seed: int | None
     budget: int
-    history: tuple[Evaluation, ...]
+    history: tuple[Trial, ...]
     recommendation: np.ndarray | None
     interrupted: bool
     error: RunError | None
@@ -119,7 +124,8 @@ class RunResult:
     stopped: bool = False
 
     @property
-    def n_evaluations(self) -> int:
+    def n_trials(self) -> int:
+        """The trials done (``len(history)``)."""
         return len(self.history)
 
     @property
@@ -129,12 +135,12 @@ class RunResult:
 
     @property
     def rewards(self) -> np.ndarray:
-        """(n,) rewards in evaluation order."""
+        """(n,) rewards in trial order."""
         return np.array([e.reward for e in self.history], dtype=float)
 
     @property
     def actions(self) -> np.ndarray:
-        """(n, d) actions in evaluation order."""
+        """(n, d) actions in trial order."""
         return np.array([e.action for e in self.history], dtype=float)
 
     @property
@@ -143,14 +149,14 @@ class RunResult:
         return np.array([e.feasible for e in self.history], dtype=bool)
 
     @property
-    def best(self) -> Evaluation | None:
-        """The feasible evaluation of highest reward (the first of equals), or None."""
+    def best(self) -> Trial | None:
+        """The feasible trial of highest reward (the first of equals), or None."""
         feasible = [e for e in self.history if e.feasible]
         return max(feasible, key=lambda e: e.reward) if feasible else None
 
     @property
     def best_so_far(self) -> np.ndarray:
-        """(n,) best feasible reward after each evaluation (nan before the first feasible)."""
+        """(n,) best feasible reward after each trial (nan before the first feasible)."""
         return np.array([e.best_reward for e in self.history], dtype=float)
 
     @property
@@ -164,7 +170,7 @@ class RunResult:
         return float(sum(e.eval_time for e in self.history))
 
     def to_rows(self) -> list[dict[str, Any]]:
-        """One plain row per evaluation with the run's descriptors (for tables and plots)."""
+        """One plain row per trial with the run's descriptors (for tables and plots)."""
         rows = []
         for e in self.history:
             row: dict[str, Any] = {
@@ -205,9 +211,9 @@ def _guard(source: Literal["agent", "env"], stage: str, n_done: int, fn: Callabl
 class Runner:
     """One run of ``agent`` on ``env``: ask, evaluate, tell until the budget is spent; see :func:`run`.
 
-    :param callbacks: :class:`~agents.common.callbacks.RunCallback` objects (or plain callables of each evaluation),
+    :param callbacks: :class:`~agents.common.callbacks.RunCallback` objects (or plain callables of each trial),
         called in order after the sink
-    :param sink: a :class:`~agents.common.callbacks.TrialSink` that stores every evaluation as it ends
+    :param sink: a :class:`~agents.common.callbacks.TrialSink` that stores every trial as it ends
     """
 
     def __init__(
@@ -231,7 +237,7 @@ class Runner:
             raise ArgumentError(f"on_error must be 'warn' or 'raise', got {on_error!r}")
         budget = agent.budget if budget is None else budget
         if budget is None:
-            raise ArgumentError("run needs a budget (number of evaluations): pass budget= or give the agent one")
+            raise ArgumentError("run needs a budget (number of trials): pass budget= or give the agent one")
         self.agent, self.env = agent, env
         self.budget = integer("budget", budget, low=1)
         self.seed = agent.seed if seed is None else seed
@@ -257,9 +263,9 @@ class Runner:
 
     def run(self) -> RunResult:
         """Run the whole budget (or until an interrupt, an error or a callback's stop); the :class:`RunResult`."""
-        self.history: list[Evaluation] = []
+        self.history: list[Trial] = []
         self._commits: list[int] = []
-        self._untold: list[Evaluation] = []
+        self._untold: list[Trial] = []
         self._best = math.nan
         self._stop_requested = False
         self._warned_commit = False
@@ -282,7 +288,7 @@ class Runner:
             if self.on_error == "raise":
                 raise stop.exc
             warnings.warn(
-                f"run of agent {self.agent.name!r} stopped after {error.n_evaluations} evaluations: {error.source} "
+                f"run of agent {self.agent.name!r} stopped after {error.n_trials} trials: {error.source} "
                 f"{error.stage} raised {error.type}: {error.message} (result.error.traceback has the traceback)",
                 AgentRunWarning,
                 stacklevel=3,
@@ -359,7 +365,7 @@ class Runner:
         for a in actions:
             t0 = time.perf_counter()
             # adaptive sampling: the agent's evaluation time of this trial, if the env measures
-            # (on the noise-free model every evaluation is exact, so there is no time to choose)
+            # (on the noise-free model every trial is exact, so there is no time to choose)
             seconds = self.agent.next_evaluation_time
             if seconds is not None and isinstance(unwrapped, ExperimentEnv) and isinstance(unwrapped.measurement, MeasurementModel):
                 _guard("env", "set_evaluation_time", len(self.history), unwrapped.set_evaluation_time, seconds)
@@ -379,7 +385,7 @@ class Runner:
         reward = float(reward)
         if feasible and (math.isnan(self._best) or reward > self._best):
             self._best = reward
-        ev = Evaluation(
+        trial = Trial(
             index=len(self.history),
             batch=batch,
             action=np.array(action),
@@ -392,14 +398,14 @@ class Runner:
             best_reward=self._best,
             info=info,
         )
-        self.history.append(ev)
-        self._untold.append(ev)
+        self.history.append(trial)
+        self._untold.append(trial)
         for cb in self.callbacks:
-            if cb.on_evaluation(ev) is True:
+            if cb.on_trial(trial) is True:
                 self._stop_requested = True
 
     def _tell_untold(self) -> None:
-        """Tell the recorded, not yet told evaluations; their agent time gets the tell's, shared equally."""
+        """Tell the recorded, not yet told trials; their agent time gets the tell's, shared equally."""
         if not self._untold:
             return
         told, self._untold = self._untold, []
@@ -443,19 +449,19 @@ def run(
     callback: CallbackLike | None = None,
     sink: TrialSink | None = None,
 ) -> RunResult:
-    """Optimise the env's action with ``agent`` for ``budget`` evaluations.
+    """Optimise the env's action with ``agent`` for ``budget`` trials.
 
     :param agent: a fresh or used agent; ``agent.setup`` is called here, so every run starts afresh
     :param env: a one-step env, or a vector env of them with ``autoreset_mode=SAME_STEP``
-    :param budget: number of evaluations (default ``agent.budget``); a multiple of ``num_envs`` for a
+    :param budget: number of trials (default ``agent.budget``); a multiple of ``num_envs`` for a
         vector env
     :param seed: seeds the agent and the env's first ``reset`` (default ``agent.seed``)
     :param on_error: an exception of the agent or the env ends the run and is recorded in
         ``result.error`` with its traceback; "warn" also warns (:class:`AgentRunWarning`), "raise"
         re-raises it
-    :param callback: a plain callable, called with each :class:`Evaluation` as it completes (its return value
+    :param callback: a plain callable, called with each :class:`Trial` as it completes (its return value
         is ignored), or a :class:`~agents.common.callbacks.RunCallback` (which may stop the run), or a sequence of them
-    :param sink: a :class:`~agents.common.callbacks.TrialSink` that stores each evaluation as it completes, and the
+    :param sink: a :class:`~agents.common.callbacks.TrialSink` that stores each trial as it completes, and the
         agent's tell time after it
     :return: the :class:`RunResult`; a KeyboardInterrupt returns what was done (``interrupted=True``), a
         callback's stop likewise (``stopped=True``)
