@@ -42,6 +42,7 @@ from .synthesis import (
     stabilise,
     start_solution,
 )
+from .validation import integer
 
 __all__ = ["DEFAULT_OUT", "KINDS", "build", "merge", "sort_document"]
 
@@ -141,7 +142,7 @@ def _shipped_slopes() -> tuple[tuple[float, ...], tuple[float, ...]]:
     return down, up
 
 
-def _speeds_job(sol: Solution) -> tuple[list[dict], list[dict]]:
+def _speeds_synthesis(sol: Solution) -> tuple[list[dict], list[dict]]:
     """The speed variants of one slope's solution."""
     tasks, failed = [], []
     v0, slope = sol.speed, sol.params.slope
@@ -184,7 +185,7 @@ def _stability_groups(weak: tuple[int, ...]) -> list[tuple[int, ...]]:
     return [gain_indices((j,), kind) for j in range(5) if j not in weak for kind in ("kp", "kd")]
 
 
-def _impaired_job(joint: str) -> tuple[list[dict], list[dict]]:
+def _impaired_synthesis(joint: str) -> tuple[list[dict], list[dict]]:
     weak = WEAK_JOINTS[joint]
     tasks, failed = [], []
     cur, f_cur = start_solution(), 1.0
@@ -211,7 +212,7 @@ def _impaired_job(joint: str) -> tuple[list[dict], list[dict]]:
     return tasks, failed
 
 
-def _subject_job(subject: tuple[str, str, float, float, dict[str, float]]) -> tuple[list[dict], list[dict]]:
+def _subject_synthesis(subject: tuple[str, str, float, float, dict[str, float]]) -> tuple[list[dict], list[dict]]:
     """Continue from the model to one subject (name, sex, height [m], mass [kg], proportions)."""
     from .anthropometry import subject_params
 
@@ -253,21 +254,22 @@ def _timed(fn: Callable, arg: object) -> tuple[tuple, float]:
     return fn(arg), time.perf_counter() - t
 
 
-def _paper_job(_: None) -> tuple[list[dict], list[dict]]:
+def _paper_synthesis(_: None) -> tuple[list[dict], list[dict]]:
     try:
         return [_record("paper", "paper", start_solution())], []
     except (SynthesisError, GaitNotFoundError) as err:
         return [], [_fail("paper", "paper", err)]
 
 
-def build(kinds: tuple[str, ...] = KINDS, jobs: int = 2, progress: bool = True) -> dict:
-    """Synthesise every task of ``kinds`` in ``jobs`` processes; returns the tasks.json document.
+def build(kinds: tuple[str, ...] = KINDS, workers: int = 2, progress: bool = True) -> dict:
+    """Synthesise every task of ``kinds`` in ``workers`` processes (at least 1); returns the tasks.json document.
 
-    ``build_seconds`` holds the summed job time per kind (worker wall-clock) and the total wall-clock;
-    after an ``--only`` merge the total is the sum of the kinds' job times.
+    ``build_seconds`` holds the summed synthesis time per kind [s] (worker wall-clock) and the total wall-clock;
+    after an ``--only`` merge the total is the sum of the kinds' synthesis times.
     """
     from tqdm.auto import tqdm
 
+    workers = integer("workers", workers, low=1)
     unknown = set(kinds) - set(KINDS)
     if unknown:
         raise ArgumentError(f"kinds must be among {KINDS}, got {sorted(unknown)}")
@@ -276,7 +278,7 @@ def build(kinds: tuple[str, ...] = KINDS, jobs: int = 2, progress: bool = True) 
     failed: list[dict] = []
     timing: dict[str, float] = {}
     down, up = _shipped_slopes()
-    with ProcessPoolExecutor(max_workers=jobs) as pool, tqdm(desc="tasks", unit="job", disable=not progress) as bar:
+    with ProcessPoolExecutor(max_workers=workers) as pool, tqdm(desc="tasks", unit="synthesis", disable=not progress) as bar:
         pending: dict = {}
 
         def submit(kind: str, fn: Callable, arg: object) -> None:
@@ -285,16 +287,16 @@ def build(kinds: tuple[str, ...] = KINDS, jobs: int = 2, progress: bool = True) 
             bar.refresh()
 
         if "paper" in kinds:
-            submit("paper", _paper_job, None)
+            submit("paper", _paper_synthesis, None)
         if "slopes" in kinds or "speeds" in kinds:
             for chain in (down, up):
                 submit("slopes", _slope_chain, chain)
         if "speeds" in kinds:
-            submit("speeds", _speeds_job, start_solution())
+            submit("speeds", _speeds_synthesis, start_solution())
         for joint in WEAK_JOINTS if "impaired" in kinds else ():
-            submit("impaired", _impaired_job, joint)
+            submit("impaired", _impaired_synthesis, joint)
         for subject in _subjects() if "subjects" in kinds else ():
-            submit("subjects", _subject_job, subject)
+            submit("subjects", _subject_synthesis, subject)
         sols: dict[float, Solution] = {}
         while pending:
             fut = next(as_completed(pending))
@@ -302,7 +304,7 @@ def build(kinds: tuple[str, ...] = KINDS, jobs: int = 2, progress: bool = True) 
             (tk, fl, *extra), seconds = fut.result()
             bar.update()
             timing[kind] = timing.get(kind, 0.0) + seconds
-            _log.info("%s job done in %.1f s: %d tasks, %d failed", kind, seconds, len(tk), len(fl))
+            _log.info("%s synthesis done in %.1f s: %d tasks, %d failed", kind, seconds, len(tk), len(fl))
             if kind != "slopes" or "slopes" in kinds:
                 tasks += tk
                 failed += fl
@@ -310,7 +312,7 @@ def build(kinds: tuple[str, ...] = KINDS, jobs: int = 2, progress: bool = True) 
                 sols.update(extra[0])
                 for slope in SPEED_SLOPES:
                     if slope in extra[0]:
-                        submit("speeds", _speeds_job, extra[0][slope])
+                        submit("speeds", _speeds_synthesis, extra[0][slope])
         if "speeds" in kinds:
             no_gait = SynthesisError("no gait at this slope")
             missing = [s for s in SPEED_SLOPES if s not in sols and s != PAPER_SLOPE]

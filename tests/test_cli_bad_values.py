@@ -69,7 +69,7 @@ def _cases() -> list[tuple[list[str], str]]:
     cases += [(["tasks", "--suite", v], "suite") for v in ("hills", "", ",", "paper,,slopes", "paper,paper")]
     cases.append((["tasks", "--spread", "--suite", "hills"], "suite"))
     cases.append((["tasks", "bild"], "invalid choice"))
-    each(["tasks", "build"], "--jobs", ints)
+    each(["tasks", "build"], "--workers", ints)
     each(["tasks", "build"], "--only", ["hills", ""], "invalid choice")
     each(["tasks", "build"], "--out", ["", "{tmp}", "{file}/x.json", "/proc/version/x.json"])
     # de-leva takes nothing

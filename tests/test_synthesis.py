@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from exo_gym.biped import Biped
+from exo_gym.errors import ArgumentError, ArgumentTypeError
 from exo_gym.gait import MODEL_VERSION, step_length
 from exo_gym.limit_cycle import PRECISE
 from exo_gym.model import FLAT, HEEL, TOE, BipedParams, HumanGains
@@ -201,5 +202,11 @@ def test_build_rejects_bad_arguments():
 
     with pytest.raises(ValueError, match="kinds"):
         build(("hills",), progress=False)
-    assert main(["tasks", "build", "--jobs", "0"]) == 2
+    # refused before a process starts, naming the argument (the word every command uses for processes)
+    with pytest.raises(ArgumentError, match="workers must be an integer >= 1, got 0"):
+        build(("paper",), workers=0, progress=False)
+    with pytest.raises(ArgumentTypeError, match="workers must be an integer"):
+        build(("paper",), workers=2.0, progress=False)
+    assert main(["tasks", "build", "--workers", "0"]) == 2
+    assert main(["tasks", "build", "--jobs", "2"]) == 2  # the old flag is gone, not aliased
     assert main(["tasks", "build", "--only", "hills"]) == 2

@@ -23,7 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--only", choices=KINDS, help="rebuild one kind, keeping the others of an existing --out")
     parser.add_argument("--out", type=cli_args.out_file, default=DEFAULT_OUT, help="output file (default: the package's data/tasks.json)")
-    parser.add_argument("--jobs", type=cli_args.bounded_int(1, 256), default=2, help="worker processes")
+    parser.add_argument("--workers", type=cli_args.bounded_int(1, 256), default=2, help="worker processes (default: 2)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -40,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
         if not isinstance(old, dict) or not isinstance(old.get("tasks"), list):
             raise ArgumentError(f"--out {args.out}: not a tasks file (no 'tasks' list)")
     kinds = (args.only,) if args.only else KINDS
-    doc = build(kinds, args.jobs)
+    doc = build(kinds, args.workers)
     if old is not None:
         doc = merge(old, doc, args.only)
     try:
