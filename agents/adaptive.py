@@ -67,7 +67,7 @@ class AdaptiveCMAES(CMAES):
 
     def _setup(self, batch_size: int | None) -> None:
         if batch_size not in (None, 1):
-            raise ArgumentError("adaptive-cmaes decides each evaluation after the last one: use a single env")
+            raise ArgumentError("adaptive-cmaes decides each trial after the last one: use a single env")
         super()._setup(None)
         self._threshold = -1.0
         self._first: tuple[np.ndarray, float, float] | None = None  # (action, reward, std) awaiting extension

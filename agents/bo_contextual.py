@@ -28,8 +28,8 @@ class ContextualBO(Agent):
     in such a feature gets the same recommendation.
 
     :param seed: seed of the initial Sobol points and of torch inside ask/recommend
-    :param budget: planned evaluations (unused: the runner stops)
-    :param n_initial_points: evaluations by scrambled Sobol before the GP is used
+    :param budget: planned trials (unused: the runner stops)
+    :param n_initial_points: trials by scrambled Sobol before the GP is used
     :param beta: UCB's exploration weight (mean + sqrt(beta) sd)
     :param reward_floor: rewards below it are told as it (infeasible penalties would dominate the GP); < 0
         (the env's rewards are <= 0, -1 the passive gait: a floor >= 0 would tell every trial as the floor)

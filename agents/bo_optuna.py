@@ -24,7 +24,7 @@ class OptunaBO(Agent):
     constraint ``feasible`` (0 if feasible, 1 if not, when ``constraints``) and the reward.
 
     :param seed: the sampler's seed (its random start sampler gets the same)
-    :param budget: planned evaluations (unused)
+    :param budget: planned trials (unused)
     :param n_startup_trials: random trials before the GP is used
     :param batch_size: trials per ``ask`` on a single env (asked before telling: q-batch EI), in [1, ``MAX_BATCH``]
     :param deterministic_objective: fix the GP's noise at its minimum (for a noise-free env)

@@ -79,7 +79,7 @@ class SkoptBO(Agent):
     its gait the warm start of the following trials (``warm_start_commit``).
 
     :param seed: ``random_state`` of the optimiser (initial points, acquisition optimiser, GP restarts)
-    :param budget: planned evaluations (unused)
+    :param budget: planned trials (unused)
     :param n_initial_points: random points before the GP is used
     :param acq_func: "gp_hedge" (portfolio of EI, PI, LCB) or "EI"
     :param acq_optimizer: "lbfgs" (skopt's default for a GP) or "sampling" (cheaper)

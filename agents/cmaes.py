@@ -46,7 +46,7 @@ class CMAES(Agent):
 
     :param seed: seed of the sampler (a numpy Generator passed to pycma as ``randn``; the global
         ``numpy.random`` state is left alone)
-    :param budget: planned evaluations (unused: the runner stops)
+    :param budget: planned trials (unused: the runner stops)
     :param popsize: population size lambda (default pycma's ``4 + 3 ln d``, rounded up to a multiple
         of a vector env's ``num_envs``), in [2, ``MAX_BATCH``] (10 000)
     :param sigma0: initial step size, in action units (the box is [-1, 1], so 0.3 spans about a third),

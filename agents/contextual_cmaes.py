@@ -74,7 +74,7 @@ class ContextualCMAES(Agent):
     """CMA-ES over ``theta = [b (d,), W (d, p)]`` of the policy ``a = clip(b + W z(obs))``.
 
     :param seed: seed of the sampler (a numpy Generator passed to pycma as ``randn``)
-    :param budget: planned evaluations (unused: the runner stops)
+    :param budget: planned trials (unused: the runner stops)
     :param popsize: candidates per generation (default pycma's ``4 + 3 ln n``, n = d (1 + p)), in
         [2, ``MAX_BATCH``] (10 000)
     :param sigma0: initial step size of theta: of the bias in action units, of a weight in action

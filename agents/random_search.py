@@ -17,7 +17,7 @@ class RandomSearch(Agent):
     ``recommend()`` is the best feasible action seen (the box centre, the passive gait, before any).
 
     :param seed: seed of the sampler
-    :param budget: planned evaluations (unused)
+    :param budget: planned trials (unused)
     :param batch_size: actions per ``ask`` on a single env, in [1, ``MAX_BATCH``] (10 000)
     """
 

@@ -5,8 +5,8 @@ actions from the current policy (SB3's own exploration: PPO's Gaussian, SAC's sq
 TD3's deterministic actor plus Gaussian action noise, and uniform actions during
 ``learning_starts``); ``tell`` puts each trial into SB3's rollout buffer (PPO) or replay buffer
 (SAC, TD3) as a terminal transition and calls the algorithm's own ``train()`` when SB3 would (PPO:
-when the rollout is full; SAC/TD3: every ``train_freq`` evaluations after ``learning_starts``). So
-:func:`~agents.common.runner.run` stays the driver, each evaluation is one episode, the history has the same shape as
+when the rollout is full; SAC/TD3: every ``train_freq`` trials after ``learning_starts``). So
+:func:`~agents.common.runner.run` stays the driver, each trial is one episode, the history has the same shape as
 every other agent's, and interrupting or failing leaves no thread behind. ``recommend()`` is the
 policy's deterministic action for the task's observation; ``recommend(obs)`` for another task's.
 
@@ -46,7 +46,7 @@ class _TaskEnv(gym.Env):
 
 #: Bounds of the numeric SB3 hyperparameters, checked when the agent is made (SB3 itself checks
 #: some only in its constructor, at setup, with an AssertionError): (integer?, low, high, low open).
-#: Sizes are in evaluations (one-step episodes) and at most ``MAX_BATCH`` except ``buffer_size``
+#: Sizes are in trials (one-step episodes) and at most ``MAX_BATCH`` except ``buffer_size``
 #: (10**6, a replay buffer SB3 allocates whole); ``learning_rate`` may also be a schedule (callable),
 #: SAC's ``ent_coef`` a string (``"auto"``, SB3 checks it).
 _BOUNDS: dict[str, tuple[bool, float, float, bool]] = {
@@ -86,14 +86,14 @@ class _SB3Agent(Agent):
     """Common part of the SB3 agents.
 
     :param seed: SB3's seed (torch, numpy and Python global seeds and the action space, SB3's convention)
-    :param budget: planned evaluations (the replay buffer is sized to it)
+    :param budget: planned trials (the replay buffer is sized to it)
     :param hyperparams: SB3 constructor keyword arguments overriding this agent's defaults
         (``DEFAULTS``), e.g. ``{"learning_rate": 1e-3, "policy_kwargs": {"net_arch": [32, 32]}}``.
         Numeric ones are bounded when the agent is made: ``learning_rate`` in (0, 1] (or a
         schedule), ``gamma``, ``gae_lambda`` in [0, 1], ``tau`` in (0, 1]; ``n_steps`` in [2, 10 000],
         ``batch_size`` in [1, 10 000] (PPO: [2, 10 000]), ``n_epochs`` in [1, 1000],
         ``learning_starts`` in [0, 10 000], ``train_freq``, ``gradient_steps``, ``policy_delay`` in
-        [1, 10 000] (integers, in evaluations), ``buffer_size`` in [1, 10**6]; ``ent_coef``,
+        [1, 10 000] (integers, in trials), ``buffer_size`` in [1, 10**6]; ``ent_coef``,
         ``vf_coef`` in [0, 1000], ``max_grad_norm`` in (0, 10**6], ``target_policy_noise``,
         ``target_noise_clip`` in [0, 10]; SAC's ``ent_coef`` may be ``"auto"``.
     """
@@ -161,7 +161,7 @@ class _SB3Agent(Agent):
 
 
 class PPOAgent(_SB3Agent):
-    """PPO (``stable_baselines3.PPO``), one rollout = ``n_steps`` evaluations.
+    """PPO (``stable_baselines3.PPO``), one rollout = ``n_steps`` trials.
 
     Defaults for one-step episodes: ``n_steps=16`` (an update every 16 trials, not 2048),
     ``batch_size=8``, ``n_epochs=10``; ``gamma=0`` and ``gae_lambda=1`` (the advantage is
@@ -264,7 +264,7 @@ class SACAgent(_OffPolicyAgent):
     """SAC (``stable_baselines3.SAC``).
 
     Defaults for one-step episodes: ``gamma=0`` (the critic's target is the reward: no bootstrapping),
-    ``learning_starts=10`` uniform random trials (not 100), ``train_freq=1`` evaluation (= 1 episode)
+    ``learning_starts=10`` uniform random trials (not 100), ``train_freq=1`` trial (= 1 episode)
     with ``gradient_steps=2``, ``batch_size=32`` (sampled with replacement from the few stored
     trials), ``learning_rate=1e-3``, ``net_arch=[64, 64]``; entropy coefficient learned ("auto").
     """
@@ -287,7 +287,7 @@ class TD3Agent(_OffPolicyAgent):
     """TD3 (``stable_baselines3.TD3``) with Gaussian exploration noise on the actor's action.
 
     Defaults for one-step episodes: as SAC (``gamma=0``, ``learning_starts=10``, ``train_freq=1``
-    evaluation, ``gradient_steps=2``, ``batch_size=32``, ``learning_rate=1e-3``, ``net_arch=[64, 64]``),
+    trial, ``gradient_steps=2``, ``batch_size=32``, ``learning_rate=1e-3``, ``net_arch=[64, 64]``),
     ``policy_delay=2``, and exploration noise N(0, ``action_noise_sigma``^2) with
     ``action_noise_sigma=0.2`` (in [-1, 1] action units; drawn from ``numpy.random.default_rng(seed)``).
 

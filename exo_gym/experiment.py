@@ -1,4 +1,4 @@
-"""The env's human-in-the-loop experiment: which measurement, how long each evaluation, the participant.
+"""The env's human-in-the-loop experiment: which measurement, each trial's evaluation time, the participant.
 
 :class:`Experiment` turns a trial's noise-free result into what the experimenter sees (the reward is
 the measured normalised cost) and what the benchmark needs to judge true progress (``true_reward``,
@@ -12,7 +12,7 @@ the measured normalised cost) and what the benchmark needs to judge true progres
 * ``"metabolic"``: the objective is the metabolic cost of the scored step over the passive gait's
   (``exo_gym.metabolic``), measured by respirometry; ``"torque"``: the paper's torque cost (11) over the
   passive gait's, measured per stride. Each trial takes ``evaluation_time`` s of experiment (default
-  120 s for respirometry, after the 2-min evaluations of Zhang et al. 2017, Science; 20 s for torques).
+  120 s for respirometry, after the 2-min trials of Zhang et al. 2017, Science; 20 s for torques).
 * An infeasible trial (the participant would fall, or the gait is unstable) keeps the env's graded
   penalty as its reward, unmeasured; it still takes the evaluation time, walked with the device off
   (the participant's level moves toward the passive gait's).
@@ -148,11 +148,11 @@ class Experiment:
         e, e0 = r.metabolic.per_kg_m if r.metabolic else math.nan, r.passive_metabolic.per_kg_m
         return float(e / e0) if math.isfinite(e) and e0 > 0 else None
 
-    def _info(self, kind: str, evaluation: float, elapsed: float, true_reward: float, true_reduction: float,
+    def _info(self, kind: str, evaluation_time: float, elapsed: float, true_reward: float, true_reduction: float,
               std: float) -> dict[str, Any]:
         return {
             "measurement": kind,
-            "evaluation_time": float(evaluation),
+            "evaluation_time": float(evaluation_time),
             "experiment_time": float(elapsed),
             "true_reward": float(true_reward),
             "true_reduction": _finite(true_reduction),

@@ -1,8 +1,8 @@
 """What a human-in-the-loop experiment measures of a trial: respirometry or joint torques, in minutes.
 
 A trial's true cost is a dimensionless *level* (the cost over the passive gait's: 1.0 is walking with
-the device doing nothing). An experiment does not see it; it sees samples over an evaluation of
-``duration`` seconds of walking, and an estimator turns them into a number. Everything here is pure:
+the device doing nothing). An experiment does not see it; it sees samples over the trial's evaluation
+time, ``duration`` seconds of walking, and an estimator turns them into a number. Everything here is pure:
 the randomness comes from the numpy Generator passed in, and the participant's state across trials
 (the last condition's level, the time spent in the device) is a value, :class:`MeasurementState`.
 
@@ -11,15 +11,15 @@ Gaussian noise ``breath_noise`` (in units of the passive level), around the body
 change of condition: first order, ``y(t) = y + (y0 - y) exp(-t / tau)`` with ``y0`` the level at the
 end of the previous trial and ``tau = 42 s`` (Selinger & Donelan 2014, J Appl Physiol 117:1406-1415,
 "Estimating instantaneous energetic cost during non-steady-state gait": a first-order model with a
-time constant of about 42 s). A short evaluation therefore measures a mix of the previous and the
+time constant of about 42 s). A short trial therefore measures a mix of the previous and the
 present condition. Estimators:
 
 * ``"first_order"`` (default): the least-squares fit of that response with ``tau`` known and ``y0`` and
-  ``y`` free (Selinger & Donelan 2014; Zhang et al. 2017, Science, 2-min evaluations); unbiased, its
-  noise grows as the evaluation shortens;
-* ``"last"``: the mean of the samples in the last part of the evaluation, its second half by default
+  ``y`` free (Selinger & Donelan 2014; Zhang et al. 2017, Science, 2-min trials); unbiased, its
+  noise grows as the evaluation time shortens;
+* ``"last"``: the mean of the samples in the last part of the trial, its second half by default
   or the last ``window`` s (``window=60``: the steady-state protocol's "mean of the last minute", at most
-  half the evaluation); less noisy, biased toward the previous condition when the evaluation is short
+  half the evaluation time); less noisy, biased toward the previous condition when the trial is short
   against ``tau``.
 
 **Joint torques** (``"torque"``, the paper's cost). Inverse dynamics or the device's sensors give one
@@ -29,7 +29,7 @@ lag, so it is faster and less noisy.
 
 **Adaptation** (optional, ``adaptation > 0``): a participant new to the device walks with a cost
 ``adaptation`` higher (relative), decaying as ``exp(-exposure / adaptation_time)`` with the time already
-walked in the device (evaluated at the middle of each evaluation). Poggensee & Collins 2021 (Sci.
+walked in the device (evaluated at the middle of each trial). Poggensee & Collins 2021 (Sci.
 Robot. 6, eabf1078) found that benefits of ankle-exoskeleton assistance kept growing over more than
 an hour of training; the default ``adaptation_time = 1800 s`` is our assumption of that order.
 
@@ -80,7 +80,7 @@ KINDS = ("metabolic", "torque")
 #: Every measurement's name (:func:`measurement_model`).
 NAMES = (*KINDS, "lognormal")
 ESTIMATORS = ("first_order", "last")
-#: The longest evaluation of one trial [s]: an hour of walking (Zhang et al. 2017 used 2 min).
+#: The longest evaluation time of one trial [s]: an hour of walking (Zhang et al. 2017 used 2 min).
 MAX_EVALUATION_TIME = 3600.0
 #: :class:`LogNormalCost`'s ``rel_std`` lies in [0, MAX_NOISE): a relative std of 50 % or more is no measurement.
 MAX_NOISE = 0.5
@@ -107,7 +107,7 @@ class MeasurementModel:
         "first_order" estimator at least ``breath_period`` (the fit needs the response to span a breath)
     :param breath_period: time between breaths [s] (about 20 breaths/min while walking), in [0.5, 20]
     :param breath_noise: std of one breath's sample, in [0, 2]
-    :param window: the "last" estimator's averaging window [s] (at most half the evaluation; None: the
+    :param window: the "last" estimator's averaging window [s] (at most half the evaluation time; None: the
         half), in [``breath_period``, :data:`MAX_EVALUATION_TIME`] (at least one breath)
     :param stride_time: time of one stride [s], in [0.2, 5] (the env sets two nominal step periods)
     :param stride_noise: std of one stride's torque cost, in [0, 2]
@@ -144,7 +144,7 @@ class MeasurementModel:
 
     @property
     def min_duration(self) -> float:
-        """The shortest evaluation that gives an estimate [s]: two breaths, or one stride after settling."""
+        """The shortest evaluation time that gives an estimate [s]: two breaths, or one stride after settling."""
         if self.kind == "metabolic":
             return 2 * self.breath_period
         return self.settle_time + self.stride_time
@@ -231,14 +231,14 @@ class MeasurementState:
 
 @dataclass(frozen=True)
 class Measurement:
-    """One evaluation's outcome.
+    """One trial's measurement.
 
     :param estimate: the estimated level (the measured normalised cost), never below 0
     :param std: the estimator's predicted noise std at this duration (steady state)
-    :param true_level: the participant's true level during the evaluation (adaptation included)
+    :param true_level: the participant's true level during the trial (adaptation included)
     :param duration: evaluation time [s]
     :param n_samples: breaths or strides used
-    :param state: the participant after the evaluation
+    :param state: the participant after the trial
     """
 
     estimate: float
@@ -281,7 +281,7 @@ def _stride_count(model: MeasurementModel, duration: float) -> int:
 
 
 def predicted_std(model: MeasurementModel, duration: float) -> float:
-    """The estimator's noise std for an evaluation of ``duration`` s (units of the passive level)."""
+    """The estimator's noise std for a trial measured for ``duration`` s (units of the passive level)."""
     duration = _check(model, 1.0, MeasurementState(), duration)
     if model.kind == "torque":
         return model.stride_noise / math.sqrt(_stride_count(model, duration))
@@ -303,7 +303,7 @@ def measure(
 
     :param model: the measurement's settings
     :param true_level: the condition's noise-free cost over the passive gait's (dimensionless)
-    :param state: the participant before the evaluation (the previous condition's level, exposure)
+    :param state: the participant before the trial (the previous condition's level, exposure)
     :param duration: evaluation time [s], at least ``model.min_duration``
     :param rng: the source of the noise
     :return: the estimate, its predicted std, and the participant's state afterwards

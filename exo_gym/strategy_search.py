@@ -23,7 +23,7 @@ def one_plus_one(
     strategy: Strategy, budget: int, seed: int = 0, sigma: float = 0.3, x0: np.ndarray | None = None
 ) -> tuple[TrialResult, list[float]]:
     """A (1+1)-ES with the 1/5 success rule in the strategy's [-1, 1] box, from ``x0`` (default: no
-    shaping). Returns the best trial and the best score after each of the ``budget`` evaluations."""
+    shaping). Returns the best trial and the best score after each of the ``budget`` trials."""
     if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
         raise ArgumentError(f"budget must be an integer >= 1, got {budget!r}")
     rng = np.random.default_rng(seed)

@@ -137,7 +137,7 @@ class TrialResult:
     :param shaping: the controller settings; ``params_by_name`` the strategy's parameters by name
     :param series: the last step's time series: ``t`` (n,), ``phase`` (n,), ``tau_h`` (n, 5),
         ``u`` (n, 5), ``q``, ``dq`` (n, 8) (empty arrays if it was not completed)
-    :param wall_time: seconds this evaluation took
+    :param wall_time: seconds this trial took
     :param method: how the scored step was found (:data:`~exo_gym.trial_config.METHODS`)
     :param steps_walked: every step simulated, perturbed ones included (the trial's cost)
     :param converged: the scored step starts on the limit cycle (``fixed_point_residual`` below

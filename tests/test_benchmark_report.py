@@ -14,7 +14,6 @@ from agents.benchmark.analysis import (
     agent_order,
     convergence_curves,
     design,
-    evaluations_to_reach,
     fixed_target,
     load_tables,
     normalised_scores,
@@ -23,6 +22,7 @@ from agents.benchmark.analysis import (
     run_table,
     table_iii_runs,
     time_split,
+    trials_to_reach,
 )
 from agents.benchmark.figures import seed_bars
 from agents.benchmark.report import headline, write_report
@@ -147,12 +147,12 @@ def test_fixed_target_is_monotone_over_targets(store_dir, tmp_path):
         _fill(store, "cmaes", "3", 0, r0, np.ones(BUDGET, bool))
         _fill(store, "cmaes", "3", 1, r1, np.ones(BUDGET, bool))
     trials = load_tables(tmp_path).trials
-    assert [evaluations_to_reach(g["best_so_far_reduction"].to_numpy(), 0.1)
+    assert [trials_to_reach(g["best_so_far_reduction"].to_numpy(), 0.1)
             for _, g in trials.groupby("seed")] == [21.0, math.inf]
     five, ten = fixed_target(trials, (0.05, 0.1))[("cmaes", "3")]
     assert (five.median, five.reached, five.n) == (22.0, 2, 2)
     assert (ten.median, ten.reached, ten.n) == (math.inf, 1, 2)  # not 21 from the one seed that reached it
-    # on random runs: a row never needs fewer evaluations for a higher target, nor reaches it more often
+    # on random runs: a row never needs fewer trials for a higher target, nor reaches it more often
     out, data = store_dir
     trials = load_tables(out).trials
     targets = (0.02, 0.05, 0.1, 0.2, 0.3)
@@ -164,7 +164,7 @@ def test_fixed_target_is_monotone_over_targets(store_dir, tmp_path):
                 rw, fe = data[(a, s, seed)]
                 first = next((i + 1 for i in range(BUDGET) if _best_reduction(rw[: i + 1], fe[: i + 1]) >= r.target),
                              math.inf)
-                assert r.evaluations[j] == first
+                assert r.trials[j] == first
     assert any(math.isfinite(r.median) for row in table.values() for r in row)
     assert any(0 < r.reached < r.n for row in table.values() for r in row)
     for bad in ((0.0, 0.1), (0.1, 1.5), (), (math.nan,), (True,), ("0.1",)):

@@ -1,7 +1,7 @@
-"""A benchmark killed with SIGKILL resumes where it stopped: no evaluation repeated, none lost.
+"""A benchmark killed with SIGKILL resumes where it stopped: no trial repeated, none lost.
 
 Resume is by replay: a fresh agent's asks are answered from the store (checked against the stored
-actions), then the missing evaluations are simulated.
+actions), then the missing trials are simulated.
 """
 
 from __future__ import annotations
@@ -89,7 +89,7 @@ def test_sigkill_mid_run_then_resume_repeats_and_loses_nothing(tmp_path):
     assert summary.status == "done", summary.failed
     after = _rows(out)
     # nothing lost, nothing repeated: every (cell, index) exactly once (the primary key), the rows from
-    # before the kill untouched, and only the missing evaluations simulated
+    # before the kill untouched, and only the missing trials simulated
     assert sorted(after) == sorted((a, i) for a in CONFIG.agents for i in range(BUDGET))
     for key, row in before.items():
         assert after[key]["wall_clock"] == row["wall_clock"] and after[key]["invocation_id"] == row["invocation_id"]

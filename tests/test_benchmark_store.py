@@ -58,7 +58,7 @@ def test_two_processes_writing_at_once_lose_nothing(tmp_path):
         assert sum(r["agent_time"] for r in rows) == pytest.approx(2 * 15 * 0.5)
         r0 = next(r for r in rows if r["idx"] == 0)
         assert r0["info"] == {"cost": float("inf"), "nested": {"x": 1}} and r0["params"] == {"k3": 1.0}
-        # the primary key makes a repeated evaluation impossible, not just unlikely
+        # the primary key makes a repeated trial impossible, not just unlikely
         with pytest.raises(sqlite3.IntegrityError):
             store.add_trial(_row(ids[0], 3))
         assert store.add_trial(_row(ids[0], 3), on_duplicate="ignore") is False

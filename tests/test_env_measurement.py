@@ -1,5 +1,5 @@
 """The env's human-in-the-loop measurement: experiment time, measured vs true reward, per-trial evaluation
-length, the participant's state across trials, and clear errors."""
+time, the participant's state across trials, and clear errors."""
 
 import warnings
 

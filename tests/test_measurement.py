@@ -22,7 +22,7 @@ def draws(model, level, duration, seed=0, start=None):
     [
         # respirometry, mean of the second half: breaths at 3, 6, ..., 120 s, the 20 after 60 s
         (MeasurementModel(estimator="last"), 120.0, 0.2 / math.sqrt(20)),
-        # the same with the last minute of a 6-min evaluation (Selinger & Donelan's steady state): 20 breaths
+        # the same with the last minute of a 6-min trial (Selinger & Donelan's steady state): 20 breaths
         (MeasurementModel(estimator="last", window=60.0), 360.0, 0.2 / math.sqrt(20)),
         # torques: strides of 1.1 s after 5 s of settling in 20 s: 13 strides
         (MeasurementModel(kind="torque", stride_noise=0.05), 20.0, 0.05 / math.sqrt(13)),
@@ -60,7 +60,7 @@ def test_noise_falls_with_evaluation_time(model):
     assert all(a > b for a, b in zip(stds, stds[1:])), stds
 
 
-def test_short_evaluation_mixes_the_previous_condition():
+def test_short_trial_mixes_the_previous_condition():
     quiet = MeasurementModel(breath_noise=0.0)
     rng = np.random.default_rng(0)
     before = MeasurementState(level=1.0)  # the previous condition: the passive gait

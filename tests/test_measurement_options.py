@@ -48,7 +48,7 @@ def _refused(call, name: str) -> ExoGymError:
 def test_an_absurd_metabolic_evaluation_time_is_refused_by_gym_make_at_once(seconds):
     t0 = time.perf_counter()
     _refused(lambda: gym.make(S2, measurement="metabolic", evaluation_time=seconds, trial=FAST), "evaluation_time")
-    assert time.perf_counter() - t0 < 30.0  # refused before any evaluation (it ran 34 s, then MemoryError)
+    assert time.perf_counter() - t0 < 30.0  # refused before any trial (it ran 34 s, then MemoryError)
 
 
 def test_the_same_bound_holds_for_reset_options_and_set_evaluation_time():

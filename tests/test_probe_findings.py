@@ -111,7 +111,7 @@ def test_agents_bool_and_dict_options_are_checked(name, option, value):
 
 
 @pytest.mark.parametrize("option", ["base_time", "extend_time"])
-def test_adaptive_times_are_bounded_by_the_longest_evaluation(option):
+def test_adaptive_times_are_bounded_by_the_longest_evaluation_time(option):
     with pytest.raises(ArgumentError, match=f"^{option}"):
         _make("adaptive-cmaes", **{option: MAX_EVALUATION_TIME * 2})
     assert getattr(_make("adaptive-cmaes", **{option: MAX_EVALUATION_TIME}), option) == MAX_EVALUATION_TIME

@@ -127,7 +127,7 @@ def test_taskset_sample_observes_the_task():
 
 
 @pytest.mark.slow
-def test_matrix_diagonal_is_the_optimum_own_evaluation(quick_dir):
+def test_matrix_diagonal_is_the_optimum_own_trial(quick_dir):
     store = Store(quick_dir, create=False)
     jobs = {j["key"]: j for j in store.units(track="transfer")}
     for t in TRAIN + HELD:

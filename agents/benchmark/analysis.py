@@ -51,9 +51,9 @@ from .store import Store
 
 __all__ = [
     "PAPER_AGENT_ORDER", "PHASES", "TABLE_III_ROWS", "Design", "SeedStats", "StoreTables", "TargetResult",
-    "TimeSplit", "agent_order", "convergence_curves", "design", "evaluations_to_reach", "fixed_target",
-    "load_tables", "normalised_scores", "per_seed", "rank_sum_tests", "run_table", "strategy_order",
-    "table_iii_runs", "time_split", "trial_table",
+    "TimeSplit", "agent_order", "convergence_curves", "design", "fixed_target", "load_tables",
+    "normalised_scores", "per_seed", "rank_sum_tests", "run_table", "strategy_order", "table_iii_runs",
+    "time_split", "trial_table", "trials_to_reach",
 ]
 
 #: The parameters of Table III's rows, in its order: strategy 6's names without the phase suffix.
@@ -257,15 +257,15 @@ def convergence_curves(trials: pd.DataFrame) -> dict[tuple[str, str], np.ndarray
     return curves
 
 
-def evaluations_to_reach(best_so_far_reduction: np.ndarray, target: float) -> float:
-    """1-based index of the first evaluation whose best-so-far reduction (n,) is at least ``target``; inf if never."""
+def trials_to_reach(best_so_far_reduction: np.ndarray, target: float) -> float:
+    """1-based index of the first trial whose best-so-far reduction (n,) is at least ``target``; inf if never."""
     hit = np.nonzero(np.asarray(best_so_far_reduction) >= target)[0]
     return float(hit[0] + 1) if hit.size else math.inf
 
 
 @dataclass(frozen=True)
 class TargetResult:
-    """Fixed-target view of one (agent, strategy) and target: evaluations each seed needed (inf = not reached).
+    """Fixed-target view of one (agent, strategy) and target: trials each seed needed (inf = not reached).
 
     The median is over all seeds, unreached ones counting as inf: it is inf when half or more did not reach
     the target. A seed reaches a higher target no earlier than a lower one, so the median never decreases
@@ -273,19 +273,19 @@ class TargetResult:
     """
 
     target: float
-    evaluations: np.ndarray  # (n_seeds,)
+    trials: np.ndarray  # (n_seeds,)
 
     @property
     def median(self) -> float:
-        return float(np.median(self.evaluations))
+        return float(np.median(self.trials))
 
     @property
     def reached(self) -> int:
-        return int(np.isfinite(self.evaluations).sum())
+        return int(np.isfinite(self.trials).sum())
 
     @property
     def n(self) -> int:
-        return len(self.evaluations)
+        return len(self.trials)
 
 
 def fixed_target(trials: pd.DataFrame, targets: Sequence[float]) -> dict[tuple[str, str], list[TargetResult]]:
@@ -299,7 +299,7 @@ def fixed_target(trials: pd.DataFrame, targets: Sequence[float]) -> dict[tuple[s
     out = {}
     for key, g in trials.groupby(["agent", "strategy"], sort=False):
         per = [c["best_so_far_reduction"].to_numpy() for _, c in g.sort_values(["seed", "index"]).groupby("seed")]
-        out[key] = [TargetResult(float(t), np.array([evaluations_to_reach(c, t) for c in per])) for t in targets]
+        out[key] = [TargetResult(float(t), np.array([trials_to_reach(c, t) for c in per])) for t in targets]
     return out
 
 

@@ -72,7 +72,7 @@ def seed_bars(path: Path, agents: Sequence[str], strategies: Sequence[str], valu
 
 def convergence_figure(path: Path, agents: Sequence[str], strategies: Sequence[str],
                        curves: Mapping[Key, np.ndarray]) -> Figure:
-    """Best-so-far torque reduction (%) against evaluations, one panel per strategy, mean (line) ± 1 sd (band; the
+    """Best-so-far torque reduction (%) against trials, one panel per strategy, mean (line) ± 1 sd (band; the
     sample sd, none for one seed) over seeds, with one legend shared by all panels.
 
     :param curves: (n_seeds, n_trials) best-so-far reductions per key, fractions
@@ -93,7 +93,7 @@ def convergence_figure(path: Path, agents: Sequence[str], strategies: Sequence[s
             ax.fill_between(ev, m - sd, m + sd, color=colors[a], alpha=0.2, lw=0)
         ax.axhline(0.0, color="k", lw=0.6, ls=":")
         ax.set_title(f"strategy {s}", fontsize=9)
-        ax.set_xlabel("evaluations", fontsize=8)
+        ax.set_xlabel("trials", fontsize=8)
         ax.set_ylabel("best-so-far torque reduction [%]", fontsize=8)
         ax.tick_params(labelsize=7)
     for j in range(len(strategies), axes.size):

@@ -3,12 +3,12 @@
 Sections: the paper's Fig. 2 (torque reduction per strategy and agent, mean ± 1 sd over seeds, every seed a
 dot), Table III (best strategy-6 parameters per agent, by name and contact phase, in the paper's column
 order), Fig. 3 (metabolic cost reduction against the passive gait), convergence (best-so-far torque
-reduction against evaluations: the fixed-budget view; evaluations needed to reach given reductions: the
+reduction against trials: the fixed-budget view; trials needed to reach given reductions: the
 fixed-target view), a score normalised against random search (Bayesmark: 0 = the best found on the
 strategy, 1 = random search's median), Mann-Whitney rank-sum tests between agents per strategy, and the
 time per feasible and per infeasible trial beside the optimiser's.
 
-A run's result is its best *feasible* evaluation, floored at the passive gait (action 0, no shaping, is
+A run's result is its best *feasible* trial, floored at the passive gait (action 0, no shaping, is
 always available to an optimiser): a run with no feasible trial, or none better than passive, counts
 as 0 % reduction (runs without a feasible trial are marked). The convergence curves use the same
 floor, so their last point is the run's Fig. 2 value. The normalised score and the rank-sum tests use
@@ -220,10 +220,10 @@ def render_markdown(tables: StoreTables, folder: Path, targets: Sequence[float] 
     convergence_figure(folder / "convergence.png", agents, strategies, convergence_curves(trials))
     add("## Convergence\n")
     add("Fixed budget: torque reduction 1 − J/J_passive of the best feasible trial so far, % (the unit of Fig. 2; "
-        "0 = passive, dotted, also the floor before the first feasible trial) against evaluations, mean (line) "
+        "0 = passive, dotted, also the floor before the first feasible trial) against trials, mean (line) "
         "± 1 sd (band) over seeds; the last point is the Fig. 2 value.\n")
     add("![convergence](convergence.png)\n")
-    add("Fixed target: for each seed, the first evaluation (1-based) at which its best feasible torque reduction "
+    add("Fixed target: for each seed, the first trial (1-based) at which its best feasible torque reduction "
         "so far reaches the target, a seed that never reaches it counting as not reached within its budget; "
         "the cell is the median over all seeds (`> budget` when half or more did not reach it), with (seeds that "
         "reached it / seeds). A seed reaches a higher target no earlier than a lower one, so each row never "

@@ -3,7 +3,7 @@
 1. **Paper preset, extrapolated.** Runs one seed of every paper-preset agent on a subset of strategies at
    a reduced budget (one process, nothing else of ours running), then extrapolates the whole preset:
    per strategy, the simulation time per trial (strategies not measured take the mean of those that
-   were); per agent and strategy, the optimiser's time per evaluation as a power law of the evaluation
+   were); per agent and strategy, the optimiser's time per trial as a power law of the trial
    index fitted to the measured run (BO's GP grows with the history; CMA-ES and random search are flat),
    summed to the preset's budget. The CPU total is divided by the workers times the measured parallel
    efficiency.

@@ -2,8 +2,8 @@
 
 For every strategy and seed it runs ``bo`` once per variant on the same env and seed (skopt's defaults,
 :data:`~.config.FAST_BO`, :data:`~.config.WARM_BO`), reversing the order on every other seed, and
-prints per run the best feasible torque reduction and the optimiser's own time per evaluation (ask +
-tell, measured by :func:`~agents.common.runner.run`): its median over the GP-driven evaluations and over the last 10.
+prints per run the best feasible torque reduction and the optimiser's own time per trial (ask +
+tell, measured by :func:`~agents.common.runner.run`): its median over the GP-driven trials and over the last 10.
 One process, one thread per process is up to the caller (``OMP_NUM_THREADS=1``).
 """
 
@@ -25,7 +25,7 @@ VARIANTS: dict[str, Mapping[str, Any]] = {"default": {}, "fast": FAST_BO, "warm"
 
 def run_one(strategy: str, seed: int, budget: int, kwargs: Mapping[str, Any]) -> dict[str, Any]:
     """One ``bo`` run: best feasible reduction (fraction, None if no feasible trial), wall [s], and the
-    optimiser's time per evaluation [s] (median over the GP evaluations and over the last 10)."""
+    optimiser's time per trial [s] (median over the GP trials and over the last 10)."""
     import gymnasium as gym
 
     import agents
@@ -83,7 +83,7 @@ def summary(rows: Sequence[Mapping[str, Any]]) -> list[str]:
                 continue
             best = ", ".join("-" if r["best_reduction"] is None else f"{100 * r['best_reduction']:.2f}" for r in mine)
             lines.append(
-                f"strategy {s} {v:8s}: best reduction per seed [%] {best}; optimiser per evaluation median "
+                f"strategy {s} {v:8s}: best reduction per seed [%] {best}; optimiser per trial median "
                 f"{statistics.median(r['agent_time_median'] for r in mine):.3f} s (last 10: "
                 f"{statistics.median(r['agent_time_last10'] for r in mine):.3f} s); run wall median "
                 f"{statistics.median(r['wall'] for r in mine):.1f} s")

@@ -57,7 +57,7 @@ class TransferResults:
     held_out: list[str]
     optimum: dict[tuple[str, int, str], float]  # (strategy, seed, task) -> R*
     optimum_trials: dict[tuple[str, int, str], int]
-    optimum_self: dict[tuple[str, int, str], float]  # the optimum's own best evaluation: its reduction
+    optimum_self: dict[tuple[str, int, str], float]  # the optimum's own best trial: its reduction
     matrix: dict[tuple[str, int], dict[tuple[str, str], tuple[float, bool]]]  # (from, to) -> (reduction, feasible)
     methods: dict[tuple[str, str, int], dict[str, Any]]  # (method, strategy, seed) -> per-task walks, trials
     adapt: dict[tuple[str, str, str, int, str], np.ndarray]  # (agent, start, strategy, seed, task) -> best so far

@@ -2,8 +2,8 @@
 
 1. Paper preset, extrapolated. Runs one seed of every paper-preset agent on a subset of strategies
    (--strategies) at a reduced budget (--budget) in one process, then extrapolates the whole preset: per
-   strategy, the simulation time per trial; per agent and strategy, the optimiser's time per evaluation
-   as a power law of the evaluation index fitted to the measured run, summed to the preset's budget. The
+   strategy, the simulation time per trial; per agent and strategy, the optimiser's time per trial
+   as a power law of the trial index fitted to the measured run, summed to the preset's budget. The
    CPU total is divided by the workers times the measured parallel efficiency.
 2. Scaling. A fixed set of cells (cmaes and random x strategies 3 and 6 x 2 seeds, budget
    --scaling-budget) with 1 and with 2 workers, wall time of the whole run (pool start included): the

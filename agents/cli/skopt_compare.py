@@ -2,8 +2,8 @@
 
 For every strategy and seed it runs ``bo`` once per variant on the same env and seed (skopt's defaults,
 the fast settings, the warm-started GP fit), reversing the order on every other seed, and prints per
-run the best feasible torque reduction and the optimiser's own time per evaluation (ask + tell): its
-median over the GP-driven evaluations and over the last 10. One process; one thread per process is up to
+run the best feasible torque reduction and the optimiser's own time per trial (ask + tell): its
+median over the GP-driven trials and over the last 10. One process; one thread per process is up to
 the caller (OMP_NUM_THREADS=1).
 """
 

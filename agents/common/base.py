@@ -59,7 +59,7 @@ class Agent(ABC):
     """An optimiser of the one-step episode's action, behind ask/tell.
 
     :param seed: seed of every random source of the agent (overridden by ``setup(seed=...)``)
-    :param budget: planned number of evaluations (overridden by ``setup(budget=...)``); some agents
+    :param budget: planned number of trials (overridden by ``setup(budget=...)``); some agents
         size themselves from it, none stops at it (the runner does)
 
     Subclasses set ``name`` (their entry-point name, see :mod:`agents.common.registry`), ``version``
@@ -81,7 +81,7 @@ class Agent(ABC):
         self.action_space: gym.spaces.Box | None = None
         self.observation_space: gym.spaces.Space | None = None
         self.observation: np.ndarray | None = None
-        #: Set by ``_tell``: the last told evaluation's converged gait should become the warm start
+        #: Set by ``_tell``: the last told trial's converged gait should become the warm start
         #: of the following trials (Algorithms 1 and 2 of the paper); the runner passes it to the env.
         self.warm_start_commit = False
         #: The evaluation time [s] this agent wants for its next trial (adaptive sampling), or None for the
