@@ -32,7 +32,7 @@ def bench_dir(tmp_path_factory):
 def test_bench_stores_one_row_per_trial_with_metadata(bench_dir):
     out, _ = bench_dir
     with Store(out, create=False) as store:
-        rows, cells, runs = store.trials(), store.cells(), store.invocations()
+        rows, cells, invocations = store.trials(), store.cells(), store.invocations()
     assert len(cells) == 2 * 2 * 2 and all(c["status"] == "done" for c in cells)
     assert sorted((r["agent"], r["strategy"], r["seed"], r["idx"]) for r in rows) == sorted(
         (a, s, seed, i) for a in ("random", "cmaes") for s in ("3", "6") for seed in (0, 1) for i in range(BUDGET))
@@ -43,11 +43,11 @@ def test_bench_stores_one_row_per_trial_with_metadata(bench_dir):
         assert r["metabolic_cost"] == (None if m == -1.0 else pytest.approx(m))
         assert r["eval_time"] > 0 and r["agent_time"] >= 0 and r["agent_version"]
     assert any(r["metabolic_cost"] is not None for r in rows)
-    run = runs[0]
-    assert run["status"] == "done" and run["versions"]["numpy"] == np.__version__
-    assert run["env_spec"]["id"] == "exo_gym/EnergyShaping-v0" and run["config"]["env_kwargs"] == FAST_ENV
-    assert len(run["git_commit"].split("+")[0]) == 40  # the tests run inside a checkout
-    assert run["versions"]["exo_gym"] == exo_gym.__version__
+    inv = invocations[0]
+    assert inv["status"] == "done" and inv["versions"]["numpy"] == np.__version__
+    assert inv["env_spec"]["id"] == "exo_gym/EnergyShaping-v0" and inv["config"]["env_kwargs"] == FAST_ENV
+    assert len(inv["git_commit"].split("+")[0]) == 40  # the tests run inside a checkout
+    assert inv["versions"]["exo_gym"] == exo_gym.__version__
 
 
 def test_bench_again_runs_nothing(bench_dir, capsys):

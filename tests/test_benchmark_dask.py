@@ -34,7 +34,7 @@ def test_bench_on_local_cluster_writes_every_trial_once_and_resumes(tmp_path):
                 (c["unit_id"], i) for c in store.cells() for i in range(10))
             assert all(c["status"] == "done" for c in store.cells())
             first = {(r["unit_id"], r["idx"]): r["reward"] for r in rows}
-            # lose the second half of every cell, as if the client had died: the next run replays 5, simulates 5
+            # lose the second half of every cell, as if the client had died: the next invocation replays 5, simulates 5
             with store.transaction() as conn:
                 conn.execute("DELETE FROM trials WHERE idx >= 5")
                 conn.execute("UPDATE units SET status = 'pending'")
@@ -45,5 +45,5 @@ def test_bench_on_local_cluster_writes_every_trial_once_and_resumes(tmp_path):
         assert sorted((o["n_replayed"], o["n_live"]) for o in outcomes) == [(5, 5)] * 4
     with Store(tmp_path) as store:
         again = {(r["unit_id"], r["idx"]): r["reward"] for r in store.trials()}
-    assert again == first  # deterministic agents: the resumed cells found exactly what the first run found
+    assert again == first  # deterministic agents: the resumed cells found exactly what the first invocation found
 

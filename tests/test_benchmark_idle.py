@@ -27,18 +27,18 @@ def test_idle_share_is_unused_over_available_worker_time():
 
 
 def test_store_idle_sums_worker_seconds_over_invocations_and_clips_spans():
-    runs = [{"invocation_id": 1, "workers": 2, "started": 100.0, "finished": 110.0},
-            {"invocation_id": 2, "workers": 2, "started": 200.0, "finished": 204.0},
-            {"invocation_id": 3, "workers": None, "started": 300.0, "finished": 301.0},  # an old invocation: no record
-            {"invocation_id": 4, "workers": 2, "started": 400.0, "finished": None}]  # still running
+    invocations = [{"invocation_id": 1, "workers": 2, "started": 100.0, "finished": 110.0},
+                   {"invocation_id": 2, "workers": 2, "started": 200.0, "finished": 204.0},
+                   {"invocation_id": 3, "workers": None, "started": 300.0, "finished": 301.0},  # an old invocation: no record
+                   {"invocation_id": 4, "workers": 2, "started": 400.0, "finished": None}]  # still running
     spans = [{"invocation_id": 1, "started": 100.5, "finished": 110.0}, {"invocation_id": 1, "started": 100.5, "finished": 105.5},
              {"invocation_id": 2, "started": 199.0, "finished": 203.0},  # another host's clock: clipped to the window
              {"invocation_id": 3, "started": 300.0, "finished": 301.0}, {"invocation_id": 4, "started": 400.0, "finished": 401.0}]
-    idle = store_idle(runs, spans)
-    assert (idle.available, idle.busy, idle.n_runs, idle.n_unrecorded) == (28.0, 9.5 + 5.0 + 3.0, 2, 2)
+    idle = store_idle(invocations, spans)
+    assert (idle.available, idle.busy, idle.n_invocations, idle.n_unrecorded) == (28.0, 9.5 + 5.0 + 3.0, 2, 2)
     assert idle.share == pytest.approx(1 - 17.5 / 28.0)
     assert "37.5 %" in idle_line(idle) and "2 invocations without a record" in idle_line(idle)
-    assert store_idle(runs[2:3], spans).share is None
+    assert store_idle(invocations[2:3], spans).share is None
     assert "not recorded" in idle_line(IdleTime(0.0, 0.0, 0, 1))
 
 
@@ -52,13 +52,13 @@ def _toy_run(out, workers: int) -> None:
 def test_a_toy_run_records_workers_and_spans_and_the_report_shows_the_share(tmp_path, capsys):
     _toy_run(tmp_path, workers=2)
     with Store(tmp_path, create=False) as s:
-        runs, cells, spans = s.invocations(), s.cells(), s.unit_spans()
-    assert runs[0]["workers"] == 2 and len(spans) == len(cells) == 4
+        invocations, cells, spans = s.invocations(), s.cells(), s.unit_spans()
+    assert invocations[0]["workers"] == 2 and len(spans) == len(cells) == 4
     for span in spans:
         cell = next(c for c in cells if c["unit_id"] == span["unit_id"])
         assert span["finished"] - span["started"] == pytest.approx(cell["wall_time"], abs=0.05)
-    idle = store_idle(runs, spans)
-    wall = runs[0]["finished"] - runs[0]["started"]
+    idle = store_idle(invocations, spans)
+    wall = invocations[0]["finished"] - invocations[0]["started"]
     assert idle.available == pytest.approx(2 * wall) and idle.busy == pytest.approx(sum(c["wall_time"] for c in cells),
                                                                                    abs=0.2)
     assert 0.0 < idle.share < 1.0  # pool start and warm-up are idle; 4 cells of >= 0.2 s each are busy

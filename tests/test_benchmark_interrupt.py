@@ -1,4 +1,4 @@
-"""One bench per folder (a lock naming the holder), SIGINT/SIGTERM stop the workers at once and mark the
+"""One bench invocation per folder (a lock naming the holder), SIGINT/SIGTERM stop the workers at once and mark the
 invocation 'interrupted', and an invocation whose process died reads as interrupted, also in the report."""
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ def test_a_second_bench_on_the_same_folder_says_who_holds_it(tmp_path, capsys):
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert f"exo-gym bench: error: another exo-gym bench is using {tmp_path} (pid {holder.pid})" in err
-        assert not (tmp_path / DB_NAME).exists()  # the second bench touched nothing
+        assert not (tmp_path / DB_NAME).exists()  # the second invocation touched nothing
     finally:
         holder.kill()
         holder.wait(10)
@@ -63,7 +63,7 @@ def test_a_signal_stops_the_workers_at_once_and_marks_the_run_interrupted(tmp_pa
         deadline = time.monotonic() + 180
         while _rows(out) < 3:
             assert proc.poll() is None, proc.stderr.read()
-            assert time.monotonic() < deadline, "the bench wrote too few rows"
+            assert time.monotonic() < deadline, "the invocation wrote too few rows"
             time.sleep(0.1)
         workers = psutil.Process(proc.pid).children(recursive=True)
         assert workers
@@ -79,9 +79,9 @@ def test_a_signal_stops_the_workers_at_once_and_marks_the_run_interrupted(tmp_pa
         proc.stderr.close()
     assert "Traceback" not in err and "interrupted; run the same command again to resume" in err, err
     with Store(out, create=False, read_only=True) as s:
-        runs, cells, rows = s.invocations(), s.cells(), s.trials(with_info=False)
+        invocations, cells, rows = s.invocations(), s.cells(), s.trials(with_info=False)
     raw = sqlite3.connect(out / DB_NAME).execute("SELECT status FROM invocations").fetchall()
-    assert [r["status"] for r in runs] == ["interrupted"] and raw == [("interrupted",)]
+    assert [r["status"] for r in invocations] == ["interrupted"] and raw == [("interrupted",)]
     assert [c["status"] for c in cells] == ["interrupted"]
     assert [r["idx"] for r in rows] == list(range(len(rows))) and 3 <= len(rows) < 2000  # a gap-free prefix
     assert main(["report", str(out)]) == 0
@@ -101,7 +101,7 @@ def test_a_run_whose_process_died_reads_as_interrupted_and_the_next_bench_marks_
         with store.transaction() as conn:
             conn.execute("UPDATE invocations SET pid = ? WHERE invocation_id = ?", (dead.pid, gone))
         assert {r["invocation_id"]: r["status"] for r in store.invocations()} == {live: "running", gone: "interrupted"}
-        # a bench holds the folder's lock, so every 'running' invocation it finds is a dead one
+        # an invocation holds the folder's lock, so every other 'running' invocation it finds is a dead one
         assert store.mark_stale_invocations() == 2
         raw = dict(store.conn.execute("SELECT invocation_id, status FROM invocations"))
     assert raw == {live: "interrupted", gone: "interrupted"}

@@ -102,7 +102,7 @@ def test_transfer_a_killed_worker_is_replaced_and_its_unit_rerun_from_the_store(
 
 @pytest.mark.slow
 def test_a_unit_that_kills_its_worker_every_time_fails_after_the_retries(tmp_path):
-    """The others finish; that one is rerun MAX_RETRIES times, then fails saying why (the bench is incomplete)."""
+    """The others finish; that one is rerun MAX_RETRIES times, then fails saying why (the invocation is incomplete)."""
     good = OptimiserConfig(agents=("random",), strategies=("3",), seeds=(0,), budget=5, env_id=TOY)
     bad = OptimiserConfig(agents=("cmaes",), strategies=("3",), seeds=(0,), budget=5, env_id=TOY,
                           env_kwargs={"sigkill_at": 0})

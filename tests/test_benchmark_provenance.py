@@ -1,4 +1,4 @@
-"""Provenance of a bench run: the package version always, the git commit where there is a checkout."""
+"""Provenance of a bench invocation: the package version always, the git commit where there is a checkout."""
 
 from __future__ import annotations
 

@@ -87,38 +87,38 @@ def test_measured_costs_take_only_done_runs_of_the_same_settings():
     assert measured_costs(cells, config) == {("bo", "3"): 20.0}
 
 
-def _runs(out) -> tuple[list[dict], list[dict], list[dict]]:
+def _stored(out) -> tuple[list[dict], list[dict], list[dict]]:
     with Store(out, create=False) as s:
         return s.invocations(), s.cells(), s.unit_spans()
 
 
 @pytest.mark.slow
 def test_the_runner_starts_the_longest_remaining_run_first(tmp_path):
-    # run 1: bo alone, 12 trials; run 2 extends it by one trial and adds random's 13: random's 13 trials are the
-    # longer job now, so it starts first although the configuration lists bo first
+    # invocation 1: bo alone, 12 trials; invocation 2 extends it by one trial and adds random's 13: random's 13
+    # trials are the longer run now, so it starts first although the configuration lists bo first
     first = OptimiserConfig(agents=("bo",), strategies=("3",), seeds=(0,), budget=12, env_id=TOY_ID,
                         agent_kwargs={"bo": {"acq_optimizer": "sampling"}})
     assert run_track(first, tmp_path, workers=1, progress=False).status == "done"
     second = first.replace(agents=("bo", "random"), budget=13)
     assert [c.agent for c in second.cells()] == ["bo", "random"]
     assert run_track(second, tmp_path, workers=1, progress=False).status == "done"
-    runs, cells, spans = _runs(tmp_path)
+    invocations, cells, spans = _stored(tmp_path)
     agent_of = {c["unit_id"]: c["agent"] for c in cells}
-    assert [r["workers"] for r in runs] == [1, 1]
-    second_run = [s for s in spans if s["invocation_id"] == runs[1]["invocation_id"]]
-    assert [agent_of[s["unit_id"]] for s in sorted(second_run, key=lambda s: s["started"])] == ["random", "bo"]
+    assert [r["workers"] for r in invocations] == [1, 1]
+    second = [s for s in spans if s["invocation_id"] == invocations[1]["invocation_id"]]
+    assert [agent_of[s["unit_id"]] for s in sorted(second, key=lambda s: s["started"])] == ["random", "bo"]
     for s in spans:  # each span inside its invocation's window
-        run = next(r for r in runs if r["invocation_id"] == s["invocation_id"])
-        assert run["started"] <= s["started"] < s["finished"] <= run["finished"]
+        inv = next(r for r in invocations if r["invocation_id"] == s["invocation_id"])
+        assert inv["started"] <= s["started"] < s["finished"] <= inv["finished"]
 
 
 @pytest.mark.slow
 def test_bench_estimate_prints_the_projection_from_the_stored_runs_and_runs_nothing(tmp_path, capsys):
     measured = OptimiserConfig(agents=("random",), strategies=("3", "6"), seeds=(0,), budget=3, env_id=TOY_ID)
     assert run_track(measured, tmp_path, workers=1, progress=False).status == "done"
-    _, cells, _ = _runs(tmp_path)
+    _, cells, _ = _stored(tmp_path)
     walls = {c["strategy"]: c["wall_time"] for c in cells}
-    n_before = len(_runs(tmp_path)[0])
+    n_before = len(_stored(tmp_path)[0])
     argv = ["bench", "optimisers", "--agents", "random", "--strategies", "2-8", "--seeds", "6", "--budget", "3", "--workers", "2",
             "--out", str(tmp_path), "--estimate"]
     assert main(argv) == 0
@@ -128,6 +128,6 @@ def test_bench_estimate_prints_the_projection_from_the_stored_runs_and_runs_noth
     costs = [walls["3"] if abs(d - 4) <= abs(d - 24) else walls["6"] for d in dims.values()] * 6
     wall = max(list_schedule(sorted(costs, reverse=True), 2))
     assert f"wall {wall:.1f} s" in out
-    assert len(_runs(tmp_path)[0]) == n_before  # nothing was run
+    assert len(_stored(tmp_path)[0]) == n_before  # nothing was run
     assert main(argv[:-3] + ["--out", str(tmp_path / "none"), "--estimate"]) == 2
     assert "no benchmark store" in capsys.readouterr().err

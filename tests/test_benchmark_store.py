@@ -104,7 +104,7 @@ def _other_schema_version(path):
 
 
 def _damaged(sql: str):
-    """A store written by a bench, then damaged by ``sql``."""
+    """A store written by a bench invocation, then damaged by ``sql``."""
 
     def make(path):
         with Store(path.parent) as store:

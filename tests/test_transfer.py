@@ -129,13 +129,13 @@ def test_taskset_sample_observes_the_task():
 @pytest.mark.slow
 def test_matrix_diagonal_is_the_optimum_own_trial(quick_dir):
     store = Store(quick_dir, create=False)
-    jobs = {j["key"]: j for j in store.units(track="transfer")}
+    units = {j["key"]: j for j in store.units(track="transfer")}
     for t in TRAIN + HELD:
-        opt = jobs[f"optimum|s3|seed0|{t.name}"]
+        opt = units[f"optimum|s3|seed0|{t.name}"]
         rows = store.trials(opt["unit_id"])
         best = max((r for r in rows if r["feasible"]), key=lambda r: r["reward"])
         assert np.allclose(opt["result"]["recommendation"], best["action"], atol=1e-6)
-        walks = {r["task"]: r for r in store.trials(jobs[f"matrix|s3|seed0|{t.name}"]["unit_id"])}
+        walks = {r["task"]: r for r in store.trials(units[f"matrix|s3|seed0|{t.name}"]["unit_id"])}
         assert set(walks) == {u.name for u in TRAIN + HELD}  # every pair
         assert walks[t.name]["reward"] == best["reward"] and walks[t.name]["reduction"] == best["reduction"]
     store.close()
@@ -170,15 +170,15 @@ def test_regret_and_trials(quick_dir):
 @pytest.mark.slow
 def test_bo_adaptation_starts_from_the_prediction(quick_dir):
     store = Store(quick_dir, create=False)
-    jobs = {j["key"]: j for j in store.units(track="transfer")}
+    units = {j["key"]: j for j in store.units(track="transfer")}
     for t in HELD:
         for m in ("oneset-mean", "ppo"):
-            walk = {r["task"]: r for r in store.trials(jobs[f"heldout|s3|seed0|{m}"]["unit_id"])}[t.name]
-            rows = store.trials(jobs[f"adapt|s3|seed0|{t.name}|{m}|bo-optuna"]["unit_id"])
+            walk = {r["task"]: r for r in store.trials(units[f"heldout|s3|seed0|{m}"]["unit_id"])}[t.name]
+            rows = store.trials(units[f"adapt|s3|seed0|{t.name}|{m}|bo-optuna"]["unit_id"])
             # the prediction is BO's first trial, walked on the same task: the zero-shot walk again
             assert np.allclose(rows[0]["action"], walk["action"], atol=1e-6)
             assert rows[0]["reward"] == pytest.approx(walk["reward"])
-        cold = store.trials(jobs[f"adapt|s3|seed0|{t.name}|cold|bo-optuna"]["unit_id"])
+        cold = store.trials(units[f"adapt|s3|seed0|{t.name}|cold|bo-optuna"]["unit_id"])
         assert np.allclose(cold[0]["action"], 0.0) and cold[0]["reward"] == pytest.approx(-1.0)  # the passive gait
     store.close()
 
@@ -193,8 +193,8 @@ def test_oneset_objectives_are_mean_worst_and_cvar_over_training_tasks(quick_dir
         return (x[0] + 0.5 * x[1]) / 1.5
 
     for c, of in (("mean", np.mean), ("worst", np.min), ("cvar", cvar)):
-        job = next(j for j in store.units(track="transfer") if j["key"] == f"oneset|s3|seed0|{c}")
-        rows = store.trials(job["unit_id"])
+        unit = next(j for j in store.units(track="transfer") if j["key"] == f"oneset|s3|seed0|{c}")
+        rows = store.trials(unit["unit_id"])
         assert len(rows) == 12
         for r in rows:
             per = r["info"]["per_task"]
@@ -211,16 +211,16 @@ def test_report_writes_markdown_and_figures(quick_dir):
     assert "| 3 | oneset-mean |" in text and "Transfer matrix" in text
     assert (quick_dir / "transfer_matrix_s3.png").stat().st_size > 0
     assert (quick_dir / "transfer_adapt.png").stat().st_size > 0
-    # the time table: every job once, with its trials and its stored wall time
+    # the time table: every unit once, with its trials and its stored wall time
     res = load_transfer(quick_dir)
     store = Store(quick_dir, create=False)
-    jobs = store.units(track="transfer")
+    units = store.units(track="transfer")
     store.close()
     n_jobs, n_trials, wall = res.times[("3", "per-task optimum (cmaes)")]
-    optima = [j for j in jobs if j["kind"] == "optimum"]
+    optima = [j for j in units if j["kind"] == "optimum"]
     assert (n_jobs, n_trials) == (len(TRAIN + HELD), 12 * len(TRAIN + HELD))
     assert wall == pytest.approx(sum(j["wall_time"] for j in optima)) and wall > 0
-    assert sum(v[0] for v in res.times.values()) == len(jobs)
+    assert sum(v[0] for v in res.times.values()) == len(units)
     assert "| 3 | adaptation (bo-optuna) |" in text
 
 
@@ -246,7 +246,7 @@ def test_resume_replays_a_killed_job(quick_dir, tmp_path):
     (unit_id,) = con.execute("SELECT unit_id FROM units WHERE key = 'oneset|s3|seed0|mean'").fetchone()
     rows_before = con.execute("SELECT idx, action, reward FROM trials WHERE unit_id = ? ORDER BY idx",
                               (unit_id,)).fetchall()
-    # a kill after 5 trials: the rest of that job and everything of phase 2 that depends on it is gone
+    # a kill after 5 trials: the rest of that unit and everything of phase 2 that depends on it is gone
     con.execute("DELETE FROM trials WHERE unit_id = ? AND idx >= 5", (unit_id,))
     con.execute("UPDATE units SET status = 'pending', result = NULL WHERE unit_id = ?", (unit_id,))
     con.commit()
@@ -282,15 +282,15 @@ def test_an_interrupt_marks_the_run_interrupted_and_leaves_its_jobs_to_resume(tm
     with Store(tmp_path, create=False, read_only=True) as s:
         assert [r["status"] for r in s.invocations()] == ["interrupted"]
     store = Store(tmp_path, create=False, read_only=True)
-    jobs = store.units(track="transfer")
-    assert jobs and all(j["status"] == "pending" for j in jobs)  # none marked failed or done
-    assert all(len(store.trials(j["unit_id"])) <= 3 for j in jobs)
+    units = store.units(track="transfer")
+    assert units and all(j["status"] == "pending" for j in units)  # none marked failed or done
+    assert all(len(store.trials(j["unit_id"])) <= 3 for j in units)
     store.close()
 
 
-def test_transfer_takes_the_folders_bench_lock_and_marks_dead_runs(tmp_path):
-    """One bench of any track per folder: a held lock stops the transfer before it touches the store, and a
-    'running' invocation left by a killed process is marked interrupted by the next run."""
+def test_transfer_takes_the_folders_bench_lock_and_marks_dead_invocations(tmp_path):
+    """One bench invocation of any track per folder: a held lock stops the transfer before it touches the store, and a
+    'running' invocation left by a killed process is marked interrupted by the next invocation."""
     from agents.benchmark.lock import BenchLockedError, bench_lock
     from agents.benchmark.store import DB_NAME, Store
 

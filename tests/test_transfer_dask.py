@@ -20,7 +20,7 @@ CONFIG = TransferConfig(suite="toy-dask", strategies=("3",), seeds=(0,), budget=
 
 
 def _rows(out) -> dict[tuple[str, int], tuple]:
-    """Every stored trial: (job key, idx) -> (task, action, reward, feasible, trials)."""
+    """Every stored trial: (unit key, idx) -> (task, action, reward, feasible, trials)."""
     store = Store(out, create=False, read_only=True)
     try:
         return {(j["key"], r["idx"]): (r["task"], r["action"], r["reward"], r["feasible"], r["walks"])
@@ -39,7 +39,7 @@ def test_transfer_on_local_cluster_matches_local_workers_and_resumes(tmp_path):
         summary = run_track(CONFIG, out, scheduler=client, progress=False)
         assert summary.status == "done", summary.failed
         assert summary.n_done == local.n_done and summary.n_new_trials == local.n_new_trials
-        # every trial came back through the queue once, and the seeded jobs found what the local run found
+        # every trial came back through the queue once, and the seeded units found what the local run found
         first = _rows(out)
         assert first == _rows(tmp_path / "local")
         n_oneset = sum(1 for key, _ in first if key == "oneset|s3|seed0|cvar")
@@ -47,7 +47,7 @@ def test_transfer_on_local_cluster_matches_local_workers_and_resumes(tmp_path):
         a, b = load_transfer(tmp_path / "local"), load_transfer(out)
         assert a.optimum == b.optimum and a.matrix == b.matrix and a.adapt.keys() == b.adapt.keys()
 
-        # a client killed after 3 trials of one job: the next run replays them on the cluster and walks the rest
+        # a client killed after 3 trials of one unit: the next invocation replays them on the cluster and walks the rest
         con = sqlite3.connect(out / "results.sqlite")
         (unit_id,) = con.execute("SELECT unit_id FROM units WHERE key = 'oneset|s3|seed0|cvar'").fetchone()
         con.execute("DELETE FROM trials WHERE unit_id = ? AND idx >= 3", (unit_id,))

@@ -5,7 +5,7 @@
 Kinds: ``env``, ``tasks``, ``trial``, ``agents`` (library cases, run in a worker subprocess with a
 time limit per case, so a hang is counted, not suffered), ``cli`` (each ``exo-gym`` command in its own
 subprocess), ``cache`` (a damaged compiled-kernel cache, a FIFO in the gait cache), ``store`` (a damaged
-benchmark store) and ``worker`` (a local worker SIGKILLed during a bench run). A kind whose API has not
+benchmark store) and ``worker`` (a local worker SIGKILLed during a bench invocation). A kind whose API has not
 landed is skipped with a message.
 
 Each case ends in one category: ``clear error`` (an ``exo_gym.errors.ExoGymError`` naming the argument,
@@ -852,7 +852,7 @@ def run_store(tally: Tally, env: dict[str, str], timeout: float) -> None:
         p = subprocess.run(base + SMALL_BENCH + ["--out", str(clean)], check=False, capture_output=True, text=True, env=env,
                            timeout=max(timeout, 900))
         if p.returncode != 0:
-            tally.add(Outcome("store", "a small bench run", "traceback", short(p.stderr[-300:])))
+            tally.add(Outcome("store", "a small bench invocation", "traceback", short(p.stderr[-300:])))
             return
         dbs = sorted(q for q in clean.rglob("*") if q.is_file() and q.suffix in (".sqlite", ".db", ".sqlite3"))
         if not dbs:

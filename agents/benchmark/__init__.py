@@ -20,7 +20,7 @@ module                what
 ``provenance``        package versions, the env's spec, the git commit
 ``store``             :class:`~agents.benchmark.store.Store`: the SQLite store of a results folder (one table of units, one of trials)
 ``store_upgrade``     copy a store of an older schema version into a new one (``exo-gym store upgrade``)
-``lock``              one bench per results folder
+``lock``              one bench invocation per results folder
 ``settings``          agent and env keyword arguments checked against their signatures
 ``schedule``          longest first; ``--estimate``'s projected wall time
 ``analysis``          the store as pandas tables, the report's analysis

@@ -7,7 +7,7 @@ plain store rows. The **trial table** has one row per walking trial:
 column                   what
 =======================  ==================================================================================
 invocation_id            the ``exo-gym bench`` invocation that simulated the trial
-unit_id, agent,          the run (cell, a unit) it belongs to: agent x strategy x seed, its budget and status
+unit_id, agent,          the cell (one run) it belongs to: agent x strategy x seed, its budget and status
 strategy, seed, budget,
 status
 index, batch             0-based trial number in the run, and its ask/tell round
@@ -22,7 +22,7 @@ best_so_far_reduction    reduction of that trial, floored at 0 (the passive gait
 param.NAME               the physical parameters by name (NaN where the strategy has no such parameter)
 =======================  ==================================================================================
 
-:func:`run_table` makes the **run table** of it, one row per run (cell). A run's result is its best
+:func:`run_table` makes the **run table** of it, one row per cell (one run each). A run's result is its best
 *feasible* trial floored at the passive gait (``reduction``); the normalised score and the rank-sum tests use
 the best reward found, penalties included (``best_reward_any``). Every "mean ± sd" over seeds uses
 :func:`exo_gym.stats.mean_sd`: the sample sd (ddof 1), as ``exo-gym normative`` (Fig. 4) does.
@@ -74,7 +74,8 @@ class StoreTables:
     :param cells: the store's cells (all of them, also those without a trial yet)
     :param invocations: the store's ``exo-gym bench`` invocations, oldest first
     :param path: the SQLite file
-    :param spans: when each run of a cell started and finished (``Store.unit_spans``; empty if not recorded)
+    :param spans: when each cell started and finished in each invocation (``Store.unit_spans``; empty if not
+        recorded)
     """
 
     trials: pd.DataFrame

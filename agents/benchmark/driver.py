@@ -71,7 +71,7 @@ def run_track(config: TrackConfig, out: str | os.PathLike[str], *, workers: int 
     :raises ArgumentError: an agent or env keyword no signature takes, or units whose stored trials conflict
         with the settings; nothing is run
     :raises StoreError: the store is unusable or refuses a write (disk full: the run stops, the rows stay
-        consistent); :class:`~.lock.BenchLockedError` when another bench holds the folder
+        consistent); :class:`~.lock.BenchLockedError` when another bench invocation holds the folder
     :raises SchedulerError: the Dask scheduler cannot be reached
     :raises KeyboardInterrupt: SIGINT (or SIGTERM via the command line): the running units are stopped and
         marked ``interrupted``, and so is the invocation
@@ -185,13 +185,13 @@ def _run_phase(track: Track, store: Store, invocation_id: int, executor: Executo
         store.set_invocation_workers(invocation_id, executor.workers)
 
 
-def _warn_mixed_versions(runs: Sequence[Mapping[str, Any]], now: str | None, out: Any) -> None:
+def _warn_mixed_versions(invocations: Sequence[Mapping[str, Any]], now: str | None, out: Any) -> None:
     """Warn when earlier invocations in the store ran another exo_gym: its trials then mix two simulators
     (each invocation's versions stay in the report's provenance)."""
-    earlier = {str((r.get("versions") or {}).get("exo_gym")) for r in runs} - {"None", str(now)}
+    earlier = {str((r.get("versions") or {}).get("exo_gym")) for r in invocations} - {"None", str(now)}
     if earlier:
         warnings.warn(
-            f"{out}: earlier runs in this store used exo_gym {', '.join(sorted(earlier))}; new trials come from "
+            f"{out}: earlier invocations in this store used exo_gym {', '.join(sorted(earlier))}; new trials come from "
             f"exo_gym {now} (a trial's figures may differ between versions: start a new --out to compare)",
             MixedVersionsWarning, stacklevel=4,
         )

@@ -1,6 +1,6 @@
 """One ``exo-gym bench`` per results folder: an exclusive ``fcntl.flock`` on ``DIR/.exo-gym-bench.lock``.
 
-The lock file holds the owner's pid, so a second bench can say who is using the folder. The kernel
+The lock file holds the owner's pid, so a second bench invocation can say who is using the folder. The kernel
 releases the lock when the owner exits, however it exits (SIGKILL included); the file stays behind.
 """
 
@@ -20,7 +20,7 @@ LOCK_NAME = ".exo-gym-bench.lock"
 
 
 class BenchLockedError(StoreError):
-    """Another bench holds the folder's lock."""
+    """Another bench invocation holds the folder's lock."""
 
 
 @contextmanager

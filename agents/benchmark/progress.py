@@ -1,4 +1,4 @@
-"""What a running bench shows: the one-time simulator compile announced (and kept out of the ETA), then a
+"""What a running bench invocation shows: the one-time simulator compile announced (and kept out of the ETA), then a
 progress bar of trials stored, the best reduction so far and the units done."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ __all__ = ["COMPILE_NOTICE", "ProgressBar", "compiled", "warm_up"]
 
 logger = logging.getLogger(__name__)
 
-#: What a bench says before the numba kernels are compiled (once per exo_gym version and machine).
+#: What a bench invocation says before the numba kernels are compiled (once per exo_gym version and machine).
 COMPILE_NOTICE = "compiling the simulator once, about 30 s (later runs load it from the cache)"
 
 
@@ -40,7 +40,7 @@ def warm_up(announce: bool = True) -> float:
 
 
 class ProgressBar:
-    """A tqdm bar of trials (``total`` of the bench, ``initial`` stored already), with the best reduction so
+    """A tqdm bar of trials (``total`` of the invocation, ``initial`` stored already), with the best reduction so
     far and the units done; ``enabled=False`` shows nothing."""
 
     def __init__(self, total: int, initial: int, enabled: bool, unit: str = "trial", desc: str = "bench") -> None:

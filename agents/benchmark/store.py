@@ -10,7 +10,7 @@ Tables (``SCHEMA_VERSION`` 2; every track's units in one table, every trial in o
     one row per ``exo-gym bench`` invocation: JSON config (the units' settings), package versions, the env's
     registered spec, the git commit of the checkout (if any), the owner process. ``status`` is ``running``,
     ``done``, ``incomplete`` or ``interrupted`` (SIGINT/SIGTERM; a ``running`` row whose process is gone
-    reads as ``interrupted`` and is marked so by the next bench). ``workers``: the worker processes (or Dask
+    reads as ``interrupted`` and is marked so by the next bench invocation). ``workers``: the worker processes (or Dask
     threads) the invocation ran its units on.
 ``units(unit_id, track, key, phase, kind, method, strategy, seed, task, budget, spec, status, error, result, provenance, wall_time, invocation_id)``
     one row per unit of work of any track, ``key`` unique. ``track`` is ``optimisers``, ``hil`` or
@@ -26,8 +26,8 @@ Tables (``SCHEMA_VERSION`` 2; every track's units in one table, every trial in o
     seed, parameters and timings; a transfer unit's their ``task`` and ``walks`` (the walks a trial took:
     one per task it walked).
 ``unit_spans(unit_id, invocation_id, started, finished)``
-    when a unit ran in an invocation (epoch seconds, in its worker), one row per cell and invocation that
-    returned (the optimiser and hil tracks record them).
+    when a unit ran in an invocation (epoch seconds, in its worker), one row per unit and invocation that
+    returned (the optimiser and hil tracks record them, for their cells).
 ``retries(invocation_id, unit, note, at)``
     one row per unit (by key) rerun because its worker was lost (SIGKILL, out of memory), saying how
     (:mod:`.executor`).
@@ -271,12 +271,12 @@ class Store:
             if mode != "ro" or os.access(self.path.parent, os.W_OK):
                 raise
         # A read-only folder without the WAL's -shm index: SQLite can read the file only as immutable, which
-        # is right when no WAL content is pending (a bench that ended closes its WAL into the file).
+        # is right when no WAL content is pending (a bench invocation that ended closes its WAL into the file).
         wal = self.path.with_name(self.path.name + "-wal")
         if wal.exists() and wal.stat().st_size > 0:
             raise StoreError(
-                f"{self.path}: its last trials are still in {wal.name} (the bench was killed), which SQLite cannot "
-                f"read in the read-only folder {self.path.parent}: copy the folder somewhere writable and read that"
+                f"{self.path}: its last trials are still in {wal.name} (the bench invocation was killed), which SQLite "
+                f"cannot read in the read-only folder {self.path.parent}: copy the folder somewhere writable and read that"
             )
         return sqlite3.connect(f"{self.path.resolve().as_uri()}?mode=ro&immutable=1", uri=True, timeout=timeout,
                                isolation_level=None)

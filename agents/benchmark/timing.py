@@ -1,7 +1,7 @@
-"""Wall time lost to waiting: the share of the workers' time in which they ran no cell.
+"""Wall time lost to waiting: the share of the workers' time in which they ran no unit.
 
 For one ``bench`` invocation on ``W`` workers that took ``T`` seconds of wall time, the available worker
-time is ``W T``; the busy time is the sum of its cells' run times (:meth:`.store.Store.unit_spans`, each
+time is ``W T``; the busy time is the sum of its units' run times (:meth:`.store.Store.unit_spans`, each
 clipped to the invocation's window). The idle share is ``(W T - busy) / (W T)``: pool start, the
 workers' warm-up, a tail of one long run while the other worker has nothing left, and the driver's
 own work all count as idle. Over several invocations the worker-seconds are summed.
@@ -23,9 +23,9 @@ def idle_share(workers: int, wall: float, busy: Iterable[float]) -> float:
 
     :param workers: worker processes (or Dask threads), >= 1
     :param wall: the invocation's wall time [s], > 0
-    :param busy: each cell's run time in the invocation [s], each >= 0
+    :param busy: each unit's run time in the invocation [s], each >= 0
     :raises ArgumentError: workers < 1, wall <= 0, a negative busy time, or more busy time than available
-        (more cells ran at once than ``workers``: the worker count is wrong)
+        (more units ran at once than ``workers``: the worker count is wrong)
     """
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ArgumentError(f"workers must be an integer >= 1, got {workers!r}")
@@ -44,11 +44,11 @@ def idle_share(workers: int, wall: float, busy: Iterable[float]) -> float:
 @dataclass(frozen=True)
 class IdleTime:
     """Worker time of the invocations that recorded it: ``available = sum(workers * wall)`` and ``busy``
-    [s]; ``n_runs`` counted, ``n_unrecorded`` skipped (not recorded: a store upgraded from before the record; invocations still running)."""
+    [s]; ``n_invocations`` counted, ``n_unrecorded`` skipped (not recorded: a store upgraded from before the record; invocations still running)."""
 
     available: float
     busy: float
-    n_runs: int
+    n_invocations: int
     n_unrecorded: int
 
     @property
@@ -57,19 +57,19 @@ class IdleTime:
         return None if self.available <= 0 else max(0.0, (self.available - self.busy) / self.available)
 
 
-def store_idle(runs: Sequence[Mapping[str, Any]], spans: Sequence[Mapping[str, Any]]) -> IdleTime:
+def store_idle(invocations: Sequence[Mapping[str, Any]], spans: Sequence[Mapping[str, Any]]) -> IdleTime:
     """The idle time of a store's invocations (``Store.invocations()`` rows, ``Store.unit_spans()`` rows).
 
-    An invocation counts when it has ``workers``, ``started`` and ``finished`` and ran at least one cell;
+    An invocation counts when it has ``workers``, ``started`` and ``finished`` and ran at least one unit;
     the others are counted in ``n_unrecorded``.
     """
-    by_run: dict[int, list[Mapping[str, Any]]] = {}
+    by_invocation: dict[int, list[Mapping[str, Any]]] = {}
     for s in spans:
-        by_run.setdefault(int(s["invocation_id"]), []).append(s)
+        by_invocation.setdefault(int(s["invocation_id"]), []).append(s)
     available = busy = 0.0
     n = skipped = 0
-    for r in runs:
-        mine = by_run.get(int(r["invocation_id"]), [])
+    for r in invocations:
+        mine = by_invocation.get(int(r["invocation_id"]), [])
         workers, t0, t1 = r.get("workers"), r.get("started"), r.get("finished")
         if not mine or not workers or t0 is None or t1 is None or t1 <= t0:
             skipped += 1
@@ -78,20 +78,20 @@ def store_idle(runs: Sequence[Mapping[str, Any]], spans: Sequence[Mapping[str, A
         available += int(workers) * (t1 - t0)
         busy += sum(used)
         n += 1
-    return IdleTime(available=available, busy=busy, n_runs=n, n_unrecorded=skipped)
+    return IdleTime(available=available, busy=busy, n_invocations=n, n_unrecorded=skipped)
 
 
 def idle_line(idle: IdleTime) -> str:
     """One line for the report's headline and its time section."""
     if idle.share is None:
-        return "idle workers: not recorded (a store written before exo_gym recorded when each run ran)"
+        return "idle workers: not recorded (a store written before exo_gym recorded when each unit ran)"
     extra = f"; {idle.n_unrecorded} invocations without a record left out" if idle.n_unrecorded else ""
     return (f"idle workers: {100 * idle.share:.1f} % of the worker time ({idle.busy / 60:.1f} of "
-            f"{idle.available / 60:.1f} worker-min busy, {idle.n_runs} invocations{extra})")
+            f"{idle.available / 60:.1f} worker-min busy, {idle.n_invocations} invocations{extra})")
 
 
 def idle_text(idle: IdleTime) -> str:
     """The report's paragraph on idle workers (Markdown)."""
-    return (idle_line(idle).capitalize() + ". Idle share = (workers x wall - sum of the runs' wall times) / "
+    return (idle_line(idle).capitalize() + ". Idle share = (workers x wall - sum of the units' wall times) / "
             "(workers x wall) per `exo-gym bench` invocation, summed over invocations: pool start, worker "
-            "warm-up and workers waiting for the last long run all count as idle.\n")
+            "warm-up and workers waiting for the last long unit all count as idle.\n")

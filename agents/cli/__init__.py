@@ -9,7 +9,7 @@
     exo-gym bench optimisers --quick --out results && exo-gym report results
     exo-gym report DIR                                   # DIR/report.md and PNG figures
 
-A bench that was killed or interrupted resumes where it stopped when run again with the same --out.
+A bench invocation that was killed or interrupted resumes where it stopped when run again with the same --out.
 Every command has --help; -v logs the library's progress. Exit status: 0 done; 1 a run that did not
 finish; 2 a bad value or an error (one line on stderr); 130 interrupted; 141 stdout closed (a pipe).
 """

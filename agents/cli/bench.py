@@ -75,8 +75,8 @@ def _preset_help(text: str, presets: Mapping[str, Any], field: str) -> str:
 
 def _common(p: argparse.ArgumentParser, presets: Mapping[str, Any], default: str, quick: str) -> None:
     p.add_argument("--out", type=cli_args.out_folder, required=True,
-                   help="results folder (created; its store is resumed if it exists). One bench at a time per "
-                   "folder: a second one exits saying which process holds it")
+                   help="results folder (created; its store is resumed if it exists). One bench invocation at a "
+                   "time per folder: a second one exits saying which process holds it")
     p.add_argument("--preset", choices=sorted(presets), default=default, help="the settings to start from")
     p.add_argument("--quick", action="store_true", help=f"same as --preset quick: {quick}")
     p.add_argument("--strategies", type=cli_args.strategies, default=None,
