@@ -102,7 +102,7 @@ def test_taskset_all_walks_every_task():
     a = np.full(4, 0.2, dtype=np.float32)
     _, reward, term, _, info = env.step(a)
     singles = [ToyEnv(task=v).evaluate_params(1.0 + 0.25 * a.astype(float))[0] for v in (-0.5, 0.0, 0.5)]
-    assert term and info["trials"] == 3 and reward == pytest.approx(min(singles))
+    assert term and info["walks"] == 3 and reward == pytest.approx(min(singles))
     assert [p["reward"] for p in info["per_task"].values()] == pytest.approx(singles)
     bad = np.array([0.9, 0, 0, 0], np.float32)  # a[0] > 0.7: the toy's infeasible region
     env.reset()

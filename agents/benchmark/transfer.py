@@ -238,7 +238,7 @@ def _row(task: str, action: Any, reward: float, info: Mapping[str, Any], eval_ti
     return {"task": task, "action": [float(x) for x in np.asarray(action).reshape(-1)], "reward": float(reward),
             "feasible": feasible,
             "reduction": float(red) if red is not None and math.isfinite(float(red)) else None,
-            "reason": str(info.get("reason", "")), "walks": int(info.get("trials", 1)), "eval_time": eval_time,
+            "reason": str(info.get("reason", "")), "walks": int(info.get("walks", 1)), "eval_time": eval_time,
             "info": dict(info)}
 
 

@@ -62,7 +62,7 @@ class TaskSetEnv(gym.Env):
 
     :param tasks: the tasks' names (at least one; :func:`exo_gym.tasks.get_task` knows them, or the env does)
     :param mode: "all": ``step`` walks the action on every task, reward = ``aggregate(..., criterion)``,
-        ``info["trials"]`` = number of tasks, ``info["per_task"]`` has each task's reward, feasibility,
+        ``info["walks"]`` = number of tasks walked, ``info["per_task"]`` has each task's reward, feasibility,
         reduction and reason, ``feasible`` is True only if every task walked feasibly, ``reduction`` is the
         mean reduction (an infeasible task counts 0: the user switches the exoskeleton off);
         "sample": ``reset`` draws a task uniformly from ``np_random`` and ``step`` walks it
@@ -129,7 +129,7 @@ class TaskSetEnv(gym.Env):
             "feasible": not reasons,
             "reason": "; ".join(reasons),
             "reduction": float(np.mean([p["reduction"] for p in per_task.values()])),
-            "trials": len(self.tasks),
+            "walks": len(self.tasks),
             "per_task": per_task,
             "params": first.get("params", {}),
         }
