@@ -1,4 +1,4 @@
-"""The simulator's speed, measured for ``exo-gym speed`` (a benchmark, not a test).
+"""The simulator's speed, measured for ``exo-gym speed`` (timings, not a test).
 
 Prints, after warm-up, the median wall time of one gait step, of one full passive trial (10 steps from
 the nominal state plus a one-sided Poincaré stability check, 12 more steps), of trials with the

@@ -274,3 +274,13 @@ def test_one_sd_convention_and_one_definition_of_the_names():
     assert math.isnan(mean_sd([0.4])[1]) and all(math.isnan(v) for v in mean_sd([]))
     assert analysis.PHASES is PHASES and report.PHASES is PHASES
     assert [f"{n}_{p}" for p in PHASES for n in TABLE_III_ROWS] == list(get_strategy(6).names)
+
+
+def test_the_convergence_figure_is_drawn_against_trials(tmp_path):
+    from agents.benchmark.figures import convergence_figure
+
+    curves = {("random", "3"): np.array([[0.0, 0.1, 0.1], [0.05, 0.05, 0.2]])}
+    fig = convergence_figure(tmp_path / "convergence.png", ["random"], ["3"], curves)
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "trials" and list(ax.lines[0].get_xdata()) == [1, 2, 3]
+    np.testing.assert_allclose(ax.lines[0].get_ydata(), [2.5, 7.5, 15.0])  # the mean over seeds, in %

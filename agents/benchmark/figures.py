@@ -88,9 +88,9 @@ def convergence_figure(path: Path, agents: Sequence[str], strategies: Sequence[s
             if c is None or c.size == 0:
                 continue
             m, sd = (100 * v for v in nan_mean_sd(c, axis=0))
-            ev = np.arange(1, c.shape[1] + 1)
-            ax.plot(ev, m, color=colors[a], lw=1.5, label=f"{a} (n={c.shape[0]})")
-            ax.fill_between(ev, m - sd, m + sd, color=colors[a], alpha=0.2, lw=0)
+            trial = np.arange(1, c.shape[1] + 1)  # 1-based trial numbers
+            ax.plot(trial, m, color=colors[a], lw=1.5, label=f"{a} (n={c.shape[0]})")
+            ax.fill_between(trial, m - sd, m + sd, color=colors[a], alpha=0.2, lw=0)
         ax.axhline(0.0, color="k", lw=0.6, ls=":")
         ax.set_title(f"strategy {s}", fontsize=9)
         ax.set_xlabel("trials", fontsize=8)

@@ -1,4 +1,4 @@
-"""``exo-gym speed``: the simulator's speed (a benchmark, not a test).
+"""``exo-gym speed``: the simulator's speed (timings, not a test).
 
 Prints, after warm-up, the median wall time of one gait step, of one full passive trial (10 steps from
 the nominal state plus a one-sided Poincaré stability check, 12 more steps), of trials with the
