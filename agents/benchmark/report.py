@@ -304,7 +304,7 @@ def render_markdown(tables: StoreTables, folder: Path, targets: Sequence[float] 
 
 
 def _provenance(tables: StoreTables) -> list[str]:
-    md = ["## Provenance\n", "| run | started | status | command | git commit |", "|---|---|---|---|---|"]
+    md = ["## Provenance\n", "| invocation | started | status | command | git commit |", "|---|---|---|---|---|"]
     for r in tables.invocations:
         started = time.strftime("%Y-%m-%d %H:%M", time.localtime(r["started"]))
         md.append(f"| {r['invocation_id']} | {started} | {r['status']} | `{r['command'] or ''}` | `{r['git_commit']}` |")
@@ -312,7 +312,7 @@ def _provenance(tables: StoreTables) -> list[str]:
     if tables.invocations:
         last = tables.invocations[-1]
         versions = last.get("versions") or {}
-        md.append("Package versions (last run): " + ", ".join(f"{k} {v}" for k, v in versions.items() if v) + ".\n")
+        md.append("Package versions (last invocation): " + ", ".join(f"{k} {v}" for k, v in versions.items() if v) + ".\n")
         spec = last.get("env_spec") or {}
         cfg = last.get("config") or {}
         md.append(f"Env: `{spec.get('id')}` (`{spec.get('entry_point')}`), env kwargs `{cfg.get('env_kwargs')}`, "
