@@ -11,8 +11,8 @@ name           what                                         library
 ============== ============================================ =============================
 random         uniform random search (the baseline)         numpy
 cmaes          CMA-ES, optional Algorithm 1 of the paper    pycma (``cma``)
-adaptive-cmaes CMA-ES choosing each candidate's evaluation  pycma (``cma``)
-               time (human-in-the-loop adaptive sampling)
+adaptive-cmaes CMA-ES choosing each trial's evaluation time pycma (``cma``)
+               (human-in-the-loop adaptive sampling)
 bo             GP Bayesian optimisation, optional Alg. 2    scikit-optimize
 bo-optuna      GP Bayesian optimisation (logEI)             Optuna ``GPSampler`` (torch)
 cbo            contextual GP-UCB over action x task         BoTorch (torch)

@@ -38,7 +38,7 @@ from .common.base import feasible_of
 class AdaptiveCMAES(CMAES):
     """CMA-ES (pycma) with per-candidate evaluation times; one action per ask.
 
-    :param base_time: first evaluation of every candidate [s], in (0, :data:`~exo_gym.measurement.MAX_EVALUATION_TIME`]
+    :param base_time: the evaluation time of every candidate's first trial [s], in (0, :data:`~exo_gym.measurement.MAX_EVALUATION_TIME`]
     :param extend_time: the extension of a promising candidate [s], in (0, MAX_EVALUATION_TIME]
     :param kwargs: :class:`agents.cmaes.CMAES` options (``seed``, ``popsize``, ``sigma0``, ``x0``, ...);
         ``algorithm1`` is not supported

@@ -43,7 +43,7 @@ torque cost (11) with multiplicative log-normal noise of relative std ``rel_std`
 stays positive, so the reward stays negative.
 
 :func:`measurement_model` makes a model from a name and its options, the one place a user's
-measurement settings are checked; :data:`MAX_EVALUATION_TIME` bounds an evaluation.
+measurement settings are checked; :data:`MAX_EVALUATION_TIME` bounds a trial's evaluation time.
 """
 
 from __future__ import annotations

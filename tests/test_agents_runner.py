@@ -74,8 +74,9 @@ def test_the_history_holds_trials_under_one_name():
     assert agents.Trial is agents.common.Trial is agents.common.runner.Trial
     assert len(res.history) == res.n_trials == 3 and all(isinstance(t, agents.Trial) for t in res.history)
     # 0.x renames cleanly: the old names of the trial record and its counters are gone, not aliased
-    assert not hasattr(agents, "Evaluation") and not hasattr(agents.common.runner, "Evaluation")
-    assert not hasattr(agents.RunCallback, "on_evaluation") and not hasattr(agents.RunResult, "n_evaluations")
+    assert not hasattr(agents, "Evaluation") and not hasattr(agents.common.runner, "Evaluation")  # vocabulary: retired
+    assert not hasattr(agents.RunCallback, "on_evaluation")  # vocabulary: retired
+    assert not hasattr(agents.RunResult, "n_evaluations")  # vocabulary: retired
     assert "n_trials" in {f.name for f in dataclasses.fields(agents.RunError)}
 
 

@@ -96,7 +96,7 @@ def test_record_fields_name_the_columns(gait):
     # the record is the step: it starts at t = 0 and ends at heel strike with the pre-impact state
     assert r.times[0] == 0.0 and r.times[-1] == pytest.approx(r.duration)
     np.testing.assert_allclose(r.states[-1], r.state_pre, atol=1e-12)
-    # the STATS block: n_evals counts six stages per integrator step plus the first evaluation of each phase
+    # the STATS block: n_evals counts six stages per integrator step plus the first dynamics evaluation per phase
     assert r.n_evals >= 6 * (r.n_steps + r.n_rejected)
 
 

@@ -208,5 +208,5 @@ def test_build_rejects_bad_arguments():
     with pytest.raises(ArgumentTypeError, match="workers must be an integer"):
         build(("paper",), workers=2.0, progress=False)
     assert main(["tasks", "build", "--workers", "0"]) == 2
-    assert main(["tasks", "build", "--jobs", "2"]) == 2  # the old flag is gone, not aliased
+    assert main(["tasks", "build", "--jobs", "2"]) == 2  # the old flag is gone, not aliased  (vocabulary: retired)
     assert main(["tasks", "build", "--only", "hills"]) == 2

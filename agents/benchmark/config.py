@@ -154,7 +154,7 @@ FAST_BO: dict[str, Any] = {"acq_optimizer": "sampling", "gp_restarts": 0,
 #: default (gp_hedge, L-BFGS from the best of 10000 candidates).
 WARM_BO: dict[str, Any] = {"gp_restarts": 0, "gp_warm_start": True}
 
-#: ``quick``: the README's main job, a few minutes on a 2-core machine (see the README for the figure).
+#: ``quick``: the README's main command, a few minutes on a 2-core machine (see the README for the figure).
 #: ``paper``: §IV-C: every strategy 2-8, six runs per agent and strategy, CMA-ES and BO as in the paper,
 #: random search as the baseline the normalised score needs.
 PRESETS: dict[str, OptimiserConfig] = {
