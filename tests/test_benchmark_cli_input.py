@@ -105,6 +105,6 @@ def test_help_texts_have_no_stray_markup(sub, capsys):
 @pytest.mark.slow
 @pytest.mark.parametrize("script", EXAMPLES, ids=[p.name for p in EXAMPLES])
 def test_every_example_accepts_help(script):
-    r = subprocess.run([sys.executable, str(script), "--help"], cwd=ROOT, capture_output=True, text=True, timeout=120,
+    r = subprocess.run([sys.executable, str(script), "--help"], cwd=ROOT, capture_output=True, text=True, timeout=600,
                        check=False)
     assert r.returncode == 0 and r.stdout.startswith("usage: ") and "cost" not in r.stdout, r.stderr  # nothing ran

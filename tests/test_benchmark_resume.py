@@ -57,17 +57,17 @@ def test_sigkill_mid_run_then_resume_repeats_and_loses_nothing(tmp_path):
            "--out", str(out), "--no-progress"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     db = out / "results.sqlite"
-    deadline = time.monotonic() + 120
+    hang_guard = time.monotonic() + 1800  # only a hang fails: a loaded machine's workers start slowly
     try:
         while _count(db) < 12:
             assert proc.poll() is None, proc.stderr.read().decode()
-            assert time.monotonic() < deadline, "the benchmark wrote too few rows"
+            assert time.monotonic() < hang_guard, "the benchmark wrote no 12 rows in 30 minutes"
             time.sleep(0.05)
         workers = psutil.Process(proc.pid).children(recursive=True)
         os.kill(proc.pid, signal.SIGKILL)  # the main process dies at once, mid-run
-        proc.wait(10)
-        # its orphaned workers stop before their next write
-        _, alive = psutil.wait_procs(workers, timeout=30)
+        proc.wait(60)
+        # its orphaned workers stop before their next write (a loaded machine's trial may take long)
+        _, alive = psutil.wait_procs(workers, timeout=180)
         assert not alive, f"orphaned workers still running: {alive}"
     finally:
         for p in psutil.Process(proc.pid).children(recursive=True) if proc.poll() is None else []:

@@ -134,7 +134,7 @@ def test_report_on_a_read_only_folder_after_a_kill_says_why_it_cannot_read(tmp_p
     out = tmp_path / "killed"
     code = ("import os, sys; from agents.benchmark.store import Store; s = Store(sys.argv[1]); "
             "s.conn.execute('PRAGMA wal_autocheckpoint = 0'); s.mark_stale_invocations(); os._exit(0)")
-    subprocess.run([sys.executable, "-c", code, str(out)], cwd=ROOT, check=True, timeout=60)
+    subprocess.run([sys.executable, "-c", code, str(out)], cwd=ROOT, check=True, timeout=600)
     (out / (DB_NAME + "-shm")).unlink()
     assert (out / (DB_NAME + "-wal")).stat().st_size > 0
     r = _in_namespace(f"mount --bind {out} {out} && mount -o remount,ro,bind {out} && "
