@@ -24,8 +24,9 @@ module                what
 ``settings``          agent and env keyword arguments checked against their signatures
 ``schedule``          longest first; ``--estimate``'s projected wall time
 ``analysis``          the store as pandas tables, the report's analysis
-``report``            the optimiser (and hil) report: Markdown and :mod:`~agents.benchmark.figures`' PNGs
-``hil_report``        the hil section of the report (experiment minutes to target)
+``report``            the optimiser report: Markdown and :mod:`~agents.benchmark.figures`' PNGs
+``hil_report``        the hil report (``hil.md``): reduction against experiment minutes, the winner's curse, r*
+``hil_figures``       the hil report's PNGs
 ``transfer_report``   the transfer report (``transfer.md``)
 ``timing``            idle share of the workers
 ``scaling``           ``exo-gym scaling``: paper-preset wall time, 1 -> 2 worker speed-up

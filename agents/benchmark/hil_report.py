@@ -1,159 +1,500 @@
-"""The hil track's report section: every run judged on the noise-free model, in experiment minutes.
+"""The hil track's own report, ``DIR/hil.md``: metabolic (or torque) reduction against experiment minutes.
 
-* the **recommendation** after each trial is the feasible trial of best *measured* reward so far (what an
-  experimenter would pick from the data), scored by its **true** reduction (``info["true_reduction"]``);
-* the **optimum** ``r*`` of a strategy is the best true reduction of any feasible trial in the store
-  (reference cells included), a lower bound of the model's optimum;
-* a run is **within X %** of the optimum once its recommendation's true reduction is at least
-  ``(1 - X) r*``; the time to target is the experiment time [min] when that first happens.
+Definitions (every number is read back from the store; nothing is re-run):
+
+* the **choice** after each trial is the feasible trial of best *measured* reward so far (what an
+  experimenter would pick from the data), scored by its **true** reduction (``info["true_reduction"]``,
+  1 - the noise-free cost over the passive gait's) and by its **measured** one (``1 + reward``); before
+  the first feasible trial the participant walks passively: true reduction 0, and no choice to judge;
+* the **budget** is the experiment time every run covers: the shortest run's span, rounded down to a minute;
+* ``r*`` of a strategy is the best true reduction of the noise-free reference CMA-ES (``cmaes@reference``,
+  :mod:`.hil`), a lower bound of the model's optimum; a run **reaches a share** q of ``r*`` once its
+  choice's true reduction is at least ``q r*``, after that many experiment minutes;
+* the **winner's curse** of a run is its choice's measured minus true reduction at the budget: the best
+  of noisy measurements is selected for its favourable noise, so it over-states what the setting gives.
+
+Intervals are 95 % bootstrap intervals over seeds (:func:`.statistics.bootstrap_ci`); comparisons are
+paired on (strategy, seed) (:func:`.statistics.paired_comparison`). Every number says its n. The figures
+are drawn by :mod:`.hil_figures`.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
-from collections import defaultdict
-from collections.abc import Sequence
-from dataclasses import dataclass
+import time
+from collections import Counter, defaultdict
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from exo_gym.stats import mean_sd
+from exo_gym.errors import ExoGymError
+from exo_gym.measurement import measurement_model
 
+from .analysis import agent_order, strategy_order
 from .hil import REFERENCE
+from .hil_figures import measured_vs_true_figure, reduction_figure
+from .statistics import Interval, PairedComparison, bootstrap_ci, paired_comparison
 
-__all__ = ["TARGETS", "HilRun", "hil_section", "load_hil_runs", "time_to_target"]
+__all__ = ["SHARES", "HilResults", "HilRun", "NoHilRunsError", "hil_headline", "hil_markdown", "load_hil",
+           "time_to_target", "winners_curse", "write_hil_report"]
 
-TARGETS = (0.5, 0.25, 0.10, 0.05)  # within 50, 25, 10 and 5 % of r*
+#: The shares of r* of the minutes-to-target table.
+SHARES = (0.5, 0.75, 0.9, 0.95)
+#: Bootstrap resamples of the report's intervals.
+RESAMPLES = 9999
 
 
-@dataclass
+class NoHilRunsError(ExoGymError, LookupError):
+    """The results folder holds no trial of a measured hil run."""
+
+
+@dataclass(frozen=True)
 class HilRun:
-    """One measured run: per trial, the cumulative experiment time and the recommendation's true reduction."""
+    """One measured run: per trial, the experiment clock and its choice's true and measured reductions.
+
+    :param label: the cell's label, ``agent@60s``
+    :param strategy: the strategy's name
+    :param seed: the run's seed
+    :param minutes: (n,) experiment time at the end of each trial [min]
+    :param recommended: (n,) true reduction of the choice after each trial (NaN before a feasible trial)
+    :param measured: (n,) the choice's measured reduction (NaN before a feasible trial)
+    :param complete: the run holds all the trials of its budget
+    """
 
     label: str
     strategy: str
     seed: int
-    minutes: np.ndarray  # (n,) experiment time at the end of each trial [min]
-    recommended: np.ndarray  # (n,) true reduction of the best-measured feasible trial so far (nan before one)
-    measured: np.ndarray  # (n,) that trial's measured reduction (1 + reward)
+    minutes: np.ndarray
+    recommended: np.ndarray
+    measured: np.ndarray
+    complete: bool = True
+
+    @property
+    def agent(self) -> str:
+        return self.label.partition("@")[0]
+
+    @property
+    def evaluation_time(self) -> float:
+        """The run's evaluation time [s] (from its label)."""
+        return float(self.label.partition("@")[2].removesuffix("s"))
+
+    def choice_at(self, minutes: float) -> tuple[float, float]:
+        """(true, measured) reduction of the choice after ``minutes`` of experiment; NaN before a feasible trial."""
+        k = int(np.searchsorted(self.minutes, minutes + 1e-9, side="right")) - 1
+        if k < 0:
+            return math.nan, math.nan
+        return float(self.recommended[k]), float(self.measured[k])
+
+    def delivered(self, minutes: float) -> float:
+        """The true reduction the participant walks with after ``minutes``: the choice's, 0 (passive) before one."""
+        true = self.choice_at(minutes)[0]
+        return 0.0 if math.isnan(true) else true
 
 
-def load_hil_runs(directory: str | os.PathLike[str]) -> tuple[list[HilRun], dict[str, float]]:
-    """The measured runs of a store and the optimum ``r*`` per strategy (best true reduction found)."""
+@dataclass
+class HilResults:
+    """The hil numbers of one store.
+
+    :param measurement: "metabolic" or "torque"
+    :param measurement_options: the runs' measurement settings (given fields only)
+    :param runs: the measured runs
+    :param optimum: r* per strategy (only strategies with a reference run that walked feasibly)
+    :param reference_trials: trials of the reference run per strategy
+    :param trials: per strategy, (k, 2) measured and true reduction of every feasible measured trial
+    :param statuses: runs by status (reference runs included)
+    :param n_trials: trials stored (reference runs included)
+    """
+
+    measurement: str
+    measurement_options: dict[str, Any]
+    runs: list[HilRun]
+    optimum: dict[str, float]
+    reference_trials: dict[str, int]
+    trials: dict[str, np.ndarray]
+    statuses: Counter
+    n_trials: int
+    invocations: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def strategies(self) -> list[str]:
+        return strategy_order(r.strategy for r in self.runs)
+
+    @property
+    def agents(self) -> list[str]:
+        return agent_order(r.agent for r in self.runs)
+
+    @property
+    def evaluation_times(self) -> list[float]:
+        return sorted({r.evaluation_time for r in self.runs})
+
+    @property
+    def labels(self) -> list[str]:
+        """The runs' labels, by agent (the paper's order), then evaluation time."""
+        return [f"{a}@{t:g}s" for a in self.agents for t in self.evaluation_times
+                if any(r.label == f"{a}@{t:g}s" for r in self.runs)]
+
+    @property
+    def seeds(self) -> list[int]:
+        return sorted({r.seed for r in self.runs})
+
+    @property
+    def budget_minutes(self) -> float:
+        """The experiment time every run covers [min]: the shortest span, rounded down (at least 1)."""
+        return max(1.0, math.floor(min(r.minutes[-1] for r in self.runs) + 1e-6))
+
+    def group(self, strategy: str, label: str) -> list[HilRun]:
+        return sorted((r for r in self.runs if r.strategy == strategy and r.label == label), key=lambda r: r.seed)
+
+
+def load_hil(directory: str | os.PathLike[str]) -> HilResults:
+    """The hil runs of ``directory``'s store (read-only).
+
+    :raises NoStoreError: no store in the folder
+    :raises NoHilRunsError: the store holds no trial of a measured run
+    """
     from .store import Store
 
-    store = Store(directory, create=False, read_only=True)
-    try:
-        cells = {c["unit_id"]: c for c in store.cells() if (c["env_kwargs"] or {}).get("measurement")}
+    with Store(directory, create=False, read_only=True) as store:
+        cells = {c["unit_id"]: c for c in store.cells() if c["track"] == "hil"}
         rows_by: dict[int, list[dict[str, Any]]] = defaultdict(list)
         for r in store.trials():
             if r["unit_id"] in cells:
                 rows_by[r["unit_id"]].append(r)
-    finally:
-        store.close()
-    optimum: dict[str, float] = {}
-    runs = []
+        invocations = store.invocations()
+    runs, optimum, ref_trials = [], {}, {}
+    trials: dict[str, list[tuple[float, float]]] = defaultdict(list)
+    measurement, options = "metabolic", {}
     for cid, c in cells.items():
-        rows = rows_by.get(cid, [])
-        for r in rows:
-            t = r["info"].get("true_reduction", -math.inf)
-            if r["feasible"] and math.isfinite(t):
-                optimum[c["strategy"]] = max(optimum.get(c["strategy"], -math.inf), t)
-        if not rows or c["agent"].endswith(f"@{REFERENCE}"):
+        rows, s = rows_by.get(cid, []), str(c["strategy"])
+        if c["agent"].endswith(f"@{REFERENCE}"):
+            best = [r["info"]["true_reduction"] for r in rows if r["feasible"]]
+            if best and math.isfinite(max(best)):
+                optimum[s] = max(optimum.get(s, -math.inf), float(max(best)))
+            ref_trials[s] = ref_trials.get(s, 0) + len(rows)
+            continue
+        measurement = c["env_kwargs"].get("measurement", measurement)
+        options = dict(c["env_kwargs"].get("measurement_options") or {})
+        if not rows:
             continue
         minutes = np.cumsum([r["info"]["experiment_time"] for r in rows]) / 60.0
         rec, meas = np.full(len(rows), np.nan), np.full(len(rows), np.nan)
-        best = -math.inf
+        best, chosen = -math.inf, None
         for k, r in enumerate(rows):
-            if r["feasible"] and r["reward"] > best:
-                best = r["reward"]
-                chosen = r
-            if math.isfinite(best):
+            if r["feasible"]:
+                trials[s].append((1.0 + r["reward"], r["info"]["true_reduction"]))
+                if r["reward"] > best:
+                    best, chosen = r["reward"], r
+            if chosen is not None:
                 rec[k], meas[k] = chosen["info"]["true_reduction"], 1.0 + chosen["reward"]
-        runs.append(HilRun(c["agent"], c["strategy"], int(c["seed"]), minutes, rec, meas))
-    return runs, optimum
+        runs.append(HilRun(c["agent"], s, int(c["seed"]), minutes, rec, meas, complete=len(rows) >= int(c["budget"])))
+    if not runs:
+        raise NoHilRunsError(f"{directory} holds no trial of a measured hil run: run exo-gym bench hil --out "
+                             f"{directory} first")
+    return HilResults(measurement, options, runs, optimum, ref_trials,
+                      {s: np.asarray(v, dtype=float).reshape(-1, 2) for s, v in trials.items()},
+                      Counter(c["status"] for c in cells.values()), sum(map(len, rows_by.values())), invocations)
 
 
 def time_to_target(run: HilRun, target: float) -> float:
-    """Experiment minutes until the recommendation's true reduction first reaches ``target`` (inf: never)."""
+    """Experiment minutes until the choice's true reduction first reaches ``target`` (inf: never)."""
     hit = np.nonzero(np.nan_to_num(run.recommended, nan=-np.inf) >= target)[0]
     return float(run.minutes[hit[0]]) if hit.size else math.inf
 
 
-def _at(run: HilRun, minutes: float) -> tuple[float, float]:
-    """(true, measured) reduction of the recommendation after ``minutes`` of experiment (0 before any trial)."""
-    k = int(np.searchsorted(run.minutes, minutes + 1e-9, side="right")) - 1
-    if k < 0 or not math.isfinite(run.recommended[k]):
-        return 0.0, 0.0
-    return float(run.recommended[k]), float(run.measured[k])
+def _ci(values: Mapping[tuple[str, int], float] | Sequence[float]) -> Interval:
+    return bootstrap_ci(values, "mean", n_resamples=RESAMPLES)
 
 
-def hil_section(directory: str | os.PathLike[str], *, out: str | os.PathLike[str] | None = None,
-                budget_minutes: float | None = None, targets: Sequence[float] = TARGETS) -> list[str]:
-    """Markdown lines of the report's "Human-in-the-loop" section (empty without measured runs) for the
-    store in ``directory``, and its figure ``hil_convergence.png`` in ``out`` (default ``directory``)."""
-    runs, optimum = load_hil_runs(directory)
-    if not runs:
-        return []
-    directory = Path(directory if out is None else out)
-    if budget_minutes is None:  # the common time budget: the shortest run's span, rounded down to a minute
-        budget_minutes = max(1.0, math.floor(min(r.minutes[-1] for r in runs) + 1e-6))
-    by: dict[tuple[str, str], list[HilRun]] = defaultdict(list)
-    for r in runs:
-        by[(r.strategy, r.label)].append(r)
-    strategies = sorted({r.strategy for r in runs}, key=lambda s: (len(s), s))
-    md = ["## Human-in-the-loop: experiment minutes\n",
-          f"Recommendation after each trial: the feasible trial of best measured reward so far, scored by its true "
-          f"(noise-free) reduction. Optimum r* per strategy: the best true reduction found in the store "
-          f"({', '.join(f's{s} {100 * optimum.get(s, math.nan):.1f} %' for s in strategies)}). Time budget "
-          f"{budget_minutes:g} min; runs per row in parentheses.\n"]
-    _convergence_figure(directory, by, strategies, budget_minutes)
-    md.append("![hil convergence](hil_convergence.png)\n")
-    head = " | ".join(f"min to {100 * (1 - x):.0f} % of r* (reached)" for x in targets)
-    md.append(f"| strategy | agent@time | {head} | true reduction at {budget_minutes:g} min | measured |")
-    md.append("|---|---|" + "---|" * len(targets) + "---|---|")
-    for s in strategies:
-        for (s2, label), group in sorted(by.items()):
-            if s2 != s:
+def winners_curse(res: HilResults, minutes: float | None = None,
+                  label: str | None = None) -> tuple[PairedComparison | None, int]:
+    """Measured minus true reduction of the runs' choices at ``minutes`` (default the budget), paired per run
+    (keyed ``("s3 bo@60s", seed)``), over every run or those of ``label``; and how many runs had no choice yet.
+
+    :returns: (the comparison, None without any choice; the runs left out for want of a choice)
+    """
+    minutes = res.budget_minutes if minutes is None else minutes
+    measured, true, missing = {}, {}, 0
+    for r in res.runs:
+        if label is not None and r.label != label:
+            continue
+        t, m = r.choice_at(minutes)
+        if math.isnan(t):
+            missing += 1
+            continue
+        key = (f"s{r.strategy} {r.label}", r.seed)
+        measured[key], true[key] = m, t
+    if not measured:
+        return None, missing
+    return paired_comparison(measured, true, n_resamples=RESAMPLES), missing
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.1f}" if math.isfinite(x) else "n/a"
+
+
+def _interval(iv: Interval, signed: bool = False) -> str:
+    """``12.3 [10.1, 14.2]`` in % (points), the interval left out with one observation."""
+    sign = "+" if signed and iv.estimate > 0 else ""
+    if math.isnan(iv.low):
+        return f"{sign}{_pct(iv.estimate)}"
+    return f"{sign}{_pct(iv.estimate)} [{_pct(iv.low)}, {_pct(iv.high)}]"
+
+
+def _n_runs(iv: Interval) -> str:
+    if iv.n_tasks is None or iv.n_tasks == 1:
+        return f"n = {iv.n}"
+    return f"n = {iv.n}: {iv.n_seeds} seeds x {iv.n_tasks} runs per seed"
+
+
+def _unit(res: HilResults) -> str:
+    return f"{res.measurement} reduction"
+
+
+def _seed_text(seeds: Sequence[int]) -> str:
+    if len(seeds) > 2 and list(seeds) == list(range(seeds[0], seeds[-1] + 1)):
+        return f"{seeds[0]}–{seeds[-1]}"
+    return ", ".join(map(str, seeds))
+
+
+def _at_budget(res: HilResults, strategy: str, label: str, minutes: float) -> Interval:
+    return _ci({(strategy, r.seed): r.delivered(minutes) for r in res.group(strategy, label)})
+
+
+def _curse_sentence(curse: PairedComparison, missing: int, res: HilResults) -> str:
+    """The winner's-curse finding in one sentence, from its numbers."""
+    d = curse.difference
+    n = f"n = {curse.n_pairs} runs ({len(res.seeds)} seeds)"
+    p = "" if math.isnan(curse.p_value) else f", Wilcoxon p = {curse.p_value:.2g}"
+    skipped = f"; {missing} runs without a feasible trial left out" if missing else ""
+    share = f"measured above true in {curse.wins} of {curse.n_pairs} runs"
+    if not math.isnan(d.low) and d.low > 0:
+        what = "**winner's curse**: the choice's measurement over-states its true reduction by"
+    elif not math.isnan(d.high) and d.high < 0:
+        what = "the choice's measurement **under-states** its true reduction by"
+    else:
+        what = "**no winner's curse detectable**: the choice's measured minus true reduction is"
+    return f"{what} {_interval(d, signed=True)} points (95 % CI; {n}{p}; {share}{skipped})."
+
+
+def hil_headline(res: HilResults) -> list[str]:
+    """What ``exo-gym report`` prints for a hil store: the design, per strategy each run label's true reduction
+    at the budget (mean [95 % CI] over seeds), and the winner's curse."""
+    b = res.budget_minutes
+    lines = [(f"hil: {res.measurement} measurement, {len(res.runs)} runs ({', '.join(res.labels)} x strategies "
+              f"{','.join(res.strategies)} x seeds {_seed_text(res.seeds)}), {b:g} experiment minutes; true "
+              f"{_unit(res)} of the choice at {b:g} min, mean [95 % CI] over seeds, %:")]
+    for s in res.strategies:
+        star = f" (r* {_pct(res.optimum[s])} %)" if s in res.optimum else ""
+        here = [(label, _at_budget(res, s, label, b)) for label in res.labels if res.group(s, label)]
+        here.sort(key=lambda x: -x[1].estimate)
+        lines.append(f"strategy {s}{star}: " + ", ".join(f"{label} {_interval(iv)} (n={iv.n})" for label, iv in here))
+    curse, missing = winners_curse(res)
+    if curse is not None:
+        lines.append(_curse_sentence(curse, missing, res).replace("**", ""))
+    return lines
+
+
+# -- the report -----------------------------------------------------------------------------------------------
+
+
+def write_hil_report(directory: str | os.PathLike[str], out: str | os.PathLike[str] | None = None) -> Path:
+    """Write ``hil.md`` and its figures into ``out`` (default ``directory``, whose store is only read); returns
+    the Markdown file's path.
+
+    :raises NoStoreError: no store in the folder
+    :raises NoHilRunsError: the store holds no trial of a measured hil run
+    """
+    res = load_hil(directory)
+    folder = Path(directory if out is None else out)
+    md = ["# exo_gym human-in-the-loop report\n", (f"Written {time.strftime('%Y-%m-%d %H:%M:%S')} from "
+          f"`{Path(directory) / 'results.sqlite'}`.\n"), *hil_markdown(res, folder)]
+    path = folder / "hil.md"
+    path.write_text("\n".join(md) + "\n", encoding="utf-8")
+    return path
+
+
+def hil_markdown(res: HilResults, folder: Path) -> list[str]:
+    """The report's sections (Summary to Provenance) as Markdown lines; draws its figures into ``folder``."""
+    b = res.budget_minutes
+    unit = _unit(res)
+    md: list[str] = []
+    add = md.append
+    add("## Summary\n")
+    add("Printed by `exo-gym report DIR`:\n")
+    add("```\n" + "\n".join(hil_headline(res)) + "\n```\n")
+    md.extend(_what_was_run(res))
+
+    # -- reduction against minutes ----------------------------------------------------------------------
+    reduction_figure(folder / "hil_reduction.png", res)
+    add("## Reduction against experiment minutes\n")
+    add("![reduction against experiment minutes](hil_reduction.png)\n")
+    add(f"True {unit} of the choice (the best-measured feasible trial so far; 0 = passive before the first) "
+        f"against experiment minutes, one panel per strategy: lines the mean over seeds, bars its 95 % bootstrap "
+        f"interval (n = {len(res.seeds)} seeds per line); colour the agent, line style the evaluation time; "
+        "dashed black: r*, the noise-free reference optimum.\n")
+    half = max(1.0, math.floor(b / 2))
+    add(f"| strategy | run | at {half:g} min | at {b:g} min | n |")
+    add("|---|---|---|---|---|")
+    for s in res.strategies:
+        for label in res.labels:
+            group = res.group(s, label)
+            if not group:
                 continue
-            cells = []
-            for x in targets:
-                t = [time_to_target(r, (1 - x) * optimum[s]) for r in group]
-                med = float(np.median(t))
-                reached = sum(math.isfinite(v) and v <= budget_minutes for v in t)
-                cells.append(f"{med:.1f} ({reached}/{len(group)})" if med <= budget_minutes
-                             else f"> {budget_minutes:g} ({reached}/{len(group)})")
-            final = np.array([_at(r, budget_minutes) for r in group])
-            m, sd = mean_sd(final[:, 0])  # the sample sd (ddof 1), as everywhere in the report
-            md.append(f"| {s} | {label} | " + " | ".join(cells) +
-                      f" | {100 * m:.1f}" + (f" ± {100 * sd:.1f}" if math.isfinite(sd) else "") + " % | "
-                      f"{100 * final[:, 1].mean():.1f} % |")
-    md.append("\nMedian over seeds (a run that never reaches the target counts as infinite); the true reduction at "
-              "the budget is mean ± sd over seeds, beside what the recommendation's own measurement said.\n")
+            at_half, at_end = _at_budget(res, s, label, half), _at_budget(res, s, label, b)
+            add(f"| {s} | {label} | {_interval(at_half)} | {_interval(at_end)} | {at_end.n} |")
+    add("")
+    add(f"True {unit}, % (mean [95 % bootstrap CI] over seeds; n = seeds).\n")
+
+    # -- the winner's curse -------------------------------------------------------------------------------
+    measured_vs_true_figure(folder / "hil_measured_vs_true.png", res)
+    curse, missing = winners_curse(res)
+    add("## Measured against true reduction: the winner's curse\n")
+    add("![measured against true reduction](hil_measured_vs_true.png)\n")
+    add(f"Each run's choice at {b:g} min: its true {unit} (x) against what its measurement said (y), one panel per "
+        f"strategy; colour the agent, marker the evaluation time; grey: every feasible measured trial; the line "
+        f"y = x is an exact measurement; dashed: r*. n = {len([r for r in res.runs if not math.isnan(r.choice_at(b)[0])])} "
+        "runs with a choice.\n")
+    if curse is not None:
+        add("Over all runs, " + _curse_sentence(curse, missing, res) + "\n")
+    every = np.concatenate([v for v in res.trials.values()]) if res.trials else np.empty((0, 2))
+    if len(every):
+        bias = _ci(every[:, 0] - every[:, 1])
+        add(f"Over every feasible measured trial, chosen or not, measured minus true is {_interval(bias, signed=True)} "
+            f"points (95 % CI, n = {bias.n} trials): the gap of the choices beyond it is selection, the best of noisy "
+            "measurements being mostly favourable noise.\n")
+    add("| strategy | run | measured | true | measured − true | n |")
+    add("|---|---|---|---|---|---|")
+    for s in res.strategies:
+        for label in res.labels:
+            chosen = [(r.seed, *r.choice_at(b)) for r in res.group(s, label)]
+            chosen = [(seed, t, m) for seed, t, m in chosen if not math.isnan(t)]
+            if not chosen:
+                continue
+            m_iv = _ci({(s, seed): m for seed, _, m in chosen})
+            t_iv = _ci({(s, seed): t for seed, t, _ in chosen})
+            d_iv = _ci({(s, seed): m - t for seed, t, m in chosen})
+            add(f"| {s} | {label} | {_interval(m_iv)} | {_interval(t_iv)} | {_interval(d_iv, signed=True)} | {d_iv.n} |")
+    add("")
+    add(f"{unit.capitalize()} of the choice at {b:g} min, % (mean [95 % bootstrap CI] over seeds; n = seeds).\n")
+
+    # -- minutes to shares of r* --------------------------------------------------------------------------
+    md.extend(_shares_section(res))
+    md.extend(_paired_section(res))
+    md.extend(_provenance(res))
     return md
 
 
-def _convergence_figure(directory: Path, by, strategies: list[str], budget_minutes: float) -> None:
-    import matplotlib
+def _what_was_run(res: HilResults) -> list[str]:
+    b = res.budget_minutes
+    model = measurement_model(res.measurement, res.measurement_options)
+    keys = (("estimator", "tau", "breath_period", "breath_noise", "window") if res.measurement == "metabolic"
+            else ("stride_noise", "settle_time"))
+    keys += ("adaptation", "adaptation_time") if model.adaptation else ()
+    settings = ", ".join(f"{k} {getattr(model, k)!r}" if isinstance(getattr(model, k), str) or getattr(model, k) is None
+                         else f"{k} {getattr(model, k):g}" for k in keys)
+    per_time = Counter()
+    for r in res.runs:
+        per_time[r.evaluation_time] = max(per_time[r.evaluation_time], len(r.minutes))
+    md = ["## What was run\n",
+          (f"- **Agents**: {', '.join(res.agents)}; **evaluation times** "
+          f"{', '.join(f'{t:g} s ({per_time[t]} trials)' for t in res.evaluation_times)} per trial; each run "
+          f"judged at **{b:g} experiment minutes** (the shortest run's span)."),
+          (f"- **Strategies** {', '.join(res.strategies)}; **seeds** {_seed_text(res.seeds)} (n = {len(res.seeds)}); "
+          f"{len(res.runs)} measured runs, {res.n_trials} trials stored."),
+          f"- **Measurement**: {res.measurement} ({settings}; `exo_gym.measurement.MeasurementModel`)."]
+    if res.reference_trials:
+        md.append("- **Reference**: `cmaes@reference`, CMA-ES on the same measurement without noise or lag, "
+                  + ", ".join(f"{n} trials on strategy {s}" for s, n in sorted(res.reference_trials.items()))
+                  + "; its best true reduction is r* ("
+                  + ", ".join(f"s{s} {_pct(res.optimum[s])} %" if s in res.optimum else f"s{s} none feasible"
+                              for s in res.strategies) + ").")
+    else:
+        md.append("- **Reference**: none (`--reference-budget 0`), so no r* and no minutes-to-r* table.")
+    md.append("- **Runs by status**: " + ", ".join(f"{k} {v}" for k, v in sorted(res.statuses.items())) + ".")
+    incomplete = [r for r in res.runs if not r.complete]
+    if incomplete:
+        md.append(f"- **{len(incomplete)} runs are incomplete** (resume with the same `exo-gym bench hil` command): "
+                  + ", ".join(f"{r.label} s{r.strategy} seed {r.seed}" for r in incomplete[:10])
+                  + ("…" if len(incomplete) > 10 else ""))
+    md.append("")
+    md.append("The choice after each trial is the feasible trial of best measured reward so far (what an "
+              "experimenter would pick), scored by its true, noise-free reduction.\n")
+    return md
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(strategies), figsize=(6 * len(strategies), 4), squeeze=False)
-    grid = np.linspace(0.0, budget_minutes, 200)
-    for ax, s in zip(axes[0], strategies):
-        for (s2, label), group in sorted(by.items()):
-            if s2 != s:
+def _shares_section(res: HilResults) -> list[str]:
+    """Minutes until the choice reaches shares of r* (strategies with r* > 0 only; none: no section)."""
+    b = res.budget_minutes
+    strategies = [s for s in res.strategies if res.optimum.get(s, 0.0) > 0]
+    if not strategies:
+        return []
+    md = ["## Minutes to reach shares of r*\n",
+          ("Experiment minutes until the choice's true reduction first reaches the share of r*: the median over seeds "
+          f"(a seed that never does counts as never; `> {b:g}` when half or more did not within {b:g} min), "
+          "(seeds that reached it within the budget / seeds).\n"),
+          "| strategy | r* | run | " + " | ".join(f"{100 * q:g} % of r*" for q in SHARES) + " |",
+          "|---|---|---|" + "---|" * len(SHARES)]
+    for s in strategies:
+        for label in res.labels:
+            group = res.group(s, label)
+            if not group:
                 continue
-            curves = np.array([[_at(r, m)[0] for m in grid] for r in group])
-            ax.plot(grid, 100 * curves.mean(axis=0), label=f"{label} ({len(group)})")
-        ax.set_xlabel("experiment time [min]")
-        ax.set_ylabel("true reduction of the recommendation [%]")
-        ax.set_title(f"strategy {s}")
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(directory / "hil_convergence.png", dpi=100)
-    plt.close(fig)
+            cells = []
+            for q in SHARES:
+                t = [time_to_target(r, q * res.optimum[s]) for r in group]
+                med = float(np.median(t))
+                reached = sum(v <= b for v in t)
+                cells.append(f"{med:.1f} ({reached}/{len(t)})" if med <= b else f"> {b:g} ({reached}/{len(t)})")
+            md.append(f"| {s} | {_pct(res.optimum[s])} % | {label} | " + " | ".join(cells) + " |")
+    md.append("")
+    return md
+
+
+def _paired_section(res: HilResults) -> list[str]:
+    """Agents at the same evaluation time, and an agent's evaluation times, paired on (strategy, seed)."""
+    b = res.budget_minutes
+    pairs = [(f"{a}@{t:g}s", f"{a2}@{t:g}s") for t in res.evaluation_times
+             for a, a2 in itertools.combinations(res.agents, 2)]
+    pairs += [(f"{a}@{t:g}s", f"{a}@{t2:g}s") for a in res.agents
+              for t, t2 in itertools.combinations(res.evaluation_times, 2)]
+    rows = []
+    for x, y in pairs:
+        vx = {(s, r.seed): r.delivered(b) for s in res.strategies for r in res.group(s, x)}
+        vy = {(s, r.seed): r.delivered(b) for s in res.strategies for r in res.group(s, y)}
+        common = set(vx) & set(vy)
+        if not common:
+            continue
+        cmp = paired_comparison({k: vx[k] for k in common}, {k: vy[k] for k in common}, n_resamples=RESAMPLES)
+        rows.append((x, y, cmp))
+    if not rows:
+        return []
+    n = min(c.n_pairs for _, _, c in rows)
+    md = ["## Paired comparisons\n",
+          (f"A minus B: the true {_unit(res)} of the choice at {b:g} min, paired on (strategy, seed), in points: the "
+          "mean difference [95 % bootstrap CI over the pairs], wins/losses/ties of A, and the two-sided Wilcoxon "
+          "signed-rank p-value. With n pairs the smallest possible p is 2/2^n"
+          f" (n = {n}: {2 / 2 ** n:.2g}); with few pairs the interval is little more than the differences' range.\n"),
+          "| A | B | A − B | wins/losses/ties | p | n |", "|---|---|---|---|---|---|"]
+    for x, y, c in rows:
+        p = "n/a" if math.isnan(c.p_value) else f"{c.p_value:.2g}"
+        md.append(f"| {x} | {y} | {_interval(c.difference, signed=True)} | {c.wins}/{c.losses}/{c.ties} | {p} | "
+                  f"{c.n_pairs} ({c.n_seeds} seeds x {c.n_tasks} strategies) |")
+    md.append("")
+    return md
+
+
+def _provenance(res: HilResults) -> list[str]:
+    if not res.invocations:
+        return []
+    md = ["## Provenance\n", f"Preset of the last invocation: `{res.invocations[-1].get('preset')}`.\n",
+          "| run | started | status | command | git commit |", "|---|---|---|---|---|"]
+    for r in res.invocations:
+        started = time.strftime("%Y-%m-%d %H:%M", time.localtime(r["started"]))
+        md.append(f"| {r['invocation_id']} | {started} | {r['status']} | `{r['command'] or ''}` | `{r['git_commit']}` |")
+    md.append("")
+    return md

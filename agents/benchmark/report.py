@@ -53,14 +53,13 @@ from .analysis import (
     time_split,
 )
 from .figures import convergence_figure, seed_bars, time_figure
-from .hil_report import hil_section
 from .timing import idle_text, store_idle
 
 __all__ = ["DEFAULT_TARGETS", "EmptyStoreError", "ReportFolderError", "headline", "render_markdown", "write_report"]
 
 
 class EmptyStoreError(ExoGymError, LookupError):
-    """The store holds no trial of the optimiser or hil tracks yet."""
+    """The store holds no trial of the optimiser track yet."""
 
 
 class ReportFolderError(ExoGymError, OSError):
@@ -102,7 +101,7 @@ def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] 
 
     :raises NoStoreError: no store in the folder
     :raises StoreError: the store is foreign, corrupt or damaged
-    :raises EmptyStoreError: the store holds no trial of the optimiser or hil tracks yet
+    :raises EmptyStoreError: the store holds no trial of the optimiser track yet
     :raises ArgumentError: a target is not in (0, 1]
     """
     source = Path(directory)
@@ -111,7 +110,6 @@ def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] 
         raise EmptyStoreError(f"{source} holds no trials yet: run exo-gym bench TRACK --out {source} first")
     folder = source if out is None else Path(out)
     md = render_markdown(tables, folder, targets)
-    md.extend(hil_section(source, out=folder))  # human-in-the-loop runs, if the store has any
     md.extend(_provenance(tables))
     path = folder / "report.md"
     path.write_text("\n".join(md) + "\n", encoding="utf-8")
@@ -119,7 +117,7 @@ def write_report(directory: str | os.PathLike[str], *, targets: Sequence[float] 
 
 
 def render_markdown(tables: StoreTables, folder: Path, targets: Sequence[float] = DEFAULT_TARGETS) -> list[str]:
-    """The report's Markdown lines up to the human-in-the-loop section; draws its figures into ``folder``."""
+    """The report's Markdown lines up to its provenance; draws its figures into ``folder``."""
     trials = tables.trials
     runs = run_table(trials)
     reach = fixed_target(trials, targets)  # checks the targets before anything is drawn

@@ -1,7 +1,8 @@
 """``exo-gym report DIR``: the report of every track a results folder holds, and its summary printed.
 
-Optimiser and hil runs: DIR/report.md with PNG figures (Fig. 2, Table III, Fig. 3, convergence, normalised
-score, rank-sum tests, time, the hil section); transfer units: DIR/transfer.md with its heat maps. The
+Optimiser runs: DIR/report.md with PNG figures (Fig. 2, Table III, Fig. 3, convergence, normalised score,
+rank-sum tests, time); hil runs: DIR/hil.md (reduction against experiment minutes, measured against true
+reduction, minutes to shares of r*, paired comparisons); transfer units: DIR/transfer.md with its heat maps. The
 store is only read, so it may be on a read-only folder or filesystem (then write the report elsewhere
 with --report-out).
 """
@@ -16,7 +17,7 @@ from pathlib import Path
 from . import args as cli_args
 
 NAME = "report"
-HELP = "write DIR's reports (report.md, transfer.md) and print their summary"
+HELP = "write DIR's reports (report.md, hil.md, transfer.md) and print their summary"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -49,28 +50,32 @@ def write_reports(directory: str, out: str | None, targets: Sequence[float]) -> 
     """Write every report the folder's store calls for into ``out`` (default ``directory``), print each path
     and summary; returns the exit status."""
     from agents.benchmark.analysis import load_tables, run_table
+    from agents.benchmark.hil_report import hil_headline, load_hil, write_hil_report
     from agents.benchmark.report import EmptyStoreError, headline, write_report
     from agents.benchmark.store import Store, StoreError
     from agents.benchmark.timing import idle_line, store_idle
     from agents.benchmark.transfer_report import load_transfer, transfer_headline, write_transfer_report
 
     with Store(directory, create=False, read_only=True) as store:  # checked whole, never written
-        transfer = store.has_units("transfer")
-        cells = bool(store.cells())
+        transfer, hil = store.has_units("transfer"), store.has_units("hil")
+        cells = any(c["track"] != "hil" for c in store.cells())
     folder = Path(out if out is not None else directory)
     _writable(folder, out is not None)
     try:
         if transfer:
             print(f"report: {write_transfer_report(directory, folder)}")
             print("\n".join(transfer_headline(load_transfer(directory))))
-        if cells or not transfer:
+        if hil:
+            print(f"report: {write_hil_report(directory, folder)}")
+            print("\n".join(hil_headline(load_hil(directory))))
+        if cells or not (transfer or hil):
             path = write_report(directory, targets=targets, out=folder)
             tables = load_tables(directory)
             print(f"report: {path}")
             print("\n".join(headline(run_table(tables.trials))))
             print(idle_line(store_idle(tables.invocations, tables.spans)))
     except EmptyStoreError:
-        if not transfer:
+        if not (transfer or hil):
             raise
     except OSError as exc:
         if isinstance(exc, StoreError):
