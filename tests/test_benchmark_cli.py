@@ -114,7 +114,7 @@ def test_presets_and_flags_per_track():
 
 @pytest.mark.parametrize("track, flags, quick", [
     ("optimisers", ("--agents", "--budget", "--estimate"), "480 trials"),
-    ("hil", ("--measurement", "--evaluation-times", "--minutes", "--reference-budget"), "metabolic at 60,120 s"),
+    ("hil", ("--measurement", "--evaluation-times", "--minutes", "--reference-budget", "--estimate"), "metabolic at 60,120 s"),
     ("transfer", ("--suite", "--adapt-budget", "--cvar-alpha"), "suite slopes-quick"),
 ])
 def test_each_track_shows_its_flags_defaults_and_quick(track, flags, quick, capsys, monkeypatch):

@@ -1,5 +1,5 @@
-"""``exo-gym bench hil``: cells and budgets in minutes, the noise-free reference, the report's
-minutes-to-target table read back against the stored rows, resume, replay of the participant's state."""
+"""``exo-gym bench hil``: cells and budgets in minutes, the noise-free reference, the report (``hil.md``) read
+back against the stored rows, resume, replay of the participant's state, the paper preset's size."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import pytest
 
 import exo_gym  # noqa: F401
 from agents.benchmark.hil import HilConfig
-from agents.benchmark.hil_report import HilRun, hil_section, load_hil_runs, time_to_target
+from agents.benchmark.hil_report import HilRun, load_hil, time_to_target
 from agents.benchmark.replay import ReplayEnv
 from agents.benchmark.store import Store
 from agents.cli import main
@@ -89,22 +89,27 @@ def test_hil_bench_stores_experiment_time_and_true_reduction(hil_dir):
     assert counts == {"cmaes@30s": 2 * 4, "cmaes@60s": 2 * 2, "cmaes@reference": 6}
 
 
-def test_report_reads_the_recommendation_back_from_the_rows(hil_dir):
+def test_report_reads_the_choice_back_from_the_rows(hil_dir, capsys):
     out, _ = hil_dir
-    runs, optimum = load_hil_runs(out)
+    res = load_hil(out)
     with Store(out, create=False) as store:
         cells = {c["unit_id"]: c for c in store.cells()}
         rows = store.trials()
-    assert optimum["3"] == max(r["info"]["true_reduction"] for r in rows if r["feasible"])
-    for run in runs:
+    reference = [r for r in rows if cells[r["unit_id"]]["agent"] == "cmaes@reference"]
+    assert res.optimum["3"] == max(r["info"]["true_reduction"] for r in reference if r["feasible"])
+    assert res.reference_trials == {"3": 6} and res.measurement == "torque"
+    for run in res.runs:
         mine = [r for r in rows if cells[r["unit_id"]]["agent"] == run.label and cells[r["unit_id"]]["seed"] == run.seed]
         np.testing.assert_allclose(run.minutes, np.cumsum([r["info"]["experiment_time"] for r in mine]) / 60)
-        best = max((r for r in mine if r["feasible"]), key=lambda r: r["reward"])  # the last recommendation
-        assert run.recommended[-1] == best["info"]["true_reduction"]
-    md = "\n".join(hil_section(out))
-    assert "| 3 | cmaes@30s |" in md and "| 3 | cmaes@60s |" in md and (out / "hil_convergence.png").exists()
+        best = max((r for r in mine if r["feasible"]), key=lambda r: r["reward"])  # the last choice
+        assert run.recommended[-1] == best["info"]["true_reduction"] and run.measured[-1] == 1 + best["reward"]
     assert main(["report", str(out)]) == 0
-    assert "Human-in-the-loop" in (out / "report.md").read_text()
+    printed = capsys.readouterr().out
+    assert f"report: {out / 'hil.md'}" in printed and "hil: torque measurement, 4 runs" in printed
+    md = (out / "hil.md").read_text()
+    assert "| 3 | cmaes@30s |" in md and "| 3 | cmaes@60s |" in md and "## Measured against true reduction" in md
+    assert (out / "hil_reduction.png").exists() and (out / "hil_measured_vs_true.png").exists()
+    assert not (out / "report.md").exists()  # a hil store has its own report, not the optimisers'
 
 
 def test_hil_bench_resumes_without_repeating(hil_dir, capsys):

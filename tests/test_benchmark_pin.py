@@ -58,6 +58,10 @@ def report_text(out: Path, track: str) -> str:
         from agents.benchmark.transfer_report import write_transfer_report
 
         return write_transfer_report(out).read_text()
+    if track == "hil":
+        from agents.benchmark.hil_report import write_hil_report
+
+        return write_hil_report(out).read_text()
     from agents.benchmark.report import write_report
 
     return Path(write_report(out)).read_text()

@@ -336,7 +336,10 @@ def hil_markdown(res: HilResults, folder: Path) -> list[str]:
     add(f"True {unit} of the choice (the best-measured feasible trial so far; 0 = passive before the first) "
         f"against experiment minutes, one panel per strategy: lines the mean over seeds, bars its 95 % bootstrap "
         f"interval (n = {len(res.seeds)} seeds per line); colour the agent, line style the evaluation time; "
-        "dashed black: r*, the noise-free reference optimum.\n")
+        "dashed black: r*, the noise-free reference optimum."
+        + {1: " With one seed there is no interval.", 2: " With two seeds an interval is no more than their range."}.get(
+            len(res.seeds), "")
+        + "\n")
     half = max(1.0, math.floor(b / 2))
     add(f"| strategy | run | at {half:g} min | at {b:g} min | n |")
     add("|---|---|---|---|---|")

@@ -7,7 +7,8 @@ optimum on W workers, and the long GP runs do not end up as a tail on one worker
 
 The expected run time of a cell is ``budget x (simulation per trial + optimiser per trial)``, the
 optimiser's part from :data:`AGENT_SECONDS` (it grows with the history for GP agents). It only has to
-rank the cells; :func:`estimate` projects a whole benchmark's wall time from measured run times instead.
+rank the cells; :func:`estimate` projects a whole benchmark's wall time from measured run times instead
+(``exo-gym bench optimisers|hil --estimate`` prints both).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from exo_gym.errors import ArgumentError
 
 if TYPE_CHECKING:
     from .config import CellSpec, OptimiserConfig
+    from .hil import HilConfig
 
 __all__ = ["AGENT_SECONDS", "SIM_SECONDS", "Estimate", "estimate", "estimate_lines", "expected_cost", "list_schedule",
            "longest_first", "measured_costs"]
@@ -105,7 +107,7 @@ class Estimate:
     borrowed: dict[tuple[str, str], str]
 
 
-def estimate(config: OptimiserConfig, measured: Mapping[tuple[str, str], float], workers: int,
+def estimate(config: OptimiserConfig | HilConfig, measured: Mapping[tuple[str, str], float], workers: int,
              dims: Mapping[str, int] | None = None) -> Estimate:
     """Project ``config``'s wall time on ``workers`` from measured run times, scheduled LPT.
 
@@ -141,25 +143,34 @@ def estimate(config: OptimiserConfig, measured: Mapping[tuple[str, str], float],
                     borrowed=borrowed)
 
 
-def measured_costs(cells: Sequence[Mapping[str, object]], config: OptimiserConfig) -> dict[tuple[str, str], float]:
-    """Median stored run time per (agent, strategy) of the ``done`` cells (``Store.cells()`` rows) with
-    ``config``'s budget, agent kwargs and env kwargs (other settings are another benchmark)."""
+def measured_costs(cells: Sequence[Mapping[str, object]], config: OptimiserConfig | HilConfig) -> dict[tuple[str, str], float]:
+    """Median stored run time per (agent, strategy) of the ``done`` cells (``Store.cells()`` rows) whose agent
+    (a hil run's label, ``bo@60s``), budget, agent kwargs and env kwargs are those of one of ``config``'s cells,
+    on any strategy (other settings are another benchmark)."""
     import statistics
 
+    wanted = {_settings(c.agent, c.budget, c.agent_kwargs, c.env_kwargs) for c in config.cells()}
     groups: dict[tuple[str, str], list[float]] = {}
     for c in cells:
-        agent = str(c["agent"])
-        if (c["status"] != "done" or c["wall_time"] is None or int(c["budget"]) != config.budget
-                or dict(c["agent_kwargs"] or {}) != dict(config.agent_kwargs.get(agent, {}))
-                or dict(c["env_kwargs"] or {}) != dict(config.env_kwargs)):
+        if (c["status"] != "done" or c["wall_time"] is None
+                or _settings(c["agent"], c["budget"], c["agent_kwargs"], c["env_kwargs"]) not in wanted):
             continue
-        groups.setdefault((agent, str(c["strategy"])), []).append(float(c["wall_time"]))
+        groups.setdefault((str(c["agent"]), str(c["strategy"])), []).append(float(c["wall_time"]))
     return {k: statistics.median(v) for k, v in groups.items()}
 
 
-def estimate_lines(config: OptimiserConfig, folder: str, workers: int) -> list[str]:
-    """``exo-gym bench optimisers --estimate``: the projected wall time of ``config`` on ``workers`` from the run times
-    stored in ``folder`` (e.g. one seed of the preset on two strategies), as printed lines.
+def _settings(agent: object, budget: object, agent_kwargs: object, env_kwargs: object) -> tuple[str, int, str, str]:
+    """A cell's settings but its strategy and seed, comparable (the kwargs as sorted JSON)."""
+    import json
+
+    return (str(agent), int(budget), json.dumps(agent_kwargs or {}, sort_keys=True),
+            json.dumps(env_kwargs or {}, sort_keys=True))
+
+
+def estimate_lines(config: OptimiserConfig | HilConfig, folder: str, workers: int) -> list[str]:
+    """``exo-gym bench optimisers|hil --estimate``: the projected wall time of ``config`` on ``workers`` from the
+    run times stored in ``folder`` (e.g. one seed of the same preset on two strategies), after what the cost
+    model :func:`expected_cost` projects, as printed lines.
 
     :raises NoStoreError: no store in ``folder``; :raises ArgumentError: an agent without a stored run
     """
@@ -167,9 +178,15 @@ def estimate_lines(config: OptimiserConfig, folder: str, workers: int) -> list[s
 
     with Store(folder, create=False, read_only=True) as store:
         measured = measured_costs(store.cells(), config)
+    cells = config.cells()
+    model = [expected_cost(c) for c in cells]
     est = estimate(config, measured, workers)
-    lines = [f"measured in {folder}: " + ", ".join(f"{a} s{s} {t:.1f} s" for (a, s), t in sorted(measured.items()))
-             + f" per run of {config.budget} trials (median over its seeds)"]
+    budgets = sorted({c.budget for c in cells})
+    per_run = f"{budgets[0]} trials" if len(budgets) == 1 else f"{budgets[0]}-{budgets[-1]} trials"
+    lines = [f"cost model (expected_cost): {len(model)} runs, CPU {_duration(sum(model))}; longest first on {workers} "
+             f"workers: wall {_duration(max(list_schedule(sorted(model, reverse=True), workers)))}",
+             f"measured in {folder}: " + ", ".join(f"{a} s{s} {t:.1f} s" for (a, s), t in sorted(measured.items()))
+             + f" per run of {per_run} (median over its seeds)"]
     if est.borrowed:
         lines.append("not measured, taken from the nearest dimension: "
                      + ", ".join(f"{a} s{s} <- s{m}" for (a, s), m in sorted(est.borrowed.items())))

@@ -99,6 +99,13 @@ def _common(p: argparse.ArgumentParser, presets: Mapping[str, Any], default: str
     p.add_argument("--report", action="store_true", help="write the report into --out afterwards")
 
 
+def _estimate_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--estimate", action="store_true",
+                   help="run nothing: print the projected wall time on --workers from the run times stored in --out "
+                   "(e.g. one seed of the same preset on a few strategies), scheduled longest first, after the cost "
+                   "model's")
+
+
 def _add_optimisers(sub: argparse._SubParsersAction, formatter: type) -> None:
     from agents.benchmark.config import PRESETS
 
@@ -114,9 +121,7 @@ def _add_optimisers(sub: argparse._SubParsersAction, formatter: type) -> None:
     p.add_argument("--budget", type=cli_args.budget, default=None,
                    help=_preset_help("trials per run. A rerun may raise it (the stored runs are extended) but not "
                                      "lower it below the trials a run already holds", PRESETS, "budget"))
-    p.add_argument("--estimate", action="store_true",
-                   help="run nothing: print the projected wall time on --workers from the run times stored in --out "
-                   "(e.g. one seed of the same preset on a few strategies), scheduled longest first")
+    _estimate_flag(p)
     p.set_defaults(track="optimisers")
 
 
@@ -142,6 +147,7 @@ def _add_hil(sub: argparse._SubParsersAction, formatter: type) -> None:
     p.add_argument("--reference-budget", type=cli_args.bounded_int(0, cli_args.MAX_BUDGET), default=None,
                    help=_preset_help("trials of the noise-free reference CMA-ES per strategy (0: none)", HIL_PRESETS,
                                      "reference_budget"))
+    _estimate_flag(p)
     p.set_defaults(track="hil")
 
 
