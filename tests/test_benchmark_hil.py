@@ -113,7 +113,7 @@ def test_report_reads_the_choice_back_from_the_rows(hil_dir, capsys):
 
 
 def test_hil_bench_resumes_without_repeating(hil_dir, capsys):
-    out, argv = hil_dir
+    _out, argv = hil_dir
     assert main(argv) == 0
     assert "0 new trials" in capsys.readouterr().out
 

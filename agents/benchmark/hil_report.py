@@ -210,18 +210,15 @@ def _ci(values: Mapping[tuple[str, int], float] | Sequence[float]) -> Interval:
     return bootstrap_ci(values, "mean", n_resamples=RESAMPLES)
 
 
-def winners_curse(res: HilResults, minutes: float | None = None,
-                  label: str | None = None) -> tuple[PairedComparison | None, int]:
-    """Measured minus true reduction of the runs' choices at ``minutes`` (default the budget), paired per run
-    (keyed ``("s3 bo@60s", seed)``), over every run or those of ``label``; and how many runs had no choice yet.
+def winners_curse(res: HilResults, minutes: float | None = None) -> tuple[PairedComparison | None, int]:
+    """Measured minus true reduction of every run's choice at ``minutes`` (default the budget), paired per run
+    (keyed ``("s3 bo@60s", seed)``); and how many runs had no choice yet.
 
     :returns: (the comparison, None without any choice; the runs left out for want of a choice)
     """
     minutes = res.budget_minutes if minutes is None else minutes
     measured, true, missing = {}, {}, 0
     for r in res.runs:
-        if label is not None and r.label != label:
-            continue
         t, m = r.choice_at(minutes)
         if math.isnan(t):
             missing += 1
@@ -243,12 +240,6 @@ def _interval(iv: Interval, signed: bool = False) -> str:
     if math.isnan(iv.low):
         return f"{sign}{_pct(iv.estimate)}"
     return f"{sign}{_pct(iv.estimate)} [{_pct(iv.low)}, {_pct(iv.high)}]"
-
-
-def _n_runs(iv: Interval) -> str:
-    if iv.n_tasks is None or iv.n_tasks == 1:
-        return f"n = {iv.n}"
-    return f"n = {iv.n}: {iv.n_seeds} seeds x {iv.n_tasks} runs per seed"
 
 
 def _unit(res: HilResults) -> str:
