@@ -137,3 +137,15 @@ def test_replay_restores_the_participant():
         replay.reset()
     assert replay.n_replayed == 2
     assert replay.env.unwrapped.experiment.state == env.unwrapped.experiment.state
+
+
+def test_the_paper_preset_fits_an_hour_on_two_cores_and_keeps_its_seeds():
+    from agents.benchmark.hil import HIL_PRESETS
+    from agents.benchmark.schedule import expected_cost, list_schedule
+
+    paper = HIL_PRESETS["paper"]
+    cells = paper.cells()
+    assert len(cells) == 165 and sum(c.budget for c in cells) == 12240
+    wall = max(list_schedule(sorted(map(expected_cost, cells), reverse=True), 2))
+    assert wall <= 3600.0, f"{wall / 60:.0f} min on 2 workers"
+    assert len(paper.seeds) >= 6 and paper.evaluation_times == (30.0, 60.0, 120.0) and not paper.agent_kwargs

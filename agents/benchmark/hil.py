@@ -96,6 +96,18 @@ class HilConfig(TrackConfig):
                                             {**env, "evaluation_time": float(t)}, self.env_id))
         return longest_first(out, expected_cost)  # the longest expected runs first
 
+#: ``quick``: the pipeline in about a minute of CPU (strategy 3, 2 seeds, 6-step trials, a cheaper BO); its results
+#: are shipped as reference data and do not change. With 2 seeds its intervals are the seeds' range.
+#:
+#: ``paper``: the track at full size, kept whole because it fits the hour: CMA-ES, the paper's GP-BO (skopt's
+#: defaults) and adaptive-cmaes on strategies 3, 5 and 6 (4, 8 and 24 parameters), each at 30, 60 and 120 s
+#: evaluations for an hour of experiment, 6 seeds, and a 300-trial noise-free reference per strategy: 165 runs,
+#: 12 240 trials. Measured CPU time per run (whole single-run ``exo-gym bench hil`` processes less a one-trial
+#: process's 4 s; the machine was loaded, so CPU rather than wall): bo@30s 81 / 102 / 101 s on strategies 3 / 5 / 6,
+#: bo@60s 39 s on 6, cmaes@30s 11 s, adaptive-cmaes@30s 12 s, the reference 27 s: about 56 CPU-minutes by
+#: :func:`.schedule.expected_cost` (calibrated on these runs), 28 min on 2 workers scheduled longest first. It keeps
+#: what the track measures: 6 seeds (the winner's curse and every interval are over seeds), the three evaluation
+#: times (many short noisy trials against few long ones is the track's question) and BO as the paper ran it.
 HIL_PRESETS: dict[str, HilConfig] = {
     "quick": HilConfig(
         agents=("cmaes", "bo", "adaptive-cmaes"), strategies=("3",), seeds=(0, 1),

@@ -31,11 +31,12 @@ __all__ = ["AGENT_SECONDS", "SIM_SECONDS", "Estimate", "estimate", "estimate_lin
 #: One walking trial's simulation [s] (10 steps and the Poincaré check, ``exo-gym speed``: 80-140 ms).
 SIM_SECONDS = 0.1
 #: The optimiser's own time per trial [s] on a 4-parameter strategy, mean over a run of
-#: :data:`REFERENCE_BUDGET` trials, by agent; rough, only the ranking matters. ``bo``: skopt's defaults took a
-#: median 2.7 s per trial on strategy 3 and 4.5 s on strategy 6 over 80 trials (``python -m
-#: agents.benchmark.skopt_compare``), more at 150; ``bo-optuna``: the README's 0.15 s; the others are smaller.
-#: Agents not listed count 0.
-AGENT_SECONDS: dict[str, float] = {"bo": 3.0, "bo-optuna": 0.15, "cbo": 0.5, "ppo": 0.02, "sac": 0.05, "td3": 0.05,
+#: :data:`REFERENCE_BUDGET` trials, by agent; rough. ``bo``: skopt's defaults (agent version 2, the memo GP), fitted
+#: to the CPU time of whole ``exo-gym bench hil`` runs of 120 and 60 trials on strategies 3, 5 and 6 (0.60-0.88 s,
+#: the model within 30 % of each; the 3.0 s this replaced, wall times of ``python -m agents.benchmark.skopt_compare``
+#: with the older GP, projected the hil paper preset 4x too long); ``bo-optuna``: the README's 0.15 s; the others
+#: are smaller. Agents not listed count 0.
+AGENT_SECONDS: dict[str, float] = {"bo": 0.75, "bo-optuna": 0.15, "cbo": 0.5, "ppo": 0.02, "sac": 0.05, "td3": 0.05,
                                    "cmaes": 0.001, "random": 0.0}
 #: Agents whose time per trial grows (about linearly) with the number of trials told, and with the number of
 #: parameters d as ``1 + (d - 4) / 32`` (1.6x at d = 24, as measured for ``bo``): GP models.
