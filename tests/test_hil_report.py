@@ -40,23 +40,23 @@ def _cursed(bias: float, n_seeds: int = 6) -> HilResults:
     return _results(runs)
 
 
-def test_a_systematic_overstatement_is_called_a_winners_curse(tmp_path):
+def test_a_systematic_overstatement_is_called_a_winners_curse():
     res = _cursed(0.05)
     curse, missing = winners_curse(res)
     assert missing == 0 and curse.n_pairs == 12 and curse.wins == 12
     assert curse.difference.estimate == pytest.approx(0.05, abs=0.002) and curse.difference.low > 0
-    md = "\n".join(hil_markdown(res, tmp_path))
+    md = "\n".join(hil_markdown(res))
     assert re.search(r"\*\*winner's curse\*\*: the choice's measurement over-states its true reduction by "
                      r"\+(4\.9|5\.0) \[\d\.\d, \d\.\d\] points \(95 % CI; n = 12 runs \(6 seeds\)", md)
     assert "no winner's curse" not in md
     assert any("winner's curse: the choice's measurement over-states" in line for line in hil_headline(res))
 
 
-def test_an_unbiased_choice_is_no_winners_curse(tmp_path):
+def test_an_unbiased_choice_is_no_winners_curse():
     res = _cursed(0.0)
     curse, _ = winners_curse(res)
     assert curse.difference.low < 0 < curse.difference.high and curse.wins == curse.losses == 6
-    md = "\n".join(hil_markdown(res, tmp_path))
+    md = "\n".join(hil_markdown(res))
     assert "**no winner's curse detectable**: the choice's measured minus true reduction is" in md
     assert "over-states" not in md
 
@@ -69,19 +69,19 @@ def test_runs_without_a_choice_are_left_out_of_the_curse_and_said():
     assert runs[-1].delivered(2.0) == 0.0  # walks passively: the reduction curve counts it as 0
 
 
-def test_the_reduction_at_the_budget_is_the_choice_then(tmp_path):
+def test_the_reduction_at_the_budget_is_the_choice_then():
     res = _cursed(0.05)
     assert res.budget_minutes == 4.0
-    md = hil_markdown(res, tmp_path)
+    md = hil_markdown(res)
     row = next(line for line in md if line.startswith("| 3 | cmaes@60s | "))
     # at 2 min the choice is the second trial (10 %) for every seed; at 4 min 10 + 1 * seed + 4 %
     assert row.startswith("| 3 | cmaes@60s | 10.0 [10.0, 10.0] | 16.5 [")
     assert row.endswith("| 6 |")
 
 
-def test_minutes_to_shares_of_r_star_are_read_from_the_choice(tmp_path):
+def test_minutes_to_shares_of_r_star_are_read_from_the_choice():
     runs = [_run("cmaes@60s", s, [0.05, 0.16, 0.19, 0.2], [0.05, 0.16, 0.19, 0.2]) for s in range(3)]
-    md = hil_markdown(_results(runs), tmp_path)
+    md = hil_markdown(_results(runs))
     head = next(i for i, line in enumerate(md) if line.startswith("## Minutes to reach shares of r*"))
     row = next(line for line in md[head:] if line.startswith("| 3 | 20.0 % | cmaes@60s |"))
     # shares 50 / 75 / 90 / 95 % of 0.2 (0.10, 0.15, 0.18, 0.19) are first reached at 2, 2, 3 and 3 min
@@ -132,9 +132,9 @@ def test_the_intervals_stay_within_the_seeds_values(tmp_path):
     assert lows and min(lows) >= smallest - 1e-9
 
 
-def test_no_rank_sum_table_and_every_section_has_content(tmp_path):
+def test_no_rank_sum_table_and_every_section_has_content():
     res = _cursed(0.05, n_seeds=2)
-    md = hil_markdown(res, tmp_path)
+    md = hil_markdown(res)
     text = "\n".join(md)
     assert "Mann-Whitney" not in text and "rank-sum" not in text.lower()
     heads = [i for i, line in enumerate(md) if line.startswith("## ")]
@@ -148,7 +148,7 @@ def test_no_rank_sum_table_and_every_section_has_content(tmp_path):
 def test_without_a_reference_there_is_no_r_star(tmp_path):
     res = _cursed(0.05)
     res.optimum, res.reference_trials = {}, {}
-    md = "\n".join(hil_markdown(res, tmp_path))
+    md = "\n".join(hil_markdown(res))
     assert "Minutes to reach shares of r*" not in md and "no r* and no minutes-to-r* table" in md
     fig = reduction_figure(tmp_path / "r.png", res)
     assert not [ln for ln in fig.axes[0].get_lines() if ln.get_label().startswith("r*")]
@@ -158,3 +158,14 @@ def test_the_headline_gives_each_run_its_interval_and_n():
     lines = hil_headline(_cursed(0.05))
     assert lines[0].startswith("hil: metabolic measurement, 12 runs (cmaes@60s, bo@60s x strategies 3 x seeds 0–5)")
     assert re.match(r"strategy 3 \(r\* 20\.0 %\): cmaes@60s 16\.5 \[\d+\.\d, \d+\.\d\] \(n=6\), bo@60s 11\.5 \[", lines[1])
+
+
+def test_the_measurements_own_bias_is_told_apart_from_selection():
+    cursed = "\n".join(hil_markdown(_cursed(0.05)))
+    # every trial of the constructed runs is measured with the same offset: the gap is bias, not selection
+    assert "the measurement's own bias: the choices' gap is not clearly beyond it." in cursed
+    res = _cursed(0.05)
+    true = np.linspace(-0.1, 0.3, 40)
+    res.trials = {"3": np.column_stack([true + 0.005 * (-1) ** np.arange(40), true])}  # measured - true: mean 0
+    selected = "\n".join(hil_markdown(res))
+    assert "the choices' gap lies beyond it, so it is selection" in selected

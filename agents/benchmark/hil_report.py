@@ -40,11 +40,13 @@ from .hil import REFERENCE
 from .hil_figures import measured_vs_true_figure, reduction_figure
 from .statistics import Interval, PairedComparison, bootstrap_ci, paired_comparison
 
-__all__ = ["SHARES", "HilResults", "HilRun", "NoHilRunsError", "hil_headline", "hil_markdown", "load_hil",
+__all__ = ["FIGURES", "SHARES", "HilResults", "HilRun", "NoHilRunsError", "hil_headline", "hil_markdown", "load_hil",
            "time_to_target", "winners_curse", "write_hil_report"]
 
 #: The shares of r* of the minutes-to-target table.
 SHARES = (0.5, 0.75, 0.9, 0.95)
+#: The report's figures: file name -> the function that draws it.
+FIGURES = {"hil_reduction.png": reduction_figure, "hil_measured_vs_true.png": measured_vs_true_figure}
 #: Bootstrap resamples of the report's intervals.
 RESAMPLES = 9999
 
@@ -302,15 +304,17 @@ def write_hil_report(directory: str | os.PathLike[str], out: str | os.PathLike[s
     """
     res = load_hil(directory)
     folder = Path(directory if out is None else out)
+    for name, draw in FIGURES.items():
+        draw(folder / name, res)
     md = ["# exo_gym human-in-the-loop report\n", (f"Written {time.strftime('%Y-%m-%d %H:%M:%S')} from "
-          f"`{Path(directory) / 'results.sqlite'}`.\n"), *hil_markdown(res, folder)]
+          f"`{Path(directory) / 'results.sqlite'}`.\n"), *hil_markdown(res)]
     path = folder / "hil.md"
     path.write_text("\n".join(md) + "\n", encoding="utf-8")
     return path
 
 
-def hil_markdown(res: HilResults, folder: Path) -> list[str]:
-    """The report's sections (Summary to Provenance) as Markdown lines; draws its figures into ``folder``."""
+def hil_markdown(res: HilResults) -> list[str]:
+    """The report's sections (Summary to Provenance) as Markdown lines (its figures: :data:`FIGURES`)."""
     b = res.budget_minutes
     unit = _unit(res)
     md: list[str] = []
@@ -321,7 +325,6 @@ def hil_markdown(res: HilResults, folder: Path) -> list[str]:
     md.extend(_what_was_run(res))
 
     # -- reduction against minutes ----------------------------------------------------------------------
-    reduction_figure(folder / "hil_reduction.png", res)
     add("## Reduction against experiment minutes\n")
     add("![reduction against experiment minutes](hil_reduction.png)\n")
     add(f"True {unit} of the choice (the best-measured feasible trial so far; 0 = passive before the first) "
@@ -345,7 +348,6 @@ def hil_markdown(res: HilResults, folder: Path) -> list[str]:
     add(f"True {unit}, % (mean [95 % bootstrap CI] over seeds; n = seeds).\n")
 
     # -- the winner's curse -------------------------------------------------------------------------------
-    measured_vs_true_figure(folder / "hil_measured_vs_true.png", res)
     curse, missing = winners_curse(res)
     add("## Measured against true reduction: the winner's curse\n")
     add("![measured against true reduction](hil_measured_vs_true.png)\n")
@@ -355,12 +357,14 @@ def hil_markdown(res: HilResults, folder: Path) -> list[str]:
         "runs with a choice.\n")
     if curse is not None:
         add("Over all runs, " + _curse_sentence(curse, missing, res) + "\n")
-    every = np.concatenate([v for v in res.trials.values()]) if res.trials else np.empty((0, 2))
+    every = np.concatenate(list(res.trials.values())) if res.trials else np.empty((0, 2))
     if len(every):
         bias = _ci(every[:, 0] - every[:, 1])
+        beyond = curse is not None and curse.difference.low > bias.high
         add(f"Over every feasible measured trial, chosen or not, measured minus true is {_interval(bias, signed=True)} "
-            f"points (95 % CI, n = {bias.n} trials): the gap of the choices beyond it is selection, the best of noisy "
-            "measurements being mostly favourable noise.\n")
+            f"points (95 % CI, n = {bias.n} trials), the measurement's own bias: "
+            + ("the choices' gap lies beyond it, so it is selection, the best of noisy measurements being mostly "
+               "favourable noise.\n" if beyond else "the choices' gap is not clearly beyond it.\n"))
     add("| strategy | run | measured | true | measured − true | n |")
     add("|---|---|---|---|---|---|")
     for s in res.strategies:
