@@ -328,7 +328,9 @@ def hil_markdown(res: HilResults) -> list[str]:
     add("## Reduction against experiment minutes\n")
     add("![reduction against experiment minutes](hil_reduction.png)\n")
     add(f"True {unit} of the choice (the best-measured feasible trial so far; 0 = passive before the first) "
-        f"against experiment minutes, one panel per strategy: lines the mean over seeds, bars its 95 % bootstrap "
+        "against experiment minutes (not a running maximum: the experimenter never sees the true values, so a lucky "
+        "measurement can displace a better setting and the curve fall), one panel per strategy: lines the mean over "
+        f"seeds, bars its 95 % bootstrap "
         f"interval (n = {len(res.seeds)} seeds per line); colour the agent, line style the evaluation time; "
         "dashed black: r*, the noise-free reference optimum."
         + {1: " With one seed there is no interval.", 2: " With two seeds an interval is no more than their range."}.get(
