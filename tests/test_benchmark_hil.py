@@ -12,7 +12,7 @@ import pytest
 
 import exo_gym  # noqa: F401
 from agents.benchmark.hil import HilConfig
-from agents.benchmark.hil_report import HilRun, load_hil, time_to_target
+from agents.benchmark.hil_results import HilRun, load_hil, time_to_target
 from agents.benchmark.replay import ReplayEnv
 from agents.benchmark.store import Store
 from agents.cli import main

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from agents.benchmark.hil_figures import agent_colours, measured_vs_true_figure, reduction_figure
-from agents.benchmark.hil_report import SHARES, HilResults, HilRun, hil_headline, hil_markdown, winners_curse
+from agents.benchmark.hil_report import SHARES, hil_headline, hil_markdown, winners_curse
+from agents.benchmark.hil_results import HilResults, HilRun
 
 R_STAR = 0.20  # the constructed reference optimum
 

@@ -26,6 +26,7 @@ module                what
 ``analysis``          the store as pandas tables, the report's analysis
 ``report``            the optimiser report: Markdown and :mod:`~agents.benchmark.figures`' PNGs
 ``hil_report``        the hil report (``hil.md``): reduction against experiment minutes, the winner's curse, r*
+``hil_results``       the hil runs read back from a store: each run's choice, true and measured, r*
 ``hil_figures``       the hil report's PNGs
 ``transfer_report``   the transfer report (``transfer.md``)
 ``timing``            idle share of the workers

@@ -8,7 +8,7 @@ time budget). One more cell per strategy, ``cmaes@reference``, optimises the noi
 same measurement without noise or lag) for ``reference_budget`` trials, so the noise-free optimum is
 known better than the noisy runs alone would find it.
 
-The track's report (``hil.md``) is :mod:`.hil_report`.
+The track's report (``hil.md``) is :mod:`.hil_report`, its runs read back by :mod:`.hil_results`.
 """
 
 from __future__ import annotations

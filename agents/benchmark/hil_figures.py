@@ -11,15 +11,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.figure import Figure
 
+from .hil_results import HilResults
 from .statistics import bootstrap_ci
-
-if TYPE_CHECKING:
-    from .hil_report import HilResults
 
 __all__ = ["agent_colours", "measured_vs_true_figure", "reduction_figure"]
 

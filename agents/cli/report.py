@@ -50,7 +50,8 @@ def write_reports(directory: str, out: str | None, targets: Sequence[float]) -> 
     """Write every report the folder's store calls for into ``out`` (default ``directory``), print each path
     and summary; returns the exit status."""
     from agents.benchmark.analysis import load_tables, run_table
-    from agents.benchmark.hil_report import hil_headline, load_hil, write_hil_report
+    from agents.benchmark.hil_report import hil_headline, write_hil_report
+    from agents.benchmark.hil_results import load_hil
     from agents.benchmark.report import EmptyStoreError, headline, write_report
     from agents.benchmark.store import Store, StoreError
     from agents.benchmark.timing import idle_line, store_idle
