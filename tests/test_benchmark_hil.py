@@ -112,6 +112,18 @@ def test_report_reads_the_choice_back_from_the_rows(hil_dir, capsys):
     assert not (out / "report.md").exists()  # a hil store has its own report, not the optimisers'
 
 
+def test_hil_estimate_projects_from_the_stored_runs_and_runs_nothing(hil_dir, capsys):
+    out, argv = hil_dir
+    with Store(out, create=False) as store:
+        n_invocations, walls = len(store.invocations()), {c["agent"]: c["wall_time"] for c in store.cells()}
+    assert main([*argv, "--workers", "2", "--estimate"]) == 0
+    printed = capsys.readouterr().out
+    assert "cost model (expected_cost): 5 runs" in printed and "per run of 2-6 trials" in printed
+    assert f"cmaes@reference s3 {walls['cmaes@reference']:.1f} s" in printed and "estimate: 5 runs" in printed
+    with Store(out, create=False) as store:
+        assert len(store.invocations()) == n_invocations  # nothing was run
+
+
 def test_hil_bench_resumes_without_repeating(hil_dir, capsys):
     _out, argv = hil_dir
     assert main(argv) == 0
