@@ -142,7 +142,7 @@ def test_no_rank_sum_table_and_every_section_has_content():
     for i, j in zip(heads, [*heads[1:], len(md)]):
         assert any(line.strip() for line in md[i + 1:j]), md[i]
     pair = next(line for line in md if line.startswith(("| bo@60s | cmaes@60s |", "| cmaes@60s | bo@60s |")))
-    assert pair.endswith("| 2 (2 seeds x 1 strategies) |")
+    assert pair.endswith("| 2 (2 seeds x 1 strategy) |")
     assert "(n = 2: 0.5)" in text  # the smallest possible p with 2 pairs is said
 
 

@@ -315,7 +315,8 @@ def _paired_section(res: HilResults) -> list[str]:
     for x, y, c in rows:
         p = "n/a" if math.isnan(c.p_value) else f"{c.p_value:.2g}"
         md.append(f"| {x} | {y} | {_interval(c.difference, signed=True)} | {c.wins}/{c.losses}/{c.ties} | {p} | "
-                  f"{c.n_pairs} ({c.n_seeds} seeds x {c.n_tasks} strategies) |")
+                  f"{c.n_pairs} ({c.n_seeds} seed{'' if c.n_seeds == 1 else 's'} x {c.n_tasks} "
+                  f"strateg{'y' if c.n_tasks == 1 else 'ies'}) |")
     md.append("")
     return md
 
