@@ -101,7 +101,7 @@ class HilConfig(TrackConfig):
 #:
 #: ``paper``: the track at full size, kept whole because it fits the hour: CMA-ES, the paper's GP-BO (skopt's
 #: defaults) and adaptive-cmaes on strategies 3, 5 and 6 (4, 8 and 24 parameters), each at 30, 60 and 120 s
-#: evaluations for an hour of experiment, 6 seeds, and a 300-trial noise-free reference per strategy: 165 runs,
+#: evaluation time for an hour of experiment, 6 seeds, and a 300-trial noise-free reference per strategy: 165 runs,
 #: 12 240 trials. Measured CPU time per run (whole single-run ``exo-gym bench hil`` processes less a one-trial
 #: process's 4 s; the machine was loaded, so CPU rather than wall): bo@30s 81 / 102 / 101 s on strategies 3 / 5 / 6,
 #: bo@60s 39 s on 6, cmaes@30s 11 s, adaptive-cmaes@30s 12 s, the reference 27 s: about 56 CPU-minutes by
