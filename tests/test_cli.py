@@ -25,7 +25,7 @@ from exo_gym.errors import ArgumentError
 from .conftest import ROOT
 
 #: Every command the README names (a missing or an extra one fails the listing test).
-NAMES = ("bench", "report", "store", "gait", "speed", "strategies", "tasks", "de-leva", "normative", "scaling",
+NAMES = ("bench", "report", "reference", "store", "gait", "speed", "strategies", "tasks", "de-leva", "normative", "scaling",
          "skopt-compare")
 #: ``exo-gym`` run in a fresh interpreter on this tree (the installed console script may be older).
 EXO_GYM = [sys.executable, "-c", "import sys; from agents.cli import main; sys.exit(main())"]
@@ -64,7 +64,7 @@ def test_top_level_help_lists_every_command_on_one_line(capsys, monkeypatch):
         assert module_name == module.NAME.replace("-", "_")  # one name per concept: the module is the command
 
 
-@pytest.mark.parametrize("argv", [[name] for name in NAMES] + [["tasks", "build"]], ids=" ".join)
+@pytest.mark.parametrize("argv", [[name] for name in NAMES] + [["tasks", "build"], ["reference", "list"], ["reference", "build"]], ids=" ".join)
 def test_every_command_has_help_without_markup_or_issue_numbers(argv, capsys):
     out = _help(capsys, argv)
     assert out.startswith(f"usage: exo-gym {' '.join(argv)} ")

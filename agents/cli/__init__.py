@@ -2,7 +2,8 @@
 
   the model       gait, speed, strategies, de-leva, normative
   the tasks       tasks (the suites' table; --suite S for one), tasks build (regenerate the data)
-  the benchmark   bench optimisers|hil|transfer, report, store upgrade, scaling, skopt-compare
+  the benchmark   bench optimisers|hil|transfer, report, reference list|build, store upgrade, scaling,
+                  skopt-compare
 
     exo-gym gait                                         # the nominal passive gait
     exo-gym tasks --suite slopes                         # one task suite's table
@@ -33,7 +34,7 @@ __all__ = ["COMMANDS", "EXIT_BROKEN_PIPE", "EXIT_ERROR", "EXIT_INTERRUPTED", "He
 
 #: The command modules of :mod:`agents.cli`, in ``exo-gym --help`` order. Each defines ``NAME``, ``HELP``
 #: (one line), ``add_arguments(parser)`` and ``run(args) -> int``; its docstring is the command's description.
-COMMANDS = ("bench", "report", "store", "gait", "speed", "strategies", "tasks", "de_leva", "normative", "scaling",
+COMMANDS = ("bench", "report", "reference", "store", "gait", "speed", "strategies", "tasks", "de_leva", "normative", "scaling",
             "skopt_compare")
 
 #: Exit status of a bad value or an error of the package (:class:`exo_gym.errors.ExoGymError`), as argparse's.

@@ -4,6 +4,12 @@ Optimiser and hil runs: DIR/report.md with PNG figures (Fig. 2, Table III, Fig. 
 score, rank-sum tests, time, the hil section); transfer units: DIR/transfer.md with its heat maps. The
 store is only read, so it may be on a read-only folder or filesystem (then write the report elsewhere
 with --report-out).
+
+Each report ends with the section "Beside the reference results": DIR's runs beside the shipped reference
+results of the same track and preset (``exo-gym reference list``; or --reference FILE), with bootstrap
+intervals and a paired comparison against the best reference agent, when DIR's settings are comparable
+(same env, budget, strategies; seeds may differ); otherwise one line says which setting differs.
+--reference none leaves the section out.
 """
 
 from __future__ import annotations
@@ -26,6 +32,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="torque reductions of the fixed-target table (fractions in (0, 1], comma-separated)")
     parser.add_argument("--report-out", type=cli_args.out_folder, default=None, metavar="FOLDER",
                         help="write the report and its figures into FOLDER instead of DIR (created)")
+    parser.add_argument("--reference", type=_reference_arg, default="shipped", metavar="FILE|none",
+                        help="the reference file to place DIR beside: the shipped one of DIR's track and preset, a "
+                             "reference FILE, or none")
+
+
+def _reference_arg(text: str) -> str | Path:
+    """``--reference``'s value: ``shipped``, ``none`` or an existing file."""
+    return text if text in ("shipped", "none") else cli_args.existing_file(text)
 
 
 def _writable(folder: Path, given: bool) -> None:
@@ -45,9 +59,10 @@ def _writable(folder: Path, given: bool) -> None:
         raise ReportFolderError(f"cannot write the report into {folder}: {exc.strerror or exc}{hint}") from None
 
 
-def write_reports(directory: str, out: str | None, targets: Sequence[float]) -> int:
+def write_reports(directory: str, out: str | None, targets: Sequence[float],
+                  reference: str | Path = "shipped") -> int:
     """Write every report the folder's store calls for into ``out`` (default ``directory``), print each path
-    and summary; returns the exit status."""
+    and summary, and place the folder beside ``reference`` (:func:`place`); returns the exit status."""
     from agents.benchmark.analysis import load_tables, run_table
     from agents.benchmark.report import EmptyStoreError, headline, write_report
     from agents.benchmark.store import Store, StoreError
@@ -57,18 +72,24 @@ def write_reports(directory: str, out: str | None, targets: Sequence[float]) -> 
     with Store(directory, create=False, read_only=True) as store:  # checked whole, never written
         transfer = store.has_units("transfer")
         cells = bool(store.cells())
+        tracks = [t for t in ("optimisers", "hil", "transfer") if store.has_units(t)]
     folder = Path(out if out is not None else directory)
     _writable(folder, out is not None)
     try:
         if transfer:
-            print(f"report: {write_transfer_report(directory, folder)}")
+            path = write_transfer_report(directory, folder)
+            print(f"report: {path}")
             print("\n".join(transfer_headline(load_transfer(directory))))
+            place(directory, "transfer", path, reference)
         if cells or not transfer:
             path = write_report(directory, targets=targets, out=folder)
             tables = load_tables(directory)
             print(f"report: {path}")
             print("\n".join(headline(run_table(tables.trials))))
             print(idle_line(store_idle(tables.invocations, tables.spans)))
+            for track in tracks:
+                if track != "transfer":
+                    place(directory, track, path, reference)
     except EmptyStoreError:
         if not transfer:
             raise
@@ -80,6 +101,35 @@ def write_reports(directory: str, out: str | None, targets: Sequence[float]) -> 
     return 0
 
 
+def place(directory: str, track: str, report: Path, reference: str | Path) -> None:
+    """Append the section "Beside the reference results" of ``track`` to ``report`` and print one line saying
+    what it placed the folder beside (or why not). ``reference``: ``shipped`` (the shipped file of the
+    folder's track and preset, if any), ``none``, or a reference file (used for its own track only)."""
+    from agents.benchmark.reference import find_reference, load_reference, placement_section, shipped, summarise
+
+    if reference == "none":
+        return
+    if reference == "shipped":
+        preset = summarise(directory, track)["preset"]
+        path = find_reference(track, preset)
+        if path is None:
+            names = ", ".join(p.name for p in shipped()) or "none"
+            print(f"reference: none shipped for the {track} track's preset {preset} (shipped: {names}); "
+                  "--reference FILE names one")
+            return
+    else:
+        path = Path(reference)
+    ref = load_reference(path)
+    if ref["track"] != track:
+        return  # a named reference of another track than this report's
+    section = placement_section(directory, ref, name=path.name, track=track)
+    with open(report, "a", encoding="utf-8") as f:
+        f.write("\n".join(section) + "\n")
+    print(f"reference: {section[1].strip()}" if section[1].startswith("Not comparable")
+          else f"reference: {track} placed beside {path.name} ({report.name}, \"Beside the reference results\")")
+
+
 def run(args: argparse.Namespace) -> int:
     """Write the reports; returns the exit status."""
-    return write_reports(str(args.dir), None if args.report_out is None else str(args.report_out), args.targets)
+    return write_reports(str(args.dir), None if args.report_out is None else str(args.report_out), args.targets,
+                         args.reference)
