@@ -77,9 +77,15 @@ def opt_dir(tmp_path_factory):
     return out, _optimisers_store(out)
 
 
-def test_an_optimiser_reference_keeps_each_runs_summary(opt_dir):
+@pytest.fixture(scope="module")
+def opt_ref(opt_dir):
+    """The reference of ``opt_dir`` (built once: it loads torch for the machine's fingerprint)."""
+    return R.build_reference(opt_dir[0])
+
+
+def test_an_optimiser_reference_keeps_each_runs_summary(opt_dir, opt_ref):
     out, data = opt_dir
-    ref = R.build_reference(out)
+    ref = opt_ref
     assert ref["track"] == "optimisers" and ref["preset"] == "quick" and ref["checkpoints"] == [1, 2, 5, 10, BUDGET]
     assert len(ref["runs"]) == len(data)
     for run in ref["runs"]:
@@ -95,9 +101,8 @@ def test_an_optimiser_reference_keeps_each_runs_summary(opt_dir):
     assert "info" not in json.dumps(ref["runs"])  # summaries, never the trials
 
 
-def test_the_reference_file_says_how_it_was_made_and_reads_back(opt_dir, tmp_path):
-    out, _ = opt_dir
-    ref = R.build_reference(out)
+def test_the_reference_file_says_how_it_was_made_and_reads_back(opt_ref, tmp_path):
+    ref = opt_ref
     path = R.write_reference(ref, tmp_path)
     assert path.name == "optimisers-quick.json"
     back = R.load_reference(path)
@@ -115,8 +120,8 @@ def test_the_reference_file_says_how_it_was_made_and_reads_back(opt_dir, tmp_pat
     ({"format": "something.else"}, "not an exo_gym reference file"),
     ({"track": "walking"}, "unknown track 'walking'"),
 ])
-def test_loading_checks_the_format_and_its_version(opt_dir, tmp_path, change, match):
-    ref = {**R.build_reference(opt_dir[0]), **change}
+def test_loading_checks_the_format_and_its_version(opt_ref, tmp_path, change, match):
+    ref = {**opt_ref, **change}
     path = tmp_path / "bad.json"
     path.write_text(json.dumps(ref))
     with pytest.raises(R.ReferenceFormatError, match=match):
@@ -137,8 +142,8 @@ def test_an_unfinished_run_makes_no_reference(tmp_path):
     assert issubclass(R.IncompleteRunError, ExoGymError)
 
 
-def test_placement_beside_the_reference_uses_the_bootstrap_and_the_paired_comparison(opt_dir, tmp_path):
-    ref = R.build_reference(opt_dir[0])
+def test_placement_beside_the_reference_uses_the_bootstrap_and_the_paired_comparison(opt_ref, tmp_path):
+    ref = opt_ref
     new_config = {**OPT_CONFIG, "agents": ["bo-optuna", "random"], "strategies": ["3"], "seeds": [1, 2, 3],
                   "preset": "quick (modified)"}
     data = _optimisers_store(tmp_path / "new", new_config)
@@ -168,21 +173,21 @@ def test_placement_beside_the_reference_uses_the_bootstrap_and_the_paired_compar
     ({"env_id": "other"}, 'env_id differs (this run "other", the reference "toy")'),
     ({"strategies": ["3", "5"]}, "strategies 5 are not in the reference (it has 3, 6); run the reference's strategies, or a subset"),
 ])
-def test_an_incomparable_run_gets_one_line_naming_the_setting(opt_dir, tmp_path, change, reason):
-    ref = R.build_reference(opt_dir[0])
+def test_an_incomparable_run_gets_one_line_naming_the_setting(opt_ref, tmp_path, change, reason):
+    ref = opt_ref
     assert R.incomparable(ref, "optimisers", {**OPT_CONFIG, **change}) == reason
     _optimisers_store(tmp_path / "new", {**OPT_CONFIG, **change, "agents": ["random"], "seeds": [0]})
     md = R.placement_section(tmp_path / "new", ref, name="ref.json")
     assert md[1:] == [f"Not comparable with the reference `ref.json`: {reason}.\n"]
 
 
-def test_a_reference_of_another_track_is_not_comparable(opt_dir):
-    ref = R.build_reference(opt_dir[0])
+def test_a_reference_of_another_track_is_not_comparable(opt_ref):
+    ref = opt_ref
     assert R.incomparable(ref, "hil", {}) == "the reference is of the optimisers track, the run of the hil track"
 
 
-def test_report_appends_the_section_or_says_why_not(opt_dir, tmp_path, capsys):
-    ref_file = R.write_reference(R.build_reference(opt_dir[0]), tmp_path / "ref.json")
+def test_report_appends_the_section_or_says_why_not(opt_ref, tmp_path, capsys):
+    ref_file = R.write_reference(opt_ref, tmp_path / "ref.json")
     new = tmp_path / "new"
     _optimisers_store(new, {**OPT_CONFIG, "agents": ["bo-optuna"], "seeds": [0, 1]})
     assert main(["report", str(new), "--reference", str(ref_file)]) == 0
@@ -205,11 +210,11 @@ def test_report_of_a_preset_nothing_ships_for_says_so(tmp_path, capsys):
     assert "reference: none shipped for the optimisers track's preset nothing-ships" in out
 
 
-def test_reference_build_and_list_commands(opt_dir, tmp_path, capsys):
+def test_reference_build_and_list_commands(opt_dir, opt_ref, tmp_path, capsys):
     target = tmp_path / "mine.json"
     assert main(["reference", "build", str(opt_dir[0]), "--out", str(target)]) == 0
     assert f"reference: {target} (optimisers, preset quick" in capsys.readouterr().out
-    assert R.load_reference(target)["runs"] == R.build_reference(opt_dir[0])["runs"]
+    assert R.load_reference(target)["runs"] == opt_ref["runs"]
     assert main(["reference", "list"]) == 0
     listing = capsys.readouterr().out.splitlines()
     assert len(listing) == 1 + len(R.shipped())
@@ -336,10 +341,19 @@ def test_a_transfer_run_is_placed_over_tasks_and_seeds(tmp_path):
     md = "\n".join(R.placement_section(tmp_path / "t", ref))
     regrets = {(z["task"], z["seed"]): z["regret"] / 100 for z in ref["zero_shot"]}
     ci = bootstrap_ci(regrets)
+    share = bootstrap_ci([z["feasible"] for z in ref["zero_shot"]], "share")
+    assert share.estimate == 0.75  # one of the four held-out walks fell
     n = len(suite("toy-test", "held-out"))
     assert (f"| 3 | oneset-mean | reference | 2 x {n} | {100 * ci.estimate:.1f} [{100 * ci.low:.1f}, "
-            f"{100 * ci.high:.1f}] | 75.0 [") in md or n != 2
+            f"{100 * ci.high:.1f}] | 75.0 [{100 * share.low:.1f}, {100 * share.high:.1f}] |") in md
     assert f"| 3 | oneset-mean | oneset-mean | {2 * n} (2 seeds x {n} tasks) | 0.0 [0.0, 0.0] |" in md
+
+
+def test_reference_tables_show_the_reference_rows_alone(opt_ref):
+    ref = opt_ref
+    md = "\n".join(R.reference_tables(ref))
+    assert "this run" not in md and "Paired" not in md
+    assert md.count("| reference |") == len({(r["agent"], r["strategy"]) for r in ref["runs"]})
 
 
 # -- the shipped files ---------------------------------------------------------------------------------

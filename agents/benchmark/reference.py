@@ -66,7 +66,9 @@ __all__ = [
     "placement_section",
     "preset_name",
     "reference_name",
+    "reference_tables",
     "shipped",
+    "source_line",
     "summarise",
     "track_of_config",
     "write_reference",
@@ -477,13 +479,18 @@ def _strategy_key(s: str) -> tuple[int, str]:
     return (int(s), s) if s.isdigit() else (10**6, s)
 
 
-def _source_line(reference: Mapping[str, Any], name: str) -> str:
+def source_line(reference: Mapping[str, Any], name: str) -> str:
+    """One sentence of what a reference rests on: its track, preset, command, exo_gym version, commit, date,
+    strategies, seeds (and tasks), wall time."""
     cfg = reference["config"]
     command = reference["commands"][-1] if reference.get("commands") else "(not recorded)"
+    tasks = f", held-out tasks {', '.join(reference['held_out'])}" if reference["track"] == "transfer" else ""
+    wall = reference.get("wall_time")
     return (f"Reference `{name}`: track {reference['track']}, preset {reference['preset']}, made by `{command}` "
             f"with exo_gym {reference.get('exo_gym')} at commit `{reference.get('git_commit')}` "
-            f"({reference.get('created')}); strategies {', '.join(cfg['strategies'])}, seeds "
-            f"{_seeds_text(cfg['seeds'])}. The reference agents were not rerun.")
+            f"({reference.get('created')}" + (f", {wall / 60:.0f} min of wall time on {reference.get('workers')} "
+                                               "workers" if wall else "")
+            + f"); strategies {', '.join(cfg['strategies'])}, seeds {_seeds_text(cfg['seeds'])}{tasks}.")
 
 
 def placement_section(directory: str | os.PathLike[str], reference: Mapping[str, Any], *, name: str = "reference",
@@ -500,12 +507,16 @@ def placement_section(directory: str | os.PathLike[str], reference: Mapping[str,
     reason = incomparable(reference, here["track"], here["config"])
     if reason is not None:
         return md + [f"Not comparable with the reference `{name}`: {reason}.\n"]
-    md.append(_source_line(reference, name) + "\n")
+    md.append(source_line(reference, name) + " The reference agents were not rerun.\n")
     if here["units"]["done"] != here["units"]["total"]:
         md.append(f"This run is not finished ({here['units']['done']} of {here['units']['total']} units done): "
                   "its rows rest on the runs that are.\n")
-    place = {"optimisers": _place_optimisers, "hil": _place_hil, "transfer": _place_transfer}[here["track"]]
-    return md + place(here, reference)
+    return md + _TABLES[here["track"]](reference, here)
+
+
+def reference_tables(reference: Mapping[str, Any]) -> list[str]:
+    """The Markdown tables of a reference alone (the rows :func:`placement_section` shows as "reference")."""
+    return _TABLES[reference["track"]](reference, None)
 
 
 def _by(rows: Iterable[Mapping[str, Any]], *keys: str) -> dict[tuple, list[Mapping[str, Any]]]:
@@ -513,6 +524,14 @@ def _by(rows: Iterable[Mapping[str, Any]], *keys: str) -> dict[tuple, list[Mappi
     for r in rows:
         out[tuple(r[k] for k in keys)].append(r)
     return out
+
+
+def _sources(reference: Mapping[str, Any], here: Mapping[str, Any] | None) -> list[tuple[str, Mapping[str, Any]]]:
+    return ([] if here is None else [("this run", here)]) + [("reference", reference)]
+
+
+def _strategies(reference: Mapping[str, Any], here: Mapping[str, Any] | None) -> list[str]:
+    return sorted((reference if here is None else here)["config"]["strategies"], key=_strategy_key)
 
 
 def _paired_rows(new: Mapping[str, dict[tuple, float]], ref: Mapping[str, dict[tuple, float]], best: str,
@@ -524,7 +543,7 @@ def _paired_rows(new: Mapping[str, dict[tuple, float]], ref: Mapping[str, dict[t
     for agent, values in new.items():
         common = sorted(set(values) & set(ref[best]), key=repr)
         if not common:
-            out.append(f"| {strategy} | {agent} | {best} | 0 | no common seeds: no paired comparison | | |")
+            out.append(f"| {strategy} | {agent} | {best} | 0 | no common {label}: no paired comparison | | |")
             continue
         pc = paired_comparison({k: values[k] for k in common}, {k: ref[best][k] for k in common},
                                confidence=_CONFIDENCE)
@@ -535,93 +554,96 @@ def _paired_rows(new: Mapping[str, dict[tuple, float]], ref: Mapping[str, dict[t
     return out
 
 
-def _place_optimisers(here: Mapping[str, Any], reference: Mapping[str, Any]) -> list[str]:
-    md = [(f"Torque reduction of each run's best feasible trial after its {here['config']['budget']} trials, % "
-          "(floored at the passive gait), and the share of its trials that were feasible: mean and 95 % bootstrap "
-          "interval over seeds (BCa; n = seeds).\n"),
-          "| strategy | agent | results | seeds | torque reduction [%] | feasible share [%] |", "|---|---|---|---|---|---|"]
-    paired = ["", ("Paired: each agent of this run minus the reference agent of best mean reduction on the strategy, on "
-              "the seeds both ran (mean difference in points of reduction and its 95 % bootstrap interval; wins/"
-              "losses/ties over seeds; two-sided Wilcoxon signed-rank p).\n"),
-              "| strategy | agent | minus | pairs | difference [pts] | wins/losses/ties | p |", "|---|---|---|---|---|---|---|"]
-    new, ref = _by(here["runs"], "strategy", "agent"), _by(reference["runs"], "strategy", "agent")
-    for s in sorted({k[0] for k in new}, key=_strategy_key):
-        rows = {}
-        for source, table in (("this run", new), ("reference", ref)):
-            for (s2, agent), runs in sorted(table.items()):
-                if s2 != s:
-                    continue
-                final = {(s, r["seed"]): r["final"] for r in runs}
-                rows[(source, agent)] = final
-                feas = [r["feasible_share"] for r in runs]
-                md.append(f"| {s} | {agent} | {source} | {_seeds_text(r['seed'] for r in runs)} | "
-                          f"{_ci_text(_ci(final))} | {_ci_text(_ci(feas))} |")
-        ref_here = {a: v for (src, a), v in rows.items() if src == "reference"}
-        if not ref_here:
-            continue
-        best = max(ref_here, key=lambda a: np.mean(list(ref_here[a].values())))
-        paired += _paired_rows({a: v for (src, a), v in rows.items() if src == "this run"}, ref_here, best, "seeds", s)
-    return md + paired + [""]
+def _table(reference: Mapping[str, Any], here: Mapping[str, Any] | None, *, rows: str, field: str, key: str,
+           intro: str, header: str, cells, paired_intro: str, label: str) -> list[str]:
+    """A table of a row per strategy and ``field`` (agent or method, headed ``key``) of each source, and the
+    paired table of each new one minus the reference one of highest mean keyed value.
 
-
-def _place_hil(here: Mapping[str, Any], reference: Mapping[str, Any]) -> list[str]:
-    minutes = float(here["config"]["minutes"])
-    at = here["minutes"].index(minutes)
-    ref_at = reference["minutes"].index(minutes)
-    md = [(f"True (noise-free) reduction of each run's recommendation after {minutes:g} min of experiment, % (the "
-          "feasible trial of best measured reward), beside what its measurement said: mean and 95 % bootstrap "
-          "interval over seeds (n = seeds).\n"),
-          "| strategy | agent@time | results | seeds | true reduction [%] | measured [%] |", "|---|---|---|---|---|---|"]
-    paired = ["", ("Paired: each agent@time of this run minus the reference agent@time of best mean true reduction, on "
-              "the seeds both ran (points of true reduction).\n"),
-              "| strategy | agent@time | minus | pairs | difference [pts] | wins/losses/ties | p |",
+    :param cells: ``(rows of one agent or method) -> (values keyed for the paired comparison, the row's
+        cells after "results")``
+    """
+    md = [intro + "\n", f"| strategy | {key} | results | {header} |", "|---|---|---|" + "---|" * (header.count("|") + 2)]
+    paired = ["", paired_intro + "\n", f"| strategy | {key} | minus | pairs | difference [pts] | wins/losses/ties | p |",
               "|---|---|---|---|---|---|---|"]
-    new, ref = _by(here["runs"], "strategy", "agent"), _by(reference["runs"], "strategy", "agent")
-    for s in sorted({k[0] for k in new}, key=_strategy_key):
-        rows = {}
-        for source, table, k in (("this run", new, at), ("reference", ref, ref_at)):
-            for (s2, agent), runs in sorted(table.items()):
-                if s2 != s:
-                    continue
-                true = {(s, r["seed"]): r["true"][k] for r in runs}
-                rows[(source, agent)] = true
-                md.append(f"| {s} | {agent} | {source} | {_seeds_text(r['seed'] for r in runs)} | {_ci_text(_ci(true))} | "
-                          f"{_ci_text(_ci([r['measured'][k] for r in runs]))} |")
-        ref_here = {a: v for (src, a), v in rows.items() if src == "reference"}
-        if ref_here:
-            best = max(ref_here, key=lambda a: np.mean(list(ref_here[a].values())))
-            paired += _paired_rows({a: v for (src, a), v in rows.items() if src == "this run"}, ref_here, best,
-                                   "seeds", s)
-    return md + paired + [""]
+    has_pairs = False
+    for s in _strategies(reference, here):
+        values: dict[tuple[str, str], dict[tuple, float]] = {}
+        for source, body in _sources(reference, here):
+            for (s2, name), group in sorted(_by(body[rows], "strategy", field).items()):
+                if s2 == s:
+                    values[(source, name)], text = cells(group)
+                    md.append(f"| {s} | {name} | {source} | {text} |")
+        ref_here = {n: v for (src, n), v in values.items() if src == "reference"}
+        new = {n: v for (src, n), v in values.items() if src == "this run"}
+        if ref_here and new:
+            has_pairs = True
+            paired += _paired_rows(new, ref_here, _highest_mean(ref_here), label, s)
+    return md + (paired if has_pairs else []) + [""]
 
 
-def _place_transfer(here: Mapping[str, Any], reference: Mapping[str, Any]) -> list[str]:
-    md = [("Zero-shot on the held-out tasks: regret (points of torque reduction below the task's own per-task optimum "
-          "of the same results: this run's oracles for its rows, the reference's for its rows) and feasible share, "
-          "mean and 95 % bootstrap interval over (held-out task, seed) pairs.\n"),
-          "| strategy | method | results | seeds x tasks | regret [pts] | feasible share [%] |",
-          "|---|---|---|---|---|---|"]
-    paired = ["", ("Paired: each method of this run minus the reference method of lowest mean regret, on the (held-out "
-              "task, seed) pairs both ran, in points of held-out torque reduction (higher is better; this compares "
-              "the walks themselves, not the two results' oracles).\n"),
-              "| strategy | method | minus | pairs | difference [pts] | wins/losses/ties | p |",
-              "|---|---|---|---|---|---|---|"]
-    new, ref = _by(here["zero_shot"], "strategy", "method"), _by(reference["zero_shot"], "strategy", "method")
-    for s in sorted({k[0] for k in new}, key=_strategy_key):
-        reductions, regrets = {}, {}
-        for source, table in (("this run", new), ("reference", ref)):
-            for (s2, method), rows in sorted(table.items()):
-                if s2 != s:
-                    continue
-                regret = {(r["task"], r["seed"]): r["regret"] / 100.0 for r in rows}
-                reductions[(source, method)] = {(r["task"], r["seed"]): r["reduction"] for r in rows}
-                regrets[(source, method)] = regret
-                seeds, tasks = {r["seed"] for r in rows}, {r["task"] for r in rows}
-                md.append(f"| {s} | {method} | {source} | {len(seeds)} x {len(tasks)} | {_ci_text(_ci(regret))} | "
-                          f"{_ci_text(_ci([float(r['feasible']) for r in rows], 'share'))} |")
-        ref_here = {m: v for (src, m), v in reductions.items() if src == "reference"}
-        if ref_here:
-            best = min(ref_here, key=lambda m: np.mean(list(regrets[("reference", m)].values())))
-            paired += _paired_rows({m: v for (src, m), v in reductions.items() if src == "this run"}, ref_here, best,
-                                   "tasks", s)
-    return md + paired + [""]
+def _highest_mean(table: Mapping[str, Mapping[tuple, float]]) -> str:
+    """The key of the highest mean value."""
+    return max(table, key=lambda k: np.mean(list(table[k].values())))
+
+
+def _optimisers_tables(reference: Mapping[str, Any], here: Mapping[str, Any] | None) -> list[str]:
+    def cells(runs):
+        final = {(r["strategy"], r["seed"]): r["final"] for r in runs}
+        return final, (f"{_seeds_text(r['seed'] for r in runs)} | {_ci_text(_ci(final))} | "
+                       f"{_ci_text(_ci([r['feasible_share'] for r in runs]))}")
+
+    return _table(
+        reference, here, rows="runs", field="agent", key="agent", cells=cells, label="seeds",
+        intro=(f"Torque reduction of each run's best feasible trial after its {reference['config']['budget']} trials, % "
+               "(floored at the passive gait), and the share of its trials that were feasible, %: mean and 95 % "
+               "bootstrap interval over seeds (BCa; n = seeds)."),
+        header="seeds | torque reduction [%] | feasible share [%]",
+        paired_intro=("Paired: each agent of this run minus the reference agent of best mean reduction on the strategy, "
+                      "on the seeds both ran (mean difference in points of reduction and its 95 % bootstrap interval; "
+                      "wins/losses/ties over seeds; two-sided Wilcoxon signed-rank p)."))
+
+
+def _hil_tables(reference: Mapping[str, Any], here: Mapping[str, Any] | None) -> list[str]:
+    minutes = float(reference["config"]["minutes"])
+    k = reference["minutes"].index(minutes)  # a comparable run has the same minutes, hence the same grid
+
+    def cells(runs):
+        true = {(r["strategy"], r["seed"]): r["true"][k] for r in runs}
+        return true, (f"{_seeds_text(r['seed'] for r in runs)} | {_ci_text(_ci(true))} | "
+                      f"{_ci_text(_ci([r['measured'][k] for r in runs]))}")
+
+    optimum = ", ".join(f"strategy {s} {100 * v:.1f} %" for s, v in sorted(reference["optimum"].items()))
+    return _table(
+        reference, here, rows="runs", field="agent", key="agent@time", cells=cells, label="seeds",
+        intro=(f"True (noise-free) reduction of each run's recommendation after {minutes:g} min of experiment, % (the "
+               "feasible trial of best measured reward so far), beside what its measurement said: mean and 95 % "
+               f"bootstrap interval over seeds (n = seeds). The reference's optimum r*: {optimum}."),
+        header="seeds | true reduction [%] | measured [%]",
+        paired_intro=("Paired: each agent@time of this run minus the reference agent@time of best mean true "
+                      "reduction, on the seeds both ran (points of true reduction)."))
+
+
+def _transfer_tables(reference: Mapping[str, Any], here: Mapping[str, Any] | None) -> list[str]:
+    def cells(rows):
+        regret = {(r["task"], r["seed"]): r["regret"] / 100.0 for r in rows}
+        reduction = {(r["task"], r["seed"]): r["reduction"] for r in rows}
+        return reduction, (f"{len({r['seed'] for r in rows})} x {len({r['task'] for r in rows})} | "
+                           f"{_ci_text(_ci(regret))} | {_ci_text(_ci([float(r['feasible']) for r in rows], 'share'))}")
+
+    oracle = {s: [o["optimum"] for o in reference["oracles"] if o["held_out"] and o["strategy"] == s]
+              for s in reference["config"]["strategies"]}
+    return _table(
+        reference, here, rows="zero_shot", field="method", key="method", cells=cells, label="tasks",
+        intro=("Zero-shot on the held-out tasks: regret (points of torque reduction below the task's own per-task "
+               "optimum of the same results) and feasible share, %: mean and 95 % bootstrap interval over (held-out "
+               "task, seed) pairs. The reference's per-task optima (oracles) on the held-out tasks: "
+               + ", ".join(f"strategy {s} {100 * np.mean(v):.1f} % (mean of {len(v)})" for s, v in oracle.items() if v)
+               + "."),
+        header="seeds x tasks | regret [pts] | feasible share [%]",
+        paired_intro=("Paired: each method of this run minus the reference method of highest mean held-out reduction "
+                      "(its lowest mean regret: the reference's methods share its oracles), on the (held-out task, "
+                      "seed) pairs both ran, in points of held-out torque reduction (higher is better; this compares "
+                      "the walks themselves, not the two results' oracles)."))
+
+
+_TABLES = {"optimisers": _optimisers_tables, "hil": _hil_tables, "transfer": _transfer_tables}
