@@ -263,7 +263,7 @@ def _hil_store(path) -> dict:
 def test_a_hil_reference_keeps_the_recommendation_at_each_minute(tmp_path):
     data = _hil_store(tmp_path / "h")
     ref = R.build_reference(tmp_path / "h")
-    assert ref["track"] == "hil" and ref["preset"] == "quick" and ref["minutes"] == [1, 2, 3.0]
+    assert ref["track"] == "hil" and ref["preset"] == "quick" and ref["minutes"] == [1.0, 2.0, 3.0]
     assert ref["optimum"] == {"3": 0.55}  # the reference cell's trial
     runs = {r["seed"]: r for r in ref["runs"]}
     assert set(runs) == {0, 1}  # the reference cell is the optimum, not a run

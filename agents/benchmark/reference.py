@@ -236,7 +236,7 @@ def _trials_to(best_so_far: np.ndarray, target: float) -> int | None:
 def _hil(store: Store, units: list[dict[str, Any]], config: Mapping[str, Any]) -> dict[str, Any]:
     from .hil import REFERENCE
 
-    minutes = sorted({m for m in HIL_MINUTES if m < float(config["minutes"])} | {float(config["minutes"])})
+    minutes = sorted({float(m) for m in HIL_MINUTES if m < float(config["minutes"])} | {float(config["minutes"])})
     ids = {u["unit_id"]: u for u in units}
     rows: dict[int, list[dict[str, Any]]] = defaultdict(list)
     for r in store.trials():
@@ -562,7 +562,7 @@ def _table(reference: Mapping[str, Any], here: Mapping[str, Any] | None, *, rows
     :param cells: ``(rows of one agent or method) -> (values keyed for the paired comparison, the row's
         cells after "results")``
     """
-    md = [intro + "\n", f"| strategy | {key} | results | {header} |", "|---|---|---|" + "---|" * (header.count("|") + 2)]
+    md = [intro + "\n", f"| strategy | {key} | results | {header} |", "|---|---|---|" + "---|" * (header.count("|") + 1)]
     paired = ["", paired_intro + "\n", f"| strategy | {key} | minus | pairs | difference [pts] | wins/losses/ties | p |",
               "|---|---|---|---|---|---|---|"]
     has_pairs = False
