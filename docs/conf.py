@@ -3,7 +3,7 @@
 Build: ``sphinx-build -W --keep-going -b html docs docs/_build/html`` (warnings are errors in CI).
 Every figure quoted in the pages is a MyST substitution from :mod:`numbers_source` (``docs/numbers_source.py``):
 constants read from the code at build time, and measured figures from ``docs/_numbers.json``, which
-``.ci/run`` writes.
+``.ci/run`` writes. The results page's tables come from the shipped reference files (:mod:`results_source`).
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(DOCS))
 
 import numbers_source
+import results_source
 
 import exo_gym
 
@@ -45,6 +46,7 @@ myst_enable_extensions = ["substitution", "colon_fence", "deflist", "dollarmath"
 myst_heading_anchors = 3
 myst_substitutions = numbers_source.substitutions()
 numbers_source.write_generated(DOCS / "_generated")
+results_source.write_results(DOCS / "_generated")  # the results page's tables, from the shipped reference files
 
 # Internal links: every cross-reference must resolve, except into third-party packages (no intersphinx
 # offline: their names are left as text).

@@ -84,7 +84,7 @@ def opt_ref(opt_dir):
 
 
 def test_an_optimiser_reference_keeps_each_runs_summary(opt_dir, opt_ref):
-    out, data = opt_dir
+    data = opt_dir[1]
     ref = opt_ref
     assert ref["track"] == "optimisers" and ref["preset"] == "quick" and ref["checkpoints"] == [1, 2, 5, 10, BUDGET]
     assert len(ref["runs"]) == len(data)
