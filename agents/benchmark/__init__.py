@@ -27,6 +27,7 @@ module                what
 ``report``            the optimiser (and hil) report: Markdown and :mod:`~agents.benchmark.figures`' PNGs
 ``hil_report``        the hil section of the report (experiment minutes to target)
 ``transfer_report``   the transfer report (``transfer.md``)
+``reference``         reference results: a results folder reduced to a versioned file, a new run placed beside it
 ``timing``            idle share of the workers
 ``scaling``           ``exo-gym scaling``: paper-preset wall time, 1 -> 2 worker speed-up
 ====================  ====================================================================================
