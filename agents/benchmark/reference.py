@@ -325,7 +325,8 @@ def _row_key(row: Mapping[str, Any]) -> tuple:
 
 def machine_fingerprint() -> dict[str, Any]:
     """:func:`.machine.fingerprint` after loading what the benchmark's workers load (scipy's BLAS, torch if
-    installed), so that two processes' fingerprints compare like with like."""
+    installed), its OpenBLAS libraries in a fixed order (not their load order), so that two processes'
+    fingerprints compare like with like."""
     import scipy.linalg  # noqa: F401  (scipy's own OpenBLAS)
 
     try:
@@ -334,7 +335,9 @@ def machine_fingerprint() -> dict[str, Any]:
         pass
     from .machine import fingerprint
 
-    return fingerprint()
+    out = fingerprint()
+    out["openblas"] = sorted(out["openblas"], key=lambda lib: (str(lib["version"]), str(lib["architecture"])))
+    return out
 
 
 def build_reference(directory: str | os.PathLike[str], track: str | None = None) -> dict[str, Any]:
