@@ -9,27 +9,37 @@ checkout). ``exo-gym report DIR`` places a results folder beside the reference o
 from __future__ import annotations
 
 import argparse
+from types import SimpleNamespace
 
-from . import HelpFormatter
 from . import args as cli_args
 
 NAME = "reference"
 HELP = "the shipped reference results: list, build (a reference file from a results folder)"
 
 
+#: The sub-commands: name, one-line help, description.
+_SUB_COMMANDS = {
+    "list": ("the shipped reference files: track, preset, versions, commit, size",
+             ("The reference files shipped in agents/benchmark/reference_data/: track, preset, format version, "
+             "exo_gym version, commit, size.")),
+    "build": ("a reference file from a finished results folder",
+              ("Reduce the finished bench in DIR to a reference file: per-run summaries, the bench's config and "
+              "command, versions, commit, machine, wall time.")),
+}
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``list`` and ``build`` sub-commands."""
+    from . import command_parser
+
     sub = parser.add_subparsers(title="sub-commands", metavar="{list,build}", dest="reference_command")
     sub.required = True
-    listing = sub.add_parser("list", help="the shipped reference files: track, preset, versions, commit, size",
-                             description="The reference files shipped in agents/benchmark/reference_data/.",
-                             formatter_class=HelpFormatter)
-    listing.set_defaults(cli_prog=listing.prog, run=_list)
-    build = sub.add_parser("build", help="a reference file from a finished results folder",
-                           description="Reduce the finished bench in DIR to a reference file (per-run summaries, "
-                                       "the config, versions, commit, machine, wall time).",
-                           formatter_class=HelpFormatter)
-    build.set_defaults(cli_prog=build.prog, run=_build)
+    parsers = {}
+    for name, (help_text, description) in _SUB_COMMANDS.items():
+        parsers[name] = command_parser(sub, SimpleNamespace(NAME=name, HELP=help_text, __doc__=description))
+    parsers["list"].set_defaults(run=_list)
+    build = parsers["build"]
+    build.set_defaults(run=_build)
     build.add_argument("dir", type=cli_args.existing_path, metavar="DIR", help="a results folder written by exo-gym bench")
     build.add_argument("--track", choices=("optimisers", "hil", "transfer"), default=None,
                        help="the track to use when DIR holds several (default: the one it holds)")
