@@ -2,8 +2,7 @@
 
   the model       gait, speed, strategies, de-leva, normative
   the tasks       tasks (the suites' table; --suite S for one), tasks build (regenerate the data)
-  the benchmark   bench optimisers|hil|transfer, report, reference list|build, store upgrade, scaling,
-                  skopt-compare
+  the benchmark   bench optimisers|hil|transfer, report, reference list|build, store upgrade, scaling, skopt-compare
 
     exo-gym gait                                         # the nominal passive gait
     exo-gym tasks --suite slopes                         # one task suite's table
