@@ -195,8 +195,11 @@ def test_headline_lines_are_the_fig2_values_best_first(store_dir, capsys):
     # exo-gym report DIR prints them after writing the report
     assert cli_main(["report", str(out)]) == 0
     printed = capsys.readouterr().out.splitlines()
-    assert printed[0] == f"report: {out / 'report.md'}" and printed[1:-1] == lines
-    assert printed[-1].startswith("idle workers: not recorded")  # a hand-made store: no invocation recorded
+    assert printed[0] == f"report: {out / 'report.md'}" and printed[1:1 + len(lines)] == lines
+    assert printed[1 + len(lines)].startswith("idle workers: not recorded")  # a hand-made store: no invocation recorded
+    assert printed[2 + len(lines):] == [  # nor its settings: not placed beside the shipped reference results
+        f"reference: not placed beside a reference: {out / 'results.sqlite'} records no exo-gym bench optimisers "
+        "invocation, so its settings are unknown"]
     assert cli_main(["report", str(out), "--targets", "0.05,abc"]) == 2
     assert "--targets" in capsys.readouterr().err
 

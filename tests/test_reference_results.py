@@ -210,6 +210,18 @@ def test_report_of_a_preset_nothing_ships_for_says_so(tmp_path, capsys):
     assert "reference: none shipped for the optimisers track's preset nothing-ships" in out
 
 
+def test_a_store_without_a_bench_invocation_is_reported_but_not_placed(tmp_path, capsys):
+    with Store(tmp_path / "o") as store:
+        cid = store.ensure_cell(agent="random", strategy="3", seed=0, budget=1, agent_kwargs={}, env_kwargs={},
+                                env_id="toy", invocation_id=None)
+        store.add_trial(_row(cid, 0, -0.9, True))
+        store.set_cell(cid, status="done")
+    assert main(["report", str(tmp_path / "o")]) == 0
+    assert "reference: not placed beside a reference: " in capsys.readouterr().out
+    with pytest.raises(R.NoInvocationError, match="records no exo-gym bench optimisers invocation"):
+        R.build_reference(tmp_path / "o")
+
+
 def test_reference_build_and_list_commands(opt_dir, opt_ref, tmp_path, capsys):
     target = tmp_path / "mine.json"
     assert main(["reference", "build", str(opt_dir[0]), "--out", str(target)]) == 0

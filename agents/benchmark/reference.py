@@ -56,6 +56,7 @@ __all__ = [
     "HIL_MINUTES",
     "TRACKS",
     "IncompleteRunError",
+    "NoInvocationError",
     "ReferenceFormatError",
     "ReferenceMachineWarning",
     "build_reference",
@@ -67,6 +68,7 @@ __all__ = [
     "preset_name",
     "reference_name",
     "reference_tables",
+    "section_beside",
     "shipped",
     "source_line",
     "summarise",
@@ -106,6 +108,11 @@ class ReferenceFormatError(ExoGymError, ValueError):
 
 class IncompleteRunError(ExoGymError, RuntimeError):
     """A results folder's run is not finished (units pending, failed or interrupted): no reference is built from it."""
+
+
+class NoInvocationError(ExoGymError, LookupError):
+    """A results folder's store records no ``exo-gym bench`` invocation of the track (a store written by
+    other means): its settings, hence its comparability, are unknown."""
 
 
 class ReferenceMachineWarning(ExoGymWarning):
@@ -183,13 +190,15 @@ def summarise(directory: str | os.PathLike[str], track: str | None = None) -> di
     invocation's ``preset`` and ``config``: the body of a reference file (see the module docstring).
 
     :raises ArgumentError: the folder holds no units of ``track``, or several tracks and ``track`` is None
+    :raises NoInvocationError: the store records no bench invocation of the track
     :raises NoStoreError: no store in the folder
     """
     with Store(directory, create=False, read_only=True) as store:
         track = _pick_track(store, track)
         invocations = _invocations(store, track)
         if not invocations:
-            raise ArgumentError(f"{store.path} records no exo-gym bench {track} invocation")
+            raise NoInvocationError(f"{store.path} records no exo-gym bench {track} invocation, so its settings are "
+                                    "unknown")
         last = invocations[-1]
         units = store.units(track=track)
         body: dict[str, Any] = {"track": track, "preset": preset_name(last["preset"]), "config": last["config"],
@@ -505,7 +514,11 @@ def placement_section(directory: str | os.PathLike[str], reference: Mapping[str,
     held-out tasks); the paired comparison (:func:`.statistics.paired_comparison`) is on the seeds (and
     tasks) that the new agent and the best reference agent both ran.
     """
-    here = summarise(directory, track or reference["track"])
+    return section_beside(summarise(directory, track or reference["track"]), reference, name=name)
+
+
+def section_beside(here: Mapping[str, Any], reference: Mapping[str, Any], *, name: str = "reference") -> list[str]:
+    """:func:`placement_section` of a results folder's :func:`summarise` ``here``."""
     md = ["## Beside the reference results\n"]
     reason = incomparable(reference, here["track"], here["config"])
     if reason is not None:

@@ -105,12 +105,24 @@ def place(directory: str, track: str, report: Path, reference: str | Path) -> No
     """Append the section "Beside the reference results" of ``track`` to ``report`` and print one line saying
     what it placed the folder beside (or why not). ``reference``: ``shipped`` (the shipped file of the
     folder's track and preset, if any), ``none``, or a reference file (used for its own track only)."""
-    from agents.benchmark.reference import find_reference, load_reference, placement_section, shipped, summarise
+    from agents.benchmark.reference import (
+        NoInvocationError,
+        find_reference,
+        load_reference,
+        section_beside,
+        shipped,
+        summarise,
+    )
 
     if reference == "none":
         return
+    try:
+        here = summarise(directory, track)
+    except NoInvocationError as exc:
+        print(f"reference: not placed beside a reference: {exc}")
+        return
     if reference == "shipped":
-        preset = summarise(directory, track)["preset"]
+        preset = here["preset"]
         path = find_reference(track, preset)
         if path is None:
             names = ", ".join(p.name for p in shipped()) or "none"
@@ -121,8 +133,9 @@ def place(directory: str, track: str, report: Path, reference: str | Path) -> No
         path = Path(reference)
     ref = load_reference(path)
     if ref["track"] != track:
-        return  # a named reference of another track than this report's
-    section = placement_section(directory, ref, name=path.name, track=track)
+        print(f"reference: {path.name} is of the {ref['track']} track, not of this report's {track} track: not placed")
+        return
+    section = section_beside(here, ref, name=path.name)
     with open(report, "a", encoding="utf-8") as f:
         f.write("\n".join(section) + "\n")
     print(f"reference: {section[1].strip()}" if section[1].startswith("Not comparable")
