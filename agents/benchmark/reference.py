@@ -31,7 +31,6 @@ agent on the seeds (and tasks) both ran. The reference agents are not rerun.
 from __future__ import annotations
 
 import json
-import logging
 import math
 import os
 import socket
@@ -75,8 +74,6 @@ __all__ = [
     "track_of_config",
     "write_reference",
 ]
-
-logger = logging.getLogger(__name__)
 
 #: The ``format`` field of every reference file.
 FORMAT = "exo_gym.reference"
