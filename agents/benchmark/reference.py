@@ -16,8 +16,8 @@ A **reference file** holds per-run summaries, never every trial:
 Its metadata say what makes a new run comparable and how the file was made: ``format``,
 ``format_version`` (:data:`FORMAT_VERSION`), ``track``, ``preset``, the whole resolved ``config`` of the
 bench, the ``commands`` that ran it, ``exo_gym`` version and ``git_commit``, the package ``versions``, the
-``machine`` (:func:`.machine.fingerprint`, with numpy's and scipy's BLAS and torch loaded), ``wall_time``
-[s] and ``created`` (UTC). :func:`build_reference` makes the dict, :func:`write_reference` the file,
+env's registered ``env_spec``, the ``machine`` (:func:`machine_fingerprint`), the bench's ``workers``,
+``wall_time`` [s, summed over its invocations] and ``created`` (UTC). :func:`build_reference` makes the dict, :func:`write_reference` the file,
 :func:`load_reference` reads one back (checking the format and its version), :func:`shipped` lists the
 files in ``agents/benchmark/reference_data/`` (one per track and preset, ``TRACK-PRESET.json``).
 
@@ -25,7 +25,8 @@ files in ``agents/benchmark/reference_data/`` (one per track and preset, ``TRACK
 the same track and preset, after :func:`incomparable` found their settings comparable (same env, budget,
 strategies, ...; seeds may differ), with bootstrap intervals (:func:`.statistics.bootstrap_ci`) and a
 paired comparison (:func:`.statistics.paired_comparison`) of each new agent against the best reference
-agent on the seeds (and tasks) both ran. The reference agents are not rerun.
+agent on the seeds (and tasks) both ran. The reference agents are not rerun. :func:`reference_tables`
+is a reference's rows alone (the documentation's results page).
 """
 
 from __future__ import annotations
@@ -48,7 +49,9 @@ from exo_gym.errors import ArgumentError, ExoGymError, ExoGymWarning
 from .store import Store
 
 __all__ = [
+    "ADAPT_TARGET",
     "CHECKPOINTS",
+    "COMPARABLE",
     "DATA",
     "FORMAT",
     "FORMAT_VERSION",
