@@ -148,7 +148,7 @@ def test_placement_beside_the_reference_uses_the_bootstrap_and_the_paired_compar
                   "preset": "quick (modified)"}
     data = _optimisers_store(tmp_path / "new", new_config)
     md = "\n".join(R.placement_section(tmp_path / "new", ref, name="ref.json"))
-    assert "Beside the reference results" in md and "`ref.json`" in md and "not rerun" in md
+    assert "Beside the reference results" in md and "`ref.json`" in md and "reruns nothing" in md
 
     def ci_text(values):
         ci = bootstrap_ci(values, confidence=0.95)

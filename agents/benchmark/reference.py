@@ -523,7 +523,8 @@ def section_beside(here: Mapping[str, Any], reference: Mapping[str, Any], *, nam
     reason = incomparable(reference, here["track"], here["config"])
     if reason is not None:
         return md + [f"Not comparable with the reference `{name}`: {reason}.\n"]
-    md.append(source_line(reference, name) + " The reference agents were not rerun.\n")
+    md.append(source_line(reference, name) + " This section reruns nothing: the reference rows are read from the "
+              "file.\n")
     if here["units"]["done"] != here["units"]["total"]:
         md.append(f"This run is not finished ({here['units']['done']} of {here['units']['total']} units done): "
                   "its rows rest on the runs that are.\n")
