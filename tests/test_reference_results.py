@@ -186,6 +186,7 @@ def test_a_reference_of_another_track_is_not_comparable(opt_ref):
     assert R.incomparable(ref, "hil", {}) == "the reference is of the optimisers track, the run of the hil track"
 
 
+@pytest.mark.slow  # three reports with their figures
 def test_report_appends_the_section_or_says_why_not(opt_ref, tmp_path, capsys):
     ref_file = R.write_reference(opt_ref, tmp_path / "ref.json")
     new = tmp_path / "new"
