@@ -64,6 +64,7 @@ def write_reports(directory: str, out: str | None, targets: Sequence[float],
     """Write every report the folder's store calls for into ``out`` (default ``directory``), print each path
     and summary, and place the folder beside ``reference`` (:func:`place`); returns the exit status."""
     from agents.benchmark.analysis import load_tables, run_table
+    from agents.benchmark.reference import TRACKS
     from agents.benchmark.report import EmptyStoreError, headline, write_report
     from agents.benchmark.store import Store, StoreError
     from agents.benchmark.timing import idle_line, store_idle
@@ -72,7 +73,7 @@ def write_reports(directory: str, out: str | None, targets: Sequence[float],
     with Store(directory, create=False, read_only=True) as store:  # checked whole, never written
         transfer = store.has_units("transfer")
         cells = bool(store.cells())
-        tracks = [t for t in ("optimisers", "hil", "transfer") if store.has_units(t)]
+        tracks = [t for t in TRACKS if store.has_units(t)]
     folder = Path(out if out is not None else directory)
     _writable(folder, out is not None)
     try:
