@@ -19,6 +19,7 @@ Each rerun simulates 15 to 40 trials: slow.
 from __future__ import annotations
 
 import math
+import re
 
 import pytest
 
@@ -67,6 +68,10 @@ def test_an_optimiser_cell_reproduces_its_reference_row(tmp_path):
     (row,) = R.build_reference(tmp_path)["runs"]
     (expected,) = [r for r in ref["runs"] if (r["agent"], r["strategy"], r["seed"]) == ("random", "3", 0)]
     _check(row, expected, ref)
+    # and the rerun is comparable with the shipped reference: placed beside it, paired on its one seed
+    md = "\n".join(R.placement_section(tmp_path, ref, name="optimisers-quick.json"))
+    assert "Not comparable" not in md and "| 3 | random | this run | 0 |" in md
+    assert re.search(r"^\| 3 \| random \| [\w-]+ \| 1 seed \|", md, re.MULTILINE), md
 
 
 def test_a_hil_cell_reproduces_its_reference_row(tmp_path):
