@@ -236,9 +236,9 @@ def _optimisers(store: Store, units: list[dict[str, Any]], config: Mapping[str, 
 
 def _trials_to(best_so_far: np.ndarray, target: float) -> int | None:
     """1-based trials until the best-so-far reduction (n,) reaches ``target``; None if it never does."""
-    from .analysis import evaluations_to_reach
+    from .analysis import trials_to_reach
 
-    n = evaluations_to_reach(best_so_far, target)
+    n = trials_to_reach(best_so_far, target)
     return int(n) if math.isfinite(n) else None
 
 
