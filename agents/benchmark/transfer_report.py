@@ -1,20 +1,28 @@
-"""The transfer benchmark's numbers and ``DIR/transfer.md`` (heat maps, regret against trials).
+"""The transfer benchmark's numbers and ``DIR/transfer.md``: is one parameter set task-invariant?
 
 Definitions (every number is read back from the store; nothing is re-run):
 
 - A walk's *effective reduction* is its torque reduction if it walked feasibly, else 0: the user
   switches the exoskeleton off and walks passively.
-- The *per-task optimum* R*(task) is the best feasible reduction of that task's CMA-ES run, floored at 0.
-- A method's *regret* on a held-out task is ``100 (R* - effective reduction)`` points of reduction; its
-  mean and worst are over held-out tasks and seeds. *Trials* counts every walking trial the method took
-  while learning (a one-set candidate walks every training task: one trial per task); the zero-shot
-  walk on the held-out task is not counted.
+- The *per-task optimum* R*(task) (the *oracle*) is the best feasible reduction of that task's CMA-ES run,
+  floored at 0.
+- The *nearest training task's optimum* on a held-out task is the matrix walk of the optimum of the
+  training task closest to it in the observed features (:func:`nearest_training`).
+- A method's *regret* on a held-out task is ``100 (R* - effective reduction)`` points of reduction, per
+  (held-out task, seed) pair; *trials* counts every walking trial the method took while learning (a one-set
+  candidate walks every training task: one trial per task; the nearest optimum: every training task's
+  CMA-ES run); the zero-shot walk on the held-out task is not counted.
+- Every headline number has a 95 % bootstrap interval over the (held-out task, seed) pairs and says how
+  many seeds and tasks it rests on; each method is compared with one set (``oneset-mean`` when run) on
+  the same pairs (:mod:`.transfer_stats`), and the report ends with the answer those comparisons give.
 - Adaptation (per optimiser, CMA-ES or GP-BO, and start): the best so far is the best effective reduction
   of the trials so far or 0 (the exoskeleton off, always at hand), so a prediction worse than passive
   costs R* here but more in the zero-shot table; trials until it reaches 90 % of R* (runs that never do
   are counted at their budget and marked), and its regret against trials.
 - Time: per unit kind, the units' summed wall time [s] and its share per trial (the full preset's cost is
   estimated from it).
+
+The figures are :mod:`.transfer_figures`'.
 """
 
 from __future__ import annotations
@@ -23,7 +31,7 @@ import dataclasses
 import os
 import time
 from collections import defaultdict
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -31,11 +39,16 @@ from typing import Any
 import numpy as np
 
 from exo_gym.errors import ExoGymError
+from exo_gym.tasks import KINDS, feature_vector, get_task
 
+from . import transfer_figures as figures
+from .statistics import Interval, bootstrap_ci
 from .store import Store
-from .transfer_tasks import CVAR_ALPHA
+from .transfer_stats import NEAREST, ORACLE, PASSIVE, StrategyStats, answer, strategy_statistics
+from .transfer_tasks import CRITERIA, CVAR_ALPHA
 
-__all__ = ["NoTransferError", "TransferResults", "load_transfer", "transfer_headline", "write_transfer_report"]
+__all__ = ["NoTransferError", "TransferResults", "load_transfer", "matrix_cells", "nearest_training",
+           "reference_method", "render_transfer_report", "task_order", "transfer_headline", "transfer_statistics", "write_transfer_report"]
 
 TARGET = 0.9
 
@@ -47,6 +60,27 @@ class NoTransferError(ExoGymError, LookupError):
 def _eff(row: Mapping[str, Any]) -> float:
     red = row.get("reduction")
     return float(red) if row["feasible"] and red is not None else 0.0
+
+
+def task_order(names: Sequence[str]) -> list[str]:
+    """Task names sorted by kind (:data:`exo_gym.tasks.KINDS`' order, then ``scaled``, then others), then
+    slope, speed factor, subject and weak joint (its strength), then name."""
+    kinds = {k: i for i, k in enumerate((*KINDS, "scaled"))}
+
+    def key(name: str) -> tuple:
+        t = get_task(name)
+        return (kinds.get(t.kind, len(kinds)), t.kind, t.slope, float(t.meta.get("speed_factor") or 1.0), t.subject,
+                t.meta.get("weak_joint") or "", float(t.meta.get("weak_factor") or 1.0), t.name)
+
+    return sorted(names, key=key)
+
+
+def nearest_training(train: Sequence[str], held_out: Sequence[str]) -> dict[str, str]:
+    """Held-out task -> the training task nearest to it: the least Euclidean distance between their observed
+    features (:func:`exo_gym.tasks.feature_vector`, each scaled to [-1, 1]); a tie goes to the first in
+    ``train``."""
+    feats = {n: feature_vector(get_task(n).features()).astype(float) for n in [*train, *held_out]}
+    return {h: min(train, key=lambda t: float(np.linalg.norm(feats[t] - feats[h]))) for h in held_out}
 
 
 @dataclass
@@ -68,6 +102,13 @@ class TransferResults:
     def strategies(self) -> list[str]:
         return sorted({k[0] for k in self.optimum}, key=lambda s: (len(s), s))
 
+    @property
+    def method_names(self) -> list[str]:
+        """The one-set methods (in :data:`.transfer_tasks.CRITERIA` order), then the contextual ones (sorted)."""
+        names = {k[0] for k in self.methods}
+        onesets = [f"oneset-{c}" for c in CRITERIA if f"oneset-{c}" in names]
+        return onesets + sorted(names - set(onesets))
+
     def regret(self, method: str, strategy: str) -> dict[str, float]:
         """Held-out regret [points] (mean, worst), feasible share and trials (mean over seeds)."""
         regrets, feas, trials = [], [], []
@@ -85,36 +126,63 @@ class TransferResults:
         return {"mean": float(np.mean(regrets)), "worst": float(np.max(regrets)), "feasible": float(np.mean(feas)),
                 "trials": float(np.mean(trials)), "n": len(regrets)}
 
+    def walks(self, method: str, strategy: str) -> dict[tuple[str, int], tuple[float, bool]]:
+        """(held-out task, seed) -> (effective reduction, feasible) of a method's zero-shot walk; ``method``
+        may also be ``"oracle"`` (R*, feasible by definition: floored at passive), ``"passive"`` (0, feasible)
+        or ``"nearest"`` (the nearest training task's optimum, from the matrix)."""
+        opt = {(t, seed): r for (s, seed, t), r in self.optimum.items() if s == strategy and t in self.held_out}
+        if method == ORACLE:
+            return {k: (r, True) for k, r in opt.items()}
+        if method == PASSIVE:
+            return {k: (0.0, True) for k in opt}
+        if method == NEAREST:
+            near = nearest_training(self.train, self.held_out)
+            return {(t, seed): m[(near[t], t)] for (s, seed), m in self.matrix.items() if s == strategy
+                    for t in self.held_out if (near[t], t) in m}
+        return {(t, seed): v["walks"][t] for (m, s, seed), v in self.methods.items()
+                if m == method and s == strategy for t in self.held_out if t in v["walks"]}
+
+    def seeds(self, strategy: str) -> list[int]:
+        return sorted({seed for (s, seed, _) in self.optimum if s == strategy})
+
     @property
     def adapt_runs(self) -> list[tuple[str, str]]:
         """The (agent, start) pairs of the adaptation runs: agents in order, the cold start first."""
         return sorted({k[:2] for k in self.adapt}, key=lambda k: (k[0], k[1] != "cold", k[1]))
 
-    def adapt_summary(self, start: str, strategy: str, agent: str = "cmaes") -> dict[str, Any]:
-        """Trials to reach 90 % of R* (mean over held-out tasks and seeds; misses count as the budget)."""
-        hits, missed = [], 0
+    def adapt_hits(self, start: str, strategy: str, agent: str = "cmaes") -> tuple[dict[tuple[str, int], int], int]:
+        """(held-out task, seed) -> trials until the best so far reaches 90 % of R* (a miss counts as the
+        budget), and the number of misses."""
+        hits, missed = {}, 0
         for (a, m, s, seed, t), curve in self.adapt.items():
             if a != agent or m != start or s != strategy or (s, seed, t) not in self.optimum:
                 continue
-            target = TARGET * self.optimum[(s, seed, t)]
-            reached = np.flatnonzero(curve >= target - 1e-12)
-            if reached.size:
-                hits.append(int(reached[0]) + 1)
-            else:
-                hits.append(len(curve))
-                missed += 1
+            reached = np.flatnonzero(curve >= TARGET * self.optimum[(s, seed, t)] - 1e-12)
+            hits[(t, seed)] = int(reached[0]) + 1 if reached.size else len(curve)
+            missed += not reached.size
+        return hits, missed
+
+    def adapt_summary(self, start: str, strategy: str, agent: str = "cmaes") -> dict[str, Any]:
+        """Trials to reach 90 % of R* (mean over held-out tasks and seeds; misses count as the budget)."""
+        hits, missed = self.adapt_hits(start, strategy, agent)
         if not hits:
             return {}
-        return {"trials": float(np.mean(hits)), "missed": missed, "n": len(hits)}
+        return {"trials": float(np.mean(list(hits.values()))), "missed": missed, "n": len(hits)}
 
-    def adapt_regret_curve(self, start: str, strategy: str, agent: str = "cmaes") -> np.ndarray:
-        """(n,) mean regret [points] of the best so far against trials, over held-out tasks and seeds."""
+    def adapt_regrets(self, start: str, strategy: str, agent: str = "cmaes") -> np.ndarray:
+        """(runs, n) regret [points] of the best so far against trials, one row per held-out task and seed
+        (cut to the shortest run)."""
         curves = [100 * (self.optimum[(s, seed, t)] - c) for (a, m, s, seed, t), c in self.adapt.items()
                   if a == agent and m == start and s == strategy and (s, seed, t) in self.optimum]
         if not curves:
-            return np.zeros(0)
+            return np.zeros((0, 0))
         n = min(len(c) for c in curves)
-        return np.mean([c[:n] for c in curves], axis=0)
+        return np.array([c[:n] for c in curves])
+
+    def adapt_regret_curve(self, start: str, strategy: str, agent: str = "cmaes") -> np.ndarray:
+        """(n,) mean regret [points] of the best so far against trials, over held-out tasks and seeds."""
+        c = self.adapt_regrets(start, strategy, agent)
+        return c.mean(axis=0) if c.size else np.zeros(0)
 
 
 def load_transfer(directory: str | os.PathLike[str]) -> TransferResults:
@@ -165,64 +233,140 @@ def load_transfer(directory: str | os.PathLike[str]) -> TransferResults:
     return res
 
 
+def _trials(res: TransferResults, method: str, strategy: str) -> float | None:
+    """A method's learning trials, mean over seeds (None for passive)."""
+    opt = res.optimum_trials
+    per_seed: dict[int, float] = defaultdict(float)
+    if method in (ORACLE, NEAREST):
+        tasks = res.held_out if method == ORACLE else res.train
+        for (s, seed, t), n in opt.items():
+            if s == strategy and t in tasks:
+                per_seed[seed] += n / (len(tasks) if method == ORACLE else 1)
+    elif method != PASSIVE:
+        per_seed.update({seed: v["trials"] for (m, s, seed), v in res.methods.items() if m == method and s == strategy})
+    return float(np.mean(list(per_seed.values()))) if per_seed else None
+
+
+def reference_method(res: TransferResults) -> str | None:
+    """The one set every method is compared with: ``oneset-mean`` when run, else the first one-set criterion."""
+    return next((m for m in res.method_names if m.startswith("oneset-")), None)
+
+
+def transfer_statistics(res: TransferResults) -> list[StrategyStats]:
+    """Per strategy, the headline numbers with their intervals and every method against one set
+    (:func:`.transfer_stats.strategy_statistics`); [] without a one-set run."""
+    ref = reference_method(res)
+    if ref is None:
+        return []
+    out = []
+    for s in res.strategies:
+        optimum = res.walks(ORACLE, s)
+        methods = [ORACLE, *res.method_names, NEAREST, PASSIVE]
+        walks = {m: res.walks(m, s) for m in methods}
+        if not walks[ref]:
+            continue
+        out.append(strategy_statistics(s, {k: v[0] for k, v in optimum.items()}, walks,
+                                       {m: _trials(res, m, s) for m in methods}, ref))
+    return out
+
+
 def transfer_headline(res: TransferResults) -> list[str]:
     """What ``exo-gym report`` prints for a transfer folder: per strategy, the held-out tasks' own optimum and
-    each method's zero-shot regret (mean and worst, points of reduction) with its learning trials."""
+    each method's zero-shot regret (mean with its 95 % interval, and worst, points of reduction) with its
+    learning trials; then the report's answer."""
     lines = [(f"transfer: train tasks {', '.join(res.train)}; held-out {', '.join(res.held_out)}; zero-shot regret "
-              "on the held-out tasks [points of torque reduction below their own optimum]:")]
-    methods = sorted({k[0] for k in res.methods}, key=lambda m: (not m.startswith("oneset"), m))
+              "on the held-out tasks [points of torque reduction below their own optimum; 95 % CI over held-out "
+              "tasks x seeds]:")]
+    stats = {st.strategy: st for st in transfer_statistics(res)}
     for s in res.strategies:
         opt = [res.optimum[k] for k in res.optimum if k[0] == s and k[2] in res.held_out]
         parts = [f"per-task optimum {_fmt(100 * np.mean(opt))} %"]
-        for m in methods:
+        for m in res.method_names:
             r = res.regret(m, s)
+            h = stats[s].headlines.get(m) if s in stats else None
             if r:
-                parts.append(f"{m} {_fmt(r['mean'])} (worst {_fmt(r['worst'])}, {_fmt(r['trials'], 0)} trials)")
+                ci = f" {_interval(h.regret)}" if h is not None else ""
+                parts.append(f"{m} {_fmt(r['mean'])}{ci} (worst {_fmt(r['worst'])}, {_fmt(r['trials'], 0)} trials)")
         lines.append(f"strategy {s}: " + ", ".join(parts))
+    if stats:
+        lines.append("answer: " + answer(list(stats.values()), _contextual(res)))
     return lines
 
 
-def _fmt(x: float, d: int = 1) -> str:
+def _fmt(x: float | None, d: int = 1) -> str:
     return "-" if x is None or not np.isfinite(x) else f"{x:.{d}f}"
 
 
-def write_transfer_report(directory: str | os.PathLike[str], out: str | os.PathLike[str] | None = None) -> Path:
-    """Write ``transfer.md`` with ``transfer_matrix_s{S}.png`` and ``transfer_adapt.png`` into ``out``
-    (default ``directory``); returns its path."""
-    import matplotlib
+def _interval(iv: Interval, scale: float = 1.0, d: int = 1) -> str:
+    """``[lo, hi]`` of an :class:`~.statistics.Interval` times ``scale`` (``[-]`` without one)."""
+    return "[-]" if not np.isfinite(iv.low) else f"[{iv.low * scale:.{d}f}, {iv.high * scale:.{d}f}]"
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    source = Path(directory)
-    res = load_transfer(source)
-    directory = source if out is None else Path(out)
-    tasks = res.train + res.held_out
-    md = ["# Transfer: is one parameter set task-invariant?\n",
-          (f"Written {time.strftime('%Y-%m-%d %H:%M:%S')} from `{source / 'results.sqlite'}`. Train tasks: "
-           f"{', '.join(res.train)}; held-out: {', '.join(res.held_out)}. Regret: points of torque reduction below "
-           "the held-out task's own CMA-ES optimum (an infeasible walk counts as 0 % reduction: exoskeleton off). "
-           "One set for all (`oneset-*`): CMA-ES on the mean, the worst or the CVaR (the mean over the worst "
-           f"{res.cvar_alpha:g} of the training tasks) of the rewards.\n")]
+def _contextual(res: TransferResults) -> list[str]:
+    return [m for m in res.method_names if not m.startswith("oneset-")]
+
+
+def _n(iv: Interval) -> str:
+    return f"{iv.n} ({iv.n_seeds} x {iv.n_tasks})"
+
+
+def _zero_shot(md: list[str], res: TransferResults, stats: list[StrategyStats]) -> None:
     md.append("## Held-out tasks, zero-shot\n")
-    md.append("| strategy | method | regret mean [pts] | regret worst [pts] | feasible share | trials |")
-    md.append("|---|---|---|---|---|---|")
-    methods = sorted({k[0] for k in res.methods}, key=lambda m: (not m.startswith("oneset"), m))
-    for s in res.strategies:
-        opt = [res.optimum[(s, seed, t)] for (ss, seed, t) in res.optimum if ss == s and t in res.held_out]
-        trials = [res.optimum_trials[k] for k in res.optimum_trials if k[0] == s and k[2] in res.held_out]
-        md.append(f"| {s} | per-task optimum (oracle): {_fmt(100 * np.mean(opt))} % | 0 | 0 | 1.00 | "
-                  f"{_fmt(np.mean(trials), 0)} per task |")
-        md.append(f"| {s} | passive (exoskeleton off) | {_fmt(100 * np.mean(opt))} | {_fmt(100 * np.max(opt))} | 1.00 | 0 |")
-        for m in methods:
-            r = res.regret(m, s)
-            if r:
-                md.append(f"| {s} | {m} | {_fmt(r['mean'])} | {_fmt(r['worst'])} | {r['feasible']:.2f} | "
-                          f"{_fmt(r['trials'], 0)} |")
+    md.append("Mean over (held-out task, seed) pairs with its 95 % bootstrap interval; n = pairs (seeds x held-out "
+              "tasks). *Walked*: held-out tasks walked feasibly for every seed. The oracle is the per-task optimum "
+              "(trials: per task); *nearest*: the optimum of the training task nearest in the observed features "
+              "(trials: every training task's run); passive: the exoskeleton off.\n")
+    md.append("| strategy | method | reduction [%] | regret mean [pts] | regret worst [pts] | feasible share | walked | "
+              "trials | n (seeds x tasks) |")
+    md.append("|---|---|---|---|---|---|---|---|---|")
+    for st in stats:
+        for m, h in st.headlines.items():
+            md.append(f"| {st.strategy} | {m} | {_fmt(100 * h.reduction.estimate)} {_interval(h.reduction, 100)} | "
+                      f"{_fmt(h.regret.estimate)} {_interval(h.regret)} | {_fmt(h.worst)} | "
+                      f"{h.feasible.estimate:.2f} {_interval(h.feasible, 1, 2)} | {h.walked}/{h.n_tasks} | "
+                      f"{_fmt(h.trials, 0)} | {_n(h.regret)} |")
     md.append("")
+    md.append("## One set against the others, paired\n")
+    md.append(f"Each method minus one set ({stats[0].reference}) in effective reduction [points] on the same "
+              "(held-out task, seed) pairs: the mean difference with its 95 % bootstrap interval, the two-sided "
+              "Wilcoxon signed-rank p and that p Holm-adjusted over the strategy's comparisons; wins / losses / ties "
+              "over the pairs. *Verdict*: better or worse only when the interval excludes 0 and the adjusted p is "
+              "below 0.05. The last row of a strategy: its lowest-regret method against the next.\n")
+    md.append("| strategy | method | against | difference [pts] | p | p (Holm) | wins/losses/ties | n (seeds x tasks) | "
+              "verdict |")
+    md.append("|---|---|---|---|---|---|---|---|---|")
+    for st in stats:
+        for c in st.comparisons + ([st.runner_up] if st.runner_up else []):
+            p = c.paired
+            md.append(f"| {st.strategy} | {c.method} | {c.reference} | {p.difference.estimate:+.1f} "
+                      f"{_interval(p.difference)} | {_fmt(p.p_value, 3)} | {_fmt(c.p_holm, 3)} | "
+                      f"{p.wins}/{p.losses}/{p.ties} | {_n(p.difference)} | {c.verdict} |")
+    md.append("")
+
+
+def _question_figure(md: list[str], res: TransferResults, directory: Path, stats: list[StrategyStats]) -> None:
+    held = task_order(res.held_out)
+    methods = [ORACLE, *res.method_names, NEAREST]
+    strategies = [st.strategy for st in stats]
+    walks = {(s, m): res.walks(m, s) for s in strategies for m in methods}
+    bands = {}
+    for (s, m), w in walks.items():
+        for t in held:
+            vals = [v[0] for k, v in w.items() if k[0] == t]
+            if vals:
+                bands[(s, m, t)] = _band(bootstrap_ci(vals))
+    n_seeds = max((len(res.seeds(s)) for s in strategies), default=0)
+    figures.question_figure(directory / "transfer_question.png", strategies, held, methods, walks, bands, n_seeds)
+    md.append(f"![is one set task-invariant?](transfer_question.png)\n\n*Is one set task-invariant?* Per held-out "
+              f"task (n = {n_seeds} seed{'s' * (n_seeds != 1)} each), the effective reduction of the per-task "
+              "optimum (oracle), the one-set and contextual methods and the nearest training task's optimum: the "
+              "mean over seeds with its 95 % bootstrap interval (none for one seed), each seed's walk a dot, an "
+              "infeasible walk an × at 0 % (the exoskeleton off); the vertical line is passive (0 %).\n")
+
+
+def _matrix(md: list[str], res: TransferResults, directory: Path) -> None:
     md.append("## Transfer matrix\n")
-    md.append("Reduction [%] of the optimum of the row's task walked on the column's task (mean over seeds); "
-              "`x` marks walks infeasible for some seed.\n")
+    tasks = task_order(res.train + res.held_out)
     for s in res.strategies:
         seeds = sorted({seed for (ss, seed) in res.matrix if ss == s})
         if not seeds:
@@ -231,62 +375,108 @@ def write_transfer_report(directory: str | os.PathLike[str], out: str | os.PathL
         bad = np.zeros_like(R, dtype=bool)
         for i, a in enumerate(tasks):
             for j, b in enumerate(tasks):
-                vals = [res.matrix[(s, seed)].get((a, b)) for seed in seeds]
-                vals = [v for v in vals if v is not None]
+                vals = [v for v in (res.matrix[(s, seed)].get((a, b)) for seed in seeds) if v is not None]
                 if vals:
                     R[i, j] = 100 * np.mean([v[0] for v in vals])
                     bad[i, j] = not all(v[1] for v in vals)
         off = ~np.eye(len(tasks), dtype=bool)
-        n_bad = int(bad[off].sum())
         loss = np.diag(R)[None, :] - R  # the column task's own optimum minus the transferred reduction
-        md.append(f"Strategy {s}: {n_bad} of {int(off.sum())} cross-walks infeasible for some seed; loss against the "
-                  f"walked task's own optimum: mean {_fmt(np.nanmean(loss[off]))}, worst {_fmt(np.nanmax(loss[off]))} "
-                  "points.\n")
-        fig, ax = plt.subplots(figsize=(1.0 + 0.8 * len(tasks), 0.8 + 0.7 * len(tasks)))
-        im = ax.imshow(R, cmap="viridis")
-        for i in range(len(tasks)):
-            for j in range(len(tasks)):
-                ax.text(j, i, "x" if bad[i, j] else _fmt(R[i, j]), ha="center", va="center",
-                        color="w" if bad[i, j] or not np.isfinite(R[i, j]) or R[i, j] < np.nanmean(R) else "k", fontsize=8)
-        ax.set_xticks(range(len(tasks)), tasks, rotation=60, ha="right", fontsize=7)
-        ax.set_yticks(range(len(tasks)), tasks, fontsize=7)
-        ax.set_xlabel("walked on")
-        ax.set_ylabel("optimised on")
-        ax.set_title(f"strategy {s}: reduction [%]")
-        fig.colorbar(im, ax=ax)
-        fig.tight_layout()
+        md.append(f"Strategy {s}: {int(bad[off].sum())} of {int(off.sum())} cross-walks infeasible for some seed; "
+                  f"loss against the walked task's own optimum (an infeasible walk counted as 0 %): mean "
+                  f"{_fmt(np.nanmean(loss[off]))}, worst {_fmt(np.nanmax(loss[off]))} points.\n")
+        rows, _, cells = matrix_cells(res, s)
         png = f"transfer_matrix_s{s}.png"
-        fig.savefig(directory / png, dpi=110)
-        plt.close(fig)
-        md.append(f"![transfer matrix, strategy {s}]({png})\n")
+        figures.matrix_figure(directory / png, rows, tasks, cells, res.held_out,
+                              f"strategy {s}: reduction [%]\n(mean of the feasible walks, n = {len(seeds)} "
+                              f"seed{'s' * (len(seeds) != 1)})")
+        md.append(f"![transfer matrix, strategy {s}]({png})\n\n*Strategy {s}*: each set (rows: the optimum of a task, "
+                  f"then the one-set and contextual actions) walked on each task (columns), sorted by kind, then slope, "
+                  f"speed and subject; * held-out. Colour: the mean reduction of the feasible walks over n = "
+                  f"{len(seeds)} seed{'s' * (len(seeds) != 1)}, centred at 0 %; hatched ×: infeasible for every seed; "
+                  "k/n×: infeasible for k of n seeds.\n")
+
+
+def matrix_cells(res: TransferResults, strategy: str) -> tuple[list[str], list[str], dict[tuple[str, str], figures.Cell]]:
+    """The matrix of one strategy: its rows (every task's optimum in :func:`task_order`, then the one-set and
+    contextual methods), its columns (the tasks in that order) and its cells, (row, column) ->
+    (the mean reduction of the feasible walks over seeds, NaN when none was feasible; the infeasible walks;
+    the walks)."""
+    tasks = task_order(res.train + res.held_out)
+    sums: dict[tuple[str, str], list] = {}
+    found = [((a, b), v) for (s, _), m in res.matrix.items() if s == strategy for (a, b), v in m.items()]
+    found += [((mm, b), w) for (mm, s, _), v in res.methods.items() if s == strategy for b, w in v["walks"].items()]
+    for key, (red, ok) in found:
+        c = sums.setdefault(key, [0.0, 0, 0])
+        c[0], c[1], c[2] = c[0] + (red if ok else 0.0), c[1] + (not ok), c[2] + 1
+    rows = tasks + [m for m in res.method_names if any(k[0] == m for k in sums)]
+    cells = {k: (v / (n - bad) if n > bad else float("nan"), bad, n) for k, (v, bad, n) in sums.items()}
+    return rows, tasks, cells
+
+
+def _adaptation(md: list[str], res: TransferResults, directory: Path) -> None:
     runs = res.adapt_runs
-    if runs:
-        md.append("## Adaptation on held-out tasks\n")
-        md.append(f"Each optimiser on each held-out task from a cold start or a prediction; trials until the best so far "
-                  f"(best feasible reduction, or 0 % with the exoskeleton off) reaches {TARGET:.0%} of the task's "
-                  "optimum (misses counted at the budget).\n")
-        md.append("| strategy | agent | start | trials to 90 % | missed | regret after 1 trial [pts] | "
-                  "regret at the end [pts] |")
-        md.append("|---|---|---|---|---|---|---|")
-        fig, axes = plt.subplots(1, len(res.strategies), figsize=(4.5 * len(res.strategies), 3.5), squeeze=False)
-        for ax, s in zip(axes[0], res.strategies):
-            for agent, m in runs:
-                a = res.adapt_summary(m, s, agent)
-                c = res.adapt_regret_curve(m, s, agent)
-                if not a:
-                    continue
-                md.append(f"| {s} | {agent} | {m} | {_fmt(a['trials'])} | {a['missed']}/{a['n']} | {_fmt(c[0])} | "
-                          f"{_fmt(c[-1])} |")
-                ax.plot(np.arange(1, len(c) + 1), c, label=f"{agent} from {m}",
-                        linestyle="-" if agent == "cmaes" else "--")
-            ax.set_title(f"strategy {s}")
-            ax.set_xlabel("trials on the held-out task")
-            ax.set_ylabel("regret [points]")
-            ax.legend(fontsize=7)
-        fig.tight_layout()
-        fig.savefig(directory / "transfer_adapt.png", dpi=110)
-        plt.close(fig)
-        md.append("\n![regret against trials](transfer_adapt.png)\n")
+    if not runs:
+        return
+    md.append("## Adaptation on held-out tasks\n")
+    md.append(f"Each optimiser on each held-out task from a cold start (the passive gait) or a prediction; trials "
+              f"until the best so far (best feasible reduction, or 0 % with the exoskeleton off) reaches "
+              f"{TARGET:.0%} of the task's optimum (misses counted at the budget) and the regret of the best so "
+              "far, each the mean over (held-out task, seed) pairs with its 95 % bootstrap interval.\n")
+    md.append("| strategy | agent | start | trials to 90 % | missed | regret after 1 trial [pts] | "
+              "regret at the end [pts] | n (seeds x tasks) |")
+    md.append("|---|---|---|---|---|---|---|---|")
+    curves, counts, memo = {}, {}, {}
+    for s in res.strategies:
+        for agent, m in runs:
+            hits, missed = res.adapt_hits(m, s, agent)
+            c = res.adapt_regrets(m, s, agent)
+            if not hits or not c.size:
+                continue
+            h, first, end = bootstrap_ci(hits), bootstrap_ci(c[:, 0]), bootstrap_ci(c[:, -1])
+            md.append(f"| {s} | {agent} | {m} | {_fmt(h.estimate)} {_interval(h)} | {missed}/{len(hits)} | "
+                      f"{_fmt(first.estimate)} {_interval(first)} | {_fmt(end.estimate)} {_interval(end)} | {_n(h)} |")
+            per = []
+            for col in c.T:  # the best so far plateaus: the same column again is bootstrapped once
+                key = tuple(col)
+                if key not in memo:
+                    memo[key] = _band(bootstrap_ci(col))
+                per.append(memo[key])
+            curves[(s, agent, m)] = np.array([[b[0] for b in per], [b[1] for b in per], [b[2] for b in per]])
+            counts[(s, agent, m)] = c.shape[0]
+    figures.adaptation_figure(directory / "transfer_adapt.png", res.strategies, curves, counts)
+    md.append(f"\n![regret against trials](transfer_adapt.png)\n\n*Adaptation*: the regret of the best so far "
+              f"against trials, the mean over n = {figures.n_range(list(counts.values()))} runs (held-out tasks x "
+              "seeds) per line with its 95 % bootstrap interval (band); colour: the start (the same colour as its "
+              "method in every figure), line style: the optimiser; 0 = the task's own optimum.\n")
+
+
+def _band(iv: Interval) -> figures.Band:
+    return iv.estimate, iv.low, iv.high, iv.n
+
+
+def write_transfer_report(directory: str | os.PathLike[str], out: str | os.PathLike[str] | None = None) -> Path:
+    """Write ``transfer.md`` with ``transfer_question.png``, ``transfer_matrix_s{S}.png`` and
+    ``transfer_adapt.png`` into ``out`` (default ``directory``) from the folder's store; returns its path."""
+    source = Path(directory)
+    return render_transfer_report(load_transfer(source), source if out is None else Path(out),
+                                  f"`{source / 'results.sqlite'}`")
+
+
+def render_transfer_report(res: TransferResults, directory: Path, source: str) -> Path:
+    """Write the report of ``res`` (``transfer.md`` and its figures) into ``directory``; ``source`` names where
+    the results came from (its preamble). Returns the Markdown's path."""
+    stats = transfer_statistics(res)
+    md = ["# Transfer: is one parameter set task-invariant?\n",
+          (f"Written {time.strftime('%Y-%m-%d %H:%M:%S')} from {source}. Train tasks: "
+           f"{', '.join(task_order(res.train))}; held-out: {', '.join(task_order(res.held_out))}. Regret: points of "
+           "torque reduction below the held-out task's own CMA-ES optimum (an infeasible walk counts as 0 % "
+           "reduction: exoskeleton off). One set for all (`oneset-*`): CMA-ES on the mean, the worst or the CVaR "
+           f"(the mean over the worst {res.cvar_alpha:g} of the training tasks) of the rewards.\n")]
+    if stats:
+        _zero_shot(md, res, stats)
+        _question_figure(md, res, directory, stats)
+    _matrix(md, res, directory)
+    _adaptation(md, res, directory)
     md.append("## Time\n")
     md.append("Summed wall time of the finished units (each in one worker process; a unit resumed after a kill counts "
               "both parts).\n")
@@ -294,6 +484,9 @@ def write_transfer_report(directory: str | os.PathLike[str], out: str | os.PathL
     md.append("|---|---|---|---|---|---|")
     for (s, label), (n_jobs, n_trials, wall) in sorted(res.times.items()):
         md.append(f"| {s} | {label} | {n_jobs} | {n_trials} | {_fmt(wall)} | {_fmt(wall / max(n_trials, 1), 3)} |")
+    md.append("\n## The answer\n")
+    md.append(answer(stats, _contextual(res)) if stats else
+              "No one-set run finished, so this report cannot say whether one set is task-invariant.")
     path = directory / "transfer.md"
     path.write_text("\n".join(md) + "\n")
     return path
