@@ -138,9 +138,11 @@ def test_matrix_order_held_out_marks_and_infeasible_cells(tmp_path):
     image = ax.images[0].get_array()
     i, j = rows.index("slope+0.150"), cols.index("slope-0.050")
     assert np.ma.is_masked(image[i, j]) and not np.ma.is_masked(image[0, 0])  # left uncoloured
-    assert [(t.get_position(), t.get_text()) for t in ax.texts if t.get_text() == "×"] == [((j, i), "×")]
-    hatched = [p for p in ax.patches if p.get_hatch()]
-    assert len(hatched) == 1 and hatched[0].get_xy() == (j - 0.5, i - 0.5)
+    (cross,) = [c for c in ax.collections if c.get_gid() == "infeasible"]
+    assert cross.get_offsets().tolist() == [[j, i]]  # one x, on that cell
+    (hatched,) = [c for c in ax.collections if c.get_hatch()]
+    (square,) = hatched.get_paths()
+    assert square.get_extents().bounds == (j - 0.5, i - 0.5, 1.0, 1.0)
     assert "0.0\n1/2×" not in [t.get_text() for t in ax.texts] and "10.0\n1/2×" in [t.get_text() for t in ax.texts]
     starred = [t.get_text() for t in ax.get_xticklabels() if t.get_text().endswith(" *")]
     assert starred == ["slope+0.050 *", "slope+0.120 *"]

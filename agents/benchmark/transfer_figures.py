@@ -97,7 +97,7 @@ def question_figure(path: Path, strategies: Sequence[str], tasks: Sequence[str],
     :param n_seeds: seeds per task (the title's n)
     """
     rows = max(1, len(tasks))
-    fig, axes = _figure(4.6 * len(strategies) + 1.8, 1.6 + rows * max(0.55, 0.16 * len(methods)), len(strategies))
+    fig, axes = _figure(4.6 * len(strategies) + 1.8, 1.6 + rows * max(0.55, 0.12 * len(methods)), len(strategies))
     offsets = np.linspace(-0.36, 0.36, len(methods)) if len(methods) > 1 else np.zeros(1)
     for ax, s in zip(axes[0], strategies):
         ax.axvline(0.0, color=colour("passive"), lw=1.2, label="passive (0 %)")
@@ -118,6 +118,8 @@ def question_figure(path: Path, strategies: Sequence[str], tasks: Sequence[str],
                 ax.errorbar([x], [y], xerr=err, fmt="o", ms=4.5, color=c, capsize=2, lw=1.1, zorder=4,
                             label=None if shown else m)
                 shown = True
+        for i in range(1, len(tasks)):
+            ax.axhline(i - 0.5, color="#cccccc", lw=0.5)
         ax.set_yticks(range(len(tasks)), tasks, fontsize=7)
         ax.set_ylim(len(tasks) - 0.5, -0.5)
         ax.set_xlabel("effective torque reduction on the held-out task [%]", fontsize=8)
@@ -136,33 +138,40 @@ def matrix_figure(path: Path, rows: Sequence[str], columns: Sequence[str], cells
                   held_out: Sequence[str], title: str) -> Figure:
     """Sets (rows) walked on tasks (columns): the mean reduction [%] of the feasible walks, coloured on a
     diverging map centred at 0 %; a held-out task (row or column) is starred; a cell whose every walk was
-    infeasible is hatched grey with an ×, one with some infeasible walks says how many.
+    infeasible is hatched grey with an ×; one with some infeasible walks says how many (up to 24 columns,
+    with each cell's value) or has a small × (more columns).
 
     :param cells: (row, column) -> :data:`Cell`; a missing pair is left blank
     """
+    from matplotlib.collections import PatchCollection
     from matplotlib.colors import CenteredNorm
+    from matplotlib.patches import Rectangle
 
     held = set(held_out)
+    row, col = {r: i for i, r in enumerate(rows)}, {c: j for j, c in enumerate(columns)}
     values = np.full((len(rows), len(columns)), np.nan)
     for (r, c), (v, _, _) in cells.items():
-        values[rows.index(r), columns.index(c)] = 100 * v
+        values[row[r], col[c]] = 100 * v
     finite = values[np.isfinite(values)]
     norm = CenteredNorm(0.0, halfrange=max(1.0, float(np.abs(finite).max())) if finite.size else 1.0)
-    fig, axes = _figure(2.2 + 0.42 * len(columns), 1.6 + 0.34 * len(rows))
+    small = len(columns) <= 24  # room for each cell's value
+    fig, axes = _figure(2.2 + (0.42 if small else 0.24) * len(columns), 1.6 + (0.34 if small else 0.2) * len(rows))
     ax = axes[0, 0]
     im = ax.imshow(np.ma.masked_invalid(values), cmap="RdBu", norm=norm, aspect="auto")
-    small = len(columns) <= 24
-    for (r, c), (v, bad, n) in cells.items():
-        i, j = rows.index(r), columns.index(c)
-        if bad == n:
-            ax.add_patch(_hatch(j, i))
-            ax.text(j, i, "×", ha="center", va="center", fontsize=9, color="k")
-        elif small:
-            text = f"{100 * v:.1f}" + (f"\n{bad}/{n}×" if bad else "")
-            ax.text(j, i, text, ha="center", va="center", fontsize=6.5,
-                    color="w" if abs(100 * v) > 0.6 * norm.halfrange else "k")
-        elif bad:
-            ax.text(j, i, "×", ha="center", va="center", fontsize=6, color="k")
+    every = [(col[c], row[r]) for (r, c), (_, bad, n) in cells.items() if bad == n]
+    some = [(col[c], row[r], bad, n) for (r, c), (_, bad, n) in cells.items() if 0 < bad < n]
+    if every:
+        ax.add_collection(PatchCollection([Rectangle((j - 0.5, i - 0.5), 1, 1) for j, i in every], facecolor="#d9d9d9",
+                                          edgecolor="#555555", hatch="///", lw=0, gid="infeasible-hatch"))
+        ax.scatter(*zip(*every), marker=INFEASIBLE, s=40 if small else 14, color="k", lw=1, gid="infeasible")
+    if small:
+        for (r, c), (v, bad, n) in cells.items():
+            if bad < n:
+                ax.text(col[c], row[r], f"{100 * v:.1f}" + (f"\n{bad}/{n}×" if bad else ""), ha="center",
+                        va="center", fontsize=6.5, color="w" if abs(100 * v) > 0.6 * norm.halfrange else "k")
+    elif some:
+        ax.scatter([j for j, *_ in some], [i for _, i, *_ in some], marker=INFEASIBLE, s=6, color="k", lw=0.6,
+                   gid="infeasible-some")
     ax.set_xticks(range(len(columns)), [f"{c} *" if c in held else c for c in columns], rotation=60, ha="right",
                   fontsize=7)
     ax.set_yticks(range(len(rows)), [f"{r} *" if r in held else r for r in rows], fontsize=7)
@@ -177,18 +186,12 @@ def matrix_figure(path: Path, rows: Sequence[str], columns: Sequence[str], cells
     return fig
 
 
-def _hatch(j: int, i: int):
-    from matplotlib.patches import Rectangle
-
-    return Rectangle((j - 0.5, i - 0.5), 1, 1, facecolor="#d9d9d9", edgecolor="#555555", hatch="///", lw=0)
-
-
 def adaptation_figure(path: Path, strategies: Sequence[str], curves: Mapping[tuple[str, str, str], np.ndarray],
                       counts: Mapping[tuple[str, str, str], int]) -> Figure:
     """Regret [points] of the best so far against trials on the held-out task, one panel per strategy: a colour
     per start (:func:`colour`), a line style per optimiser, the mean with its 95 % interval as a band.
 
-    :param curves: (strategy, agent, start) -> (3, n) mean, low and high per trial [points]
+    :param curves: (strategy, agent, start) -> (3, n) the mean, low and high per trial [points]
     :param counts: (strategy, agent, start) -> the runs (held-out tasks x seeds) each mean is over
     """
     fig, axes = _figure(4.6 * len(strategies) + 2.2, 3.9, len(strategies))
@@ -198,8 +201,7 @@ def adaptation_figure(path: Path, strategies: Sequence[str], curves: Mapping[tup
                 continue
             x = np.arange(1, c.shape[1] + 1)
             col = colour(start)
-            ax.plot(x, c[0], color=col, ls=_AGENT_STYLE.get(agent, ":"), lw=1.5,
-                    label=f"{agent} from {start}")
+            ax.plot(x, c[0], color=col, ls=_AGENT_STYLE.get(agent, ":"), lw=1.5, label=f"{agent} from {start}")
             ok = np.isfinite(c[1]) & np.isfinite(c[2])
             ax.fill_between(x[ok], c[1][ok], c[2][ok], color=col, alpha=0.12, lw=0)
         ax.axhline(0.0, color="k", lw=0.8)

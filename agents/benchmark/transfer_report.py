@@ -287,6 +287,9 @@ def transfer_headline(res: TransferResults) -> list[str]:
             if r:
                 ci = f" {_interval(h.regret)}" if h is not None else ""
                 parts.append(f"{m} {_fmt(r['mean'])}{ci} (worst {_fmt(r['worst'])}, {_fmt(r['trials'], 0)} trials)")
+        if s in stats:
+            n = stats[s].headlines[ORACLE].regret
+            parts.append(f"n = {n.n} ({n.n_seeds} seed{'s' * (n.n_seeds != 1)} x {n.n_tasks} held-out tasks)")
         lines.append(f"strategy {s}: " + ", ".join(parts))
     if stats:
         lines.append("answer: " + answer(list(stats.values()), _contextual(res)))
@@ -354,7 +357,7 @@ def _question_figure(md: list[str], res: TransferResults, directory: Path, stats
         for t in held:
             vals = [v[0] for k, v in w.items() if k[0] == t]
             if vals:
-                bands[(s, m, t)] = _band(bootstrap_ci(vals))
+                bands[(s, m, t)] = _band(vals)
     n_seeds = max((len(res.seeds(s)) for s in strategies), default=0)
     figures.question_figure(directory / "transfer_question.png", strategies, held, methods, walks, bands, n_seeds)
     md.append(f"![is one set task-invariant?](transfer_question.png)\n\n*Is one set task-invariant?* Per held-out "
@@ -425,7 +428,7 @@ def _adaptation(md: list[str], res: TransferResults, directory: Path) -> None:
     md.append("| strategy | agent | start | trials to 90 % | missed | regret after 1 trial [pts] | "
               "regret at the end [pts] | n (seeds x tasks) |")
     md.append("|---|---|---|---|---|---|---|---|")
-    curves, counts, memo = {}, {}, {}
+    curves, counts, seen = {}, {}, {}  # seen: a plateau's column again is bootstrapped once
     for s in res.strategies:
         for agent, m in runs:
             hits, missed = res.adapt_hits(m, s, agent)
@@ -435,13 +438,7 @@ def _adaptation(md: list[str], res: TransferResults, directory: Path) -> None:
             h, first, end = bootstrap_ci(hits), bootstrap_ci(c[:, 0]), bootstrap_ci(c[:, -1])
             md.append(f"| {s} | {agent} | {m} | {_fmt(h.estimate)} {_interval(h)} | {missed}/{len(hits)} | "
                       f"{_fmt(first.estimate)} {_interval(first)} | {_fmt(end.estimate)} {_interval(end)} | {_n(h)} |")
-            per = []
-            for col in c.T:  # the best so far plateaus: the same column again is bootstrapped once
-                key = tuple(col)
-                if key not in memo:
-                    memo[key] = _band(bootstrap_ci(col))
-                per.append(memo[key])
-            curves[(s, agent, m)] = np.array([[b[0] for b in per], [b[1] for b in per], [b[2] for b in per]])
+            curves[(s, agent, m)] = _curve_bands(c, seen)
             counts[(s, agent, m)] = c.shape[0]
     figures.adaptation_figure(directory / "transfer_adapt.png", res.strategies, curves, counts)
     md.append(f"\n![regret against trials](transfer_adapt.png)\n\n*Adaptation*: the regret of the best so far "
@@ -450,7 +447,22 @@ def _adaptation(md: list[str], res: TransferResults, directory: Path) -> None:
               "method in every figure), line style: the optimiser; 0 = the task's own optimum.\n")
 
 
-def _band(iv: Interval) -> figures.Band:
+def _curve_bands(regrets: np.ndarray, seen: dict[tuple[float, ...], figures.Band]) -> np.ndarray:
+    """(3, n) the mean, low and high per trial of (runs, n) regrets; ``seen`` caches a column's band (the best
+    so far plateaus: the same column recurs)."""
+    out = np.empty((3, regrets.shape[1]))
+    for k, col in enumerate(regrets.T):
+        key = tuple(col)
+        if key not in seen:
+            seen[key] = _band(col)
+        out[:, k] = seen[key][:3]
+    return out
+
+
+def _band(values: Sequence[float] | np.ndarray) -> figures.Band:
+    """The mean of a figure's values with its 95 % bootstrap interval (1999 resamples: a figure's many small
+    intervals; the tables' use the default)."""
+    iv = bootstrap_ci(list(values), n_resamples=1999)
     return iv.estimate, iv.low, iv.high, iv.n
 
 

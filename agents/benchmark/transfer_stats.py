@@ -202,7 +202,7 @@ def _against(name: str, c: Comparison, other: str) -> str:
 
 def _label(method: str) -> str:
     return {ORACLE: "the per-task optimum", NEAREST: "the nearest training task's optimum",
-            PASSIVE: "passive walking (exoskeleton off)"}.get(method, method)
+            PASSIVE: "passive walking"}.get(method, method)
 
 
 def _strategy_answer(st: StrategyStats, contextual: Sequence[str]) -> tuple[str, bool]:
