@@ -280,7 +280,8 @@ def transfer_headline(res: TransferResults) -> list[str]:
     stats = {st.strategy: st for st in transfer_statistics(res)}
     for s in res.strategies:
         opt = [res.optimum[k] for k in res.optimum if k[0] == s and k[2] in res.held_out]
-        parts = [f"per-task optimum {_fmt(100 * np.mean(opt))} %"]
+        ci = f" {_interval(stats[s].headlines[ORACLE].reduction, 100)}" if s in stats else ""
+        parts = [f"per-task optimum {_fmt(100 * np.mean(opt))}{ci} %"]
         for m in res.method_names:
             r = res.regret(m, s)
             h = stats[s].headlines.get(m) if s in stats else None
@@ -332,14 +333,17 @@ def _zero_shot(md: list[str], res: TransferResults, stats: list[StrategyStats]) 
     md.append("## One set against the others, paired\n")
     md.append(f"Each method minus one set ({stats[0].reference}) in effective reduction [points] on the same "
               "(held-out task, seed) pairs: the mean difference with its 95 % bootstrap interval, the two-sided "
-              "Wilcoxon signed-rank p and that p Holm-adjusted over the strategy's comparisons; wins / losses / ties "
+              "Wilcoxon signed-rank p and that p Holm-adjusted per strategy in two families (one set against the oracle "
+              "and passive; the methods against one set with the best against the next); wins / losses / ties "
               "over the pairs. *Verdict*: better or worse only when the interval excludes 0 and the adjusted p is "
-              "below 0.05. The last row of a strategy: its lowest-regret method against the next.\n")
+              "below 0.05. A strategy's last row, when neither is one set: its lowest-regret method against the "
+              "next.\n")
     md.append("| strategy | method | against | difference [pts] | p | p (Holm) | wins/losses/ties | n (seeds x tasks) | "
               "verdict |")
     md.append("|---|---|---|---|---|---|---|---|---|")
     for st in stats:
-        for c in st.comparisons + ([st.runner_up] if st.runner_up else []):
+        own = st.runner_up is not None and st.reference not in (st.runner_up.method, st.runner_up.reference)
+        for c in st.comparisons + ([st.runner_up] if own else []):
             p = c.paired
             md.append(f"| {st.strategy} | {c.method} | {c.reference} | {p.difference.estimate:+.1f} "
                       f"{_interval(p.difference)} | {_fmt(p.p_value, 3)} | {_fmt(c.p_holm, 3)} | "

@@ -228,8 +228,8 @@ def _strategy_answer(st: StrategyStats, contextual: Sequence[str]) -> tuple[str,
         out.append("Against one set: " + "; ".join(_against(_label(c.method), c, "it") for c in rest) + ".")
     if st.runner_up is not None:
         r = st.runner_up
-        out.append(f"The lowest mean regret is {_label(st.best)}'s ({_ci(st.headlines[st.best].regret)} points); "
-                   f"{_against('it', r, _label(r.reference))}.")
+        out.append(f"The lowest mean regret is that of {_label(st.best)} ({_ci(st.headlines[st.best].regret)} "
+                   f"points); {_against('it', r, _label(r.reference))}.")
     if n.n < MIN_PAIRS:
         out.append(f"With {n.n} pairs the signed-rank test cannot reach p < 0.05 (it needs {MIN_PAIRS}), so these "
                    "data cannot separate any two methods: run more seeds or a suite with more held-out tasks.")
