@@ -162,9 +162,11 @@ def test_regret_and_trials(quick_dir):
     for curve in res.adapt.values():
         assert len(curve) == 6 and np.all(np.diff(curve) >= 0)
     for agent in ("cmaes", "bo-optuna"):
-        summary = res.adapt_summary("cold", "3", agent)
-        assert summary["n"] == len(HELD) and 1 <= summary["trials"] <= 6
-        assert res.adapt_regret_curve("cold", "3", agent).shape == (6,)
+        hits, missed = res.adapt_hits("cold", "3", agent)
+        assert set(hits) == {(t.name, 0) for t in HELD} and all(1 <= h <= 6 for h in hits.values())
+        assert missed == sum(h == 6 and res.adapt[(agent, "cold", "3", 0, t)][-1] < 0.9 * res.optimum[("3", 0, t)]
+                             for (t, _), h in hits.items())
+        assert res.adapt_regrets("cold", "3", agent).shape == (len(HELD), 6)
 
 
 @pytest.mark.slow

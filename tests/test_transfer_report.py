@@ -9,15 +9,8 @@ import numpy as np
 import pytest
 
 from agents.benchmark import transfer_figures as figures
-from agents.benchmark.transfer_report import (
-    TransferResults,
-    matrix_cells,
-    nearest_training,
-    render_transfer_report,
-    task_order,
-    transfer_headline,
-    transfer_statistics,
-)
+from agents.benchmark.transfer_report import render_transfer_report, transfer_headline, transfer_statistics
+from agents.benchmark.transfer_results import TransferResults, matrix_cells, nearest_training, task_order
 from agents.benchmark.transfer_stats import MIN_PAIRS, holm
 from exo_gym.tasks import suite
 

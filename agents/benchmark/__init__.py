@@ -26,7 +26,8 @@ module                what
 ``analysis``          the store as pandas tables, the report's analysis
 ``report``            the optimiser (and hil) report: Markdown and :mod:`~agents.benchmark.figures`' PNGs
 ``hil_report``        the hil section of the report (experiment minutes to target)
-``transfer_report``   the transfer report (``transfer.md``): its numbers read from the store, its sections
+``transfer_results``  the transfer track's results as numbers (per method, task and seed), the order of tasks
+``transfer_report``   the transfer report (``transfer.md``): the store read into results, its sections
 ``transfer_stats``    the transfer report's intervals, paired comparisons against one set and generated answer
 ``transfer_figures``  the transfer report's figures (the question, the matrix, adaptation) and its one palette
 ``timing``            idle share of the workers
