@@ -1,5 +1,7 @@
-"""The transfer track's results as numbers: :class:`TransferResults` (read from a store by
-:func:`.transfer_report.load_transfer`), the order of tasks, the nearest training task, the matrix's cells.
+"""The transfer track's results as numbers, the order of tasks, the nearest training task, the matrix's cells.
+
+:class:`TransferResults` holds them by strategy, seed and task (read from a store by
+:func:`.transfer_report.load_transfer`).
 
 The definitions (effective reduction, per-task optimum, regret, trials, adaptation) are
 :mod:`.transfer_report`'s.
