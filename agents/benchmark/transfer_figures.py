@@ -99,7 +99,7 @@ def question_figure(path: Path, strategies: Sequence[str], tasks: Sequence[str],
     rows = max(1, len(tasks))
     fig, axes = _figure(4.6 * len(strategies) + 1.8, 1.6 + rows * max(0.55, 0.12 * len(methods)), len(strategies))
     offsets = np.linspace(-0.36, 0.36, len(methods)) if len(methods) > 1 else np.zeros(1)
-    for ax, s in zip(axes[0], strategies):
+    for k, (ax, s) in enumerate(zip(axes[0], strategies)):
         ax.axvline(0.0, color=colour("passive"), lw=1.2, label="passive (0 %)")
         for off, m in zip(offsets, methods):
             c = colour(m)
@@ -120,7 +120,7 @@ def question_figure(path: Path, strategies: Sequence[str], tasks: Sequence[str],
                 shown = True
         for i in range(1, len(tasks)):
             ax.axhline(i - 0.5, color="#cccccc", lw=0.5)
-        ax.set_yticks(range(len(tasks)), tasks, fontsize=7)
+        ax.set_yticks(range(len(tasks)), tasks if k == 0 else [], fontsize=7)  # the same rows in every panel
         ax.set_ylim(len(tasks) - 0.5, -0.5)
         ax.set_xlabel("effective torque reduction on the held-out task [%]", fontsize=8)
         ax.set_title(f"strategy {s}: mean over n = {n_seeds} seed{'s' * (n_seeds != 1)} per task\n(bar: 95 % CI; "
