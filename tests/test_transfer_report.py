@@ -167,3 +167,18 @@ def test_infeasible_walks_are_marked_and_one_palette_serves_every_figure(tmp_pat
         f.canvas.draw()
         box = f.legends[0].get_window_extent()
         assert box.x0 >= 0 and box.y0 >= 0 and box.x1 <= f.bbox.width + 1 and box.y1 <= f.bbox.height + 1
+
+
+def test_without_a_contextual_method_or_a_one_set_run_the_answer_says_what_it_cannot_say(tmp_path):
+    res = _results(lambda k: 0.1 + 0.01 * k, lambda k: 0.1)
+    for key in [k for k in res.methods if k[0] == "ppo"]:
+        del res.methods[key]
+    text = transfer_headline(res)[-1]
+    assert text.endswith("No contextual method was run, so this report cannot say whether learning across tasks "
+                         "beats one set.")
+    for key in [k for k in res.methods if k[0] == "oneset-mean"]:
+        res.methods[("ppo", *key[1:])] = res.methods.pop(key)
+    assert transfer_statistics(res) == []
+    md = render_transfer_report(res, tmp_path, "constructed").read_text()
+    assert md.rstrip().endswith("No one-set run finished, so this report cannot say whether one set is task-invariant.")
+    assert "## Held-out tasks, zero-shot" not in md and "## Transfer matrix" in md
