@@ -32,6 +32,7 @@ module                what
 ``transfer_report``   the transfer report (``transfer.md``): the store read into results, its sections
 ``transfer_stats``    the transfer report's intervals, paired comparisons against one set and generated answer
 ``transfer_figures``  the transfer report's figures (the question, the matrix, adaptation) and its one palette
+``reference``         reference results: a results folder reduced to a versioned file, a new run placed beside it
 ``timing``            idle share of the workers
 ``scaling``           ``exo-gym scaling``: paper-preset wall time, 1 -> 2 worker speed-up
 ====================  ====================================================================================
