@@ -28,7 +28,10 @@ module                what
 ``hil_report``        the hil report (``hil.md``): reduction against experiment minutes, the winner's curse, r*
 ``hil_results``       the hil runs read back from a store: each run's choice, true and measured, r*
 ``hil_figures``       the hil report's PNGs
-``transfer_report``   the transfer report (``transfer.md``)
+``transfer_results``  the transfer track's results as numbers (per method, task and seed), the order of tasks
+``transfer_report``   the transfer report (``transfer.md``): the store read into results, its sections
+``transfer_stats``    the transfer report's intervals, paired comparisons against one set and generated answer
+``transfer_figures``  the transfer report's figures (the question, the matrix, adaptation) and its one palette
 ``reference``         reference results: a results folder reduced to a versioned file, a new run placed beside it
 ``timing``            idle share of the workers
 ``scaling``           ``exo-gym scaling``: paper-preset wall time, 1 -> 2 worker speed-up
