@@ -22,7 +22,7 @@ from agents.cli import COMMANDS, build_parser, main
 from exo_gym._version import __version__
 from exo_gym.errors import ArgumentError
 
-from .conftest import ROOT
+from .source_tree import ROOT, absolute_imports, nodes, python_files, source
 
 #: Every command the README names (a missing or an extra one fails the listing test).
 NAMES = ("bench", "report", "store", "gait", "speed", "strategies", "tasks", "de-leva", "normative", "scaling",
@@ -196,24 +196,15 @@ def test_one_plus_one_rejects_a_bad_budget():
             one_plus_one(get_strategy(3), budget)
 
 
-def _imports(path) -> list[str]:
-    names = []
-    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
-        if isinstance(node, ast.Import):
-            names += [a.name for a in node.names]
-        elif isinstance(node, ast.ImportFrom) and node.level == 0:
-            names.append(node.module or "")
-    return names
-
-
 def test_layers_exo_gym_never_imports_agents_and_nothing_imports_the_cli():
     offenders = []
-    for path in sorted((ROOT / "exo_gym").rglob("*.py")):
-        offenders += [f"{path.name}: {n}" for n in _imports(path) if n == "agents" or n.startswith("agents.")]
-        offenders += [f"{path.name}: argparse" for n in _imports(path) if n == "argparse"]  # parsing is the CLI's
-    for path in sorted((ROOT / "agents").rglob("*.py")):
+    for path in python_files("exo_gym"):
+        offenders += [f"{path.name}: {n}" for n in absolute_imports(path) if n == "agents" or n.startswith("agents.")]
+        offenders += [f"{path.name}: argparse" for n in absolute_imports(path) if n == "argparse"]  # the CLI's
+    for path in python_files("agents"):
         if "cli" not in path.relative_to(ROOT / "agents").parts[:1]:
-            offenders += [f"{path.name}: {n}" for n in _imports(path) if n == "agents.cli" or n.startswith("agents.cli.")]
+            offenders += [f"{path.name}: {n}" for n in absolute_imports(path)
+                          if n == "agents.cli" or n.startswith("agents.cli.")]
     assert not offenders
 
 
@@ -221,8 +212,8 @@ def test_no_old_entry_points():
     """One way in: the old ``python -m`` aliases are gone, the console script is agents.cli:main."""
     for name in ("__main__", "bench", "command_line", "gait_cli", "normative_cli"):
         assert not (ROOT / "exo_gym" / f"{name}.py").exists(), name
-    for path in [*(ROOT / "exo_gym").rglob("*.py"), *(ROOT / "agents").rglob("*.py")]:
-        assert 'if __name__ == "__main__"' not in path.read_text(), path
+    for path in [*python_files("exo_gym"), *python_files("agents")]:
+        assert 'if __name__ == "__main__"' not in source(path), path
     assert 'exo-gym = "agents.cli:main"' in (ROOT / "pyproject.toml").read_text()
 
 
@@ -232,8 +223,8 @@ BUILTIN = {"ValueError", "TypeError", "RuntimeError", "SystemExit", "KeyError", 
 
 def test_every_raise_uses_the_package_exceptions():
     offenders = []
-    for path in [*(ROOT / "exo_gym").rglob("*.py"), *(ROOT / "agents").rglob("*.py")]:
-        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+    for path in [*python_files("exo_gym"), *python_files("agents")]:
+        for node in nodes(path):
             if isinstance(node, ast.Raise) and node.exc is not None:
                 target = node.exc.func if isinstance(node.exc, ast.Call) else node.exc
                 if isinstance(target, ast.Name) and target.id in BUILTIN:

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import ast
+import functools
 import re
 import sys
 from importlib.metadata import packages_distributions
@@ -11,12 +12,13 @@ from pathlib import Path
 
 import pytest
 
+from .source_tree import ROOT, absolute_imports, nodes, python_files
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-ROOT = Path(__file__).resolve().parents[1]
 OWN = {"exo_gym", "agents", "tests"}
 
 
@@ -36,26 +38,33 @@ def _declared() -> dict[str, set[str]]:
     return out
 
 
+@functools.cache
 def _imports(folder: str) -> dict[str, str]:
     """Top-level module -> first file importing it, for the third-party modules under ``folder`` (and
     the modules the package code's ``require`` calls name; the tests call it with a missing one)."""
     found: dict[str, str] = {}
-    for path in sorted((ROOT / folder).rglob("*.py")):
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
-            if isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-                names = [node.module]
-            elif (folder != "tests" and isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "require"
-                  and node.args and isinstance(node.args[0], ast.Constant) and isinstance(node.args[0].value, str)):
-                names = [node.args[0].value]
-            else:
-                continue
-            for name in names:
-                top = name.partition(".")[0]
-                if top not in sys.stdlib_module_names and top not in OWN:
-                    found.setdefault(top, str(path.relative_to(ROOT)))
+    for path in python_files(folder):
+        for name in absolute_imports(path):
+            _note(found, name, path)
+        if folder == "tests":
+            continue
+        for node in nodes(path):
+            if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "require"
+                    and node.args and isinstance(node.args[0], ast.Constant) and isinstance(node.args[0].value, str)):
+                _note(found, node.args[0].value, path)
     return found
+
+
+def _note(found: dict[str, str], name: str, path: Path) -> None:
+    top = name.partition(".")[0]
+    if top and top not in sys.stdlib_module_names and top not in OWN:
+        found.setdefault(top, str(path.relative_to(ROOT)))
+
+
+@functools.cache
+def _distributions() -> dict[str, list[str]]:
+    """Top-level module -> the installed distributions providing it (read once: it scans every one)."""
+    return packages_distributions()
 
 
 #: exo_gym modules that may import an extra (lazily, with a fallback when it is missing): the
@@ -67,7 +76,7 @@ OPTIONAL = {"exo_gym/speed.py": {"speed"}}
 def test_every_import_is_declared(folder, allowed):
     """exo_gym needs only the dependencies (but :data:`OPTIONAL`); agents and tests may use the extras
     (imported lazily)."""
-    declared, dists = _declared(), packages_distributions()
+    declared, dists = _declared(), _distributions()
     missing = []
     for module, where in _imports(folder).items():
         names = {_normal(d) for d in dists.get(module, [module])}

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import os
+import shutil
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,24 +16,46 @@ from exo_gym.caching import CacheWarning
 from exo_gym.gait import nominal_gait
 
 
+@pytest.fixture(scope="session")
+def recorded(tmp_path_factory, gait) -> Path:
+    """The default gait's entry, written once per session by :func:`nominal_gait` into a folder of its own
+    (its solve answered with the session's gait: the same fixed point, without solving it again)."""
+    folder = tmp_path_factory.mktemp("gait-cache")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("EXO_GYM_CACHE", str(folder))
+        mp.setattr(gait_mod, "_MEMORY", {})
+        mp.setattr(gait_mod, "find_fixed_point", lambda *args: (gait.state, gait.jacobian, gait.residual))
+        assert np.array_equal(nominal_gait().state, gait.state)
+    (path,) = folder.glob("gait-*.npz")
+    return path
+
+
 @pytest.fixture()
-def cache(tmp_path, monkeypatch, gait):
-    """A cache folder holding one good entry for the default gait; counts the fixed-point solves."""
+def solves(monkeypatch, recorded) -> list[int]:
+    """Counts the fixed-point solves; each returns the default gait's recorded solution (this file checks
+    the cache around the solver: the solve itself is pinned in test_pinned_core and run through a
+    corrupt entry in test_gait). A solve of any other gait fails."""
+    entry, key = _entry(recorded), _key(recorded)
+    calls: list[int] = []
+
+    def recorded_solve(guess, params, gains):
+        assert gait_mod._key(params, gains, guess) == key
+        calls.append(1)
+        return entry["state"].copy(), entry["jacobian"].copy(), float(entry["residual"])
+
+    monkeypatch.setattr(gait_mod, "find_fixed_point", recorded_solve)
+    return calls
+
+
+@pytest.fixture()
+def cache(tmp_path, monkeypatch, recorded, solves):
+    """A cache folder holding one good entry for the default gait (a copy of the recorded one), and the
+    count of fixed-point solves."""
     monkeypatch.setenv("EXO_GYM_CACHE", str(tmp_path))
     monkeypatch.setattr(gait_mod, "_MEMORY", {})
     monkeypatch.setattr(gait_mod.STORE, "_warned", set())
-    solves = []
-    real = gait_mod.find_fixed_point
-
-    def counting(*args, **kwargs):
-        solves.append(1)
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(gait_mod, "find_fixed_point", counting)
-    nominal_gait()
-    (path,) = tmp_path.glob("gait-*.npz")
-    monkeypatch.setattr(gait_mod, "_MEMORY", {})
-    solves.clear()
+    path = tmp_path / recorded.name
+    shutil.copy(recorded, path)
     return path, solves
 
 
@@ -65,7 +89,6 @@ def test_good_entry_is_used_without_solving(cache, gait):
     assert np.array_equal(g.state, gait.state)
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("damage", [_truncate, _empty, _flip_bit], ids=["truncated", "empty", "bit-flipped"])
 def test_damaged_entry_is_recomputed_and_overwritten(cache, gait, damage):
     path, solves = cache
@@ -79,7 +102,6 @@ def test_damaged_entry_is_recomputed_and_overwritten(cache, gait, damage):
     assert solves == [1]  # and that entry is used next time
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("resign", [False, True], ids=["old-checksum", "valid-checksum"])
 def test_plausible_but_wrong_state_is_recomputed(cache, gait, resign):
     """state x 1.3: caught by the checksum, and (re-signed, as a stale entry of an older simulator) by the step."""
@@ -117,9 +139,8 @@ def test_the_step_check_accepts_the_fixed_point_only(gait):
     assert gait_mod._returning_step(shifted, gait.params, gait.gains) is None
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["over-long", "under-a-file"])
-def test_unusable_cache_folder_warns_once_and_caches_in_memory(tmp_path, monkeypatch, gait, kind):
+def test_unusable_cache_folder_warns_once_and_caches_in_memory(tmp_path, monkeypatch, gait, solves, kind):
     if kind == "over-long":
         folder = tmp_path / ("x" * 300)
     else:
@@ -136,11 +157,10 @@ def test_unusable_cache_folder_warns_once_and_caches_in_memory(tmp_path, monkeyp
         nominal_gait()  # solved again, no second warning
     assert [w.category for w in caught] == [CacheWarning]
     assert str(folder)[:40] in str(caught[0].message)
-    assert g1 is g2
+    assert g1 is g2 and solves == [1, 1]
     assert np.allclose(g1.state, gait.state, atol=1e-9)
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("fail_at", ["write", "rename"])
 def test_failed_write_leaves_no_temporary_file(cache, monkeypatch, fail_at):
     path, solves = cache

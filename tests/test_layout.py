@@ -15,6 +15,8 @@ from exo_gym.model import BipedParams
 from exo_gym.shaping import ShapingParams
 from exo_gym.simulation import RECORD_COLUMNS, RECORD_FIELDS, SimOptions, simulate_step
 
+from .source_tree import python_files, source
+
 PACKAGE = Path(__file__).resolve().parents[1] / "exo_gym"
 
 
@@ -42,8 +44,8 @@ def test_no_module_writes_an_offset_of_its_own():
     """The layouts are the only place offsets are defined, and nothing reads record columns by number."""
     offset_def = re.compile(r"^(P|X|Q|O|S|REC)_[A-Z_]+\s*(,|=)", re.MULTILINE)
     raw_column = re.compile(r"\.record\[:,\s*\d")
-    for path in PACKAGE.rglob("*.py"):
-        text = path.read_text()
+    for path in python_files("exo_gym"):
+        text = source(path)
         if path.name != "layout.py":
             assert not offset_def.search(text), f"{path.relative_to(PACKAGE)} defines a kernel offset"
         assert not raw_column.search(text), f"{path.relative_to(PACKAGE)} reads a record column by number"
