@@ -12,6 +12,8 @@ import agents
 from tests.toy_env import TOY_ID, ToyEnv
 
 FAST = {"acq_optimizer": "sampling", "options": {"acq_optimizer_kwargs": {"n_points": 300}}}
+#: skopt's L-BFGS acquisition optimiser on fewer candidates and starts than its 10000 and 5.
+SMALL_LBFGS = {"acq_optimizer_kwargs": {"n_points": 300, "n_restarts_optimizer": 2}}
 
 
 def res_agent_optimizer(res):
@@ -36,8 +38,9 @@ def test_skopt_works_with_installed_numpy_sklearn_and_warns_nothing(acq_func):
 
 def test_skopt_lbfgs_acquisition_optimiser_and_batches():
     pytest.importorskip("skopt")
-    agent = agents.make("bo", n_initial_points=3, batch_size=2, acq_func="EI")
+    agent = agents.make("bo", n_initial_points=3, batch_size=2, acq_func="EI", options=SMALL_LBFGS)
     res = agents.run(agent, gym.make(TOY_ID, dim=2), budget=8, seed=0, on_error="raise")
+    assert agent.optimizer.acq_optimizer == "lbfgs"
     assert [e.batch for e in res.history] == [0, 0, 1, 1, 2, 2, 3, 3]
     assert len(agent.tell_times) == 4 and len(agent.optimizer.Xi) == 8
     assert len({tuple(a) for a in res.actions}) == 8  # the constant liar spreads a batch
@@ -110,7 +113,7 @@ def test_skopt_warm_start_fits_each_gp_from_the_previous_one():
 
     from agents.benchmark.config import WARM_BO
 
-    warm = agents.make("bo", n_initial_points=3, **WARM_BO)
+    warm = agents.make("bo", n_initial_points=3, **WARM_BO, options=SMALL_LBFGS)  # the GP fits are the point
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         res = agents.run(warm, gym.make(TOY_ID, dim=3), budget=10, seed=0, on_error="raise")
@@ -136,7 +139,7 @@ def test_skopt_memo_gp_proposes_exactly_what_skopt_proposes(monkeypatch):
     skopt = pytest.importorskip("skopt")
     from skopt.learning import GaussianProcessRegressor
 
-    n_points = 2000
+    n_points, restarts = 300, 2  # skopt's defaults are 10000 candidates and 5 L-BFGS starts: the same path
     calls: list[int] = []
     plain_predict = GaussianProcessRegressor.predict
 
@@ -147,17 +150,17 @@ def test_skopt_memo_gp_proposes_exactly_what_skopt_proposes(monkeypatch):
 
     monkeypatch.setattr(GaussianProcessRegressor, "predict", counting)
     agent = agents.make("bo", n_initial_points=3, x0=False, reward_floor=None,
-                        options={"acq_optimizer_kwargs": {"n_points": n_points}})
-    res = agents.run(agent, gym.make(TOY_ID, dim=2), budget=8, seed=3, on_error="raise")
+                        options={"acq_optimizer_kwargs": {"n_points": n_points, "n_restarts_optimizer": restarts}})
+    res = agents.run(agent, gym.make(TOY_ID, dim=2), budget=6, seed=3, on_error="raise")
     assert res.completed
     n_gp_tells = len(agent.optimizer.models)
-    assert n_gp_tells == 8 - 3 + 1 and len(calls) == n_gp_tells  # gp_hedge's 3 acquisitions, 1 prediction
+    assert n_gp_tells == 6 - 3 + 1 and len(calls) == n_gp_tells  # gp_hedge's 3 acquisitions, 1 prediction
     calls.clear()
     space = gym.make(TOY_ID, dim=2).action_space
     plain = skopt.Optimizer([(float(lo), float(hi)) for lo, hi in zip(space.low, space.high)], base_estimator="GP",
                             acq_func="gp_hedge", acq_optimizer="lbfgs", n_initial_points=3,
                             initial_point_generator="random", random_state=3,
-                            acq_optimizer_kwargs={"n_points": n_points})
+                            acq_optimizer_kwargs={"n_points": n_points, "n_restarts_optimizer": restarts})
     monkeypatch.setattr(GaussianProcessRegressor, "predict", plain_predict)
     for x_told, y_told, e in zip(agent.optimizer.Xi, agent.optimizer.yi, res.history, strict=True):
         # the env evaluates float32 actions; the agent told skopt what was evaluated

@@ -8,7 +8,12 @@ import pytest
 
 import agents
 
-pytest.importorskip("botorch")
+
+
+@pytest.fixture(autouse=True)
+def _botorch():
+    """Skips without botorch; imported when a test runs, not at collection (it imports torch)."""
+    pytest.importorskip("botorch")
 
 
 def _run(refit_growth: float, budget: int = 24, **kwargs) -> tuple[agents.Agent, list[int]]:

@@ -13,10 +13,10 @@ pytest.importorskip("stable_baselines3")
 
 
 def test_ppo_updates_after_each_rollout_and_moves_the_policy():
-    agent = agents.make("ppo", hyperparams={"n_steps": 8, "batch_size": 4})
+    agent = agents.make("ppo", hyperparams={"n_steps": 8, "batch_size": 4, "n_epochs": 2})
     env = gym.make(TOY_ID)
     res = agents.run(agent, env, budget=16, seed=0, on_error="raise")
-    assert res.completed and agent.model._n_updates == 2 * 10  # 2 rollouts x n_epochs
+    assert res.completed and agent.model._n_updates == 2 * 2  # 2 rollouts x n_epochs
     assert agent.model.num_timesteps == 16
     np.testing.assert_array_equal(agent.recommend(), res.recommendation)
 

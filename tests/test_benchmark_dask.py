@@ -10,14 +10,13 @@ from agents.benchmark.config import OptimiserConfig
 from agents.benchmark.driver import run_track
 from agents.benchmark.store import Store
 
-distributed = pytest.importorskip("distributed")
-
 FAST_ENV = {"trial": {"n_steps": 2, "stability": False}}
 
 
 @pytest.mark.slow
 def test_bench_on_local_cluster_writes_every_evaluation_once_and_resumes(tmp_path):
     config = OptimiserConfig(agents=("random", "cmaes"), strategies=("3",), seeds=(0, 1), budget=10, env_kwargs=FAST_ENV)
+    distributed = pytest.importorskip("distributed")  # here, not at collection: it takes seconds to import
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
         outcomes = []

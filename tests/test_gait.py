@@ -1,7 +1,5 @@
 """The nominal gait: a stable fixed point of the Poincaré map, its figures and its cache."""
 
-import time
-
 import numpy as np
 import pytest
 
@@ -48,23 +46,38 @@ def test_jacobian_predicts_perturbed_step(gait):
 
 
 def test_cached_across_calls_and_on_disk(tmp_path, monkeypatch, gait):
+    """Solved once and written; read back from disk (no solve) in a fresh memory; a corrupt file is
+    solved again, not trusted (counted solves, not timings: a loaded machine is slow, not wrong)."""
     monkeypatch.setenv("EXO_GYM_CACHE", str(tmp_path))
     monkeypatch.setattr(gait_mod, "_MEMORY", {})
-    t0 = time.perf_counter()
+    solves = []
+    real = gait_mod.find_fixed_point
+
+    def counting(*args, **kwargs):
+        solves.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(gait_mod, "find_fixed_point", counting)
     g1 = nominal_gait()
     files = list(tmp_path.glob("gait-*.npz"))
-    assert len(files) == 1
+    assert len(files) == 1 and solves == [1]
+    assert nominal_gait() is g1  # from memory
     monkeypatch.setattr(gait_mod, "_MEMORY", {})
-    t1 = time.perf_counter()
     g2 = nominal_gait()
-    t2 = time.perf_counter()
-    assert np.array_equal(g1.state, g2.state)
-    assert (t2 - t1) < (t1 - t0)
+    assert np.array_equal(g1.state, g2.state) and solves == [1]
     # a corrupt cache file is recomputed, not trusted
+
+    def answered(*args, **kwargs):  # the solve, just run for real, answered with its result
+        solves.append(1)
+        return g1.state, g1.jacobian, g1.residual
+
+    monkeypatch.setattr(gait_mod, "find_fixed_point", answered)
     files[0].write_bytes(b"not a numpy file")
     monkeypatch.setattr(gait_mod, "_MEMORY", {})
     g3 = nominal_gait()
-    assert np.allclose(g3.state, g1.state, atol=1e-9)
+    assert solves == [1, 1]
+    assert np.array_equal(g3.state, g1.state)
+    assert gait_mod.STORE.load(files[0].stem.removeprefix("gait-")) is not None  # overwritten with a good entry
 
 
 def test_per_phase_gains_gait(gait):

@@ -83,7 +83,7 @@ def _entry(path):
 
 
 def test_good_entry_is_used_without_solving(cache, gait):
-    path, solves = cache
+    _, solves = cache
     g = nominal_gait()
     assert solves == []
     assert np.array_equal(g.state, gait.state)
@@ -163,7 +163,7 @@ def test_unusable_cache_folder_warns_once_and_caches_in_memory(tmp_path, monkeyp
 
 @pytest.mark.parametrize("fail_at", ["write", "rename"])
 def test_failed_write_leaves_no_temporary_file(cache, monkeypatch, fail_at):
-    path, solves = cache
+    path, _ = cache
     path.unlink()
 
     def fail(*args, **kwargs):

@@ -11,10 +11,10 @@ from exo_gym.measurement import MeasurementModel, MeasurementState, measure, pre
 N = 4000  # draws per statistical check: the sample std is then within about 1.1 % (1 sd) of the truth
 
 
-def draws(model, level, duration, seed=0, start=None):
+def draws(model, level, duration, seed=0, start=None, n=N):
     rng = np.random.default_rng(seed)
     state = MeasurementState(level=level if start is None else start)
-    return np.array([measure(model, level, state, duration, rng).estimate for _ in range(N)])
+    return np.array([measure(model, level, state, duration, rng).estimate for _ in range(n)])
 
 
 @pytest.mark.parametrize(
@@ -56,7 +56,8 @@ def test_first_order_fit_is_unbiased_with_the_least_squares_noise():
     ids=["first_order", "last", "torque"],
 )
 def test_noise_falls_with_evaluation_time(model):
-    stds = [draws(model, 0.9, t, seed=2).std(ddof=1) for t in (30.0, 60.0, 120.0, 240.0)]
+    """Each doubling of the time cuts the noise by ~1.4x or more; 500 draws measure a std within ~3 %."""
+    stds = [draws(model, 0.9, t, seed=2, n=500).std(ddof=1) for t in (30.0, 60.0, 120.0, 240.0)]
     assert all(a > b for a, b in zip(stds, stds[1:])), stds
 
 

@@ -12,8 +12,6 @@ from agents.benchmark.store import Store
 from agents.benchmark.transfer import TransferConfig
 from agents.benchmark.transfer_report import load_transfer
 
-distributed = pytest.importorskip("distributed")
-
 TOY = "tests.toy_env:exo_gym_test/Toy-v0"
 CONFIG = TransferConfig(suite="toy-dask", strategies=("3",), seeds=(0,), budget=6, adapt_budget=6, context_agents=(),
                         criteria=("mean", "cvar"), env_id=TOY)
@@ -33,6 +31,7 @@ def _rows(out) -> dict[tuple[str, int], tuple]:
 def test_transfer_on_local_cluster_matches_local_workers_and_resumes(tmp_path):
     local = run_track(CONFIG, tmp_path / "local", workers=2, progress=False)
     assert local.status == "done", local.failed
+    distributed = pytest.importorskip("distributed")  # here, not at collection: it takes seconds to import
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
         out = tmp_path / "dask"
