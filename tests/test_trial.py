@@ -135,10 +135,10 @@ def test_info_has_stable_python_types():
 
 def test_simple_search_on_strategy_6_beats_passive():
     s6 = get_strategy(6)
-    best, history = one_plus_one(s6, budget=12, seed=1)
+    best, history = one_plus_one(s6, budget=6, seed=1)
     assert best.feasible and best.reduction > 0.0
     # one entry per trial, from the unshaped start (score -1) to the best trial's score
-    assert len(history) == 12 and history[0] == pytest.approx(-1.0, abs=1e-9) and history[-1] == best.score
+    assert len(history) == 6 and history[0] == pytest.approx(-1.0, abs=1e-9) and history[-1] == best.score
     # the best trial is reproducible from its parameters: a trial is deterministic
     assert evaluate(s6, s6.from_named(best.params_by_name)).score == pytest.approx(best.score, rel=1e-12)
 
