@@ -7,9 +7,11 @@ from __future__ import annotations
 import argparse
 import os
 import signal
+from pathlib import Path
 
 import pytest
 
+import agents.cli
 from agents.cli import build_parser, main
 
 from .conftest import SHARED
@@ -150,8 +152,20 @@ def accepted_values_stop():
     signal.signal(signal.SIGALRM, previous)
 
 
-@pytest.fixture()
-def where(tmp_path):
+@pytest.fixture(scope="module")
+def one_parser():
+    """main() parses every case with one parser built here: building the whole command tree takes longer
+    than a refusal (argparse keeps nothing of a parse in the parser)."""
+    parser = build_parser()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(agents.cli, "build_parser", lambda: parser)
+        yield
+
+
+@pytest.fixture(scope="module")
+def where(tmp_path_factory):
+    """The files and folders the cases name, made once: a refused value writes nothing into them."""
+    tmp_path = tmp_path_factory.mktemp("where")
     (tmp_path / "plain.txt").write_text("hello\n")
     (tmp_path / "list.json").write_text("[1, 2]")
     (tmp_path / "bad.json").write_text("{")
@@ -173,7 +187,7 @@ def _fill(arg: str, where: dict[str, str]) -> str:
 
 
 @pytest.mark.parametrize(("argv", "word"), CASES, ids=[" ".join(a)[:100] or "(none)" for a, _ in CASES])
-def test_a_bad_value_is_one_line_and_status_2(argv, word, where, capsys, accepted_values_stop):
+def test_a_bad_value_is_one_line_and_status_2(argv, word, where, one_parser, capsys, accepted_values_stop):
     if not FUKUCHI_FILE.is_file() and any("fukuchi" in a for a in argv):
         pytest.skip(f"Fukuchi subset not found at {FUKUCHI_FILE}")
     argv = [_fill(a, where) for a in argv]
@@ -185,6 +199,7 @@ def test_a_bad_value_is_one_line_and_status_2(argv, word, where, capsys, accepte
     assert word in err, err
     assert "Traceback" not in err and "invalid literal" not in err and "Errno" not in err
     assert captured.out == ""  # nothing ran
+    assert not any(Path(where["{tmp}"]).iterdir())  # nothing written
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root reads a file whatever its mode")
