@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import time
 import warnings
 
 import gymnasium as gym
@@ -177,15 +176,24 @@ def test_identity_action_scores_minus_one_on_a_sample_of_each_suite(kind: str) -
 
 
 def test_first_make_is_fast_with_an_empty_cache(tmp_path, monkeypatch) -> None:
+    """Fast by construction, not by a deadline (a loaded machine is slow, not wrong): the search starts at
+    the task's shipped fixed point, so it computes that point's one Jacobian and takes no Newton step
+    (from the paper's guess it takes three more)."""
     monkeypatch.setenv("EXO_GYM_CACHE", str(tmp_path))
     monkeypatch.setattr(gait_module, "_MEMORY", {})
+    jacobians = []
+    real = gait_module.poincare_jacobian
+
+    def counting(*args, **kwargs):
+        jacobians.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(gait_module, "poincare_jacobian", counting)
     t = ALL[len(ALL) // 2]
-    t0 = time.perf_counter()
     env = gym.make("exo_gym/EnergyShaping-v0", strategy=3, task=t.name)
-    elapsed = time.perf_counter() - t0
     assert list(tmp_path.glob("gait-*.npz")), "the task's gait was not cached on disk"
     assert np.max(np.abs(env.unwrapped.nominal.state - t.state)) < 1e-8
-    assert elapsed < 5.0, f"first gym.make of {t.name} took {elapsed:.1f} s"
+    assert jacobians == [1], f"first gym.make of {t.name} computed {len(jacobians)} Jacobians"
 
 
 def test_a_trial_that_falls_in_its_first_step_on_a_task_far_from_the_paper_is_a_result() -> None:
