@@ -1,6 +1,6 @@
 """A damaged compiled-kernel cache (issue 23.1) is found before numba reads it, set aside and rebuilt.
 
-In-process: copies of this session's real compiled cache, damaged in each way, checked by
+In-process: copies of one snapshot of this session's real compiled cache, damaged in each way, checked by
 :func:`exo_gym.caching.inspect_kernel_cache` / :func:`~exo_gym.caching.prepare_kernel_cache`. End to end
 (slow): one compile into a temporary ``EXO_GYM_CACHE`` by two processes at once, then fresh processes
 that run ``gym.make`` + one ``step`` on damaged copies of it.
@@ -46,11 +46,19 @@ def _snapshot(compiled: Path, dest: Path) -> None:
     caching.KernelCache(dest, -1, {}).record()
 
 
-@pytest.fixture()
-def copy(compiled, tmp_path) -> Path:
-    """A whole copy of the compiled cache folder under a folder of its own (new inodes: checked by content)."""
-    dest = tmp_path / "numba" / compiled.name
+@pytest.fixture(scope="session")
+def snapshot(compiled, tmp_path_factory) -> Path:
+    """One snapshot of the compiled cache folder per session (taking it hashes every file)."""
+    dest = tmp_path_factory.mktemp("kernel-snapshot") / compiled.name
     _snapshot(compiled, dest)
+    return dest
+
+
+@pytest.fixture()
+def copy(snapshot, tmp_path) -> Path:
+    """A whole copy of the snapshot under a folder of its own (new inodes: checked by content)."""
+    dest = tmp_path / "numba" / snapshot.name
+    shutil.copytree(snapshot, dest, symlinks=True)
     return dest
 
 
@@ -205,12 +213,12 @@ def test_a_damaged_folder_is_moved_aside_with_one_warning(copy, kind):
         session.close()
 
 
-def test_a_second_damage_gets_the_next_name(copy, compiled):
+def test_a_second_damage_gets_the_next_name(copy, snapshot):
     _flip_64_bytes(copy)
     with pytest.warns(CacheWarning):
         prepare_kernel_cache(copy).close()
     shutil.rmtree(copy)
-    _snapshot(compiled, copy)
+    shutil.copytree(snapshot, copy, symlinks=True)
     _truncate(copy)
     with pytest.warns(CacheWarning, match=r"damaged-2"):
         prepare_kernel_cache(copy).close()
