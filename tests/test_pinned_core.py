@@ -55,7 +55,12 @@ def test_trial_results_are_pinned(name: str, method: str) -> None:
     np.testing.assert_array_equal(r.eigenvalues.imag, _floats(pin["eig_im"]))
 
 
-@pytest.mark.parametrize("slope", sorted(PINS["gaits"]))
+#: One pinned solve in the not-slow set; the others solve the same way at another slope (seconds each).
+FAST_GAIT = min(PINS["gaits"], key=float)
+
+
+@pytest.mark.parametrize("slope", [s if s == FAST_GAIT else pytest.param(s, marks=pytest.mark.slow)
+                                   for s in sorted(PINS["gaits"])])
 def test_nominal_gait_fixed_point_is_pinned(slope: str) -> None:
     """The Newton solve itself (no cache): state, residual, period and the central-difference Jacobian."""
     pin = PINS["gaits"][slope]
