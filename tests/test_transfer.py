@@ -294,7 +294,7 @@ def test_transfer_takes_the_folders_bench_lock_and_marks_dead_runs(tmp_path):
     from agents.benchmark.lock import BenchLockedError, bench_lock
     from agents.benchmark.store import DB_NAME, Store
 
-    config = _config(context_agents=(), criteria=("mean",))
+    config = _config(context_agents=(), criteria=("mean",), budget=4, adapt_budget=2)  # any run does
     with bench_lock(tmp_path), pytest.raises(BenchLockedError, match=f"another exo-gym bench is using {tmp_path}"):
         run_track(config, tmp_path, workers=1, progress=False)
     assert not (tmp_path / DB_NAME).exists()
