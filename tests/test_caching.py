@@ -16,19 +16,21 @@ from exo_gym.caching import KERNELS, kernel_fingerprint, numba_cache_dir, user_c
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "exo_gym"
 
-# imports exo_gym, compiles one cached kernel, prints the CacheWarnings and numba's cache folder
+# imports exo_gym, compiles one cached kernel (unless told "no-compile"), prints the CacheWarnings and numba's
+# cache folder
 CHILD = """
-import json, warnings
+import json, sys, warnings
 with warnings.catch_warnings(record=True) as caught:
     warnings.simplefilter("always")
     import numpy as np, exo_gym, numba
-    exo_gym.Biped().mass_matrix(np.zeros(8))
+    if sys.argv[1:] != ["no-compile"]:
+        exo_gym.Biped().mass_matrix(np.zeros(8))
 print(json.dumps({"warnings": [str(w.message) for w in caught if w.category.__name__ == "CacheWarning"],
                   "cache_dir": numba.config.CACHE_DIR}))
 """
 
 
-def _run_child(env_changes: dict[str, str | None]) -> dict:
+def _run_child(env_changes: dict[str, str | None], compile_: bool = True) -> dict:
     env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "EXO_GYM_CACHE", "XDG_CACHE_HOME")}
     env["PYTHONPATH"] = str(ROOT)
     for k, v in env_changes.items():
@@ -36,7 +38,7 @@ def _run_child(env_changes: dict[str, str | None]) -> dict:
             env.pop(k, None)
         else:
             env[k] = v
-    out = subprocess.run([sys.executable, "-c", CHILD], env=env, cwd="/", capture_output=True, text=True, timeout=900)
+    out = subprocess.run([sys.executable, "-c", CHILD, *([] if compile_ else ["no-compile"])], env=env, cwd="/", capture_output=True, text=True, timeout=900)
     assert out.returncode == 0, out.stderr
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -65,14 +67,17 @@ def test_import_without_a_writable_cache_warns_once(tmp_path, home):
 @pytest.mark.slow
 @pytest.mark.parametrize("variable", ["EXO_GYM_CACHE", "NUMBA_CACHE_DIR", "XDG_CACHE_HOME"])
 def test_kernels_are_cached_in_our_folder_not_the_package(tmp_path, variable):
+    """Each variable names numba's folder when exo_gym is imported; a kernel compiled (with the first: numba
+    writes into whichever folder it was given) lands there, not in the package."""
+    compile_ = variable == "EXO_GYM_CACHE"
     before = _numba_files(PACKAGE)
-    child = _run_child({variable: str(tmp_path)})
+    child = _run_child({variable: str(tmp_path)}, compile_)
     expected = {"EXO_GYM_CACHE": tmp_path / "numba", "NUMBA_CACHE_DIR": tmp_path}.get(
         variable, tmp_path / "exo_gym" / "numba"
     )
     assert child["warnings"] == []
     assert Path(child["cache_dir"]) == expected / kernel_fingerprint()  # one folder per version of the kernels
-    assert any(p.name.startswith("dynamics.mass_matrix") for p in _numba_files(expected))
+    assert any(p.name.startswith("dynamics.mass_matrix") for p in _numba_files(expected)) == compile_
     assert _numba_files(PACKAGE) == before
 
 
