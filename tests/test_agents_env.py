@@ -13,16 +13,17 @@ import agents
 SETTINGS = {"bo": ({"n_initial_points": 4}, 14), "ccmaes": ({"scout_trials": 2}, 16)}
 #: At a CI budget the RL baselines are still exploring (SAC and TD3 act uniformly at random for their first
 #: 10 trials, PPO samples a wide Gaussian), so whether one of 16 trials beats the passive gait is luck (about a
-#: quarter of random strategy-3 actions walk): they are checked to run the real env end to end here, and to
-#: learn on the toy bandit in test_agents_rl.py.
+#: quarter of random strategy-3 actions walk): they are checked to run the real env end to end here (on shorter
+#: trials: 3 steps, no stability check), and to learn on the toy bandit in test_agents_rl.py.
 EXPLORING = {"ppo", "sac", "td3"}
+SHORT_TRIAL = {"n_steps": 3, "stability": False}
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", agents.available())
 def test_agent_improves_on_the_passive_gait(name):
     kwargs, budget = SETTINGS.get(name, ({}, 16))
-    env = gym.make("exo_gym/EnergyShaping-S3-v0")
+    env = gym.make("exo_gym/EnergyShaping-S3-v0", **({"trial": SHORT_TRIAL} if name in EXPLORING else {}))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
         res = agents.run(agents.make(name, **kwargs), env, budget=budget, seed=0)
@@ -39,7 +40,7 @@ def test_agent_improves_on_the_passive_gait(name):
 
 def test_cmaes_on_the_real_env_is_reproducible():
     def history():
-        env = gym.make("exo_gym/EnergyShaping-S3-v0", trial={"n_steps": 3, "stability": False})
+        env = gym.make("exo_gym/EnergyShaping-S3-v0", trial=SHORT_TRIAL)
         res = agents.run(agents.make("cmaes", popsize=4), env, budget=8, seed=3)
         return [(h.reward, tuple(np.round(h.action, 12))) for h in res.history]
 
