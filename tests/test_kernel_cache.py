@@ -2,8 +2,9 @@
 
 In-process: copies of one snapshot of this session's real compiled cache, damaged in each way, checked by
 :func:`exo_gym.caching.inspect_kernel_cache` / :func:`~exo_gym.caching.prepare_kernel_cache`. End to end
-(slow): one compile into a temporary ``EXO_GYM_CACHE`` by two processes at once, then fresh processes
-that run ``gym.make`` + one ``step`` on damaged copies of it.
+(slow): one kernel compiled into a temporary ``EXO_GYM_CACHE`` by two processes at once; fresh processes
+on copies of the snapshot (``gym.make`` + one ``step`` with a FIFO for the gait's entry; the mass matrix
+with its compiled kernel garbled).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import sys
 import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from exo_gym import caching
@@ -27,9 +29,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="session")
 def compiled(gait) -> Path:
-    """This session's kernel cache folder, compiled (the gait fixture walked steps) and recorded."""
+    """This session's kernel cache folder, compiled (the gait fixture walked steps, the mass matrix kernel
+    ran) and recorded."""
     if caching._ACTIVE is None:
         pytest.skip("this session's kernels are not cached (no writable cache folder)")
+    _mass_matrix()
     caching._ACTIVE.record()
     return caching._ACTIVE.folder
 
@@ -297,11 +301,22 @@ print(json.dumps({"reward": float(reward),
                   "warnings": [str(w.message) for w in caught if issubclass(w.category, exo_gym.caching.CacheWarning)]}))
 """
 
+#: One kernel (the mass matrix, at a fixed configuration): a compile of seconds, not of the whole simulator.
+KERNEL_CHILD = """
+import json, warnings
+with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    import numpy as np, exo_gym
+    m = exo_gym.Biped().mass_matrix(np.linspace(-0.5, 0.5, 8))
+print(json.dumps({"mass_matrix": m.tolist(),
+                  "warnings": [str(w.message) for w in caught if issubclass(w.category, exo_gym.caching.CacheWarning)]}))
+"""
 
-def _child(cache: Path) -> subprocess.Popen:
+
+def _child(cache: Path, code: str = CHILD) -> subprocess.Popen:
     env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "XDG_CACHE_HOME")}
     env.update(EXO_GYM_CACHE=str(cache), PYTHONPATH=str(ROOT))
-    return subprocess.Popen([sys.executable, "-c", CHILD], env=env, cwd="/", stdout=subprocess.PIPE,
+    return subprocess.Popen([sys.executable, "-c", code], env=env, cwd="/", stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
 
 
@@ -311,33 +326,58 @@ def _result(proc: subprocess.Popen) -> dict:
     return json.loads(out.strip().splitlines()[-1])
 
 
-@pytest.fixture(scope="session")
-def fresh_cache(tmp_path_factory) -> tuple[Path, float]:
-    """One compile into a new cache by two processes at once (as benchmark workers do); both clean."""
-    cache = tmp_path_factory.mktemp("compiled-cache")
-    first, second = _child(cache), _child(cache)
+def _mass_matrix() -> list[list[float]]:
+    from exo_gym import Biped
+
+    return Biped().mass_matrix(np.linspace(-0.5, 0.5, 8)).tolist()
+
+
+def _mass_matrix_files(folder: Path, suffix: str) -> list[Path]:
+    found = [p for p in _files(folder, suffix) if p.name.startswith("dynamics.mass_matrix")]
+    assert found, f"no compiled mass matrix in {folder}"
+    return found
+
+
+@pytest.mark.slow
+def test_two_processes_compile_into_a_new_cache_at_once(tmp_path):
+    """One compile into a new cache by two processes at once (as benchmark workers do): both clean, the same
+    kernel, and every file either wrote listed in the manifest (no entry lost between the two)."""
+    cache = tmp_path / "cache"
+    first, second = _child(cache, KERNEL_CHILD), _child(cache, KERNEL_CHILD)
     results = [_result(first), _result(second)]
     assert [r["warnings"] for r in results] == [[], []]
-    assert results[0]["reward"] == results[1]["reward"]
+    assert results[0]["mass_matrix"] == results[1]["mass_matrix"] == _mass_matrix()
     folder = cache / "numba" / kernel_fingerprint()
+    _mass_matrix_files(folder, ".nbc")  # compiled here
     listed = set(json.loads((folder / MANIFEST).read_text())["files"])
     assert listed == {p.relative_to(folder).as_posix() for p in folder.rglob("*")
-                      if p.is_file() and p.name != MANIFEST}  # no entry lost between the two
+                      if p.is_file() and p.name != MANIFEST}
     assert inspect_kernel_cache(folder) is None
-    return cache, results[0]["reward"]
 
 
-def _copy_cache(fresh: Path, dest: Path) -> Path:
-    shutil.copytree(fresh, dest, ignore=shutil.ignore_patterns("*.lock", "*.users"))
+@pytest.fixture(scope="session")
+def walked_cache(snapshot, tmp_path_factory) -> tuple[Path, float]:
+    """A cache folder holding this session's compiled kernels (a copy of the snapshot: no compile from scratch)
+    and the gait a fresh process stored there walking one env step; that step's reward."""
+    cache = tmp_path_factory.mktemp("walked-cache")
+    shutil.copytree(snapshot, cache / "numba" / snapshot.name, symlinks=True)
+    result = _result(_child(cache))
+    assert result["warnings"] == []
+    assert inspect_kernel_cache(cache / "numba" / snapshot.name) is None
+    return cache, result["reward"]
+
+
+def _copy_cache(walked: Path, dest: Path) -> Path:
+    shutil.copytree(walked, dest, ignore=shutil.ignore_patterns("*.lock", "*.users"))
     return dest / "numba" / kernel_fingerprint()
 
 
 @pytest.mark.slow
-def test_a_fifo_in_the_gait_cache_and_a_clean_kernel_cache(fresh_cache, tmp_path):
+def test_a_fifo_in_the_gait_cache_and_a_clean_kernel_cache(walked_cache, tmp_path):
     """The kernels load from the cache (no warning about them); the FIFO is refused, not read (a
     blocking read would hang this test until its timeout)."""
-    fresh, reward = fresh_cache
-    _copy_cache(fresh, tmp_path / "cache")
+    walked, reward = walked_cache
+    _copy_cache(walked, tmp_path / "cache")
     (entry,) = (tmp_path / "cache").glob("gait-*.npz")
     entry.unlink()
     os.mkfifo(entry)
@@ -348,16 +388,23 @@ def test_a_fifo_in_the_gait_cache_and_a_clean_kernel_cache(fresh_cache, tmp_path
 
 
 @pytest.mark.slow
-def test_a_damaged_kernel_cache_is_rebuilt_in_the_next_process(fresh_cache, tmp_path):
-    """Garbled machine code (SIGILL if loaded), a truncated index and a deleted data file at once: one
-    warning naming the folder set aside, the same reward, and a whole cache again afterwards."""
-    fresh, reward = fresh_cache
-    folder = _copy_cache(fresh, tmp_path / "cache")
-    _flip_64_bytes(folder)
-    _truncate(folder)
-    _delete_data(folder)
-    result = _result(_child(tmp_path / "cache"))
-    assert result["reward"] == reward
+def test_a_damaged_kernel_cache_is_rebuilt_in_the_next_process(walked_cache, tmp_path):
+    """Garbled machine code of the kernel the process calls (SIGILL if loaded), its truncated index and a
+    deleted data file at once: one warning naming the folder set aside, the same result, and a whole cache
+    again afterwards (the process compiles the one kernel it calls)."""
+    walked, _ = walked_cache
+    folder = _copy_cache(walked, tmp_path / "cache")
+    for f in _mass_matrix_files(folder, ".nbc"):
+        data = bytearray(f.read_bytes())
+        for i in range(len(data) // 2, len(data) // 2 + 64):
+            data[i] ^= 0xFF
+        f.write_bytes(bytes(data))
+    index = _mass_matrix_files(folder, ".nbi")[0]
+    index.write_bytes(index.read_bytes()[: index.stat().st_size // 2])
+    next(p for p in _files(folder, ".nbc") if not p.name.startswith("dynamics.mass_matrix")).unlink()
+    result = _result(_child(tmp_path / "cache", KERNEL_CHILD))
+    assert result["mass_matrix"] == _mass_matrix()
     aside = folder.with_name(folder.name + ".damaged-1")
     assert len(result["warnings"]) == 1 and str(aside) in result["warnings"][0]
     assert aside.is_dir() and inspect_kernel_cache(folder) is None
+    _mass_matrix_files(folder, ".nbc")  # compiled again, into the fresh folder
