@@ -24,9 +24,12 @@ module                what
 ``settings``          agent and env keyword arguments checked against their signatures
 ``schedule``          longest first; ``--estimate``'s projected wall time
 ``analysis``          the store as pandas tables, the report's analysis
-``report``            the optimiser (and hil) report: Markdown and :mod:`~agents.benchmark.figures`' PNGs
-``hil_report``        the hil section of the report (experiment minutes to target)
+``report``            the optimiser report: Markdown and :mod:`~agents.benchmark.figures`' PNGs
+``hil_report``        the hil report (``hil.md``): reduction against experiment minutes, the winner's curse, r*
+``hil_results``       the hil runs read back from a store: each run's choice, true and measured, r*
+``hil_figures``       the hil report's PNGs
 ``transfer_report``   the transfer report (``transfer.md``)
+``reference``         reference results: a results folder reduced to a versioned file, a new run placed beside it
 ``timing``            idle share of the workers
 ``scaling``           ``exo-gym scaling``: paper-preset wall time, 1 -> 2 worker speed-up
 ====================  ====================================================================================
