@@ -9,7 +9,6 @@ import pytest
 import agents
 
 
-
 @pytest.fixture(autouse=True)
 def _botorch():
     """Skips without botorch; imported when a test runs, not at collection (it imports torch)."""
