@@ -349,6 +349,7 @@ def test_cli_passes_the_scheduler_to_the_transfer_track(monkeypatch, tmp_path, c
 
     def fake_run(config, out, **kw):
         seen.update(kw, config=config)
+        kw["on_ready"]()  # the back-end is up: the command line says what runs where
         return Summary(out=tmp_path, invocation_id=1, track="transfer", n_units=0, n_done=0, n_already_done=0,
                        n_new_trials=0, n_replayed=0, n_retried=0, wall_time=0.0, status="done")
 

@@ -26,7 +26,7 @@ from exo_gym.errors import ArgumentTypeError, ExoGymWarning
 from .config import OptimiserConfig, TrackConfig
 from .executor import Executor, InProcessExecutor, LostWorker, make_executor
 from .lock import bench_lock
-from .progress import ProgressBar, compiled, warm_up
+from .progress import COMPILE_NOTICE, STARTING, ProgressBar, compiled, warm_up
 from .provenance import env_spec, git_commit, package_versions
 from .store import Store, StoreError, store_file
 from .track import Summary, Track
@@ -59,7 +59,8 @@ def track_for(config: TrackConfig) -> Track:
 
 def run_track(config: TrackConfig, out: str | os.PathLike[str], *, workers: int | None = None,
               scheduler: Any = None, progress: bool = True, command: str = "",
-              on_outcome: Callable[[Mapping[str, Any]], None] | None = None) -> Summary:
+              on_outcome: Callable[[Mapping[str, Any]], None] | None = None,
+              on_ready: Callable[[], None] | None = None) -> Summary:
     """Run every unit of ``config``'s track not yet done in ``out``'s store (resuming unfinished ones).
 
     :param workers: 1: in this process; more: local worker processes (default: the CPU count)
@@ -68,6 +69,8 @@ def run_track(config: TrackConfig, out: str | os.PathLike[str], *, workers: int 
     :param progress: a tqdm bar of trials stored, the best reduction so far, the units done
     :param command: the command line, for the invocation's row
     :param on_outcome: called with each finished unit's outcome (``status``, ``error``, ``pid``, counts, ...)
+    :param on_ready: called once the back-end is up (Dask connected), the folder locked and the invocation
+        recorded, before any unit runs (the command line prints what it runs there)
     :raises ArgumentError: an agent or env keyword no signature takes, or units whose stored trials conflict
         with the settings; nothing is run
     :raises StoreError: the store is unusable or refuses a write (disk full: the run stops, the rows stay
@@ -87,13 +90,14 @@ def run_track(config: TrackConfig, out: str | os.PathLike[str], *, workers: int 
             store = Store(path)
             try:
                 return _run_locked(track, store, Path(out), executor, progress, command, t_start, on_outcome,
-                                   simulated)
+                                   on_ready, simulated)
             finally:
                 store.close()
 
 
 def _run_locked(track: Track, store: Store, out: Path, executor: Executor, progress: bool, command: str,
-                t_start: float, on_outcome: Callable[[Mapping[str, Any]], None] | None, simulated: bool) -> Summary:
+                t_start: float, on_outcome: Callable[[Mapping[str, Any]], None] | None,
+                on_ready: Callable[[], None] | None, simulated: bool) -> Summary:
     store.mark_stale_invocations()  # we hold the folder's lock: a 'running' invocation is a dead one
     track.prepare(store)  # refuses changed settings or a shrunk budget before the invocation is recorded
     record = track.run_record()
@@ -109,16 +113,17 @@ def _run_locked(track: Track, store: Store, out: Path, executor: Executor, progr
     status = "failed"  # an error (store, settings) fails the invocation; an interrupt marks it below
     warmed = not simulated  # an env that does not use the simulator (a test's) needs no warm-up
     try:
+        if on_ready is not None:
+            on_ready()
         for phase in range(1, track.phases + 1):
             todo, n_units = track.plan(store, invocation_id, phase)
             summary.n_units += n_units
             summary.n_already_done += n_units - len(todo)
             if not todo:
                 continue
-            if not warmed and (isinstance(executor, InProcessExecutor) or (not _remote(executor) and not compiled())):
-                warm_up()  # the one-time compile here, before the workers start and the bar shows its ETA
-                warmed = True
-            _run_phase(track, store, invocation_id, executor, todo, progress, summary, on_outcome)
+            warm = not warmed and (isinstance(executor, InProcessExecutor) or (not _remote(executor) and not compiled()))
+            _run_phase(track, store, invocation_id, executor, todo, progress, summary, on_outcome, warm)
+            warmed = warmed or warm
         summary.n_done += summary.n_already_done
         status = "done" if summary.n_done == summary.n_units and not summary.failed else "incomplete"
     except KeyboardInterrupt:
@@ -147,9 +152,12 @@ def _remote(executor: Executor) -> bool:
 
 
 def _run_phase(track: Track, store: Store, invocation_id: int, executor: Executor, todo: Sequence[Any], progress: bool,
-               summary: Summary, on_outcome: Callable[[Mapping[str, Any]], None] | None) -> None:
+               summary: Summary, on_outcome: Callable[[Mapping[str, Any]], None] | None, warm: bool) -> None:
+    """Run one phase's units under a progress bar; ``warm``: load (or compile) the simulator here first."""
     n, total, _ = track.progress(store, todo)
-    bar = ProgressBar(total, n, progress, desc=f"bench {track.name}")
+    waiting = "waiting for the first run to end" if isinstance(executor, InProcessExecutor) else STARTING
+    bar = ProgressBar(total, n, progress, desc=f"bench {track.name}", status=COMPILE_NOTICE if warm and not compiled()
+                      else waiting)
     finished: set[str] = set()
 
     def on_done(unit: Any, outcome: Mapping[str, Any]) -> None:
@@ -174,6 +182,9 @@ def _run_phase(track: Track, store: Store, invocation_id: int, executor: Executo
 
     store.set_invocation_workers(invocation_id, max(1, min(executor.workers, len(todo))) if executor.workers else 0)
     try:
+        if warm:  # the one-time compile here, before the workers start: said by the bar, outside its ETA
+            warm_up()
+            bar.set_status(waiting)
         executor.run(todo, lambda u: u.key, track.call, str(store.path), on_done=on_done, on_crash=track.crashed,
                      on_item=lambda item: track.on_item(store, item), on_tick=on_tick, on_lost=on_lost)
     except KeyboardInterrupt:

@@ -268,11 +268,14 @@ def run(args: argparse.Namespace) -> int:
     workers = args.workers or os.cpu_count() or 1
     where = (f"Dask scheduler {args.scheduler}" if args.scheduler
              else "this process" if workers == 1 else f"{workers} local workers")
-    print(f"exo-gym bench {args.track}: {_describe(config, args.track)} on {where} -> {out}", flush=True)
-    if args.scheduler is None and not compiled():
-        print(f"exo-gym bench: {COMPILE_NOTICE}", flush=True)
+
+    def ready() -> None:  # the back-end is up: a bad or unreachable scheduler is the error line alone
+        print(f"exo-gym bench {args.track}: {_describe(config, args.track)} on {where} -> {out}", flush=True)
+        if args.scheduler is None and not compiled():
+            print(f"exo-gym bench: {COMPILE_NOTICE}", flush=True)
+
     summary = _guarded(lambda: run_track(config, out, workers=args.workers, scheduler=args.scheduler,
-                                         progress=not args.no_progress,
+                                         progress=not args.no_progress, on_ready=ready,
                                          command=shlex.join(["exo-gym", *sys.argv[1:]])))
     print(f"{summary.n_done}/{summary.n_units} units done ({summary.n_already_done} were already done), "
           f"{summary.n_new_trials} new trials, {summary.n_replayed} replayed from the store, "

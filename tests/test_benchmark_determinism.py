@@ -1,0 +1,157 @@
+"""Every track stores the same trials in any process, with any worker count, on any back-end (issue 24, item 1).
+
+A small unit of each track, on the real env (two steps per trial, no stability check), run by the command
+line (``exo-gym bench``) in fresh processes: twice with ``--workers 1`` side by side (the second with another
+hash seed and other BLAS/OpenMP thread counts), once with ``--workers 2`` and once on a Dask ``LocalCluster``
+(``--scheduler``). Every stored trial's result columns (action, parameters, reward, cost, feasibility,
+metabolic figures, the whole info; not its timings) and every unit's status, result and provenance must be
+identical.
+
+* optimisers: every registered agent, with settings under which each learns at least once (a GP fit, a
+  CMA-ES generation, an SB3 ``train()``);
+* hil: ``cmaes``, ``bo`` and ``adaptive-cmaes`` against the noisy metabolic measurement, with the reference run;
+* transfer: the per-task optima, the three one-set criteria, every contextual agent (``ccmaes`` included),
+  the matrix, the held-out walks and the adaptation runs of both adaptation agents.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sqlite3
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import agents
+
+ROOT = Path(__file__).resolve().parents[1]
+CLI = [sys.executable, "-c", "import sys; from agents.cli import main; sys.exit(main())"]
+FAST_ENV = {"trial": {"n_steps": 2, "stability": False}}
+#: The trials columns that measure the run (its timings and invocation), not its result.
+TIMING = {"eval_time", "agent_time", "wall_clock", "invocation_id"}
+
+#: Per agent: make kwargs under which it learns within :data:`BUDGET` trials.
+OPTIMISER_KWARGS = {
+    "random": {},
+    "cmaes": {"popsize": 4},
+    "adaptive-cmaes": {"popsize": 4},
+    "bo": {"n_initial_points": 4, "acq_optimizer": "sampling"},
+    "bo-optuna": {"n_startup_trials": 4},
+    "cbo": {"n_initial_points": 4},
+    "ccmaes": {"popsize": 4, "scout_trials": 2},
+    "ppo": {"hyperparams": {"n_steps": 4, "batch_size": 4, "n_epochs": 1}},
+    "sac": {"hyperparams": {"learning_starts": 4}},
+    "td3": {"hyperparams": {"learning_starts": 4}},
+}
+BUDGET = 7
+
+#: Contextual agents in the transfer track learn from ``budget x n_train`` = 3 x 3 trials.
+CONTEXT_KWARGS = {
+    "ppo": {"hyperparams": {"n_steps": 3, "batch_size": 3, "n_epochs": 1}},
+    "sac": {"hyperparams": {"learning_starts": 3}},
+    "td3": {"hyperparams": {"learning_starts": 3}},
+    "cbo": {"n_initial_points": 3},
+    "ccmaes": {"popsize": 4},
+}
+
+
+def _contextual() -> list[str]:
+    from agents.common.registry import factory
+
+    return [a for a in agents.available() if getattr(factory(a), "contextual", False)]
+
+
+def track_args(track: str) -> list[str]:
+    """The ``exo-gym bench TRACK`` flags of the track's small unit."""
+    env = ["--env-kwargs", json.dumps(FAST_ENV), "--strategies", "3", "--seeds", "1"]
+    if track == "optimisers":
+        names = agents.available()
+        kwargs = {n: OPTIMISER_KWARGS[n] for n in names if OPTIMISER_KWARGS.get(n)}
+        return ["optimisers", *env, "--agents", ",".join(names), "--budget", str(BUDGET),
+                "--agent-kwargs", json.dumps(kwargs)]
+    if track == "hil":
+        return ["hil", *env, "--agents", "cmaes,bo,adaptive-cmaes", "--measurement", "metabolic",
+                "--evaluation-times", "10", "--minutes", "1.2", "--reference-budget", "4",
+                "--agent-kwargs", json.dumps({"cmaes": {"popsize": 4}, "adaptive-cmaes": {"popsize": 4},
+                                              "bo": {"n_initial_points": 4, "acq_optimizer": "sampling"}})]
+    names = _contextual()
+    return ["transfer", *env, "--suite", "today-slopes", "--budget", "3", "--adapt-budget", "2",
+            "--agents", ",".join(names), "--agent-kwargs", json.dumps({n: CONTEXT_KWARGS.get(n, {}) for n in names})]
+
+
+def start(track: str, out: Path, *backend: str, **env: str) -> subprocess.Popen:
+    """``exo-gym bench`` of the track's small unit into ``out``, in a fresh process."""
+    cmd = [*CLI, "bench", *track_args(track), "--no-progress", "--out", str(out), *backend]
+    return subprocess.Popen(cmd, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT), **env},
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def finish(proc: subprocess.Popen) -> None:
+    out, err = proc.communicate(timeout=1800)
+    assert proc.returncode == 0, (out + err)[-4000:]
+
+
+def stored(out: Path) -> dict:
+    """Every trial's result columns by (unit key, idx); every unit's status, error, spec, result and provenance."""
+    conn = sqlite3.connect(out / "results.sqlite")
+    try:
+        trials = {}
+        cursor = conn.execute("SELECT u.key AS unit, t.* FROM trials t JOIN units u USING (unit_id)")
+        columns = [d[0] for d in cursor.description]
+        for row in cursor:
+            values = {k: v for k, v in zip(columns, row) if k not in TIMING | {"unit_id"}}
+            trials[(values.pop("unit"), values.pop("idx"))] = values
+        units = {}
+        for key, *values in conn.execute("SELECT key, status, error, spec, result, provenance FROM units"):
+            units[key] = tuple(values)
+    finally:
+        conn.close()
+    return {"trials": trials, "units": units}
+
+
+def compare(got: dict, expected: dict, label: str) -> None:
+    assert got["units"].keys() == expected["units"].keys(), label
+    for key, value in expected["units"].items():
+        assert got["units"][key] == value, f"{label}: unit {key}"
+    assert got["trials"].keys() == expected["trials"].keys(), label
+    for key, value in expected["trials"].items():
+        assert got["trials"][key] == value, f"{label}: trial {key}"
+
+
+@pytest.fixture(scope="module")
+def scheduler():
+    """A Dask LocalCluster's address (2 worker processes, one thread each), or None without distributed."""
+    try:
+        import distributed
+    except ImportError:
+        yield None
+        return
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        yield cluster.scheduler_address
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("track", ["optimisers", "hil", "transfer"])
+def test_every_agent_of_the_track_stores_the_same_trials_anywhere(track, tmp_path, scheduler):
+    first = start(track, tmp_path / "w1", "--workers", "1", PYTHONHASHSEED="0", OMP_NUM_THREADS="1",
+                  OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    second = start(track, tmp_path / "w1-again", "--workers", "1", PYTHONHASHSEED="12345", OMP_NUM_THREADS="2",
+                   OPENBLAS_NUM_THREADS="2", MKL_NUM_THREADS="2")
+    finish(first)
+    finish(second)
+    expected = stored(tmp_path / "w1")
+    assert expected["trials"] and all(status == "done" for status, *_ in expected["units"].values())
+    compare(stored(tmp_path / "w1-again"), expected, "another process")
+
+    runs = [("2 local workers", start(track, tmp_path / "w2", "--workers", "2"), tmp_path / "w2")]
+    if scheduler is not None:
+        runs.append(("Dask", start(track, tmp_path / "dask", "--scheduler", scheduler), tmp_path / "dask"))
+    for label, proc, out in runs:
+        finish(proc)
+        compare(stored(out), expected, label)
+    if scheduler is None:
+        pytest.skip("Dask distributed is not installed: the local back-ends agree, the Dask one was not run")
