@@ -39,3 +39,10 @@ def test_a_pinned_worker_runs_the_pinned_kernels():
     assert fp["numba_target"] == "haswell"
     if fp["openblas"]:  # numpy's wheels bundle a DYNAMIC_ARCH OpenBLAS: it obeys OPENBLAS_CORETYPE
         assert {lib["architecture"] for lib in fp["openblas"]} == {"Haswell"}
+
+
+def test_the_guide_exports_the_pinned_kernels():
+    """docs/guide/benchmark.md's opt-in pinning line sets exactly :data:`PINNED_KERNELS`."""
+    text = (ROOT / "docs" / "guide" / "benchmark.md").read_text(encoding="utf-8")
+    (line,) = [t for t in text.splitlines() if t.startswith("export ") and "OPENBLAS_CORETYPE" in t]
+    assert dict(kv.split("=", 1) for kv in line.split()[1:]) == dict(PINNED_KERNELS)

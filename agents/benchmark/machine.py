@@ -1,19 +1,39 @@
 """The machine's numerical fingerprint, and the environment that pins its kernels (issue 24, item 1).
 
-Measured on this project's machine (AMD EPYC, AVX-512; numpy's OpenBLAS picks its SkylakeX kernels):
-forcing another CPU's kernels changes the *physics*: the real env's rewards move by 1e-13 to 1e-6
-(relative) with OpenBLAS' Haswell or SandyBridge kernels (``OPENBLAS_CORETYPE``), and numba's
-``generic`` target (no FMA: ``exo_gym.shaping`` compiles with ``fastmath={"contract"}``) moves them too;
-numba's ``haswell`` target gives the host's numbers. Of the agents on a BLAS-free toy, only ``cbo``
-(scipy's L-BFGS-B, whose BLAS calls are OpenBLAS') changed with the OpenBLAS kernels; torch's AVX2
-dispatch (``ATEN_CPU_CAPABILITY``) and MKL's AVX2 path changed none of the torch agents' tiny runs.
+On one machine the benchmark is deterministic: the same command stores the same trials in another process,
+with 1 or N local workers and on Dask (``tests/test_benchmark_determinism.py``). Across machines the kernels
+that numpy's and scipy's OpenBLAS, numba and torch choose for the CPU change the last digits, and some agents
+turn a last digit into another trajectory. Measured on this project's machine (AMD EPYC, AVX-512: OpenBLAS'
+SkylakeX kernels, numba's ``znver4`` target, torch's AVX512 dispatch) by forcing another CPU's kernels on a
+small real-env unit (every agent, strategy 3, seed 0, 7 trials of 2 steps: ``exo-gym bench optimisers
+--workers 1``), against the host's kernels:
 
-:data:`PINNED_KERNELS` fixes those choices, so every x86-64 CPU with AVX2 and FMA (Intel since
-Haswell, AMD since Zen) runs the same kernels of the same wheels: a worker started with
-:func:`pinned_environment` computes what the same worker computes on another such machine. It must be
-in the worker's environment before numpy, torch or numba load (a spawned process, a Dask worker's
-``env``), so the benchmark's worker launcher applies it, and records :func:`fingerprint` with the run.
-It does not cover other architectures (ARM), other library versions, or libm differences.
+==========================================  ========================  ==========================================
+forced                                      rewards of the same       agents whose actions changed (from trial)
+                                            actions (relative shift)
+==========================================  ========================  ==========================================
+``OPENBLAS_CORETYPE=Haswell``               up to 1e-11               cbo (5)
+``OPENBLAS_CORETYPE=SandyBridge``           SANDY_SHIFT               SANDY_AGENTS
+``NUMBA_CPU_NAME=generic`` (no FMA)         GENERIC_SHIFT             GENERIC_AGENTS
+``ATEN_CPU_CAPABILITY=default`` (no SIMD)   identical                 ppo (1), sac (4), td3 (5)
+all of :data:`PINNED_KERNELS`               up to 1e-11               cbo (5), ppo (1), sac (6)
+==========================================  ========================  ==========================================
+
+So no trajectory is bit-identical on a CPU whose OpenBLAS kernels differ (the simulator's own rewards move);
+``random`` (actions from the seed alone) and the CMA-ES agents (``cmaes``, ``adaptive-cmaes``, ``ccmaes``:
+rank-based updates) keep their actions, so their figures agree to about 1e-11; the GP-based agents (``cbo``
+within 7 trials; ``bo`` and ``bo-optuna`` over longer runs) and the torch agents (``ppo``, ``sac``, ``td3``,
+with torch's kernels) follow other trajectories, and their figures agree only statistically, over seeds.
+
+:data:`PINNED_KERNELS` fixes those choices, so that every x86-64 CPU with AVX2 and FMA (Intel since Haswell,
+AMD since Zen) runs the same kernels of the same wheels. It must be in the environment before numpy, torch or
+numba load, and in every process of a run: the bench's own process (``--workers 1`` runs there, and the Python
+API's ``run_track`` runs in the caller's process), the local workers and the Dask workers. The benchmark
+therefore does not apply it: pinning only the workers would make ``--workers 1`` and ``--workers 2`` differ,
+and pinning by default would change every figure computed on this machine so far (the table's last row).
+Pinning is opt-in: ``export`` the variables (:func:`pinned_environment` gives such an environment) in the
+shell that starts ``exo-gym bench`` and the Dask workers. :func:`fingerprint` says which kernels a process
+runs. Pinning does not cover other architectures (ARM), other library versions, or libm differences.
 """
 
 from __future__ import annotations
