@@ -107,3 +107,20 @@ def test_an_unreachable_scheduler_is_one_error_line_and_nothing_else(monkeypatch
     assert captured.out == ""
     assert captured.err == ("exo-gym bench: error: cannot reach the Dask scheduler tcp://127.0.0.1:1 "
                             "within 10 s: refused\n")
+
+
+def test_on_ready_comes_once_the_invocation_is_recorded_and_before_any_trial(tmp_path):
+    import tests.toy_env  # noqa: F401  (registers the toy env)
+    from agents.benchmark import OptimiserConfig, run_track
+    from agents.benchmark.store import Store
+
+    config = OptimiserConfig(agents=("random",), strategies=("3",), seeds=(0,), budget=3,
+                             env_id="tests.toy_env:exo_gym_test/Toy-v0")
+    seen = []
+
+    def ready():
+        with Store(tmp_path, create=False, read_only=True) as store:
+            seen.append(([r["status"] for r in store.invocations()], len(store.trials())))
+
+    assert run_track(config, tmp_path, workers=1, progress=False, on_ready=ready).status == "done"
+    assert seen == [(["running"], 0)]
