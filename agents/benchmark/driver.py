@@ -155,7 +155,7 @@ def _run_phase(track: Track, store: Store, invocation_id: int, executor: Executo
                summary: Summary, on_outcome: Callable[[Mapping[str, Any]], None] | None, warm: bool) -> None:
     """Run one phase's units under a progress bar; ``warm``: load (or compile) the simulator here first."""
     n, total, _ = track.progress(store, todo)
-    waiting = "waiting for the first run to end" if isinstance(executor, InProcessExecutor) else STARTING
+    waiting = "waiting for the first unit to end" if isinstance(executor, InProcessExecutor) else STARTING
     bar = ProgressBar(total, n, progress, desc=f"bench {track.name}", status=COMPILE_NOTICE if warm and not compiled()
                       else waiting)
     finished: set[str] = set()

@@ -13,17 +13,22 @@ forced                                      rewards of the same       agents who
                                             actions (relative shift)
 ==========================================  ========================  ==========================================
 ``OPENBLAS_CORETYPE=Haswell``               up to 1e-11               cbo (5)
-``OPENBLAS_CORETYPE=SandyBridge``           SANDY_SHIFT               SANDY_AGENTS
-``NUMBA_CPU_NAME=generic`` (no FMA)         GENERIC_SHIFT             GENERIC_AGENTS
+``OPENBLAS_CORETYPE=SandyBridge``           up to 1e-11               cbo (5)
+``NUMBA_CPU_NAME=generic`` (no FMA)         up to 3e-10               cbo (5)
 ``ATEN_CPU_CAPABILITY=default`` (no SIMD)   identical                 ppo (1), sac (4), td3 (5)
 all of :data:`PINNED_KERNELS`               up to 1e-11               cbo (5), ppo (1), sac (6)
 ==========================================  ========================  ==========================================
 
-So no trajectory is bit-identical on a CPU whose OpenBLAS kernels differ (the simulator's own rewards move);
+In full-length trials (the env's default, as the presets run them) the shift is larger: up to 3e-8 with the
+Haswell and 5e-9 with the SandyBridge kernels (``random``, strategies 3 and 6, 10 trials each). Over 30 trials
+of 2 steps with the Haswell kernels ``bo-optuna``'s actions changed from trial 13, ``bo``'s and ``cmaes``' did
+not. So no trajectory is bit-identical on a CPU whose kernels differ (the simulator's own rewards move);
 ``random`` (actions from the seed alone) and the CMA-ES agents (``cmaes``, ``adaptive-cmaes``, ``ccmaes``:
-rank-based updates) keep their actions, so their figures agree to about 1e-11; the GP-based agents (``cbo``
-within 7 trials; ``bo`` and ``bo-optuna`` over longer runs) and the torch agents (``ppo``, ``sac``, ``td3``,
-with torch's kernels) follow other trajectories, and their figures agree only statistically, over seeds.
+rank-based updates) keep their actions, so their figures agree to that shift; the GP-based agents (``cbo``
+within 7 trials, ``bo-optuna`` within 30; ``bo`` kept its actions over 30 but fits a GP as they do) and the
+torch agents (``ppo``, ``sac``, ``td3``, with torch's kernels) follow other trajectories, and their figures
+agree only statistically, over seeds. numba's ``haswell`` target computes the host's numbers (the pinned
+row's shift of the rewards is OpenBLAS').
 
 :data:`PINNED_KERNELS` fixes those choices, so that every x86-64 CPU with AVX2 and FMA (Intel since Haswell,
 AMD since Zen) runs the same kernels of the same wheels. It must be in the environment before numpy, torch or
