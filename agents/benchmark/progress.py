@@ -114,13 +114,15 @@ class ProgressBar:
     def update(self, n: int, best: float | None = None, units_done: int | None = None,
                units: int | None = None) -> None:
         """Show ``n`` trials stored (absolute), the best feasible reduction (a fraction) and the units done."""
-        if n > self._n:
+        new = n - self._n
+        if new > 0:
             if self._first is None:
                 self._first = (self._clock(), n)
-            self._bar.update(n - self._n)
             self._n = n
         self._best, self._units = best, (units_done, units)
-        self._show()
+        self._bar.set_postfix_str(self.text(), refresh=new <= 0)
+        if new > 0:  # the count and its postfix drawn together
+            self._bar.update(new)
 
     def _show(self) -> None:
         self._bar.set_postfix_str(self.text(), refresh=True)
