@@ -124,3 +124,35 @@ def test_on_ready_comes_once_the_invocation_is_recorded_and_before_any_trial(tmp
 
     assert run_track(config, tmp_path, workers=1, progress=False, on_ready=ready).status == "done"
     assert seen == [(["running"], 0)]
+
+
+@pytest.mark.parametrize("cached", [False, True])
+def test_the_bar_says_compiling_while_the_driver_compiles_then_what_it_waits_for(cached, monkeypatch, tmp_path):
+    import tests.toy_env  # noqa: F401  (registers the toy env)
+    from agents.benchmark import OptimiserConfig, driver, run_track
+
+    events = []
+
+    class Recording(ProgressBar):
+        def __init__(self, *args, status=STARTING, **kwargs):
+            events.append(("status", status))
+            super().__init__(*args, status=status, **kwargs)
+
+        def set_status(self, text):
+            events.append(("status", text))
+            super().set_status(text)
+
+        def update(self, n, *args, **kwargs):
+            events.append(("trials", n))
+            super().update(n, *args, **kwargs)
+
+    monkeypatch.setattr(driver, "ProgressBar", Recording)
+    monkeypatch.setattr(driver, "_simulated", lambda env_id: True)  # the toy stands in for the simulator
+    monkeypatch.setattr(driver, "compiled", lambda: cached)
+    monkeypatch.setattr(driver, "warm_up", lambda: events.append(("warm up", None)))
+    config = OptimiserConfig(agents=("random",), strategies=("3",), seeds=(0,), budget=3,
+                             env_id="tests.toy_env:exo_gym_test/Toy-v0")
+    assert run_track(config, tmp_path, workers=1, progress=False).status == "done"
+    waiting = "waiting for the first unit to end"
+    first = COMPILE_NOTICE if not cached else waiting
+    assert events == [("status", first), ("warm up", None), ("status", waiting), ("trials", 3)]
