@@ -156,3 +156,19 @@ def test_the_bar_says_compiling_while_the_driver_compiles_then_what_it_waits_for
     waiting = "waiting for the first unit to end"
     first = COMPILE_NOTICE if not cached else waiting
     assert events == [("status", first), ("warm up", None), ("status", waiting), ("trials", 3)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("cached", [False, True])
+def test_dask_workers_without_the_compiled_simulator_say_they_compile_it(cached, monkeypatch):
+    distributed = pytest.importorskip("distributed")
+    from agents.benchmark import progress
+    from agents.benchmark.executor import WORKERS_COMPILE_NOTICE, DaskExecutor
+
+    monkeypatch.setattr(progress, "compiled", lambda: cached)  # the workers are threads of this process here
+    statuses = []
+    with (distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client,
+          DaskExecutor(client) as executor):
+        executor.run([], str, None, "", on_done=None, on_crash=None, on_status=statuses.append)
+    assert statuses == ([] if cached else [WORKERS_COMPILE_NOTICE, STARTING])

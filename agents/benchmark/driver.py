@@ -186,7 +186,8 @@ def _run_phase(track: Track, store: Store, invocation_id: int, executor: Executo
             warm_up()
             bar.set_status(waiting)
         executor.run(todo, lambda u: u.key, track.call, str(store.path), on_done=on_done, on_crash=track.crashed,
-                     on_item=lambda item: track.on_item(store, item), on_tick=on_tick, on_lost=on_lost)
+                     on_item=lambda item: track.on_item(store, item), on_tick=on_tick, on_lost=on_lost,
+                     on_status=bar.set_status)
     except KeyboardInterrupt:
         track.interrupted(store, todo, finished)
         raise

@@ -42,8 +42,8 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     from typing_extensions import Self
 
-__all__ = ["MAX_RETRIES", "DaskExecutor", "Executor", "InProcessExecutor", "LocalExecutor", "LostWorker",
-           "SchedulerError", "WorkerLostError", "make_executor"]
+__all__ = ["MAX_RETRIES", "WORKERS_COMPILE_NOTICE", "DaskExecutor", "Executor", "InProcessExecutor", "LocalExecutor",
+           "LostWorker", "SchedulerError", "WorkerLostError", "make_executor"]
 
 logger = logging.getLogger(__name__)
 
@@ -56,6 +56,8 @@ _UNSAFE = re.compile(r"[^\w.-]+")  # what a Dask task key should not hold
 _ADDRESS = re.compile(r"^(?:(?:tcp|tls|ws|wss|ucx)://)?(?:[\w.-]+|\[[0-9A-Fa-f:.]+\])(?::\d{1,5})?$")
 #: Reruns of a unit whose local worker was lost before the unit fails.
 MAX_RETRIES = 2
+#: What a Dask bench says while a worker without the compiled simulator in its cache compiles it.
+WORKERS_COMPILE_NOTICE = "the Dask workers compile the simulator once, about 30 s"
 
 
 class WorkerLostError(ExoGymError, RuntimeError):
@@ -103,7 +105,8 @@ class Executor:
             on_crash: Callable[[U, BaseException], dict[str, Any]],
             on_item: Callable[[tuple], None] | None = None,
             on_tick: Callable[[], None] | None = None,
-            on_lost: Callable[[LostWorker], None] | None = None) -> None:
+            on_lost: Callable[[LostWorker], None] | None = None,
+            on_status: Callable[[str], None] | None = None) -> None:
         """Run every unit (in the given order: the first ones start first); ``on_done(unit, outcome)`` in this
         process as each ends (``outcome`` from ``on_crash(unit, exc)`` if it raised or was lost).
 
@@ -113,6 +116,8 @@ class Executor:
         :param on_item: a queue message of a Dask worker (``("eval", row)``, ...), handled in order
         :param on_tick: called every half second or so (a progress bar)
         :param on_lost: a unit's local worker died (logged in any case)
+        :param on_status: what the workers do before the first trials, when this executor knows better than
+            "starting workers" (Dask workers compiling the simulator: :data:`WORKERS_COMPILE_NOTICE`)
         :raises KeyboardInterrupt: SIGINT/SIGTERM (via the command line): the running units are stopped
         """
         raise NotImplementedError
@@ -123,7 +128,8 @@ class InProcessExecutor(Executor):
 
     workers = 1
 
-    def run(self, units, key, call, store_path, *, on_done, on_crash, on_item=None, on_tick=None, on_lost=None):
+    def run(self, units, key, call, store_path, *, on_done, on_crash, on_item=None, on_tick=None, on_lost=None,
+            on_status=None):
         for unit in units:
             fn, args = call(unit, ("store", store_path))
             try:
@@ -154,7 +160,8 @@ class LocalExecutor(Executor):
         self.max_retries = max_retries
         self.warm = warm
 
-    def run(self, units, key, call, store_path, *, on_done, on_crash, on_item=None, on_tick=None, on_lost=None):
+    def run(self, units, key, call, store_path, *, on_done, on_crash, on_item=None, on_tick=None, on_lost=None,
+            on_status=None):
         queue = list(units)
         retries: dict[str, int] = {}
         blind = 0  # pool losses with no unit to blame (a worker dying in its warm-up)
@@ -282,9 +289,11 @@ class DaskExecutor(Executor):
             self._client.close()
         self._client, self._own = None, False
 
-    def run(self, units, key, call, store_path, *, on_done, on_crash, on_item=None, on_tick=None, on_lost=None):
+    def run(self, units, key, call, store_path, *, on_done, on_crash, on_item=None, on_tick=None, on_lost=None,
+            on_status=None):
         from distributed import Queue
 
+        from .progress import STARTING, compiled
         from .worker import warm_simulator
 
         client = self._client
@@ -294,7 +303,12 @@ class DaskExecutor(Executor):
         try:
             queue = Queue(f"exo-gym-{uuid.uuid4().hex}", client=client)
             if self.warm:
+                compiling = on_status is not None and not all(client.run(compiled).values())
+                if compiling:  # each worker without the kernels in its cache compiles them now
+                    on_status(WORKERS_COMPILE_NOTICE)
                 client.run(warm_simulator)
+                if compiling:
+                    on_status(STARTING)
             self.workers = sum(client.nthreads().values())
             futures = {  # a higher priority runs first: the units' order
                 client.submit(fn, *args, pure=False, key=f"exo-gym-{_UNSAFE.sub('_', key(u))}-{uuid.uuid4().hex[:8]}",

@@ -2,8 +2,8 @@
 with an ETA that leaves out the start-up.
 
 Until the first trials of a phase are stored the bar says what it waits for (:data:`COMPILE_NOTICE` while the
-simulator compiles, :data:`STARTING` while the workers import their libraries and load the compiled
-simulator); the ETA is measured from then on: the trials stored since the first ones over the seconds since
+simulator compiles in this process, :data:`~agents.benchmark.executor.WORKERS_COMPILE_NOTICE` while Dask workers
+compile it, :data:`STARTING` while the workers import their libraries and load the compiled simulator); the ETA is measured from then on: the trials stored since the first ones over the seconds since
 they were seen, so neither the one-time compile nor the workers' start-up (torch, Optuna, numba's cache) is
 counted in the rate.
 """
