@@ -29,6 +29,7 @@ module                what
 ``hil_results``       the hil runs read back from a store: each run's choice, true and measured, r*
 ``hil_figures``       the hil report's PNGs
 ``transfer_report``   the transfer report (``transfer.md``)
+``reference``         reference results: a results folder reduced to a versioned file, a new run placed beside it
 ``timing``            idle share of the workers
 ``scaling``           ``exo-gym scaling``: paper-preset wall time, 1 -> 2 worker speed-up
 ====================  ====================================================================================
