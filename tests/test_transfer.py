@@ -296,7 +296,7 @@ def test_transfer_takes_the_folders_bench_lock_and_marks_dead_invocations(tmp_pa
     from agents.benchmark.lock import BenchLockedError, bench_lock
     from agents.benchmark.store import DB_NAME, Store
 
-    config = _config(context_agents=(), criteria=("mean",))
+    config = _config(context_agents=(), criteria=("mean",), budget=4, adapt_budget=2)  # any run does
     with bench_lock(tmp_path), pytest.raises(BenchLockedError, match=f"another exo-gym bench is using {tmp_path}"):
         run_track(config, tmp_path, workers=1, progress=False)
     assert not (tmp_path / DB_NAME).exists()
@@ -351,6 +351,7 @@ def test_cli_passes_the_scheduler_to_the_transfer_track(monkeypatch, tmp_path, c
 
     def fake_run(config, out, **kw):
         seen.update(kw, config=config)
+        kw["on_ready"]()  # the back-end is up: the command line says what runs where
         return Summary(out=tmp_path, invocation_id=1, track="transfer", n_units=0, n_done=0, n_already_done=0,
                        n_new_trials=0, n_replayed=0, n_retried=0, wall_time=0.0, status="done")
 
