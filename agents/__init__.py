@@ -11,14 +11,14 @@ name           what                                         library
 ============== ============================================ =============================
 random         uniform random search (the baseline)         numpy
 cmaes          CMA-ES, optional Algorithm 1 of the paper    pycma (``cma``)
-adaptive-cmaes CMA-ES choosing each candidate's evaluation  pycma (``cma``)
-               time (human-in-the-loop adaptive sampling)
+adaptive-cmaes CMA-ES choosing each trial's evaluation time pycma (``cma``)
+               (human-in-the-loop adaptive sampling)
 bo             GP Bayesian optimisation, optional Alg. 2    scikit-optimize
 bo-optuna      GP Bayesian optimisation (logEI)             Optuna ``GPSampler`` (torch)
 cbo            contextual GP-UCB over action x task         BoTorch (torch)
 ccmaes         contextual CMA-ES over a linear map from     pycma (``cma``)
                task features to actions
-ppo/sac/td3    RL baselines, one episode = one evaluation   stable-baselines3 (torch)
+ppo/sac/td3    RL baselines, one episode = one trial        stable-baselines3 (torch)
 ============== ============================================ =============================
 
 The libraries are imported when an agent is made, so a missing optional one raises
@@ -29,12 +29,12 @@ from .common import (
     ENTRY_POINT_GROUP,
     Agent,
     AgentRunWarning,
-    Evaluation,
     MissingDependencyError,
     RunCallback,
     RunError,
     Runner,
     RunResult,
+    Trial,
     TrialSink,
     UnknownAgentError,
     available,
@@ -50,12 +50,12 @@ __all__ = [
     "ENTRY_POINT_GROUP",
     "Agent",
     "AgentRunWarning",
-    "Evaluation",
     "MissingDependencyError",
     "RunCallback",
     "RunError",
     "RunResult",
     "Runner",
+    "Trial",
     "TrialSink",
     "UnknownAgentError",
     "__version__",

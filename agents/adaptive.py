@@ -38,7 +38,7 @@ from .common.base import feasible_of
 class AdaptiveCMAES(CMAES):
     """CMA-ES (pycma) with per-candidate evaluation times; one action per ask.
 
-    :param base_time: first evaluation of every candidate [s], in (0, :data:`~exo_gym.measurement.MAX_EVALUATION_TIME`]
+    :param base_time: the evaluation time of every candidate's first trial [s], in (0, :data:`~exo_gym.measurement.MAX_EVALUATION_TIME`]
     :param extend_time: the extension of a promising candidate [s], in (0, MAX_EVALUATION_TIME]
     :param kwargs: :class:`agents.cmaes.CMAES` options (``seed``, ``popsize``, ``sigma0``, ``x0``, ...);
         ``algorithm1`` is not supported
@@ -67,7 +67,7 @@ class AdaptiveCMAES(CMAES):
 
     def _setup(self, batch_size: int | None) -> None:
         if batch_size not in (None, 1):
-            raise ArgumentError("adaptive-cmaes decides each evaluation after the last one: use a single env")
+            raise ArgumentError("adaptive-cmaes decides each trial after the last one: use a single env")
         super()._setup(None)
         self._threshold = -1.0
         self._first: tuple[np.ndarray, float, float] | None = None  # (action, reward, std) awaiting extension

@@ -7,7 +7,7 @@ plain store rows. The **trial table** has one row per walking trial:
 column                   what
 =======================  ==================================================================================
 invocation_id            the ``exo-gym bench`` invocation that simulated the trial
-unit_id, agent,          the run (cell, a unit) it belongs to: agent x strategy x seed, its budget and status
+unit_id, agent,          the cell (one run) it belongs to: agent x strategy x seed, its budget and status
 strategy, seed, budget,
 status
 index, batch             0-based trial number in the run, and its ask/tell round
@@ -22,7 +22,7 @@ best_so_far_reduction    reduction of that trial, floored at 0 (the passive gait
 param.NAME               the physical parameters by name (NaN where the strategy has no such parameter)
 =======================  ==================================================================================
 
-:func:`run_table` makes the **run table** of it, one row per run (cell). A run's result is its best
+:func:`run_table` makes the **run table** of it, one row per cell (one run each). A run's result is its best
 *feasible* trial floored at the passive gait (``reduction``); the normalised score and the rank-sum tests use
 the best reward found, penalties included (``best_reward_any``). Every "mean ± sd" over seeds uses
 :func:`exo_gym.stats.mean_sd`: the sample sd (ddof 1), as ``exo-gym normative`` (Fig. 4) does.
@@ -51,9 +51,9 @@ from .store import Store
 
 __all__ = [
     "PAPER_AGENT_ORDER", "PHASES", "TABLE_III_ROWS", "Design", "SeedStats", "StoreTables", "TargetResult",
-    "TimeSplit", "agent_order", "convergence_curves", "design", "evaluations_to_reach", "fixed_target",
-    "load_tables", "normalised_scores", "per_seed", "rank_sum_tests", "run_table", "strategy_order",
-    "table_iii_runs", "time_split", "trial_table",
+    "TimeSplit", "agent_order", "convergence_curves", "design", "fixed_target", "load_tables",
+    "normalised_scores", "per_seed", "rank_sum_tests", "run_table", "strategy_order", "table_iii_runs",
+    "time_split", "trial_table", "trials_to_reach",
 ]
 
 #: The parameters of Table III's rows, in its order: strategy 6's names without the phase suffix.
@@ -74,7 +74,8 @@ class StoreTables:
     :param cells: the store's cells (all of them, also those without a trial yet)
     :param invocations: the store's ``exo-gym bench`` invocations, oldest first
     :param path: the SQLite file
-    :param spans: when each run of a cell started and finished (``Store.unit_spans``; empty if not recorded)
+    :param spans: when each cell started and finished in each invocation (``Store.unit_spans``; empty if not
+        recorded)
     """
 
     trials: pd.DataFrame
@@ -247,7 +248,7 @@ def table_iii_runs(runs: pd.DataFrame, trials: pd.DataFrame) -> dict[str, pd.Ser
 
 
 def convergence_curves(trials: pd.DataFrame) -> dict[tuple[str, str], np.ndarray]:
-    """(n_seeds, n_evaluations) best-so-far torque reduction (fractions, at least 0) per (agent, strategy), seeds in
+    """(n_seeds, n_trials) best-so-far torque reduction (fractions, at least 0) per (agent, strategy), seeds in
     order; a run shorter than the longest is continued at its last value."""
     curves = {}
     for key, g in trials.groupby(["agent", "strategy"], sort=False):
@@ -257,15 +258,15 @@ def convergence_curves(trials: pd.DataFrame) -> dict[tuple[str, str], np.ndarray
     return curves
 
 
-def evaluations_to_reach(best_so_far_reduction: np.ndarray, target: float) -> float:
-    """1-based index of the first evaluation whose best-so-far reduction (n,) is at least ``target``; inf if never."""
+def trials_to_reach(best_so_far_reduction: np.ndarray, target: float) -> float:
+    """1-based index of the first trial whose best-so-far reduction (n,) is at least ``target``; inf if never."""
     hit = np.nonzero(np.asarray(best_so_far_reduction) >= target)[0]
     return float(hit[0] + 1) if hit.size else math.inf
 
 
 @dataclass(frozen=True)
 class TargetResult:
-    """Fixed-target view of one (agent, strategy) and target: evaluations each seed needed (inf = not reached).
+    """Fixed-target view of one (agent, strategy) and target: trials each seed needed (inf = not reached).
 
     The median is over all seeds, unreached ones counting as inf: it is inf when half or more did not reach
     the target. A seed reaches a higher target no earlier than a lower one, so the median never decreases
@@ -273,19 +274,19 @@ class TargetResult:
     """
 
     target: float
-    evaluations: np.ndarray  # (n_seeds,)
+    trials: np.ndarray  # (n_seeds,)
 
     @property
     def median(self) -> float:
-        return float(np.median(self.evaluations))
+        return float(np.median(self.trials))
 
     @property
     def reached(self) -> int:
-        return int(np.isfinite(self.evaluations).sum())
+        return int(np.isfinite(self.trials).sum())
 
     @property
     def n(self) -> int:
-        return len(self.evaluations)
+        return len(self.trials)
 
 
 def fixed_target(trials: pd.DataFrame, targets: Sequence[float]) -> dict[tuple[str, str], list[TargetResult]]:
@@ -299,7 +300,7 @@ def fixed_target(trials: pd.DataFrame, targets: Sequence[float]) -> dict[tuple[s
     out = {}
     for key, g in trials.groupby(["agent", "strategy"], sort=False):
         per = [c["best_so_far_reduction"].to_numpy() for _, c in g.sort_values(["seed", "index"]).groupby("seed")]
-        out[key] = [TargetResult(float(t), np.array([evaluations_to_reach(c, t) for c in per])) for t in targets]
+        out[key] = [TargetResult(float(t), np.array([trials_to_reach(c, t) for c in per])) for t in targets]
     return out
 
 

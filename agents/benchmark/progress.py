@@ -1,5 +1,5 @@
-"""What a running bench shows: a progress bar of trials stored, the best reduction so far and the units done,
-with an ETA that leaves out the start-up.
+"""What a running bench invocation shows: a progress bar of trials stored, the best reduction so far and the
+units done, with an ETA that leaves out the start-up.
 
 Until the first trials of a phase are stored the bar says what it waits for (:data:`COMPILE_NOTICE` while the
 simulator compiles in this process, :data:`~agents.benchmark.executor.WORKERS_COMPILE_NOTICE` while Dask workers
@@ -20,7 +20,7 @@ __all__ = ["COMPILE_NOTICE", "STARTING", "ProgressBar", "compiled", "warm_up"]
 
 logger = logging.getLogger(__name__)
 
-#: What a bench says before the numba kernels are compiled (once per exo_gym version and machine).
+#: What a bench invocation says before the numba kernels are compiled (once per exo_gym version and machine).
 COMPILE_NOTICE = "compiling the simulator once, about 30 s (later runs load it from the cache)"
 #: The bar's status until the first trials are stored.
 STARTING = "starting workers…"
