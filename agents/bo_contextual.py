@@ -42,6 +42,11 @@ class ContextualBO(Agent):
         range that grew always refits.
     :param fit_from_last: start each hyperparameter fit from the last fitted values (False: from
         gpytorch's defaults); L-BFGS then ends at about the same optimum in fewer iterations
+    :param update_every: the GP takes in the told trials once at least this many are new (and the
+        hyperparameter schedule above is checked then); the asks in between share one posterior, so
+        ``update_every`` asks are one batch of candidates, one per asked task (the transfer track's
+        ``full`` preset: about one per training task). 1: after every trial. ``recommend`` always uses
+        every told trial.
     """
 
     name = "cbo"
@@ -61,6 +66,7 @@ class ContextualBO(Agent):
         raw_samples: int = 64,
         refit_growth: float = 0.0,
         fit_from_last: bool = False,
+        update_every: int = 1,
     ) -> None:
         super().__init__(seed=seed, budget=budget)
         require("botorch", self.name, "botorch (after torch==2.13.0)")
@@ -71,12 +77,13 @@ class ContextualBO(Agent):
         self.raw_samples = integer("raw_samples", raw_samples, low=1)
         self.refit_growth = positive("refit_growth", refit_growth, zero=True)
         self.fit_from_last = boolean("fit_from_last", fit_from_last)
+        self.update_every = integer("update_every", update_every, low=1)
 
     @property
     def options(self) -> dict[str, Any]:
         return {"n_initial_points": self.n_initial_points, "beta": self.beta, "reward_floor": self.reward_floor,
                 "num_restarts": self.num_restarts, "raw_samples": self.raw_samples, "refit_growth": self.refit_growth,
-                "fit_from_last": self.fit_from_last}
+                "fit_from_last": self.fit_from_last, "update_every": self.update_every}
 
     def _setup(self, batch_size: int | None) -> None:
         from scipy.stats import qmc
@@ -99,8 +106,10 @@ class ContextualBO(Agent):
         """Scaled context (the varying features only) of one observation."""
         return (np.asarray(obs, dtype=float)[self._cols] - self._lo) / self._span
 
-    def _fit(self) -> Any:
-        if self._n_fitted == len(self._y):
+    def _fit(self, *, every_trial: bool = False) -> Any:
+        """The GP on the told trials: the current one while fewer than ``update_every`` are new (``every_trial``:
+        while none is)."""
+        if self._model is not None and len(self._y) - self._n_fitted < (1 if every_trial else self.update_every):
             return self._model
         import torch
         from botorch.fit import fit_gpytorch_mll
@@ -142,7 +151,7 @@ class ContextualBO(Agent):
         from botorch.acquisition import PosteriorMean, UpperConfidenceBound
         from botorch.optim import optimize_acqf
 
-        gp = self._fit()
+        gp = self._fit(every_trial=acquisition == "mean")
         d, c = self.dim, self._context(obs)
         acq = UpperConfidenceBound(gp, beta=self.beta) if acquisition == "ucb" else PosteriorMean(gp)
         bounds = torch.zeros(2, d + len(c), dtype=torch.float64)

@@ -52,3 +52,37 @@ def test_fit_from_last_fits_every_step_to_about_the_same_hyperparameters():
     ls = [a._model.covar_module.lengthscale.detach().numpy() for a in (cold, warm)]
     assert not np.array_equal(*ls)  # another start of L-BFGS ...
     np.testing.assert_allclose(*ls, rtol=0.1)  # ... to about the same optimum
+
+
+def _updates(agent: agents.Agent, budget: int) -> tuple[list[int], list[float]]:
+    """Toy run as :func:`_run` on ``agent``; the told count held by the GP at each ask, and the actions."""
+    agent.setup(gym.spaces.Box(-1, 1, (1,)), gym.spaces.Box(-1, 1, (2,)))
+    held, actions = [], []
+    for n in range(budget):
+        task = (-0.8, 0.8)[n % 2]
+        a = agent.ask(1, np.array([[0.1, task]]))[0]
+        held.append(agent._n_fitted)
+        actions.append(float(a[0]))
+        agent.tell([a], [-1.0 - float((a[0] - 0.3 - 0.2 * task) ** 2)])
+    return held, actions
+
+
+def test_update_every_holds_the_gp_for_that_many_trials_and_is_deterministic():
+    make = lambda: agents.make("cbo", seed=3, n_initial_points=4, update_every=3, refit_growth=0.5)  # noqa: E731
+    held, actions = _updates(make(), 13)
+    # Sobol for the first 4 asks, then the GP takes the told trials at 4, 7 and 10 (3 new each time)
+    assert held == [-1] * 4 + [4, 4, 4, 7, 7, 7, 10, 10, 10]
+    assert _updates(make(), 13) == (held, actions)  # the same seed, the same trials
+    agent = make()
+    _updates(agent, 13)
+    agent.recommend(np.array([0.1, 0.8]))
+    assert agent._n_fitted == 13  # recommend uses every told trial
+    _, every = _updates(agents.make("cbo", seed=3, n_initial_points=4, refit_growth=0.5), 13)
+    assert every[:5] == actions[:5] and every[5:] != actions[5:]  # the same until the held GP differs
+
+
+def test_update_every_is_a_positive_integer():
+    from exo_gym.errors import ArgumentError
+
+    with pytest.raises(ArgumentError, match="update_every"):
+        agents.make("cbo", update_every=0)

@@ -32,6 +32,7 @@ OPTIONS = [
     ("cbo", "beta", "0.5", -0.1),
     ("cbo", "reward_floor", 1j, float("-inf")),
     ("cbo", "refit_growth", "0.2", -0.5),
+    ("cbo", "update_every", 2.5, 0),
     ("ccmaes", "popsize", 6.0, 1),
     ("ccmaes", "sigma0", "0.3", -0.3),
     ("ccmaes", "scout_trials", 2.5, 0),

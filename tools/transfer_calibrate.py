@@ -1,0 +1,223 @@
+"""Measurements behind the transfer track's ``full`` preset (issue 24 §2): oracle convergence, cbo's cost.
+
+    python tools/transfer_calibrate.py oracle [--strategy 3] [--seeds 0,1,2] [--budgets 30,60,120] [--tasks ...]
+    python tools/transfer_calibrate.py cbo [--strategy 3] [--suite slopes-quick] [--seeds 0,1] [--per-task 20]
+        [--variants default,growth,growth-last]
+    python tools/transfer_calibrate.py units [--strategy 3]
+
+``oracle``: per task, the per-task CMA-ES oracle (the track's ``optimum`` unit: sigma0 0.3, the unit's seed)
+run for the largest budget; its best feasible reduction [%] after each budget of ``--budgets`` (CMA-ES does not
+read its budget, so a run's first B trials are the run of budget B). Printed per task and budget: the mean
+and sd over the seeds, and the change of the mean from each budget to the next; a budget B is converged when
+the change B -> 2B is below the seed sd at 2B.
+
+``cbo``: each variant of cbo's options (:data:`VARIANTS`) trained as the track's ``context`` unit (the
+suite's training tasks drawn at random, ``--per-task`` trials per training task); its wall time [s], the
+seconds per trial over the last quarter of the run, its hyperparameter fits, and its zero-shot regret on the
+held-out tasks [points of reduction]: the reduction of the per-task oracle (``--oracle-budget`` trials) minus
+that of ``recommend(obs)`` walked on the task (an infeasible walk counts 0 %).
+
+``units``: one unit of each kind of the ``full`` preset (strategy ``--strategy``, seed 0) run in this
+process, its wall time beside :func:`agents.benchmark.transfer_estimate.unit_seconds`' estimate.
+
+Run one at a time on a shared machine (each is one process); numbers vary with the load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+#: cbo option sets compared by ``cbo`` (name -> agents.make keyword arguments).
+VARIANTS: dict[str, dict[str, Any]] = {
+    "default": {},
+    "growth": {"refit_growth": 0.2},
+    "growth-last": {"refit_growth": 0.2, "fit_from_last": True},
+    "round": {"refit_growth": 0.2, "fit_from_last": True, "update_every": 8},
+}
+
+
+def _oracle_run(task: str, strategy: str, seed: int, budget: int) -> list[float]:
+    """Best feasible reduction [%] after each trial of the track's optimum unit on ``task`` (-inf before one)."""
+    import agents
+    from agents.benchmark.transfer_tasks import TaskSetEnv
+
+    env = TaskSetEnv([task], "sample", env_id="exo_gym/EnergyShaping-v0", env_kwargs={"strategy": strategy})
+    best, best_red, curve = -np.inf, -np.inf, []
+
+    def on_eval(ev: Any) -> None:
+        nonlocal best, best_red
+        red = ev.info.get("reduction")
+        if ev.feasible and ev.reward > best and red is not None and np.isfinite(red):
+            best, best_red = ev.reward, 100.0 * float(red)
+        curve.append(best_red)
+
+    agents.run(agents.make("cmaes", sigma0=0.3), env, budget=budget, seed=seed, on_error="raise", callback=on_eval)
+    env.close()
+    return curve
+
+
+def oracle(args: argparse.Namespace) -> None:
+    budgets = sorted(args.budgets)
+    spreads, changes = [], []
+    print(f"strategy {args.strategy}, seeds {args.seeds}: best feasible reduction [%] at budget B, mean (sd) "
+          "over seeds; d = mean(B) - mean(previous B)")
+    for task in args.tasks:
+        t0 = time.perf_counter()
+        curves = [_oracle_run(task, args.strategy, s, budgets[-1]) for s in args.seeds]
+        cells = []
+        prev = None
+        for b in budgets:
+            vals = [c[b - 1] for c in curves]
+            finite = [v for v in vals if np.isfinite(v)]
+            m = statistics.fmean(finite) if finite else float("nan")
+            sd = statistics.stdev(finite) if len(finite) > 1 else float("nan")
+            d = "" if prev is None else f" d {m - prev:+.2f}"
+            if prev is not None:
+                changes.append((b, m - prev, sd))
+            spreads.append((b, sd))
+            cells.append(f"B{b}: {m:6.2f} ({sd:4.2f}){d}")
+            prev = m
+        print(f"{task:26s} " + " | ".join(cells) + f"   [{time.perf_counter() - t0:.0f} s]", flush=True)
+    print("summary over tasks: per budget B, mean |d| (previous budget -> B) and mean seed sd at B")
+    for b in budgets[1:]:
+        ds = [abs(d) for bb, d, _ in changes if bb == b and np.isfinite(d)]
+        sds = [sd for bb, sd in spreads if bb == b and np.isfinite(sd)]
+        below = sum(1 for bb, d, sd in changes if bb == b and abs(d) < sd)
+        print(f"  B{b}: mean |d| {statistics.fmean(ds):.2f}, mean sd {statistics.fmean(sds):.2f}, "
+              f"|d| < sd on {below}/{len(ds)} tasks")
+
+
+def _walk(task: str, strategy: str, action: Sequence[float], seed: int) -> float:
+    """Reduction [%] of ``action`` walked on ``task`` (0 if infeasible: the exoskeleton is switched off)."""
+    import gymnasium as gym
+
+    env = gym.make("exo_gym/EnergyShaping-v0", strategy=strategy, task=task)
+    env.reset(seed=seed)
+    _, _, _, _, info = env.step(np.asarray(action, dtype=np.float32))
+    env.close()
+    red = info.get("reduction")
+    return 100.0 * float(red) if info.get("feasible", True) and red is not None and np.isfinite(red) else 0.0
+
+
+def cbo(args: argparse.Namespace) -> None:
+    import agents
+    from agents.benchmark.transfer import _observations
+    from agents.benchmark.transfer_tasks import TaskSetEnv
+    from exo_gym.tasks import suite
+
+    train = [t.name for t in suite(args.suite, "train")]
+    held = [t.name for t in suite(args.suite, "held-out")]
+    spec = {"env_id": "exo_gym/EnergyShaping-v0", "env_kwargs": {}}
+    obs = _observations(held, spec, args.strategy)
+    oracle_red: dict[tuple[str, int], float] = {}
+    for t in held:
+        for s in args.seeds:
+            c = _oracle_run(t, args.strategy, s, args.oracle_budget)
+            oracle_red[(t, s)] = max(c[-1], 0.0)
+    print(f"suite {args.suite} ({len(train)} train, {len(held)} held-out), strategy {args.strategy}, "
+          f"{args.per_task} trials per training task, oracle {args.oracle_budget} trials, seeds {args.seeds}")
+    print("oracle reduction [%] per held-out task, mean over seeds: "
+          + ", ".join(f"{t} {statistics.fmean(oracle_red[(t, s)] for s in args.seeds):.2f}" for t in held))
+    budget = args.per_task * len(train)
+    for name in args.variants:
+        walls, lates, fits, regrets = [], [], [], []
+        for s in args.seeds:
+            env = TaskSetEnv(train, "sample", env_id=spec["env_id"], env_kwargs={"strategy": args.strategy})
+            agent = agents.make("cbo", **VARIANTS[name])
+            times: list[float] = []
+            t0 = time.perf_counter()
+            agents.run(agent, env, budget=budget, seed=s, on_error="raise", callback=lambda ev: times.append(ev.agent_time))
+            walls.append(time.perf_counter() - t0)
+            lates.append(statistics.fmean(times[-max(1, budget // 4):]))
+            fits.append(agent.n_hyperparameter_fits)
+            for t, o in zip(held, obs):
+                regrets.append(oracle_red[(t, s)] - _walk(t, args.strategy, agent.recommend(o), s))
+            env.close()
+        print(f"{name:12s} {VARIANTS[name]}: wall {statistics.fmean(walls):.1f} s per run, agent "
+              f"{statistics.fmean(lates):.3f} s per trial (last quarter), {statistics.fmean(fits):.0f} fits, "
+              f"zero-shot regret {statistics.fmean(regrets):.2f} +- {statistics.stdev(regrets):.2f} points "
+              f"(mean +- sd over {len(regrets)} task x seed)", flush=True)
+
+
+def units(args: argparse.Namespace) -> None:
+    from agents.benchmark.transfer import TRANSFER_PRESETS, phase1_units, phase2_units, run_unit
+    from agents.benchmark.transfer_estimate import unit_seconds
+
+    config = TRANSFER_PRESETS["full"].replace(strategies=(args.strategy,), seeds=(0,))
+    p1 = phase1_units(config)
+    picked = {}
+    for u in p1:
+        name = u.kind if u.kind != "context" else f"context {u.method}"
+        if u.kind == "oneset":
+            name = f"oneset {u.method}"
+        if name not in picked and (args.only is None or any(o in u.key for o in args.only)):
+            picked[name] = u
+    import tempfile
+
+    from agents.benchmark.store import Store
+
+    folder = tempfile.mkdtemp(prefix="transfer-units-")
+    store = Store(folder)
+
+    def run(u: Any) -> dict[str, Any]:
+        uid = store.ensure_unit(track="transfer", key=u.key, phase=u.phase, kind=u.kind, method=u.method,
+                                strategy=u.strategy, seed=u.seed, task=u.task, spec=u.spec, invocation_id=None)
+        return run_unit(u, uid, [], ("store", folder))
+
+    results = {}
+    for name, u in picked.items():
+        t0 = time.perf_counter()
+        out = run(u)
+        wall = time.perf_counter() - t0
+        results[u.key] = out["result"]
+        print(f"{u.key:50s} estimate {unit_seconds(u):7.1f} s, measured {wall:7.1f} s ({out['status']})", flush=True)
+    done = {k: v for k, v in results.items() if v is not None}
+    seen = set()
+    for u in phase2_units(config, done):
+        name = u.kind if u.kind == "adapt" else u.key.split("|")[0]
+        name += "" if u.kind != "adapt" else ("|bo" if u.spec["agent"] != "cmaes" else "|cmaes")
+        if name in seen:
+            continue
+        seen.add(name)
+        t0 = time.perf_counter()
+        out = run(u)
+        print(f"{u.key:50s} estimate {unit_seconds(u):7.1f} s, measured {time.perf_counter() - t0:7.1f} s "
+              f"({out['status']})", flush=True)
+
+
+def _csv(kind: type) -> Any:
+    return lambda s: [kind(x) for x in s.split(",") if x]
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="what", required=True)
+    o = sub.add_parser("oracle")
+    o.add_argument("--strategy", default="3")
+    o.add_argument("--seeds", type=_csv(int), default=[0, 1, 2])
+    o.add_argument("--budgets", type=_csv(int), default=[30, 60, 120])
+    o.add_argument("--tasks", type=_csv(str), default=["slope-0.040", "slope+0.120", "slope+0.000-speed+10%",
+                                                       "slope+0.150-speed+10%", "subject-M01", "subject-WBDS03",
+                                                       "impaired-ankle50", "impaired-swing_knee60"])
+    c = sub.add_parser("cbo")
+    c.add_argument("--strategy", default="3")
+    c.add_argument("--suite", default="slopes-quick")
+    c.add_argument("--seeds", type=_csv(int), default=[0, 1])
+    c.add_argument("--per-task", type=int, default=20)
+    c.add_argument("--oracle-budget", type=int, default=60)
+    c.add_argument("--variants", type=_csv(str), default=list(VARIANTS))
+    u = sub.add_parser("units")
+    u.add_argument("--strategy", default="3")
+    u.add_argument("--only", type=_csv(str), default=None)
+    args = p.parse_args(argv)
+    {"oracle": oracle, "cbo": cbo, "units": units}[args.what](args)
+
+
+if __name__ == "__main__":
+    main()
