@@ -1,4 +1,4 @@
-"""cbo's hyperparameter schedule (``refit_growth``): which steps fit the GP, and what the others keep."""
+"""cbo's GP schedule (``refit_growth``, ``update_every``): which steps fit or update the GP, and what the others keep."""
 
 from __future__ import annotations
 
@@ -67,6 +67,7 @@ def _updates(agent: agents.Agent, budget: int) -> tuple[list[int], list[float]]:
     return held, actions
 
 
+@pytest.mark.slow
 def test_update_every_holds_the_gp_for_that_many_trials_and_is_deterministic():
     make = lambda: agents.make("cbo", seed=3, n_initial_points=4, update_every=3, refit_growth=0.5)  # noqa: E731
     held, actions = _updates(make(), 13)

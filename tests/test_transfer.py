@@ -423,3 +423,101 @@ def test_the_track_gives_ccmaes_its_contexts():
     with pytest.raises(ArgumentError, match=r"agent_kwargs\['ccmaes'\]\['contexts'\] is set by the track"):
         run_track(_config(context_agents=("ccmaes",), agent_kwargs={"ccmaes": {"contexts": [[0.0, 0.0, 0.0]]}}),
                   "/nonexistent/never-made", workers=1, progress=False)
+
+
+# -- the full preset, its plan and its estimate ---------------------------------------------------------------
+
+
+def test_the_full_preset_covers_every_kind_with_three_seeds_and_every_method():
+    from agents.benchmark.transfer import FULL_CBO, TRANSFER_PRESETS, phase1_units
+    from exo_gym.tasks import KINDS
+
+    full = TRANSFER_PRESETS["full"]
+    for split in (full.train, full.held_out):
+        assert {t.kind for t in split} >= set(KINDS) - {"paper"}  # slopes, speeds, subjects, impaired
+    assert len(full.seeds) >= 3
+    assert set(full.context_agents) == {"ppo", "sac", "cbo", "ccmaes"}
+    assert full.criteria == ("mean", "worst", "cvar")
+    assert full.agent_kwargs["cbo"] == FULL_CBO
+    units = phase1_units(full)
+    optima = [u for u in units if u.kind == "optimum"]
+    assert len(optima) == len(full.strategies) * len(full.seeds) * len(full.train + full.held_out)
+    assert {u.spec["budget"] for u in optima} == {full.oracle_budget} and full.oracle_budget > full.budget
+    oneset = [u for u in units if u.kind == "oneset"]
+    assert {u.spec["budget"] for u in oneset} == {full.budget}
+    context = {u.method: u for u in units if u.kind == "context" and u.seed == full.seeds[0]}
+    assert set(context) == set(full.context_agents)
+    assert context["cbo"].spec["agent_kwargs"] == FULL_CBO
+    assert context["ccmaes"].spec["budget"] == full.budget * len(full.train)
+
+
+def test_oracle_budget_defaults_to_the_budget_and_is_checked():
+    from agents.benchmark.transfer import phase1_units
+
+    plain = _config()
+    assert plain.oracle_budget is None and plain.oracle_trials == plain.budget
+    longer = _config(oracle_budget=30)
+    by_kind = {u.kind: u.spec["budget"] for u in phase1_units(longer)}
+    assert by_kind["optimum"] == 30 and by_kind["oneset"] == 12
+    with pytest.raises(ArgumentError, match="oracle_budget"):
+        _config(oracle_budget=1)
+
+
+def test_the_estimate_schedules_each_phase_longest_first_and_adds_the_phases():
+    from agents.benchmark import schedule
+    from agents.benchmark.transfer import TRANSFER_PRESETS, phase1_units, phase2_units, unit_seconds, unit_trials
+    from agents.benchmark.transfer_estimate import _placeholder_results, estimate_transfer
+
+    quick = TRANSFER_PRESETS["quick"]
+    p1 = phase1_units(quick)
+    p2 = phase2_units(quick, _placeholder_results(quick, p1))
+    for u in p2:
+        if u.kind == "eval":  # a walk is its simulation only
+            assert unit_seconds(u) == pytest.approx(unit_trials(u) * schedule.TRANSFER_SIM_SECONDS)
+    one = estimate_transfer(quick, 1)
+    cpu = [sum(unit_seconds(u) for u in p) for p in (p1, p2)]
+    assert [ph.cpu for ph in one.phases] == pytest.approx(cpu)
+    assert one.wall == pytest.approx(sum(cpu))  # one worker: the CPU time
+    many = estimate_transfer(quick, 1000)  # a worker per unit: each phase lasts its longest unit
+    assert many.wall == pytest.approx(max(map(unit_seconds, p1)) + max(map(unit_seconds, p2)))
+    two = estimate_transfer(quick, 2)
+    assert [ph.wall for ph in two.phases] == pytest.approx(
+        [max(schedule.list_schedule(sorted(map(unit_seconds, p), reverse=True), 2)) for p in (p1, p2)])
+    assert sum(cpu) / 2 - 1e-9 <= two.wall < sum(cpu)
+    counts = {k: n for ph in two.phases for k, (n, _, _) in ph.kinds.items()}
+    assert counts["optimum"] == 2 * 6 and counts["adapt cmaes"] == counts["adapt bo-optuna"] == 2 * 2 * 3
+
+
+def test_the_full_preset_fits_two_hours_on_two_cores_by_its_estimate():
+    from agents.benchmark.transfer import TRANSFER_PRESETS
+    from agents.benchmark.transfer_estimate import estimate_lines, estimate_transfer
+
+    est = estimate_transfer(TRANSFER_PRESETS["full"], 2)
+    assert est.wall <= 2 * 3600
+    lines = estimate_lines(TRANSFER_PRESETS["full"], 2)
+    assert lines[0].startswith("transfer full: suite all") and "context cbo" in "\n".join(lines)
+    assert lines[-1].startswith(f"estimate: CPU") and f"wall {est.wall:.0f} s" in lines[-1]
+
+
+@pytest.mark.slow
+def test_cbo_seconds_places_updates_and_fits_as_the_agent_does(monkeypatch):
+    import gymnasium as gym
+
+    from agents.benchmark import schedule
+
+    pytest.importorskip("botorch")
+    options = {"n_initial_points": 4, "refit_growth": 0.5, "update_every": 3}
+    agent = agents.make("cbo", seed=0, **options)
+    agent.setup(gym.spaces.Box(-1, 1, (1,)), gym.spaces.Box(-1, 1, (2,)))
+    updates, held = 0, -1
+    for n in range(20):
+        a = agent.ask(1, np.array([[0.1, (-0.8, 0.8)[n % 2]]]))[0]
+        updates += agent._n_fitted != held
+        held = agent._n_fitted
+        agent.tell([a], [-1.0 - float((a[0] - 0.3) ** 2)])
+    unit = dict.fromkeys(schedule.CBO_COSTS, 0.0) | {"warm": 1.0}
+    for key, expected in (("ask0", 20 - 4), ("update0", updates), ("fit0", agent.n_hyperparameter_fits)):
+        monkeypatch.setattr(schedule, "CBO_COSTS", unit | {key: 1.0})
+        assert schedule.cbo_seconds(20, options) == expected, key
+    monkeypatch.setattr(schedule, "CBO_COSTS", unit | {"fit0": 1.0, "warm": 0.5})
+    assert schedule.cbo_seconds(20, options | {"fit_from_last": True}) == 1 + 0.5 * (agent.n_hyperparameter_fits - 1)

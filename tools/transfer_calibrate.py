@@ -20,7 +20,8 @@ that of ``recommend(obs)`` walked on the task (an infeasible walk counts 0 %).
 ``units``: one unit of each kind of the ``full`` preset (strategy ``--strategy``, seed 0) run in this
 process, its wall time beside :func:`agents.benchmark.transfer_estimate.unit_seconds`' estimate.
 
-Run one at a time on a shared machine (each is one process); numbers vary with the load.
+Times are this process's CPU time (load-independent, about the wall time on an idle core); run one at a time
+on a shared machine, with one thread (``OMP_NUM_THREADS=1``, as a benchmark worker).
 """
 
 from __future__ import annotations
@@ -68,7 +69,7 @@ def oracle(args: argparse.Namespace) -> None:
     print(f"strategy {args.strategy}, seeds {args.seeds}: best feasible reduction [%] at budget B, mean (sd) "
           "over seeds; d = mean(B) - mean(previous B)")
     for task in args.tasks:
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         curves = [_oracle_run(task, args.strategy, s, budgets[-1]) for s in args.seeds]
         cells = []
         prev = None
@@ -83,7 +84,7 @@ def oracle(args: argparse.Namespace) -> None:
             spreads.append((b, sd))
             cells.append(f"B{b}: {m:6.2f} ({sd:4.2f}){d}")
             prev = m
-        print(f"{task:26s} " + " | ".join(cells) + f"   [{time.perf_counter() - t0:.0f} s]", flush=True)
+        print(f"{task:26s} " + " | ".join(cells) + f"   [CPU {1000 * (time.process_time() - t0) / (len(args.seeds) * budgets[-1]):.0f} ms per trial]", flush=True)
     print("summary over tasks: per budget B, mean |d| (previous budget -> B) and mean seed sd at B")
     for b in budgets[1:]:
         ds = [abs(d) for bb, d, _ in changes if bb == b and np.isfinite(d)]

@@ -23,8 +23,9 @@ from exo_gym.errors import ArgumentError
 if TYPE_CHECKING:
     from .config import CellSpec, OptimiserConfig
 
-__all__ = ["AGENT_SECONDS", "SIM_SECONDS", "Estimate", "estimate", "estimate_lines", "expected_cost", "list_schedule",
-           "longest_first", "measured_costs"]
+__all__ = ["AGENT_SECONDS", "CBO_COSTS", "SIM_SECONDS", "TRANSFER_SIM_SECONDS", "Estimate", "cbo_ask_seconds",
+           "cbo_seconds", "duration", "estimate", "estimate_lines", "expected_cost", "list_schedule", "longest_first",
+           "measured_costs", "transfer_unit_cost"]
 
 #: One walking trial's simulation [s] (10 steps and the Poincaré check, ``exo-gym speed``: 80-140 ms).
 SIM_SECONDS = 0.1
@@ -41,6 +42,17 @@ GROWING = frozenset({"bo", "bo-optuna", "cbo"})
 #: The budget [trials] at which :data:`AGENT_SECONDS` were measured.
 REFERENCE_BUDGET = 150
 
+#: One transfer-track trial's simulation [s of CPU], the mean over the shipped tasks of every kind on one core
+#: (``python tools/transfer_calibrate.py oracle``).
+TRANSFER_SIM_SECONDS = 0.09
+#: ``cbo``'s own time [s of CPU on one core] at n told trials (m = n / 1000), measured by ``python
+#: tools/transfer_calibrate.py cbo`` on strategy 3: each ask ``ask0 + ask2 m^2`` (the UCB's optimisation over
+#: the posterior), each update of the GP with new trials ``update0 + update3 m^3`` (its Cholesky), each
+#: hyperparameter fit ``fit0 + fit3 m^3`` (L-BFGS on the marginal likelihood; ``warm``: the factor of a fit
+#: started from the last fitted values).
+CBO_COSTS: dict[str, float] = {"ask0": 0.05, "ask2": 0.1, "update0": 0.01, "update3": 0.5, "fit0": 0.3, "fit3": 20.0,
+                               "warm": 0.5}
+
 T = TypeVar("T")
 
 
@@ -55,6 +67,52 @@ def expected_cost(spec: CellSpec, done: int = 0) -> float:
     else:
         agent_time = per_trial * left
     return left * SIM_SECONDS + agent_time
+
+
+def cbo_seconds(trials: int, options: Mapping[str, object] | None = None) -> float:
+    """``cbo``'s own seconds over a run of ``trials`` (:data:`CBO_COSTS`), its GP's updates and hyperparameter
+    fits placed by its options' schedule (``n_initial_points``, ``refit_growth``, ``fit_from_last``,
+    ``update_every``; the defaults of :class:`agents.bo_contextual.ContextualBO` otherwise)."""
+    o = dict(options or {})
+    n0, growth = int(o.get("n_initial_points", 10)), float(o.get("refit_growth", 0.0))
+    every, warm = int(o.get("update_every", 1)), CBO_COSTS["warm"] if o.get("fit_from_last", False) else 1.0
+    c = CBO_COSTS
+    total, held, hyper = 0.0, -1, -1
+    for n in range(max(2, n0), trials):  # the asks after the Sobol points, with n trials told
+        m = n / 1000
+        if held < 0 or n - held >= every:
+            held = n
+            total += c["update0"] + c["update3"] * m**3
+            if hyper < 0 or n >= hyper * (1.0 + growth):
+                total += (c["fit0"] + c["fit3"] * m**3) * (1.0 if hyper < 0 else warm)  # the first fit starts cold
+                hyper = n
+        total += cbo_ask_seconds(n)
+    return total
+
+
+def cbo_ask_seconds(told: int) -> float:
+    """``cbo``'s seconds of one ask (or recommendation) with ``told`` trials in its GP (:data:`CBO_COSTS`)."""
+    return CBO_COSTS["ask0"] + CBO_COSTS["ask2"] * (told / 1000) ** 2
+
+
+def transfer_unit_cost(agent: str | None, trials: int, budget: int, agent_kwargs: Mapping[str, object] | None = None,
+                       strategy: str = "3") -> float:
+    """Expected seconds of one transfer unit: ``trials`` walks (:data:`TRANSFER_SIM_SECONDS` each) and the agent's
+    own time over its ``budget`` steps (``cbo``: :func:`cbo_seconds`; a GP agent of :data:`GROWING` as in
+    :func:`expected_cost`; None: walks only, no agent).
+
+    :param trials: the trials walked (a one-set step walks every training task)
+    :param budget: the agent's steps (asks)
+    """
+    if agent is None:
+        return trials * TRANSFER_SIM_SECONDS
+    if agent == "cbo":
+        agent_time = cbo_seconds(budget, agent_kwargs)
+    elif agent in GROWING:
+        agent_time = AGENT_SECONDS[agent] * budget * (budget + 1) / REFERENCE_BUDGET * (1.0 + (_dim(strategy) - 4) / 32)
+    else:
+        agent_time = AGENT_SECONDS.get(agent, 0.0) * budget
+    return trials * TRANSFER_SIM_SECONDS + agent_time
 
 
 @functools.cache
@@ -173,14 +231,14 @@ def estimate_lines(config: OptimiserConfig, folder: str, workers: int) -> list[s
     if est.borrowed:
         lines.append("not measured, taken from the nearest dimension: "
                      + ", ".join(f"{a} s{s} <- s{m}" for (a, s), m in sorted(est.borrowed.items())))
-    lines.append(f"estimate: {est.n_cells} runs, CPU {_duration(est.cpu)} ("
-                 + ", ".join(f"{a} {_duration(t)}" for a, t in est.per_agent.items())
-                 + f"); longest first on {workers} workers: wall {est.wall:.1f} s ({_duration(est.wall)}), "
+    lines.append(f"estimate: {est.n_cells} runs, CPU {duration(est.cpu)} ("
+                 + ", ".join(f"{a} {duration(t)}" for a, t in est.per_agent.items())
+                 + f"); longest first on {workers} workers: wall {est.wall:.1f} s ({duration(est.wall)}), "
                  f"idle {100 * est.idle_share:.1f} % (pool start and worker warm-up not included)")
     return lines
 
 
-def _duration(seconds: float) -> str:
+def duration(seconds: float) -> str:
     """``"1 h 05 min"``, ``"12 min 30 s"`` or ``"4.2 s"``."""
     if seconds < 60:
         return f"{seconds:.1f} s"

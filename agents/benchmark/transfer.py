@@ -2,7 +2,7 @@
 
 For each strategy and seed, on a suite's train/held-out split (:func:`exo_gym.tasks.suite`):
 
-1. ``optimum``: CMA-ES on every task (``budget`` trials): the per-task optimum, the oracle.
+1. ``optimum``: CMA-ES on every task (``oracle_budget`` trials): the per-task optimum, the oracle.
 2. ``matrix``: each task's optimum walked on every task (one trial per pair).
 3. ``oneset``: one action for all training tasks by CMA-ES on the mean, the worst task's or the CVaR
    (the mean over the worst ``cvar_alpha`` fraction of the tasks) of the rewards (``budget`` candidates,
@@ -40,6 +40,7 @@ from exo_gym.validation import integer
 
 from .config import TrackConfig, check_strategies
 from .replay import ReplayEnv
+from .schedule import cbo_ask_seconds, transfer_unit_cost
 from .settings import check_settings
 from .sinks import TransferSink
 from .store import Store
@@ -47,6 +48,7 @@ from .transfer_tasks import CRITERIA, CVAR_ALPHA, TaskSetEnv, aggregate
 
 __all__ = [
     "ADAPT_AGENTS",
+    "FULL_CBO",
     "TRANSFER_PRESETS",
     "TransferConfig",
     "TransferTrack",
@@ -54,6 +56,8 @@ __all__ = [
     "phase1_units",
     "phase2_units",
     "run_unit",
+    "unit_seconds",
+    "unit_trials",
 ]
 
 _WARM_SIGMA, _COLD_SIGMA = 0.15, 0.3
@@ -68,11 +72,12 @@ class TransferConfig(TrackConfig):
     """The transfer track's settings (and :class:`~.config.TrackConfig`'s).
 
     :param suite: a suite name of :func:`exo_gym.tasks.suite`, with a non-empty held-out split
-    :param budget: trials of each per-task CMA-ES run, and candidates of each one-set run
+    :param budget: candidates of each one-set run (and per training task, trials of each contextual run)
+    :param oracle_budget: trials of each per-task CMA-ES run (the oracle); None: ``budget``
     :param adapt_budget: trials of each adaptation run
-    :param context_agents: contextual agents (registered, ``contextual``: ppo, sac, td3, cbo, ccmaes); not
-        ``ccmaes`` in the presets: at their budgets (``budget x n_train`` trials) it runs about
-        ``budget / 16`` generations of its 12-parameter search (strategy 3), 1 at ``quick``'s, 4 at ``full``'s
+    :param context_agents: contextual agents (registered, ``contextual``: ppo, sac, td3, cbo, ccmaes); ``ccmaes``
+        runs about ``budget / 16`` generations of its 12-parameter search (strategy 3) at ``budget x n_train``
+        trials
     :param criteria: one-set objectives ("mean", "worst", "cvar"; :func:`.transfer_tasks.aggregate`)
     :param cvar_alpha: CVaR's tail fraction in (0, 1]: the mean reward over the worst ``alpha`` of the training
         tasks (0.5: the worst half)
@@ -85,6 +90,7 @@ class TransferConfig(TrackConfig):
     suite: str
     budget: int
     adapt_budget: int
+    oracle_budget: int | None = None
     context_agents: tuple[str, ...] = ("ppo", "sac", "cbo")
     criteria: tuple[str, ...] = CRITERIA
     cvar_alpha: float = CVAR_ALPHA
@@ -95,6 +101,8 @@ class TransferConfig(TrackConfig):
         super().__post_init__()
         for name in ("budget", "adapt_budget"):
             integer(name, getattr(self, name), low=2)
+        if self.oracle_budget is not None:
+            integer("oracle_budget", self.oracle_budget, low=2)
         bad = [c for c in self.criteria if c not in CRITERIA]
         if bad:
             raise ArgumentError(f"criteria must be among {CRITERIA}, got {bad}")
@@ -120,6 +128,11 @@ class TransferConfig(TrackConfig):
         return self.context_agents
 
     @property
+    def oracle_trials(self) -> int:
+        """Trials of each per-task CMA-ES run: ``oracle_budget``, or ``budget`` if that is None."""
+        return self.budget if self.oracle_budget is None else self.oracle_budget
+
+    @property
     def train(self) -> list[Task]:
         return suite(self.suite, "train")
 
@@ -128,12 +141,27 @@ class TransferConfig(TrackConfig):
         return suite(self.suite, "held-out")
 
 
+#: ``full``'s cbo settings: hyperparameters refitted when the data grew by a fifth, from their last values, the
+#: GP updated once per 64 trials (one batch of candidates per round, about one per training task).
+#: ``python tools/transfer_calibrate.py cbo``: CBO_NOTE
+FULL_CBO = {"refit_growth": 0.2, "fit_from_last": True, "update_every": 64}
+
 TRANSFER_PRESETS: dict[str, TransferConfig] = {
     "quick": TransferConfig(suite="slopes-quick", strategies=("3", "6"), seeds=(0,), budget=20, adapt_budget=15,
                             context_agents=("ppo", "sac", "cbo"), adapt_from=("oneset-mean", "cbo"), preset="quick"),
-    "full": TransferConfig(suite="slopes", strategies=("3", "5", "6"), seeds=(0, 1, 2), budget=60, adapt_budget=40,
-                           preset="full"),
+    "full": TransferConfig(suite="all", strategies=("3",), seeds=(0, 1, 2), budget=40, oracle_budget=80,
+                           adapt_budget=30, context_agents=("ppo", "sac", "cbo", "ccmaes"),
+                           agent_kwargs={"cbo": FULL_CBO}, adapt_from=("oneset-mean", "cbo", "ccmaes"), preset="full"),
 }
+"""The presets. ``quick``: two uphill-to-downhill slopes held out of four, one seed, minutes. ``full``
+(issue 24 §2), within 2 h on 2 cores (``exo-gym bench transfer --estimate``): the ``all`` suite, every task
+kind in one split (64 training tasks, the paper's among them, and 21 held-out: each kind's own held-out
+tasks), so its one set and its contextual agents face the question the paper's title asks, one set for
+every kind of task, and each held-out task's row answers it for its kind; one suite per kind would cost as
+many one-set and contextual trials (the same training tasks) and ask only within a kind. Strategy 3 (4
+parameters; the issue's measurement), 3 seeds, oracles of ORACLE_NOTE, one-set runs of 40 candidates (5
+generations), contextual runs of 40 x 64 trials (cbo with :data:`FULL_CBO`), adaptation runs of 30 trials
+from the cold start, the mean's one set, cbo and ccmaes."""
 
 
 # -- units ----------------------------------------------------------------------------------------------
@@ -163,7 +191,7 @@ def phase1_units(config: TransferConfig) -> list[TransferUnit]:
             for t in train + held:
                 units.append(TransferUnit(f"optimum|s{s}|seed{seed}|{t.name}", 1, "optimum", "cmaes", s, seed, t.name,
                                 {**common, "tasks": [t.name], "mode": "sample", "agent": "cmaes",
-                                 "agent_kwargs": {"sigma0": _COLD_SIGMA}, "budget": config.budget}))
+                                 "agent_kwargs": {"sigma0": _COLD_SIGMA}, "budget": config.oracle_trials}))
             for c in config.criteria:
                 alpha = {"alpha": config.cvar_alpha} if c == "cvar" else {}
                 units.append(TransferUnit(f"oneset|s{s}|seed{seed}|{c}", 1, "oneset", f"oneset-{c}", s, seed, None,
@@ -349,12 +377,25 @@ def _takes_contexts(agent: str) -> bool:
     return "contexts" in inspect.signature(factory(agent)).parameters
 
 
-def _trials(unit: TransferUnit) -> int:
-    """The trials a unit walks."""
+def unit_trials(unit: TransferUnit) -> int:
+    """The trials a unit walks (a one-set candidate walks every training task)."""
     s = unit.spec
     if unit.kind == "eval":
         return len(s["walks"])
     return int(s["budget"]) * (len(s["tasks"]) if s["mode"] == "all" else 1)
+
+
+def unit_seconds(unit: TransferUnit) -> float:
+    """Expected seconds of one unit on one core: its walks and its agent's own time
+    (:func:`.schedule.transfer_unit_cost`), with a contextual ``cbo``'s recommendation for each task."""
+    spec = unit.spec
+    if unit.kind == "eval":
+        return transfer_unit_cost(None, unit_trials(unit), 0)
+    seconds = transfer_unit_cost(spec["agent"], unit_trials(unit), int(spec["budget"]), spec["agent_kwargs"],
+                                 unit.strategy)
+    if spec["agent"] == "cbo" and "recommend_for" in spec:  # one posterior-mean optimisation per task
+        seconds += len(spec["recommend_for"]) * cbo_ask_seconds(int(spec["budget"]))
+    return seconds
 
 
 # -- the track --------------------------------------------------------------------------------------------
@@ -415,10 +456,10 @@ class TransferTrack:
         self._ids = [ts.ensure_unit(track=self.name, key=u.key, phase=u.phase, kind=u.kind, method=u.method,
                                      strategy=u.strategy, seed=u.seed, task=u.task, spec=u.spec,
                                      invocation_id=invocation_id) for u in units]
-        self._trials = sum(_trials(u) for u in units)
+        self._trials = sum(unit_trials(u) for u in units)
         status = {j["unit_id"]: j["status"] for j in ts.units(track=self.name)}
         todo = [_Planned(u, i) for u, i in zip(units, self._ids) if status[i] != "done"]
-        return sorted(todo, key=lambda p: -_trials(p.unit)), len(units)  # the slowest first: a short tail
+        return sorted(todo, key=lambda p: -unit_seconds(p.unit)), len(units)  # the slowest first: a short tail
 
     def call(self, planned: _Planned, sink: tuple[str, str]):
         prior = self._store.trials(planned.unit_id)  # read at each (re)submission: a rerun replays them
