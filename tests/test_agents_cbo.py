@@ -69,7 +69,7 @@ def _updates(agent: agents.Agent, budget: int) -> tuple[list[int], list[float]]:
 
 @pytest.mark.slow
 def test_update_every_holds_the_gp_for_that_many_trials_and_is_deterministic():
-    make = lambda: agents.make("cbo", seed=3, n_initial_points=4, update_every=3, refit_growth=0.5)  # noqa: E731
+    make = lambda: agents.make("cbo", seed=3, n_initial_points=4, update_every=3, refit_growth=0.5)
     held, actions = _updates(make(), 13)
     # Sobol for the first 4 asks, then the GP takes the told trials at 4, 7 and 10 (3 new each time)
     assert held == [-1] * 4 + [4, 4, 4, 7, 7, 7, 10, 10, 10]

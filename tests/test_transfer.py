@@ -496,7 +496,7 @@ def test_the_full_preset_fits_two_hours_on_two_cores_by_its_estimate():
     assert est.wall <= 2 * 3600
     lines = estimate_lines(TRANSFER_PRESETS["full"], 2)
     assert lines[0].startswith("transfer full: suite all") and "context cbo" in "\n".join(lines)
-    assert lines[-1].startswith(f"estimate: CPU") and f"wall {est.wall:.0f} s" in lines[-1]
+    assert lines[-1].startswith("estimate: CPU") and f"wall {est.wall:.0f} s" in lines[-1]
 
 
 @pytest.mark.slow
@@ -515,9 +515,12 @@ def test_cbo_seconds_places_updates_and_fits_as_the_agent_does(monkeypatch):
         updates += agent._n_fitted != held
         held = agent._n_fitted
         agent.tell([a], [-1.0 - float((a[0] - 0.3) ** 2)])
-    unit = dict.fromkeys(schedule.CBO_COSTS, 0.0) | {"warm": 1.0}
+    zero = dict.fromkeys(schedule.CBO_COSTS, 0.0)
     for key, expected in (("ask0", 20 - 4), ("update0", updates), ("fit0", agent.n_hyperparameter_fits)):
-        monkeypatch.setattr(schedule, "CBO_COSTS", unit | {key: 1.0})
+        monkeypatch.setattr(schedule, "CBO_COSTS", zero | {key: 1.0})
         assert schedule.cbo_seconds(20, options) == expected, key
-    monkeypatch.setattr(schedule, "CBO_COSTS", unit | {"fit0": 1.0, "warm": 0.5})
+    monkeypatch.setattr(schedule, "CBO_COSTS", zero | {"fit0": 1.0, "warm0": 0.5})
     assert schedule.cbo_seconds(20, options | {"fit_from_last": True}) == 1 + 0.5 * (agent.n_hyperparameter_fits - 1)
+    monkeypatch.setattr(schedule, "CBO_COSTS", zero | {"ask2": 1.0, "update3": 1.0})
+    m = np.arange(4, 20) / 1000  # asks with 4 .. 19 trials told; the GP updated at 4, 7, ..., 19
+    assert schedule.cbo_seconds(20, options) == pytest.approx(np.sum(m**2) + np.sum(m[::3] ** 3))

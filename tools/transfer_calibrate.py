@@ -1,9 +1,9 @@
 """Measurements behind the transfer track's ``full`` preset (issue 24 §2): oracle convergence, cbo's cost.
 
     python tools/transfer_calibrate.py oracle [--strategy 3] [--seeds 0,1,2] [--budgets 30,60,120] [--tasks ...]
-    python tools/transfer_calibrate.py cbo [--strategy 3] [--suite slopes-quick] [--seeds 0,1] [--per-task 20]
+    python tools/transfer_calibrate.py cbo [--strategy 3] [--suite impaired] [--seeds 0,1] [--per-task 20]
         [--variants default,growth,growth-last]
-    python tools/transfer_calibrate.py units [--strategy 3]
+    python tools/transfer_calibrate.py units [--strategy 3] [--context cbo,ppo]
 
 ``oracle``: per task, the per-task CMA-ES oracle (the track's ``optimum`` unit: sigma0 0.3, the unit's seed)
 run for the largest budget; its best feasible reduction [%] after each budget of ``--budgets`` (CMA-ES does not
@@ -12,13 +12,17 @@ and sd over the seeds, and the change of the mean from each budget to the next; 
 the change B -> 2B is below the seed sd at 2B.
 
 ``cbo``: each variant of cbo's options (:data:`VARIANTS`) trained as the track's ``context`` unit (the
-suite's training tasks drawn at random, ``--per-task`` trials per training task); its wall time [s], the
-seconds per trial over the last quarter of the run, its hyperparameter fits, and its zero-shot regret on the
-held-out tasks [points of reduction]: the reduction of the per-task oracle (``--oracle-budget`` trials) minus
-that of ``recommend(obs)`` walked on the task (an infeasible walk counts 0 %).
+suite's training tasks drawn at random, ``--per-task`` trials per training task); its own CPU time [s] (its
+asks), its hyperparameter fits, and its zero-shot regret on the held-out tasks [points of reduction]: the
+reduction of the per-task oracle (``--oracle-budget`` trials) minus that of ``recommend(obs)`` walked on the
+task (an infeasible walk counts 0 %). Then the least-squares fit of
+:data:`agents.benchmark.schedule.CBO_COSTS`' model to every ask logged (``warm0``, ``warm3``: a fit started
+from the last values).
 
-``units``: one unit of each kind of the ``full`` preset (strategy ``--strategy``, seed 0) run in this
-process, its wall time beside :func:`agents.benchmark.transfer_estimate.unit_seconds`' estimate.
+``units``: one unit of each kind of the ``full`` preset (strategy ``--strategy``, seed 0: an oracle, the
+mean's one set, the ``--context`` agents' contextual runs, a matrix row, a held-out walk, a cold adaptation
+by each optimiser) run in this process, its CPU time beside :func:`agents.benchmark.transfer.unit_seconds`'
+estimate.
 
 Times are this process's CPU time (load-independent, about the wall time on an idle core); run one at a time
 on a shared machine, with one thread (``OMP_NUM_THREADS=1``, as a benchmark worker).
@@ -39,7 +43,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "default": {},
     "growth": {"refit_growth": 0.2},
     "growth-last": {"refit_growth": 0.2, "fit_from_last": True},
-    "round": {"refit_growth": 0.2, "fit_from_last": True, "update_every": 8},
+    "batch": {"refit_growth": 0.2, "fit_from_last": True, "update_every": "K"},  # K: the training tasks
 }
 
 
@@ -106,6 +110,40 @@ def _walk(task: str, strategy: str, action: Sequence[float], seed: int) -> float
     return 100.0 * float(red) if info.get("feasible", True) and red is not None and np.isfinite(red) else 0.0
 
 
+def _timed_ask(agent: Any, log: list[tuple[int, float, bool, bool]]) -> None:
+    """Wrap ``agent.ask`` to log (told trials, CPU seconds, GP updated, hyperparameters fitted) per ask."""
+    ask = agent.ask
+
+    def timed(n: int, obs: Any = None) -> Any:
+        told, held, fits = len(agent._y), agent._n_fitted, agent.n_hyperparameter_fits
+        t0 = time.process_time()
+        out = ask(n, obs)
+        log.append((told, time.process_time() - t0, agent._n_fitted != held, agent.n_hyperparameter_fits != fits))
+        return out
+
+    agent.ask = timed
+
+
+def _fit_costs(logs: dict[str, list[tuple[int, float, bool, bool]]]) -> dict[str, float]:
+    """Least squares of :data:`agents.benchmark.schedule.CBO_COSTS`' model to the logged GP asks (m = n / 1000)."""
+    rows, ys = [], []
+    for name, log in logs.items():
+        warm = bool(VARIANTS[name].get("fit_from_last"))
+        first = True
+        for n, sec, updated, fitted in log:
+            if not updated and n < 2:
+                continue  # a Sobol point
+            m = n / 1000
+            cold_fit = fitted and (first or not warm)
+            warm_fit = fitted and not cold_fit
+            first = first and not fitted
+            rows.append([1.0, m**2, updated, updated * m**3, cold_fit, cold_fit * m**3, warm_fit, warm_fit * m**3])
+            ys.append(sec)
+    coef, *_ = np.linalg.lstsq(np.array(rows, dtype=float), np.array(ys), rcond=None)
+    names = ["ask0", "ask2", "update0", "update3", "fit0", "fit3", "warm0", "warm3"]
+    return dict(zip(names, (float(c) for c in coef)))
+
+
 def cbo(args: argparse.Namespace) -> None:
     import agents
     from agents.benchmark.transfer import _observations
@@ -126,70 +164,68 @@ def cbo(args: argparse.Namespace) -> None:
     print("oracle reduction [%] per held-out task, mean over seeds: "
           + ", ".join(f"{t} {statistics.fmean(oracle_red[(t, s)] for s in args.seeds):.2f}" for t in held))
     budget = args.per_task * len(train)
+    logs: dict[str, list[tuple[int, float, bool, bool]]] = {}
     for name in args.variants:
-        walls, lates, fits, regrets = [], [], [], []
+        cpus, fits, regrets = [], [], []
+        logs[name] = []
         for s in args.seeds:
             env = TaskSetEnv(train, "sample", env_id=spec["env_id"], env_kwargs={"strategy": args.strategy})
-            agent = agents.make("cbo", **VARIANTS[name])
-            times: list[float] = []
-            t0 = time.perf_counter()
-            agents.run(agent, env, budget=budget, seed=s, on_error="raise", callback=lambda ev: times.append(ev.agent_time))
-            walls.append(time.perf_counter() - t0)
-            lates.append(statistics.fmean(times[-max(1, budget // 4):]))
+            options = dict(VARIANTS[name])
+            if options.get("update_every") == "K":
+                options["update_every"] = len(train)
+            agent = agents.make("cbo", **options)
+            log: list[tuple[int, float, bool, bool]] = []
+            _timed_ask(agent, log)
+            agents.run(agent, env, budget=budget, seed=s, on_error="raise")
+            cpus.append(sum(sec for _, sec, _, _ in log))
+            logs[name] += log
             fits.append(agent.n_hyperparameter_fits)
             for t, o in zip(held, obs):
                 regrets.append(oracle_red[(t, s)] - _walk(t, args.strategy, agent.recommend(o), s))
             env.close()
-        print(f"{name:12s} {VARIANTS[name]}: wall {statistics.fmean(walls):.1f} s per run, agent "
-              f"{statistics.fmean(lates):.3f} s per trial (last quarter), {statistics.fmean(fits):.0f} fits, "
-              f"zero-shot regret {statistics.fmean(regrets):.2f} +- {statistics.stdev(regrets):.2f} points "
-              f"(mean +- sd over {len(regrets)} task x seed)", flush=True)
+        print(f"{name:12s} {VARIANTS[name]}: agent CPU {statistics.fmean(cpus):.1f} s per run of {budget} trials, "
+              f"{statistics.fmean(fits):.0f} fits, zero-shot regret {statistics.fmean(regrets):.2f} +- "
+              f"{statistics.stdev(regrets) / len(regrets) ** 0.5:.2f} points (mean +- se over {len(regrets)} task x "
+              f"seed); per task x seed: {' '.join(f'{r:.2f}' for r in regrets)}", flush=True)
+    costs = _fit_costs(logs)
+    print("CBO_COSTS fit (s, m = told / 1000): " + ", ".join(f"{k} {v:.4g}" for k, v in costs.items()))
 
 
 def units(args: argparse.Namespace) -> None:
-    from agents.benchmark.transfer import TRANSFER_PRESETS, phase1_units, phase2_units, run_unit
-    from agents.benchmark.transfer_estimate import unit_seconds
-
-    config = TRANSFER_PRESETS["full"].replace(strategies=(args.strategy,), seeds=(0,))
-    p1 = phase1_units(config)
-    picked = {}
-    for u in p1:
-        name = u.kind if u.kind != "context" else f"context {u.method}"
-        if u.kind == "oneset":
-            name = f"oneset {u.method}"
-        if name not in picked and (args.only is None or any(o in u.key for o in args.only)):
-            picked[name] = u
     import tempfile
 
     from agents.benchmark.store import Store
+    from agents.benchmark.transfer import TRANSFER_PRESETS, phase1_units, phase2_units, run_unit, unit_seconds
 
+    config = TRANSFER_PRESETS["full"].replace(strategies=(args.strategy,), seeds=(0,))
     folder = tempfile.mkdtemp(prefix="transfer-units-")
     store = Store(folder)
 
     def run(u: Any) -> dict[str, Any]:
         uid = store.ensure_unit(track="transfer", key=u.key, phase=u.phase, kind=u.kind, method=u.method,
                                 strategy=u.strategy, seed=u.seed, task=u.task, spec=u.spec, invocation_id=None)
-        return run_unit(u, uid, [], ("store", folder))
+        t0, w0 = time.process_time(), time.perf_counter()
+        out = run_unit(u, uid, [], ("store", folder))
+        cpu, wall = time.process_time() - t0, time.perf_counter() - w0
+        print(f"{u.key:52s} estimate {unit_seconds(u):7.1f} s, measured CPU {cpu:7.1f} s (wall {wall:.0f} s under "
+              f"this load; {out['status']}{'' if out['error'] is None else ': ' + out['error']})", flush=True)
+        return out
 
+    wanted = ["optimum", "oneset|s{s}|seed0|mean", *(f"context|s{{s}}|seed0|{a}" for a in args.context)]
     results = {}
-    for name, u in picked.items():
-        t0 = time.perf_counter()
-        out = run(u)
-        wall = time.perf_counter() - t0
-        results[u.key] = out["result"]
-        print(f"{u.key:50s} estimate {unit_seconds(u):7.1f} s, measured {wall:7.1f} s ({out['status']})", flush=True)
+    for u in phase1_units(config):
+        if any(u.key.startswith(w.format(s=args.strategy)) for w in wanted):
+            wanted = [w for w in wanted if not u.key.startswith(w.format(s=args.strategy))]
+            results[u.key] = run(u)["result"]
     done = {k: v for k, v in results.items() if v is not None}
-    seen = set()
+    wanted2 = ["matrix", "heldout|", "adapt|*|cold", "adapt|*|cold|bo-optuna"]
     for u in phase2_units(config, done):
-        name = u.kind if u.kind == "adapt" else u.key.split("|")[0]
-        name += "" if u.kind != "adapt" else ("|bo" if u.spec["agent"] != "cmaes" else "|cmaes")
-        if name in seen:
-            continue
-        seen.add(name)
-        t0 = time.perf_counter()
-        out = run(u)
-        print(f"{u.key:50s} estimate {unit_seconds(u):7.1f} s, measured {time.perf_counter() - t0:7.1f} s "
-              f"({out['status']})", flush=True)
+        kind = u.key.split("|")[0]
+        tag = {"matrix": "matrix", "heldout": "heldout|"}.get(kind) or (
+            "adapt|*|cold" + ("" if u.spec["agent"] == "cmaes" else "|bo-optuna") if u.method == "cold" else None)
+        if tag in wanted2:
+            wanted2.remove(tag)
+            run(u)
 
 
 def _csv(kind: type) -> Any:
@@ -208,14 +244,14 @@ def main(argv: Sequence[str] | None = None) -> None:
                                                        "impaired-ankle50", "impaired-swing_knee60"])
     c = sub.add_parser("cbo")
     c.add_argument("--strategy", default="3")
-    c.add_argument("--suite", default="slopes-quick")
+    c.add_argument("--suite", default="impaired")
     c.add_argument("--seeds", type=_csv(int), default=[0, 1])
     c.add_argument("--per-task", type=int, default=20)
     c.add_argument("--oracle-budget", type=int, default=60)
     c.add_argument("--variants", type=_csv(str), default=list(VARIANTS))
     u = sub.add_parser("units")
     u.add_argument("--strategy", default="3")
-    u.add_argument("--only", type=_csv(str), default=None)
+    u.add_argument("--context", type=_csv(str), default=["cbo"], help="the contextual agents' units to run")
     args = p.parse_args(argv)
     {"oracle": oracle, "cbo": cbo, "units": units}[args.what](args)
 

@@ -45,13 +45,13 @@ REFERENCE_BUDGET = 150
 #: One transfer-track trial's simulation [s of CPU], the mean over the shipped tasks of every kind on one core
 #: (``python tools/transfer_calibrate.py oracle``).
 TRANSFER_SIM_SECONDS = 0.09
-#: ``cbo``'s own time [s of CPU on one core] at n told trials (m = n / 1000), measured by ``python
+#: ``cbo``'s own time [s of CPU on one core] at n told trials (m = n / 1000), fitted by ``python
 #: tools/transfer_calibrate.py cbo`` on strategy 3: each ask ``ask0 + ask2 m^2`` (the UCB's optimisation over
 #: the posterior), each update of the GP with new trials ``update0 + update3 m^3`` (its Cholesky), each
-#: hyperparameter fit ``fit0 + fit3 m^3`` (L-BFGS on the marginal likelihood; ``warm``: the factor of a fit
-#: started from the last fitted values).
+#: hyperparameter fit ``fit0 + fit3 m^3`` (L-BFGS on the marginal likelihood from gpytorch's defaults), or
+#: ``warm0 + warm3 m^3`` started from the last fitted values (``fit_from_last``).
 CBO_COSTS: dict[str, float] = {"ask0": 0.05, "ask2": 0.1, "update0": 0.01, "update3": 0.5, "fit0": 0.3, "fit3": 20.0,
-                               "warm": 0.5}
+                               "warm0": 0.15, "warm3": 10.0}
 
 T = TypeVar("T")
 
@@ -75,7 +75,7 @@ def cbo_seconds(trials: int, options: Mapping[str, object] | None = None) -> flo
     ``update_every``; the defaults of :class:`agents.bo_contextual.ContextualBO` otherwise)."""
     o = dict(options or {})
     n0, growth = int(o.get("n_initial_points", 10)), float(o.get("refit_growth", 0.0))
-    every, warm = int(o.get("update_every", 1)), CBO_COSTS["warm"] if o.get("fit_from_last", False) else 1.0
+    every, warm = int(o.get("update_every", 1)), bool(o.get("fit_from_last", False))
     c = CBO_COSTS
     total, held, hyper = 0.0, -1, -1
     for n in range(max(2, n0), trials):  # the asks after the Sobol points, with n trials told
@@ -84,7 +84,10 @@ def cbo_seconds(trials: int, options: Mapping[str, object] | None = None) -> flo
             held = n
             total += c["update0"] + c["update3"] * m**3
             if hyper < 0 or n >= hyper * (1.0 + growth):
-                total += (c["fit0"] + c["fit3"] * m**3) * (1.0 if hyper < 0 else warm)  # the first fit starts cold
+                if warm and hyper >= 0:  # from the last fit's values (the first fit starts cold)
+                    total += c["warm0"] + c["warm3"] * m**3
+                else:
+                    total += c["fit0"] + c["fit3"] * m**3
                 hyper = n
         total += cbo_ask_seconds(n)
     return total

@@ -74,7 +74,7 @@ def _phase(units: list[TransferUnit], workers: int) -> PhasePlan:
 def _placeholder_results(config: TransferConfig, units: list[TransferUnit]) -> dict[str, Mapping[str, Any]]:
     """Phase-1 results as if every unit succeeded (the actions do not matter for the plan)."""
     names = [t.name for t in config.train + config.held_out]
-    return {u.key: {"recommendation": [0.0], "recommend_for": dict.fromkeys(names, [0.0])} for u in units}
+    return {u.key: {"recommendation": [0.0], "recommend_for": {n: [0.0] for n in names}} for u in units}
 
 
 def estimate_transfer(config: TransferConfig, workers: int) -> TransferEstimate:
@@ -91,10 +91,10 @@ def estimate_lines(config: TransferConfig, workers: int) -> list[str]:
     """The printed plan and projection of ``exo-gym bench transfer --estimate``."""
     est = estimate_transfer(config, workers)
     n_train, n_held = len(config.train), len(config.held_out)
-    lines = [f"transfer {config.preset or ''}: suite {config.suite} ({n_train} training, {n_held} held-out tasks), "
-             f"strategies {','.join(config.strategies)}, seeds {','.join(map(str, config.seeds))}, oracle budget "
-             f"{config.oracle_trials}, one-set budget {config.budget} candidates, adaptation {config.adapt_budget} "
-             f"trials, contextual {','.join(config.context_agents) or '-'}"]
+    lines = [(f"transfer {config.preset or ''}: suite {config.suite} ({n_train} training, {n_held} held-out tasks), "
+              f"strategies {','.join(config.strategies)}, seeds {','.join(map(str, config.seeds))}, oracle budget "
+              f"{config.oracle_trials}, one-set budget {config.budget} candidates, adaptation {config.adapt_budget} "
+              f"trials, contextual {','.join(config.context_agents) or '-'}")]
     for i, phase in enumerate(est.phases, 1):
         lines.append(f"phase {i}: {sum(n for n, _, _ in phase.kinds.values())} units, CPU {duration(phase.cpu)}, "
                      f"wall {duration(phase.wall)} on {workers} workers")
