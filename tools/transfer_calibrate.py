@@ -3,7 +3,8 @@
     python tools/transfer_calibrate.py oracle [--strategy 3] [--seeds 0,1,2] [--budgets 30,60,120] [--tasks ...]
     python tools/transfer_calibrate.py cbo [--strategy 3] [--suite impaired] [--seeds 0,1] [--per-task 20]
         [--variants default,growth,growth-last]
-    python tools/transfer_calibrate.py units [--strategy 3] [--context cbo,ppo]
+    python tools/transfer_calibrate.py cbo-costs [--strategy 3] [--suite all] [--told 250,500,1000,2000,3000]
+    python tools/transfer_calibrate.py units [--strategy 3] [--run optimum,oneset,cbo,matrix,heldout,adapt]
 
 ``oracle``: per task, the per-task CMA-ES oracle (the track's ``optimum`` unit: sigma0 0.3, the unit's seed)
 run for the largest budget; its best feasible reduction [%] after each budget of ``--budgets`` (CMA-ES does not
@@ -19,8 +20,12 @@ task (an infeasible walk counts 0 %). Then the least-squares fit of
 :data:`agents.benchmark.schedule.CBO_COSTS`' model to every ask logged (``warm0``, ``warm3``: a fit started
 from the last values).
 
+``cbo-costs``: cbo's parts timed at n told trials (the Sobol trials of a synthetic reward over the suite's
+training tasks' observations, then one ask, one update of the GP, one fit from gpytorch's defaults and one
+from the last values): the terms of :data:`agents.benchmark.schedule.CBO_COSTS`.
+
 ``units``: one unit of each kind of the ``full`` preset (strategy ``--strategy``, seed 0: an oracle, the
-mean's one set, the ``--context`` agents' contextual runs, a matrix row, a held-out walk, a cold adaptation
+mean's one set, contextual runs, a matrix row, a held-out walk, a cold adaptation
 by each optimiser) run in this process, its CPU time beside :func:`agents.benchmark.transfer.unit_seconds`'
 estimate.
 
@@ -191,6 +196,54 @@ def cbo(args: argparse.Namespace) -> None:
     print("CBO_COSTS fit (s, m = told / 1000): " + ", ".join(f"{k} {v:.4g}" for k, v in costs.items()))
 
 
+def cbo_costs(args: argparse.Namespace) -> None:
+    """Time cbo's parts at n told trials (a synthetic reward, the suite's training tasks' observations)."""
+    import gymnasium as gym
+
+    import agents
+    from agents.benchmark.transfer import _observations
+    from exo_gym.strategies import get_strategy
+    from exo_gym.tasks import suite
+
+    train = [t.name for t in suite(args.suite, "train")]
+    obs = _observations(train, {"env_id": "exo_gym/EnergyShaping-v0", "env_kwargs": {}}, args.strategy)
+    d = get_strategy(args.strategy).dim
+    env = gym.make("exo_gym/EnergyShaping-v0", strategy=args.strategy)
+    rng = np.random.default_rng(0)
+    print(f"cbo's parts [s of CPU] on strategy {args.strategy} ({d} parameters), {len(train)} contexts of suite "
+          f"{args.suite} ({obs.shape[1]} features)")
+    for n in args.told:
+        agent = agents.make("cbo", seed=0, n_initial_points=n + 10, refit_growth=1e9)
+        agent.setup(env.action_space, env.observation_space, observation=obs[0])
+        w = rng.normal(size=(obs.shape[1], d)) * 0.3
+        for i in range(n):  # Sobol points told a smooth reward of (action, context) with an infeasible floor
+            o = obs[rng.integers(len(obs))]
+            a = agent.ask(1, o[None])[0]
+            r = -1.0 + 0.5 * np.exp(-np.sum((a / env.action_space.high - o @ w) ** 2))
+            agent.tell([a], [r if r > -1.2 else -3.0], [{"feasible": r > -1.2}])
+        agent.n_initial_points = 0
+
+        def step(tell: bool, agent: Any = agent) -> float:
+            o = obs[rng.integers(len(obs))]
+            t0 = time.process_time()
+            if not tell:
+                agent._best_action(o, "ucb")
+                return time.process_time() - t0
+            a = agent.ask(1, o[None])[0]
+            sec = time.process_time() - t0
+            agent.tell([a], [-1.0], [{"feasible": True}])
+            return sec
+
+        cold = step(True)  # update + cold fit + ask
+        agent.refit_growth = 1e9
+        update = step(True)  # update + ask
+        ask = statistics.fmean(step(False) for _ in range(3))  # the UCB's optimisation only (the GP held)
+        agent.fit_from_last, agent.refit_growth = True, 0.0
+        warm = step(True)  # update + warm fit + ask
+        print(f"n {n:5d}: ask {ask:.3f}, update {update - ask:.3f}, cold fit {cold - update:.3f}, "
+              f"warm fit {warm - update:.3f}", flush=True)
+
+
 def units(args: argparse.Namespace) -> None:
     import tempfile
 
@@ -211,14 +264,15 @@ def units(args: argparse.Namespace) -> None:
               f"this load; {out['status']}{'' if out['error'] is None else ': ' + out['error']})", flush=True)
         return out
 
-    wanted = ["optimum", "oneset|s{s}|seed0|mean", *(f"context|s{{s}}|seed0|{a}" for a in args.context)]
+    wanted = [w for w in ("optimum", "oneset|s{s}|seed0|mean") if w.split("|")[0] in args.run]
+    wanted += [f"context|s{{s}}|seed0|{a}" for a in args.run if a in config.context_agents]
     results = {}
     for u in phase1_units(config):
         if any(u.key.startswith(w.format(s=args.strategy)) for w in wanted):
             wanted = [w for w in wanted if not u.key.startswith(w.format(s=args.strategy))]
             results[u.key] = run(u)["result"]
     done = {k: v for k, v in results.items() if v is not None}
-    wanted2 = ["matrix", "heldout|", "adapt|*|cold", "adapt|*|cold|bo-optuna"]
+    wanted2 = [w for w in ("matrix", "heldout|", "adapt|*|cold", "adapt|*|cold|bo-optuna") if w.split("|")[0] in args.run]
     for u in phase2_units(config, done):
         kind = u.key.split("|")[0]
         tag = {"matrix": "matrix", "heldout": "heldout|"}.get(kind) or (
@@ -249,11 +303,17 @@ def main(argv: Sequence[str] | None = None) -> None:
     c.add_argument("--per-task", type=int, default=20)
     c.add_argument("--oracle-budget", type=int, default=60)
     c.add_argument("--variants", type=_csv(str), default=list(VARIANTS))
+    k = sub.add_parser("cbo-costs")
+    k.add_argument("--strategy", default="3")
+    k.add_argument("--suite", default="all")
+    k.add_argument("--told", type=_csv(int), default=[250, 500, 1000, 2000, 3000])
     u = sub.add_parser("units")
     u.add_argument("--strategy", default="3")
-    u.add_argument("--context", type=_csv(str), default=["cbo"], help="the contextual agents' units to run")
+    u.add_argument("--run", type=_csv(str), default=["optimum", "oneset", "cbo", "matrix", "heldout", "adapt"],
+                   help="the units to run: optimum, oneset (the mean's), a contextual agent's name, matrix, heldout "
+                   "(the mean's one set walked), adapt (a cold start by each optimiser)")
     args = p.parse_args(argv)
-    {"oracle": oracle, "cbo": cbo, "units": units}[args.what](args)
+    {"oracle": oracle, "cbo": cbo, "cbo-costs": cbo_costs, "units": units}[args.what](args)
 
 
 if __name__ == "__main__":
