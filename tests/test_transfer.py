@@ -516,10 +516,10 @@ def test_cbo_seconds_places_updates_and_fits_as_the_agent_does(monkeypatch):
         held = agent._n_fitted
         agent.tell([a], [-1.0 - float((a[0] - 0.3) ** 2)])
     zero = dict.fromkeys(schedule.CBO_COSTS, 0.0)
-    for key, expected in (("ask0", 20 - 4), ("update0", updates), ("fit0", agent.n_hyperparameter_fits)):
+    for key, expected in (("ask0", 20 - 4), ("update0", updates), ("fit", agent.n_hyperparameter_fits)):
         monkeypatch.setattr(schedule, "CBO_COSTS", zero | {key: 1.0})
         assert schedule.cbo_seconds(20, options) == expected, key
-    monkeypatch.setattr(schedule, "CBO_COSTS", zero | {"fit0": 1.0, "warm0": 0.5})
+    monkeypatch.setattr(schedule, "CBO_COSTS", zero | {"fit": 1.0, "warm": 0.5})
     assert schedule.cbo_seconds(20, options | {"fit_from_last": True}) == 1 + 0.5 * (agent.n_hyperparameter_fits - 1)
     monkeypatch.setattr(schedule, "CBO_COSTS", zero | {"ask2": 1.0, "update3": 1.0})
     m = np.arange(4, 20) / 1000  # asks with 4 .. 19 trials told; the GP updated at 4, 7, ..., 19

@@ -4,7 +4,7 @@
     python tools/transfer_calibrate.py cbo [--strategy 3] [--suite impaired] [--seeds 0,1] [--per-task 20]
         [--variants default,growth,growth-last]
     python tools/transfer_calibrate.py cbo-costs [--strategy 3] [--suite all] [--told 250,500,1000,2000,3000]
-    python tools/transfer_calibrate.py units [--strategy 3] [--run optimum,oneset,cbo,matrix,heldout,adapt]
+    python tools/transfer_calibrate.py units [--strategy 3] [--run optimum,oneset,cbo,matrix,heldout,adapt] [--budget B]
 
 ``oracle``: per task, the per-task CMA-ES oracle (the track's ``optimum`` unit: sigma0 0.3, the unit's seed)
 run for the largest budget; its best feasible reduction [%] after each budget of ``--budgets`` (CMA-ES does not
@@ -250,7 +250,9 @@ def units(args: argparse.Namespace) -> None:
     from agents.benchmark.store import Store
     from agents.benchmark.transfer import TRANSFER_PRESETS, phase1_units, phase2_units, run_unit, unit_seconds
 
-    config = TRANSFER_PRESETS["full"].replace(strategies=(args.strategy,), seeds=(0,))
+    full = TRANSFER_PRESETS["full"]
+    config = full.replace(strategies=(args.strategy,), seeds=(0,), budget=args.budget or full.budget,
+                          oracle_budget=full.oracle_budget)
     folder = tempfile.mkdtemp(prefix="transfer-units-")
     store = Store(folder)
 
@@ -309,6 +311,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     k.add_argument("--told", type=_csv(int), default=[250, 500, 1000, 2000, 3000])
     u = sub.add_parser("units")
     u.add_argument("--strategy", default="3")
+    u.add_argument("--budget", type=int, default=None, help="another one-set budget (contextual: x 64 trials)")
     u.add_argument("--run", type=_csv(str), default=["optimum", "oneset", "cbo", "matrix", "heldout", "adapt"],
                    help="the units to run: optimum, oneset (the mean's), a contextual agent's name, matrix, heldout "
                    "(the mean's one set walked), adapt (a cold start by each optimiser)")

@@ -23,9 +23,9 @@ from exo_gym.errors import ArgumentError
 if TYPE_CHECKING:
     from .config import CellSpec, OptimiserConfig
 
-__all__ = ["AGENT_SECONDS", "CBO_COSTS", "SIM_SECONDS", "TRANSFER_SIM_SECONDS", "Estimate", "cbo_ask_seconds",
-           "cbo_seconds", "duration", "estimate", "estimate_lines", "expected_cost", "list_schedule", "longest_first",
-           "measured_costs", "transfer_unit_cost"]
+__all__ = ["AGENT_SECONDS", "CBO_COSTS", "SET_WALK_SECONDS", "SIM_SECONDS", "TRANSFER_SIM_SECONDS", "Estimate",
+           "cbo_ask_seconds", "cbo_seconds", "duration", "estimate", "estimate_lines", "expected_cost", "list_schedule",
+           "longest_first", "measured_costs", "transfer_unit_cost"]
 
 #: One walking trial's simulation [s] (10 steps and the Poincaré check, ``exo-gym speed``: 80-140 ms).
 SIM_SECONDS = 0.1
@@ -42,16 +42,24 @@ GROWING = frozenset({"bo", "bo-optuna", "cbo"})
 #: The budget [trials] at which :data:`AGENT_SECONDS` were measured.
 REFERENCE_BUDGET = 150
 
-#: One transfer-track trial's simulation [s of CPU], the mean over the shipped tasks of every kind on one core
-#: (``python tools/transfer_calibrate.py oracle``).
-TRANSFER_SIM_SECONDS = 0.09
-#: ``cbo``'s own time [s of CPU on one core] at n told trials (m = n / 1000), fitted by ``python
-#: tools/transfer_calibrate.py cbo`` on strategy 3: each ask ``ask0 + ask2 m^2`` (the UCB's optimisation over
-#: the posterior), each update of the GP with new trials ``update0 + update3 m^3`` (its Cholesky), each
-#: hyperparameter fit ``fit0 + fit3 m^3`` (L-BFGS on the marginal likelihood from gpytorch's defaults), or
-#: ``warm0 + warm3 m^3`` started from the last fitted values (``fit_from_last``).
-CBO_COSTS: dict[str, float] = {"ask0": 0.05, "ask2": 0.1, "update0": 0.01, "update3": 0.5, "fit0": 0.3, "fit3": 20.0,
-                               "warm0": 0.15, "warm3": 10.0}
+#: One transfer-track walk on one task [s of CPU on one core], strategy 3, its env's set-up and reset included:
+#: ``python tools/transfer_calibrate.py oracle`` measured 51-97 ms per trial of CMA-ES on 8 tasks, 2 of each kind
+#: (subjects 51, impaired 73, speeds 67-92, slopes 78-97; 73 weighted by the ``all`` suite's kinds), and ``units``
+#: 91 ms per trial of the paper task's oracle, 93 of a cold adaptation, 69 of a held-out walk and 116 of a
+#: matrix row (an env made per walk).
+TRANSFER_SIM_SECONDS = 0.085
+#: One task's walk of a one-set candidate [s of CPU on one core] (its envs made once; ``units``: the ``full``
+#: preset's mean one set: 135 s for its 40 candidates x 64 training tasks).
+SET_WALK_SECONDS = 0.053
+#: ``cbo``'s own time [s of CPU on one core] at n told trials (m = n / 1000), strategy 3: each ask
+#: ``ask0 + ask2 m^2`` (the UCB's optimisation over the posterior), each update of the GP with new trials
+#: ``update0 + update3 m^3`` (its Cholesky), each hyperparameter fit (L-BFGS on the marginal likelihood)
+#: ``fit_base + fit m^fit_power`` from gpytorch's defaults or ``fit_base + warm m^warm_power`` from the last
+#: fitted values (``fit_from_last``). ``python tools/transfer_calibrate.py cbo-costs`` (the ``all`` suite's 64 contexts, a
+#: synthetic reward) measured asks of 0.104 s at 250 told and 0.107 s at 500, updates of 0.006 and 0.013 s, and
+#: cold fits of 17 and 60 s; the warm fits are CALIBRATE.
+CBO_COSTS: dict[str, float] = {"ask0": 0.1, "ask2": 0.016, "update0": 0.005, "update3": 0.064, "fit_base": 1.0,
+                               "fit": 212.0, "fit_power": 1.84, "warm": 21.0, "warm_power": 1.84}
 
 T = TypeVar("T")
 
@@ -85,9 +93,9 @@ def cbo_seconds(trials: int, options: Mapping[str, object] | None = None) -> flo
             total += c["update0"] + c["update3"] * m**3
             if hyper < 0 or n >= hyper * (1.0 + growth):
                 if warm and hyper >= 0:  # from the last fit's values (the first fit starts cold)
-                    total += c["warm0"] + c["warm3"] * m**3
+                    total += c["fit_base"] + c["warm"] * m ** c["warm_power"]
                 else:
-                    total += c["fit0"] + c["fit3"] * m**3
+                    total += c["fit_base"] + c["fit"] * m ** c["fit_power"]
                 hyper = n
         total += cbo_ask_seconds(n)
     return total
@@ -99,23 +107,25 @@ def cbo_ask_seconds(told: int) -> float:
 
 
 def transfer_unit_cost(agent: str | None, trials: int, budget: int, agent_kwargs: Mapping[str, object] | None = None,
-                       strategy: str = "3") -> float:
-    """Expected seconds of one transfer unit: ``trials`` walks (:data:`TRANSFER_SIM_SECONDS` each) and the agent's
-    own time over its ``budget`` steps (``cbo``: :func:`cbo_seconds`; a GP agent of :data:`GROWING` as in
-    :func:`expected_cost`; None: walks only, no agent).
+                       strategy: str = "3", *, set_walks: bool = False) -> float:
+    """Expected seconds of one transfer unit: ``trials`` walks (:data:`TRANSFER_SIM_SECONDS` each, or
+    :data:`SET_WALK_SECONDS` for a one-set candidate's walks, ``set_walks``) and the agent's own time over its
+    ``budget`` steps (``cbo``: :func:`cbo_seconds`; a GP agent of :data:`GROWING` as in :func:`expected_cost`;
+    None: walks only, no agent).
 
     :param trials: the trials walked (a one-set step walks every training task)
     :param budget: the agent's steps (asks)
     """
+    walks = trials * (SET_WALK_SECONDS if set_walks else TRANSFER_SIM_SECONDS)
     if agent is None:
-        return trials * TRANSFER_SIM_SECONDS
+        return walks
     if agent == "cbo":
         agent_time = cbo_seconds(budget, agent_kwargs)
     elif agent in GROWING:
         agent_time = AGENT_SECONDS[agent] * budget * (budget + 1) / REFERENCE_BUDGET * (1.0 + (_dim(strategy) - 4) / 32)
     else:
         agent_time = AGENT_SECONDS.get(agent, 0.0) * budget
-    return trials * TRANSFER_SIM_SECONDS + agent_time
+    return walks + agent_time
 
 
 @functools.cache

@@ -159,8 +159,12 @@ kind in one split (64 training tasks, the paper's among them, and 21 held-out: e
 tasks), so its one set and its contextual agents face the question the paper's title asks, one set for
 every kind of task, and each held-out task's row answers it for its kind; one suite per kind would cost as
 many one-set and contextual trials (the same training tasks) and ask only within a kind. Strategy 3 (4
-parameters; the issue's measurement), 3 seeds, oracles of ORACLE_NOTE, one-set runs of 40 candidates (5
-generations), contextual runs of 40 x 64 trials (cbo with :data:`FULL_CBO`), adaptation runs of 30 trials
+parameters; the issue's measurement), 3 seeds, oracles of 80 trials (``python tools/transfer_calibrate.py
+oracle``, 8 tasks, 2 of each kind, seeds 0-2: doubling 80 to 160 trials raises the mean best reduction by
+1.4 points on average over the tasks (median 0.4; 7.2 on the hardest, a speed task), against a seed sd of
+2.1 points at 80 and 1.3 at 160; 40 to 80 raises it by 2.9; per task the seeds agree ever more closely while
+CMA-ES still gains tenths of a point, so 160 would not pass a per-task test either, at twice the cost),
+one-set runs of 40 candidates (5 generations), contextual runs of 40 x 64 trials (cbo with :data:`FULL_CBO`), adaptation runs of 30 trials
 from the cold start, the mean's one set, cbo and ccmaes."""
 
 
@@ -392,7 +396,7 @@ def unit_seconds(unit: TransferUnit) -> float:
     if unit.kind == "eval":
         return transfer_unit_cost(None, unit_trials(unit), 0)
     seconds = transfer_unit_cost(spec["agent"], unit_trials(unit), int(spec["budget"]), spec["agent_kwargs"],
-                                 unit.strategy)
+                                 unit.strategy, set_walks=spec["mode"] == "all")
     if spec["agent"] == "cbo" and "recommend_for" in spec:  # one posterior-mean optimisation per task
         seconds += len(spec["recommend_for"]) * cbo_ask_seconds(int(spec["budget"]))
     return seconds
