@@ -255,8 +255,8 @@ def estimate_lines(config: OptimiserConfig | HilConfig, folder: str, workers: in
     est = estimate(config, measured, workers)
     budgets = sorted({c.budget for c in cells})
     per_run = f"{budgets[0]} trials" if len(budgets) == 1 else f"{budgets[0]}-{budgets[-1]} trials"
-    lines = [(f"cost model (expected_cost): {len(model)} runs, CPU {_duration(sum(model))}; longest first on {workers} "
-             f"workers: wall {_duration(max(list_schedule(sorted(model, reverse=True), workers)))}"),
+    lines = [(f"cost model (expected_cost): {len(model)} runs, CPU {duration(sum(model))}; longest first on {workers} "
+             f"workers: wall {duration(max(list_schedule(sorted(model, reverse=True), workers)))}"),
              f"measured in {folder}: " + ", ".join(f"{a} s{s} {t:.1f} s" for (a, s), t in sorted(measured.items()))
              + f" per run of {per_run} (median over its seeds)"]
     if est.borrowed:
