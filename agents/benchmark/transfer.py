@@ -142,8 +142,13 @@ class TransferConfig(TrackConfig):
 
 
 #: ``full``'s cbo settings: hyperparameters refitted when the data grew by a fifth, from their last values, the
-#: GP updated once per 64 trials (one batch of candidates per round, about one per training task).
-#: ``python tools/transfer_calibrate.py cbo``: CBO_NOTE
+#: GP updated once per 64 trials (one batch of candidates per round, about one per training task). Measured
+#: (``python tools/transfer_calibrate.py cbo --suite slopes-quick --per-task 15 --seeds 0,1 --oracle-budget 40
+#: --variants batch,growth-last,default``; 60 trials, 4 held-out task x seed): cbo's own CPU 49 s per run by
+#: default (51 fits), 14 s with ``refit_growth=0.2, fit_from_last=True`` (10 fits), 14 s with ``update_every=4``
+#: too (8 fits); zero-shot regret 5.4 +- 2.7, 10.1 +- 5.0 and 4.9 +- 2.8 points (mean +- se): no cost in regret
+#: that four cases can resolve. At the ``full`` preset's 2560 trials the default would refit 2550 times, at 17 s
+#: (250 told) to 60 s (500 told) a fit (``cbo-costs``): days; these settings, :func:`.schedule.cbo_seconds`.
 FULL_CBO = {"refit_growth": 0.2, "fit_from_last": True, "update_every": 64}
 
 TRANSFER_PRESETS: dict[str, TransferConfig] = {
@@ -151,7 +156,7 @@ TRANSFER_PRESETS: dict[str, TransferConfig] = {
                             context_agents=("ppo", "sac", "cbo"), adapt_from=("oneset-mean", "cbo"), preset="quick"),
     "full": TransferConfig(suite="all", strategies=("3",), seeds=(0, 1, 2), budget=40, oracle_budget=80,
                            adapt_budget=30, context_agents=("ppo", "sac", "cbo", "ccmaes"),
-                           agent_kwargs={"cbo": FULL_CBO}, adapt_from=("oneset-mean", "cbo", "ccmaes"), preset="full"),
+                           agent_kwargs={"cbo": FULL_CBO}, adapt_from=("oneset-mean", "cbo"), preset="full"),
 }
 """The presets. ``quick``: two uphill-to-downhill slopes held out of four, one seed, minutes. ``full``
 (issue 24 §2), within 2 h on 2 cores (``exo-gym bench transfer --estimate``): the ``all`` suite, every task
@@ -165,7 +170,7 @@ oracle``, 8 tasks, 2 of each kind, seeds 0-2: doubling 80 to 160 trials raises t
 2.1 points at 80 and 1.3 at 160; 40 to 80 raises it by 2.9; per task the seeds agree ever more closely while
 CMA-ES still gains tenths of a point, so 160 would not pass a per-task test either, at twice the cost),
 one-set runs of 40 candidates (5 generations), contextual runs of 40 x 64 trials (cbo with :data:`FULL_CBO`), adaptation runs of 30 trials
-from the cold start, the mean's one set, cbo and ccmaes."""
+from the cold start, the mean's one set and cbo (as ``quick``; ccmaes's too would add 13 min)."""
 
 
 # -- units ----------------------------------------------------------------------------------------------
