@@ -62,11 +62,12 @@ SET_WALK_SECONDS = 0.053
 #: contexts, a synthetic reward) measured asks of 0.104 s at 250 told and 0.107 s at 500 (``ask2``), updates of
 #: 0.006 and 0.013 s, cold fits of 17 and 60 s (``fit``, ``fit_power``); ``cbo`` on ``slopes-quick`` (60 trials)
 #: about 1 s a warm fit (``fit_base``); ``units --run cbo --budget 10`` (the ``full`` preset's cbo unit at 640
-#: trials, real rewards) 355 s of CPU over its first 586 trials, 50 of them its walks: 0.5 s per ask with its 22
-#: fits, the UCB's optimisation taking more L-BFGS steps than on the synthetic reward (``ask0``; ``warm`` assumed
-#: a tenth of ``fit``).
+#: trials, real rewards, ``refit_growth=0.2``) 355 s of CPU over its first 586 trials, 50 of them its walks:
+#: 0.5 s per ask with its fits, the UCB's optimisation taking more L-BFGS steps than on the synthetic reward
+#: (``ask0``), then more than 130 s for its warm fit at 586 told (``warm``, ``fit``: a fit from the last values
+#: costs about as much as a cold one on real rewards).
 CBO_COSTS: dict[str, float] = {"ask0": 0.45, "ask2": 0.016, "update0": 0.005, "update3": 0.064, "fit_base": 1.0,
-                               "fit": 212.0, "fit_power": 1.84, "warm": 21.0, "warm_power": 1.84}
+                               "fit": 350.0, "fit_power": 1.84, "warm": 350.0, "warm_power": 1.84}
 
 T = TypeVar("T")
 

@@ -141,15 +141,16 @@ class TransferConfig(TrackConfig):
         return suite(self.suite, "held-out")
 
 
-#: ``full``'s cbo settings: hyperparameters refitted when the data grew by a fifth, from their last values, the
-#: GP updated once per 64 trials (one batch of candidates per round, about one per training task). Measured
+#: ``full``'s cbo settings: the GP updated once per 64 trials (one batch of candidates per round, about one per
+#: training task), its hyperparameters refitted from their last values when the data grew sixfold (fits at 10,
+#: 74 and 458 told of 2560: a fit at 586 told took over 130 s of CPU, one at 2000 would take about 20 min). Measured
 #: (``python tools/transfer_calibrate.py cbo --suite slopes-quick --per-task 15 --seeds 0,1 --oracle-budget 40
 #: --variants batch,growth-last,default``; 60 trials, 4 held-out task x seed): cbo's own CPU 49 s per run by
 #: default (51 fits), 14 s with ``refit_growth=0.2, fit_from_last=True`` (10 fits), 14 s with ``update_every=4``
 #: too (8 fits); zero-shot regret 5.4 +- 2.7, 10.1 +- 5.0 and 4.9 +- 2.8 points (mean +- se): no cost in regret
 #: that four cases can resolve. At the ``full`` preset's 2560 trials the default would refit 2550 times, at 17 s
 #: (250 told) to 60 s (500 told) a fit (``cbo-costs``): days; these settings, :func:`.schedule.cbo_seconds`.
-FULL_CBO = {"refit_growth": 0.2, "fit_from_last": True, "update_every": 64}
+FULL_CBO = {"refit_growth": 5.0, "fit_from_last": True, "update_every": 64}
 
 TRANSFER_PRESETS: dict[str, TransferConfig] = {
     "quick": TransferConfig(suite="slopes-quick", strategies=("3", "6"), seeds=(0,), budget=20, adapt_budget=15,
