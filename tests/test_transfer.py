@@ -162,9 +162,11 @@ def test_regret_and_trials(quick_dir):
     for curve in res.adapt.values():
         assert len(curve) == 6 and np.all(np.diff(curve) >= 0)
     for agent in ("cmaes", "bo-optuna"):
-        summary = res.adapt_summary("cold", "3", agent)
-        assert summary["n"] == len(HELD) and 1 <= summary["trials"] <= 6
-        assert res.adapt_regret_curve("cold", "3", agent).shape == (6,)
+        hits, missed = res.adapt_hits("cold", "3", agent)
+        assert set(hits) == {(t.name, 0) for t in HELD} and all(1 <= h <= 6 for h in hits.values())
+        assert missed == sum(h == 6 and res.adapt[(agent, "cold", "3", 0, t)][-1] < 0.9 * res.optimum[("3", 0, t)]
+                             for (t, _), h in hits.items())
+        assert res.adapt_regrets("cold", "3", agent).shape == (len(HELD), 6)
 
 
 @pytest.mark.slow
@@ -294,7 +296,7 @@ def test_transfer_takes_the_folders_bench_lock_and_marks_dead_runs(tmp_path):
     from agents.benchmark.lock import BenchLockedError, bench_lock
     from agents.benchmark.store import DB_NAME, Store
 
-    config = _config(context_agents=(), criteria=("mean",))
+    config = _config(context_agents=(), criteria=("mean",), budget=4, adapt_budget=2)  # any run does
     with bench_lock(tmp_path), pytest.raises(BenchLockedError, match=f"another exo-gym bench is using {tmp_path}"):
         run_track(config, tmp_path, workers=1, progress=False)
     assert not (tmp_path / DB_NAME).exists()
@@ -349,6 +351,7 @@ def test_cli_passes_the_scheduler_to_the_transfer_track(monkeypatch, tmp_path, c
 
     def fake_run(config, out, **kw):
         seen.update(kw, config=config)
+        kw["on_ready"]()  # the back-end is up: the command line says what runs where
         return Summary(out=tmp_path, invocation_id=1, track="transfer", n_units=0, n_done=0, n_already_done=0,
                        n_new_trials=0, n_replayed=0, n_retried=0, wall_time=0.0, status="done")
 
