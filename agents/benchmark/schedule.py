@@ -25,8 +25,9 @@ if TYPE_CHECKING:
     from .config import CellSpec, OptimiserConfig
     from .hil import HilConfig
 
-__all__ = ["AGENT_SECONDS", "SIM_SECONDS", "Estimate", "estimate", "estimate_lines", "expected_cost", "list_schedule",
-           "longest_first", "measured_costs"]
+__all__ = ["AGENT_SECONDS", "CBO_COSTS", "SET_WALK_SECONDS", "SIM_SECONDS", "TRANSFER_SIM_SECONDS", "Estimate",
+           "cbo_ask_seconds", "cbo_seconds", "duration", "estimate", "estimate_lines", "expected_cost", "list_schedule",
+           "longest_first", "measured_costs", "transfer_unit_cost"]
 
 #: One walking trial's simulation [s] (10 steps and the Poincaré check, ``exo-gym speed``: 80-140 ms).
 SIM_SECONDS = 0.1
@@ -44,6 +45,30 @@ GROWING = frozenset({"bo", "bo-optuna", "cbo"})
 #: The budget [trials] at which :data:`AGENT_SECONDS` were measured.
 REFERENCE_BUDGET = 150
 
+#: One transfer-track walk on one task [s of CPU on one core], strategy 3, its env's set-up and reset included:
+#: ``python tools/transfer_calibrate.py oracle`` measured 51-97 ms per trial of CMA-ES on 8 tasks, 2 of each kind
+#: (subjects 51, impaired 73, speeds 67-92, slopes 78-97; 73 weighted by the ``all`` suite's kinds), and ``units``
+#: 91 ms per trial of the paper task's oracle, 93 of a cold adaptation, 69 of a held-out walk and 116 of a
+#: matrix row (an env made per walk).
+TRANSFER_SIM_SECONDS = 0.085
+#: One task's walk of a one-set candidate [s of CPU on one core] (its envs made once; ``units``: the ``full``
+#: preset's mean one set: 135 s for its 40 candidates x 64 training tasks).
+SET_WALK_SECONDS = 0.053
+#: ``cbo``'s own time [s of CPU on one core] at n told trials (m = n / 1000), strategy 3: each ask
+#: ``ask0 + ask2 m^2`` (the UCB's optimisation over the posterior), each update of the GP with new trials
+#: ``update0 + update3 m^3`` (its Cholesky), each hyperparameter fit (L-BFGS on the marginal likelihood)
+#: ``fit_base + fit m^fit_power`` from gpytorch's defaults or ``fit_base + warm m^warm_power`` from the last
+#: fitted values (``fit_from_last``). ``python tools/transfer_calibrate.py cbo-costs`` (the ``all`` suite's 64
+#: contexts, a synthetic reward) measured asks of 0.104 s at 250 told and 0.107 s at 500 (``ask2``), updates of
+#: 0.006 and 0.013 s, cold fits of 17 and 60 s (``fit``, ``fit_power``); ``cbo`` on ``slopes-quick`` (60 trials)
+#: about 1 s a warm fit (``fit_base``); ``units --run cbo --budget 10`` (the ``full`` preset's cbo unit at 640
+#: trials, real rewards, ``refit_growth=0.2``) 355 s of CPU over its first 586 trials, 50 of them its walks:
+#: 0.5 s per ask with its fits, the UCB's optimisation taking more L-BFGS steps than on the synthetic reward
+#: (``ask0``), then more than 130 s for its warm fit at 586 told (``warm``, ``fit``: a fit from the last values
+#: costs about as much as a cold one on real rewards).
+CBO_COSTS: dict[str, float] = {"ask0": 0.45, "ask2": 0.016, "update0": 0.005, "update3": 0.064, "fit_base": 1.0,
+                               "fit": 350.0, "fit_power": 1.84, "warm": 350.0, "warm_power": 1.84}
+
 T = TypeVar("T")
 
 
@@ -58,6 +83,57 @@ def expected_cost(spec: CellSpec, done: int = 0) -> float:
     else:
         agent_time = per_trial * left
     return left * SIM_SECONDS + agent_time
+
+
+def cbo_seconds(trials: int, options: Mapping[str, object] | None = None) -> float:
+    """``cbo``'s own seconds over a run of ``trials`` (:data:`CBO_COSTS`), its GP's updates and hyperparameter
+    fits placed by its options' schedule (``n_initial_points``, ``refit_growth``, ``fit_from_last``,
+    ``update_every``; the defaults of :class:`agents.bo_contextual.ContextualBO` otherwise)."""
+    o = dict(options or {})
+    n0, growth = int(o.get("n_initial_points", 10)), float(o.get("refit_growth", 0.0))
+    every, warm = int(o.get("update_every", 1)), bool(o.get("fit_from_last", False))
+    c = CBO_COSTS
+    total, held, hyper = 0.0, -1, -1
+    for n in range(max(2, n0), trials):  # the asks after the Sobol points, with n trials told
+        m = n / 1000
+        if held < 0 or n - held >= every:
+            held = n
+            total += c["update0"] + c["update3"] * m**3
+            if hyper < 0 or n >= hyper * (1.0 + growth):
+                if warm and hyper >= 0:  # from the last fit's values (the first fit starts cold)
+                    total += c["fit_base"] + c["warm"] * m ** c["warm_power"]
+                else:
+                    total += c["fit_base"] + c["fit"] * m ** c["fit_power"]
+                hyper = n
+        total += cbo_ask_seconds(n)
+    return total
+
+
+def cbo_ask_seconds(told: int) -> float:
+    """``cbo``'s seconds of one ask (or recommendation) with ``told`` trials in its GP (:data:`CBO_COSTS`)."""
+    return CBO_COSTS["ask0"] + CBO_COSTS["ask2"] * (told / 1000) ** 2
+
+
+def transfer_unit_cost(agent: str | None, trials: int, budget: int, agent_kwargs: Mapping[str, object] | None = None,
+                       strategy: str = "3", *, set_walks: bool = False) -> float:
+    """Expected seconds of one transfer unit: ``trials`` walks (:data:`TRANSFER_SIM_SECONDS` each, or
+    :data:`SET_WALK_SECONDS` for a one-set candidate's walks, ``set_walks``) and the agent's own time over its
+    ``budget`` steps (``cbo``: :func:`cbo_seconds`; a GP agent of :data:`GROWING` as in :func:`expected_cost`;
+    None: walks only, no agent).
+
+    :param trials: the trials walked (a one-set step walks every training task)
+    :param budget: the agent's steps (asks)
+    """
+    walks = trials * (SET_WALK_SECONDS if set_walks else TRANSFER_SIM_SECONDS)
+    if agent is None:
+        return walks
+    if agent == "cbo":
+        agent_time = cbo_seconds(budget, agent_kwargs)
+    elif agent in GROWING:
+        agent_time = AGENT_SECONDS[agent] * budget * (budget + 1) / REFERENCE_BUDGET * (1.0 + (_dim(strategy) - 4) / 32)
+    else:
+        agent_time = AGENT_SECONDS.get(agent, 0.0) * budget
+    return walks + agent_time
 
 
 @functools.cache
@@ -184,21 +260,21 @@ def estimate_lines(config: OptimiserConfig | HilConfig, folder: str, workers: in
     est = estimate(config, measured, workers)
     budgets = sorted({c.budget for c in cells})
     per_run = f"{budgets[0]} trials" if len(budgets) == 1 else f"{budgets[0]}-{budgets[-1]} trials"
-    lines = [(f"cost model (expected_cost): {len(model)} runs, CPU {_duration(sum(model))}; longest first on {workers} "
-             f"workers: wall {_duration(max(list_schedule(sorted(model, reverse=True), workers)))}"),
+    lines = [(f"cost model (expected_cost): {len(model)} runs, CPU {duration(sum(model))}; longest first on {workers} "
+             f"workers: wall {duration(max(list_schedule(sorted(model, reverse=True), workers)))}"),
              f"measured in {folder}: " + ", ".join(f"{a} s{s} {t:.1f} s" for (a, s), t in sorted(measured.items()))
              + f" per run of {per_run} (median over its seeds)"]
     if est.borrowed:
         lines.append("not measured, taken from the nearest dimension: "
                      + ", ".join(f"{a} s{s} <- s{m}" for (a, s), m in sorted(est.borrowed.items())))
-    lines.append(f"estimate: {est.n_cells} runs, CPU {_duration(est.cpu)} ("
-                 + ", ".join(f"{a} {_duration(t)}" for a, t in est.per_agent.items())
-                 + f"); longest first on {workers} workers: wall {est.wall:.1f} s ({_duration(est.wall)}), "
+    lines.append(f"estimate: {est.n_cells} runs, CPU {duration(est.cpu)} ("
+                 + ", ".join(f"{a} {duration(t)}" for a, t in est.per_agent.items())
+                 + f"); longest first on {workers} workers: wall {est.wall:.1f} s ({duration(est.wall)}), "
                  f"idle {100 * est.idle_share:.1f} % (pool start and worker warm-up not included)")
     return lines
 
 
-def _duration(seconds: float) -> str:
+def duration(seconds: float) -> str:
     """``"1 h 05 min"``, ``"12 min 30 s"`` or ``"4.2 s"``."""
     if seconds < 60:
         return f"{seconds:.1f} s"
