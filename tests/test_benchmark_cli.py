@@ -115,7 +115,7 @@ def test_presets_and_flags_per_track():
 @pytest.mark.parametrize("track, flags, quick", [
     ("optimisers", ("--agents", "--budget", "--estimate"), "480 trials"),
     ("hil", ("--measurement", "--evaluation-times", "--minutes", "--reference-budget", "--estimate"), "metabolic at 60,120 s"),
-    ("transfer", ("--suite", "--adapt-budget", "--cvar-alpha"), "suite slopes-quick"),
+    ("transfer", ("--suite", "--adapt-budget", "--oracle-budget", "--cvar-alpha", "--estimate"), "suite slopes-quick"),
 ])
 def test_each_track_shows_its_flags_defaults_and_quick(track, flags, quick, capsys, monkeypatch):
     monkeypatch.setenv("COLUMNS", "2000")  # one help line per flag

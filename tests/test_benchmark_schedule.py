@@ -129,5 +129,20 @@ def test_bench_estimate_prints_the_projection_from_the_stored_runs_and_runs_noth
     wall = max(list_schedule(sorted(costs, reverse=True), 2))
     assert f"wall {wall:.1f} s" in out
     assert len(_stored(tmp_path)[0]) == n_before  # nothing was run
-    assert main(argv[:-3] + ["--out", str(tmp_path / "none"), "--estimate"]) == 2
-    assert "no benchmark store" in capsys.readouterr().err
+    assert main(argv[:-3] + ["--out", str(tmp_path / "none"), "--estimate"]) == 0  # no store: the model's line only
+    printed = capsys.readouterr().out
+    assert printed.startswith("cost model (expected_cost): 42 runs") and "no runs stored in" in printed
+    assert "estimate:" not in printed and not (tmp_path / "none").exists()  # nothing made
+
+
+def test_transfer_estimate_prints_the_plan_and_creates_nothing(tmp_path, capsys):
+    from agents.benchmark.transfer import TRANSFER_PRESETS
+    from agents.benchmark.transfer_estimate import estimate_transfer
+
+    out = tmp_path / "none"
+    assert main(["bench", "transfer", "--quick", "--oracle-budget", "30", "--workers", "2", "--out", str(out),
+                 "--estimate"]) == 0
+    printed = capsys.readouterr().out
+    config = TRANSFER_PRESETS["quick"].replace(oracle_budget=30, preset="quick (modified)")
+    est = estimate_transfer(config, 2)
+    assert "oracle budget 30" in printed and f"wall {est.wall:.0f} s" in printed and not out.exists()

@@ -245,25 +245,30 @@ def _settings(agent: object, budget: object, agent_kwargs: object, env_kwargs: o
 
 
 def estimate_lines(config: OptimiserConfig | HilConfig, folder: str, workers: int) -> list[str]:
-    """``exo-gym bench optimisers|hil --estimate``: the projected wall time of ``config`` on ``workers`` from the
-    run times stored in ``folder`` (e.g. one seed of the same preset on two strategies), after what the cost
-    model :func:`expected_cost` projects, as printed lines.
+    """``exo-gym bench optimisers|hil --estimate``: the projected wall time of ``config`` on ``workers`` by the cost
+    model :func:`expected_cost`, then, when ``folder`` holds a store, from its stored run times (e.g. one seed of
+    the same preset on two strategies), as printed lines.
 
-    :raises NoStoreError: no store in ``folder``; :raises ArgumentError: an agent without a stored run
+    :raises ArgumentError: an agent of ``config`` without a stored run in an existing store
     """
-    from .store import Store
+    from .store import NoStoreError, Store
 
-    with Store(folder, create=False, read_only=True) as store:
-        measured = measured_costs(store.cells(), config)
     cells = config.cells()
     model = [expected_cost(c) for c in cells]
+    lines = [(f"cost model (expected_cost): {len(model)} runs, CPU {duration(sum(model))}; longest first on {workers} "
+              f"workers: wall {duration(max(list_schedule(sorted(model, reverse=True), workers)))}")]
+    try:
+        with Store(folder, create=False, read_only=True) as store:
+            measured = measured_costs(store.cells(), config)
+    except NoStoreError:
+        lines.append(f"no runs stored in {folder} to measure: run one seed of the same settings there first "
+                     f"(e.g. --seeds 1 --out {folder}) for a projection from measured times")
+        return lines
     est = estimate(config, measured, workers)
     budgets = sorted({c.budget for c in cells})
     per_run = f"{budgets[0]} trials" if len(budgets) == 1 else f"{budgets[0]}-{budgets[-1]} trials"
-    lines = [(f"cost model (expected_cost): {len(model)} runs, CPU {duration(sum(model))}; longest first on {workers} "
-             f"workers: wall {duration(max(list_schedule(sorted(model, reverse=True), workers)))}"),
-             f"measured in {folder}: " + ", ".join(f"{a} s{s} {t:.1f} s" for (a, s), t in sorted(measured.items()))
-             + f" per run of {per_run} (median over its seeds)"]
+    lines.append(f"measured in {folder}: " + ", ".join(f"{a} s{s} {t:.1f} s" for (a, s), t in sorted(measured.items()))
+                 + f" per run of {per_run} (median over its seeds)")
     if est.borrowed:
         lines.append("not measured, taken from the nearest dimension: "
                      + ", ".join(f"{a} s{s} <- s{m}" for (a, s), m in sorted(est.borrowed.items())))

@@ -101,9 +101,9 @@ def _common(p: argparse.ArgumentParser, presets: Mapping[str, Any], default: str
 
 def _estimate_flag(p: argparse.ArgumentParser) -> None:
     p.add_argument("--estimate", action="store_true",
-                   help="run nothing: print the projected wall time on --workers from the run times stored in --out "
-                   "(e.g. one seed of the same preset on a few strategies), scheduled longest first, after the cost "
-                   "model's")
+                   help="run nothing: print the cost model's projected wall time on --workers (scheduled longest "
+                   "first) and, when --out holds runs (e.g. one seed of the same preset on a few strategies), the "
+                   "projection from their measured times")
 
 
 def _add_optimisers(sub: argparse._SubParsersAction, formatter: type) -> None:
@@ -167,13 +167,19 @@ def _add_transfer(sub: argparse._SubParsersAction, formatter: type) -> None:
                    help=_preset_help("contextual agents (the task is their observation)", TRANSFER_PRESETS,
                                      "context_agents"))
     p.add_argument("--budget", type=cli_args.bounded_int(2, cli_args.MAX_BUDGET), default=None,
-                   help=_preset_help("trials of each per-task CMA-ES run, and candidates of each one-set run",
-                                     TRANSFER_PRESETS, "budget"))
+                   help=_preset_help("candidates of each one-set run (and, per training task, trials of each "
+                                     "contextual run)", TRANSFER_PRESETS, "budget"))
+    p.add_argument("--oracle-budget", type=cli_args.bounded_int(2, cli_args.MAX_BUDGET), default=None,
+                   help=_preset_help("trials of each per-task CMA-ES run (the oracles; the preset's None: --budget)",
+                                     TRANSFER_PRESETS, "oracle_budget"))
     p.add_argument("--adapt-budget", type=cli_args.bounded_int(2, cli_args.MAX_BUDGET), default=None,
                    help=_preset_help("trials of each adaptation run", TRANSFER_PRESETS, "adapt_budget"))
     p.add_argument("--cvar-alpha", type=cli_args.bounded_float(0.0, 1.0), default=None,
                    help=_preset_help("CVaR's tail fraction of the one-set criterion oneset-cvar", TRANSFER_PRESETS,
                                      "cvar_alpha"))
+    p.add_argument("--estimate", action="store_true",
+                   help="run nothing: print the plan (units, trials and CPU per kind) and the projected wall time on "
+                   "--workers, from the calibrated unit costs")
     p.set_defaults(track="transfer")
 
 
@@ -197,7 +203,7 @@ _FIELDS: dict[str, dict[str, str]] = {
             "minutes": "minutes", "reference_budget": "reference_budget"},
     "transfer": {"agents": "context_agents", "strategies": "strategies", "seeds": "seeds", "budget": "budget",
                  "env_kwargs": "env_kwargs", "agent_kwargs": "agent_kwargs", "suite": "suite",
-                 "adapt_budget": "adapt_budget", "cvar_alpha": "cvar_alpha"},
+                 "adapt_budget": "adapt_budget", "cvar_alpha": "cvar_alpha", "oracle_budget": "oracle_budget"},
 }
 
 
@@ -267,9 +273,15 @@ def run(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     out = str(args.out)
     if getattr(args, "estimate", False):
-        from agents.benchmark.schedule import estimate_lines
+        workers = args.workers or os.cpu_count() or 1
+        if args.track == "transfer":
+            from agents.benchmark.transfer_estimate import estimate_lines as transfer_lines
 
-        print("\n".join(estimate_lines(config, out, args.workers or os.cpu_count() or 1)))
+            print("\n".join(transfer_lines(config, workers)))
+        else:
+            from agents.benchmark.schedule import estimate_lines
+
+            print("\n".join(estimate_lines(config, out, workers)))
         return 0
     workers = args.workers or os.cpu_count() or 1
     where = (f"Dask scheduler {args.scheduler}" if args.scheduler
