@@ -255,11 +255,13 @@ def _hil(store: Store, units: list[dict[str, Any]], config: Mapping[str, Any]) -
     runs = []
     for uid, unit in ids.items():
         mine = rows.get(uid, [])
-        for r in mine:
-            true = _f(r["info"].get("true_reduction"))
-            if r["feasible"] and true is not None:
-                optimum[unit["strategy"]] = max(optimum.get(unit["strategy"], -math.inf), true)
-        if unit["method"].endswith(f"@{REFERENCE}") or not mine:
+        if unit["method"].endswith(f"@{REFERENCE}"):  # r*: the noise-free reference run's best, as the hil report's
+            for r in mine:
+                true = _f(r["info"].get("true_reduction"))
+                if r["feasible"] and true is not None:
+                    optimum[unit["strategy"]] = max(optimum.get(unit["strategy"], -math.inf), true)
+            continue
+        if not mine:
             continue
         elapsed = np.cumsum([r["info"]["experiment_time"] for r in mine]) / 60.0
         true_at, measured_at = [], []
