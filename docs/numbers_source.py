@@ -6,7 +6,10 @@ Two kinds of number, never typed into a page:
   package when the docs build (:func:`code_numbers`, :func:`write_generated`), so they follow the code;
 - **measured figures** (how long the Quickstart lines take, what the quick benchmark printed): written
   to ``docs/_numbers.json`` by the command that measured them. ``.ci/run`` records them with
-  ``python docs/numbers_source.py record KEY VALUE`` (and ``record-file KEY FILE`` for an output block).
+  ``python docs/numbers_source.py record KEY VALUE`` (and ``record-file KEY FILE`` for an output block);
+- **findings of the shipped reference results** (:func:`reference_numbers`): computed from the files in
+  ``agents/benchmark/reference_data/`` (made by ``exo-gym bench … && exo-gym reference build``), so a
+  quoted finding changes only when a reference file does.
 
 ``tests/test_readme.py`` checks that every number quoted in ``README.md`` matches this file, and the
 pages use MyST substitutions (``{{ key }}``) from :func:`substitutions`.
@@ -94,10 +97,46 @@ def code_numbers() -> dict[str, str]:
     return numbers
 
 
+def _points(x: float) -> str:
+    return f"{100 * x:+.1f}"
+
+
+def reference_numbers() -> dict[str, str]:
+    """Findings computed from the shipped reference files, keyed ``<track>_<preset>_<what>``.
+
+    Human-in-the-loop (per file): ``runs``, ``seeds``, ``strategies`` (how many), ``minutes`` (experiment time per
+    run), and the winner's curse of each run's final choice (the feasible trial of best measured reduction):
+    ``curse`` = mean of measured − true reduction [points] over the runs, ``curse_low`` / ``curse_high`` its 95 %
+    bootstrap interval (:func:`agents.benchmark.statistics.bootstrap_ci`, BCa, seed 0).
+    """
+    from agents.benchmark.reference import load_reference, shipped
+    from agents.benchmark.statistics import bootstrap_ci
+
+    out: dict[str, str] = {}
+    for path in shipped():
+        ref = load_reference(path)
+        key = f"{ref['track']}_{ref['preset']}".replace("-", "_")
+        if ref["track"] == "hil":
+            runs = ref["runs"]
+            gap = [r["measured"][-1] - r["true"][-1] for r in runs]
+            ci = bootstrap_ci(gap, "mean")
+            out.update({f"{key}_runs": str(len(runs)), f"{key}_seeds": str(len({r["seed"] for r in runs})),
+                        f"{key}_strategies": str(len({r["strategy"] for r in runs})),
+                        f"{key}_minutes": _g(float(ref["config"]["minutes"])),
+                        f"{key}_curse": _points(ci.estimate), f"{key}_curse_low": _points(ci.low),
+                        f"{key}_curse_high": _points(ci.high)})
+    return out
+
+
+def quoted() -> dict[str, Any]:
+    """Every figure the README may quote by key: the measured ones and the reference results' findings."""
+    return {**measured(), **reference_numbers()}
+
+
 def substitutions() -> dict[str, str]:
     """Every ``{{ key }}`` of the pages: the code's constants and the measured figures (or "not measured
     yet" for a figure no command has recorded)."""
-    subs = code_numbers()
+    subs = {**code_numbers(), **reference_numbers()}
     numbers = measured()
     for key in MEASURED:
         value = numbers.get(key)
@@ -165,9 +204,9 @@ OUTPUT_BLOCK = re.compile(r"(In the last CI run it printed:\n\n```text\n)(.*?)(`
 
 
 def update_readme(path: Path) -> bool:
-    """Rewrite the README's quoted figures and output block from :data:`NUMBERS` (after ``.ci/run`` recorded
+    """Rewrite the README's quoted figures and output block from :func:`quoted` (after ``.ci/run`` recorded
     them); returns whether the file changed. A quoted key that nothing recorded is left as it is."""
-    numbers = measured()
+    numbers = quoted()
     text = path.read_text(encoding="utf-8")
     new = MARKED.sub(lambda m: f"{numbers.get(m.group(2), m.group(1))}<!-- number: {m.group(2)} -->", text)
     if "quick_report" in numbers:

@@ -61,13 +61,15 @@ def test_marker_takes_the_figure_before_it():
 
 
 def test_quoted_figures_match_their_source():
-    measured = numbers_source().measured()
+    measured = numbers_source().quoted()  # .ci/run's records and the shipped reference results' findings
     marked = MARKED.findall(README)
     assert marked, "README.md quotes no measured figure (<!-- number: KEY -->)"
     for value, key in marked:
-        assert key in measured, f"README.md quotes {key!r}, which no command has recorded in docs/_numbers.json"
+        assert key in measured, (f"README.md quotes {key!r}, which no command has recorded in docs/_numbers.json "
+                                 "and no shipped reference file gives")
         assert value == str(measured[key]), (
-            f"README.md says {value} for {key}, docs/_numbers.json says {measured[key]} (from .ci/run): update the README")
+            f"README.md says {value} for {key}, its source says {measured[key]}: run "
+            "`python docs/numbers_source.py readme`")
     unmarked = FIGURE.findall(prose(MARKED.sub("", README)))
     assert not unmarked, f"figures in README.md without their source (<!-- number: KEY -->): {unmarked}"
 

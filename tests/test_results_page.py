@@ -86,3 +86,21 @@ def test_the_page_includes_the_generated_tables_and_types_no_figure():
     assert "```{include} _generated/results.md\n```" in text
     assert not re.search(r"\d+\.\d+ ?%", text)  # a figure would be typed by hand (also tests/test_docs.py)
     assert "results_source.write_results" in (DOCS / "conf.py").read_text(encoding="utf-8")
+
+
+def test_the_quoted_hil_findings_are_the_shipped_runs_winners_curse():
+    """``numbers_source.reference_numbers`` (what the README quotes) recomputed from each hil file's runs: the mean
+    of measured − true reduction of each run's final choice, and its interval around that mean."""
+    from tests.test_docs import numbers_source
+
+    numbers = numbers_source().reference_numbers()
+    hil = [load_reference(p) for p in shipped() if load_reference(p)["track"] == "hil"]
+    if not hil:
+        pytest.skip("no human-in-the-loop reference file ships")
+    for ref in hil:
+        key = f"hil_{ref['preset']}".replace("-", "_")
+        gap = np.array([r["measured"][-1] - r["true"][-1] for r in ref["runs"]])
+        assert numbers[f"{key}_curse"] == f"{100 * gap.mean():+.1f}"
+        assert float(numbers[f"{key}_curse_low"]) <= float(numbers[f"{key}_curse"]) <= float(numbers[f"{key}_curse_high"])
+        assert numbers[f"{key}_runs"] == str(len(ref["runs"]))
+        assert numbers[f"{key}_seeds"] == str(len({r["seed"] for r in ref["runs"]}))
