@@ -79,6 +79,7 @@ __all__ = [
     "memos",
     "numba_cache_dir",
     "prepare_kernel_cache",
+    "record_kernel_cache",
     "user_cache_dir",
     "writable_dir",
 ]
@@ -413,10 +414,15 @@ def configure_numba_cache() -> bool:
     return _ACTIVE is not None
 
 
-@atexit.register
-def _record_at_exit() -> None:
+def record_kernel_cache() -> None:
+    """Merge what this process compiled into its kernel cache's manifest now (it is also done at exit): a
+    process that is killed later (a benchmark's worker) then leaves no unrecorded file for the next check to
+    take for an unfinished compile."""
     if _ACTIVE is not None:
         _ACTIVE.record()
+
+
+atexit.register(record_kernel_cache)
 
 
 # ---------------------------------------------------------------------------------------------------

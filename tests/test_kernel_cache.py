@@ -276,6 +276,25 @@ def test_concurrent_records_lose_no_entry(copy):
     assert inspect_kernel_cache(copy, alone=True) is None  # and alone, the folder is whole
 
 
+def test_what_a_process_compiled_is_recorded_before_it_is_killed(copy, monkeypatch):
+    """``record_kernel_cache`` (a benchmark worker calls it after its warm-up) puts a file compiled since the
+    check into the manifest at once: a process killed afterwards (no exit handler) leaves a whole folder.
+    Without it, the next lone check takes the file for an unfinished compile."""
+    src = _files(copy, ".nbi")[0]
+    for record, expected in ((True, None), (False, "not in the manifest")):
+        session = prepare_kernel_cache(copy)
+        monkeypatch.setattr(caching, "_ACTIVE", session)
+        try:
+            shutil.copy(src, src.with_name(f"compiled-{record}.extra-1.py311.nbi"))  # as numba adds a kernel
+            if record:
+                caching.record_kernel_cache()
+        finally:
+            session.close()  # and then the process is killed: its exit handler never records
+            monkeypatch.setattr(caching, "_ACTIVE", None)
+        problem = inspect_kernel_cache(copy, alone=True)
+        assert problem is None if expected is None else expected in problem, problem
+
+
 def test_a_record_does_not_launder_damage(copy):
     session = prepare_kernel_cache(copy)
     try:

@@ -22,13 +22,16 @@ _started: Any = None  # the executor's queue of (unit key, pid), set by init_wor
 
 
 def warm_simulator() -> None:
-    """Load the compiled simulator (numba cache, compiling it if missing) and the passive gait: one short trial."""
+    """Load the compiled simulator (numba cache, compiling it if missing) and the passive gait: one short trial;
+    what it compiled is recorded in the cache's manifest at once (a worker may be killed before it exits)."""
+    from exo_gym.caching import record_kernel_cache
     from exo_gym.strategies import get_strategy
     from exo_gym.trial import evaluate
     from exo_gym.trial_config import TrialConfig
 
     s = get_strategy(3)
     evaluate(s, s.default, config=TrialConfig(n_steps=1, stability=False))
+    record_kernel_cache()
 
 
 def init_worker(parent_pid: int | None = None, started: Any = None, warm: bool = True) -> None:
