@@ -74,6 +74,15 @@ def test_quoted_figures_match_their_source():
     assert not unmarked, f"figures in README.md without their source (<!-- number: KEY -->): {unmarked}"
 
 
+def test_the_quoted_winners_curse_is_what_its_interval_shows():
+    """The README says the hil track's chosen settings measure better than they truly are: true only while the
+    interval it quotes lies above zero."""
+    marked = dict((key, value) for value, key in MARKED.findall(README))
+    if "hil_paper_curse_low" not in marked:
+        pytest.skip("the README quotes no winner's curse")
+    assert float(marked["hil_paper_curse_low"]) > 0, "the quoted interval includes 0: the README's claim is not shown"
+
+
 def test_quoted_output_is_the_recorded_output():
     match = re.search(r"In the last CI run it printed:\n\n```text\n(.*?)```", README, re.DOTALL)
     assert match, "README.md shows no benchmark output"

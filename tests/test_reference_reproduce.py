@@ -36,9 +36,11 @@ pytestmark = pytest.mark.slow
 TOLERANCE = 1e-5
 
 
-def _shipped(track: str) -> dict:
-    path = R.find_reference(track, "quick")
-    assert path is not None, f"no shipped quick reference of the {track} track"
+def _shipped(track: str, preset: str = "quick") -> dict:
+    path = R.find_reference(track, preset)
+    if path is None and preset != "quick":
+        pytest.skip(f"no {preset} reference of the {track} track ships")
+    assert path is not None, f"no shipped {preset} reference of the {track} track"
     return R.load_reference(path)
 
 
@@ -74,10 +76,11 @@ def test_an_optimiser_cell_reproduces_its_reference_row(tmp_path):
     assert re.search(r"^\| 3 \| random \| [\w-]+ \| 1 seed \|", md, re.MULTILINE), md
 
 
-def test_a_hil_cell_reproduces_its_reference_row(tmp_path):
-    """CMA-ES at 120 s per trial, strategy 3, seed 0 (the preset's 15 trials of 30 min), without the
-    noise-free reference cell (it is the optimum, not a row)."""
-    ref = _shipped("hil")
+@pytest.mark.parametrize("preset", ["quick", "paper"])
+def test_a_hil_cell_reproduces_its_reference_row(tmp_path, preset):
+    """CMA-ES at 120 s per trial, strategy 3, seed 0 (quick: 15 trials of 30 min; paper: 30 trials of 60 min),
+    without the noise-free reference cell (it is the optimum, not a row)."""
+    ref = _shipped("hil", preset)
     cfg = ref["config"]
     config = HilConfig(agents=("cmaes",), strategies=("3",), seeds=(0,), evaluation_times=(120.0,), reference_budget=0,
                        agent_kwargs={"cmaes": cfg["agent_kwargs"].get("cmaes", {})}, env_kwargs=cfg["env_kwargs"],
