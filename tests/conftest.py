@@ -27,6 +27,25 @@ def gait():
 
 
 @pytest.fixture()
+def count_calls(monkeypatch):
+    """``count_calls(owner, name)``: wrap ``owner.name`` so each call appends 1 to the returned list (a test
+    counts solves instead of timing them: a loaded machine is slow, not wrong)."""
+
+    def wrap(owner, name: str) -> list[int]:
+        calls: list[int] = []
+        real = getattr(owner, name)
+
+        def counting(*args, **kwargs):
+            calls.append(1)
+            return real(*args, **kwargs)
+
+        monkeypatch.setattr(owner, name, counting)
+        return calls
+
+    return wrap
+
+
+@pytest.fixture()
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
 

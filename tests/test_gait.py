@@ -45,19 +45,12 @@ def test_jacobian_predicts_perturbed_step(gait):
     assert np.linalg.norm(actual - predicted) < 0.01 * np.linalg.norm(predicted)
 
 
-def test_cached_across_calls_and_on_disk(tmp_path, monkeypatch, gait):
+def test_cached_across_calls_and_on_disk(tmp_path, monkeypatch, gait, count_calls):
     """Solved once and written; read back from disk (no solve) in a fresh memory; a corrupt file is
     solved again, not trusted (counted solves, not timings: a loaded machine is slow, not wrong)."""
     monkeypatch.setenv("EXO_GYM_CACHE", str(tmp_path))
     monkeypatch.setattr(gait_mod, "_MEMORY", {})
-    solves = []
-    real = gait_mod.find_fixed_point
-
-    def counting(*args, **kwargs):
-        solves.append(1)
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(gait_mod, "find_fixed_point", counting)
+    solves = count_calls(gait_mod, "find_fixed_point")
     g1 = nominal_gait()
     files = list(tmp_path.glob("gait-*.npz"))
     assert len(files) == 1 and solves == [1]

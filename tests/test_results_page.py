@@ -94,7 +94,7 @@ def test_the_quoted_hil_findings_are_the_shipped_runs_winners_curse():
     from tests.test_docs import numbers_source
 
     numbers = numbers_source().reference_numbers()
-    hil = [load_reference(p) for p in shipped() if load_reference(p)["track"] == "hil"]
+    hil = [ref for ref in map(load_reference, shipped()) if ref["track"] == "hil"]
     if not hil:
         pytest.skip("no human-in-the-loop reference file ships")
     for ref in hil:

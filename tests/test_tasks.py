@@ -175,20 +175,13 @@ def test_identity_action_scores_minus_one_on_a_sample_of_each_suite(kind: str) -
         assert r.period == pytest.approx(t.period, rel=1e-4)
 
 
-def test_first_make_is_fast_with_an_empty_cache(tmp_path, monkeypatch) -> None:
+def test_first_make_is_fast_with_an_empty_cache(tmp_path, monkeypatch, count_calls) -> None:
     """Fast by construction, not by a deadline (a loaded machine is slow, not wrong): the search starts at
     the task's shipped fixed point, so it computes that point's one Jacobian and takes no Newton step
     (from the paper's guess it takes three more)."""
     monkeypatch.setenv("EXO_GYM_CACHE", str(tmp_path))
     monkeypatch.setattr(gait_module, "_MEMORY", {})
-    jacobians = []
-    real = gait_module.poincare_jacobian
-
-    def counting(*args, **kwargs):
-        jacobians.append(1)
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(gait_module, "poincare_jacobian", counting)
+    jacobians = count_calls(gait_module, "poincare_jacobian")
     t = ALL[len(ALL) // 2]
     env = gym.make("exo_gym/EnergyShaping-v0", strategy=3, task=t.name)
     assert list(tmp_path.glob("gait-*.npz")), "the task's gait was not cached on disk"
