@@ -19,7 +19,11 @@ from agents.benchmark.store import DB_NAME, Store, StoreError
 from agents.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
-CLI = [sys.executable, "-c", "import sys; from agents.cli import main; sys.exit(main())"]
+# A process started with `&` from a non-interactive shell (a CI script, `nohup`, a bash tool) inherits SIGINT
+# ignored, and Python keeps it ignored, as Unix tools do. The signal test is about the Ctrl-C of a terminal, which
+# reaches a foreground process whose SIGINT is not ignored, so its child restores Python's handler first.
+CLI = [sys.executable, "-c", "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler)\n"
+       "from agents.cli import main; sys.exit(main())"]
 
 
 @pytest.mark.slow
@@ -69,7 +73,8 @@ def test_a_signal_stops_the_workers_at_once_and_marks_the_run_interrupted(tmp_pa
         assert workers
         t0 = time.monotonic()
         proc.send_signal(sig)  # the main process only, as `kill -INT pid` does
-        assert proc.wait(1800) == 130  # a hang guard: a loaded machine is slow, not wrong
+        status = proc.wait(1800)  # a hang guard: a loaded machine is slow, not wrong
+        assert status == 130, f"exit status {status} after {sig.name}, not 130: {proc.stderr.read()}"
         _, alive = psutil.wait_procs(workers, timeout=max(0.1, 120 - (time.monotonic() - t0)))
         assert not alive, f"workers still running 120 s after {sig.name}: {alive}"
         err = proc.stderr.read()
