@@ -125,7 +125,44 @@ def reference_numbers() -> dict[str, str]:
                         f"{key}_minutes": _g(float(ref["config"]["minutes"])),
                         f"{key}_curse": _points(ci.estimate), f"{key}_curse_low": _points(ci.low),
                         f"{key}_curse_high": _points(ci.high)})
+        elif ref["track"] == "transfer":
+            out.update(transfer_numbers(ref, key))
     return out
+
+
+def transfer_numbers(ref: dict[str, Any], key: str) -> dict[str, str]:
+    """The transfer findings of one reference file (its first strategy), keyed ``<key>_<what>``.
+
+    ``train``, ``held_out``, ``seeds`` (counts), ``pairs`` (held-out task x seed); ``oracle`` (the held-out tasks'
+    own optimum, mean reduction [%]), ``oneset`` (the mean criterion's one set: mean regret [points] below the
+    optimum), ``best`` (the method of lowest mean regret, not the optimum) and ``best_regret``, each with ``_low`` /
+    ``_high`` (95 % bootstrap interval over the pairs); ``best_vs_oneset`` the paired difference of effective
+    reduction [points] of ``best`` minus one set with its interval and ``best_verdict``
+    (:func:`agents.benchmark.transfer_stats.strategy_statistics`: better, worse or indistinguishable).
+    """
+    from agents.benchmark.transfer_stats import ORACLE, PASSIVE, strategy_statistics
+
+    strategy = sorted({r["strategy"] for r in ref["oracles"]}, key=lambda s: (len(s), s))[0]
+    optimum = {(r["task"], r["seed"]): r["optimum"] for r in ref["oracles"]
+               if r["held_out"] and r["strategy"] == strategy}
+    walks: dict[str, dict[tuple[str, int], tuple[float, bool]]] = {
+        ORACLE: {k: (v, True) for k, v in optimum.items()}, PASSIVE: {k: (0.0, True) for k in optimum}}
+    for r in ref["zero_shot"]:
+        if r["strategy"] == strategy:
+            walks.setdefault(r["method"], {})[(r["task"], r["seed"])] = (r["reduction"], r["feasible"])
+    trials = {r["method"]: float(r["trials"]) for r in ref["learning"] if r["strategy"] == strategy}
+    st = strategy_statistics(strategy, optimum, walks, trials, "oneset-mean")
+    best = min((m for m in st.headlines if m not in (ORACLE, PASSIVE) and not m.startswith("oneset")),
+               key=lambda m: (st.headlines[m].regret.estimate, m))
+    diff = st.comparison(best)
+    out = {"train": str(len(ref["train"])), "held_out": str(len(ref["held_out"])),
+           "seeds": str(len({seed for _, seed in optimum})), "pairs": str(len(optimum)), "best": best,
+           "best_verdict": diff.verdict}
+    for name, iv, scale in (("oracle", st.headlines[ORACLE].reduction, 100), ("oneset", st.headlines["oneset-mean"].regret, 1),
+                            ("best_regret", st.headlines[best].regret, 1), ("best_vs_oneset", diff.paired.difference, 1)):
+        out.update({name: f"{scale * iv.estimate:.1f}", f"{name}_low": f"{scale * iv.low:.1f}",
+                    f"{name}_high": f"{scale * iv.high:.1f}"})
+    return {f"{key}_{k}": v for k, v in out.items()}
 
 
 def quoted() -> dict[str, Any]:
@@ -197,8 +234,9 @@ def _write(path: Path, text: str) -> None:
 
 NUMBER = re.compile(r"(?<![\w.])[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
 
-#: A figure the README quotes: its value, then ``<!-- number: KEY -->`` naming its key in :data:`NUMBERS`.
-MARKED = re.compile(r"([-+]?\d(?:[\d.:eE-]*\d)?)<!-- number: (\w+) -->")
+#: A figure the README quotes: its value (a number, or a name in backticks), then ``<!-- number: KEY -->``
+#: naming its key in :func:`quoted`.
+MARKED = re.compile(r"([-+]?\d(?:[\d.:eE-]*\d)?|`[\w-]+`)<!-- number: (\w+) -->")
 #: The README's block of the quick benchmark's output (the recorded ``quick_report``).
 OUTPUT_BLOCK = re.compile(r"(In the last CI run it printed:\n\n```text\n)(.*?)(```)", re.DOTALL)
 
@@ -208,7 +246,13 @@ def update_readme(path: Path) -> bool:
     them); returns whether the file changed. A quoted key that nothing recorded is left as it is."""
     numbers = quoted()
     text = path.read_text(encoding="utf-8")
-    new = MARKED.sub(lambda m: f"{numbers.get(m.group(2), m.group(1))}<!-- number: {m.group(2)} -->", text)
+    def value(m: re.Match[str]) -> str:
+        if m.group(2) not in numbers:
+            return m.group(0)
+        quote = "`" if m.group(1).startswith("`") else ""
+        return f"{quote}{numbers[m.group(2)]}{quote}<!-- number: {m.group(2)} -->"
+
+    new = MARKED.sub(value, text)
     if "quick_report" in numbers:
         new = OUTPUT_BLOCK.sub(lambda m: m.group(1) + numbers["quick_report"] + m.group(3), new)
     if new != text:

@@ -46,7 +46,7 @@ def table(suites: Sequence[str] | None = None) -> str:
     lines = []
     for kind in KINDS if suites is None else suites:
         tasks, held = suite(kind), {t.name for t in suite(kind, "held-out")}
-        lines += ["", f"suite {kind!r}: {len(tasks)} tasks ({len(held)} held out)", head, units]
+        lines += ["", f"suite {kind!r}: {len(tasks)} task{'s' * (len(tasks) != 1)} ({len(held)} held out)", head, units]
         for t in tasks:
             cost, resid = _passive_step(t)
             lines.append(

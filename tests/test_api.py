@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -47,11 +48,17 @@ def test_demo_runs():
     assert "period" in out.stdout and "stable" in out.stdout
 
 
-@pytest.mark.slow
-def test_examples_run():
-    from pathlib import Path
+EXAMPLES = sorted((Path(__file__).resolve().parents[1] / "examples").glob("[!_]*.py"))
+#: The agent examples' own flag for a shorter run: ten trials reach every agent's first model or generation
+#: (bo and bo-optuna start modelling after 8, cmaes's first generation has 8) at a fifth of their default budget.
+SHORT = ["--budget", "10"]
 
-    for script in sorted((Path(__file__).resolve().parents[1] / "examples").glob("[!_]*.py")):
-        out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300, check=False)
-        assert out.returncode == 0, (script.name, out.stderr)
-        assert "cost" in out.stdout
+
+@pytest.mark.slow
+@pytest.mark.parametrize("script", EXAMPLES, ids=[p.name for p in EXAMPLES])
+def test_examples_run(script):
+    """Every example runs as a script (the docs build runs the plot_* gallery ones too, with their figures)."""
+    args = SHORT if script.name.startswith("agent_") else []
+    out = subprocess.run([sys.executable, str(script), *args], capture_output=True, text=True, timeout=600, check=False)
+    assert out.returncode == 0, (script.name, out.stderr)
+    assert "cost" in out.stdout

@@ -1,9 +1,11 @@
 """Every track stores the same trials in any process, with any worker count, on any back-end (issue 24, item 1).
 
 A small unit of each track, on the real env (two steps per trial, no stability check), run by the command
-line (``exo-gym bench``) in fresh processes: twice with ``--workers 1`` side by side (the second with another
-hash seed and other BLAS/OpenMP thread counts), once with ``--workers 2`` and once on a Dask ``LocalCluster``
-(``--scheduler``). Every stored trial's result columns (action, parameters, reward, cost, feasibility,
+line (``exo-gym bench``) in fresh processes: with ``--workers 1`` (in the bench's own process) and, side by side
+with it, with ``--workers 2`` (two worker processes, another hash seed and other BLAS/OpenMP thread counts: three
+busy processes on a 2-core machine), then on a Dask ``LocalCluster`` (``--scheduler``). A difference of process,
+hash seed, thread count, worker count or load would show as a mismatch of the first two. Every stored trial's
+result columns (action, parameters, reward, cost, feasibility,
 metabolic figures, the whole info; not its timings) and every unit's status, result and provenance must be
 identical.
 
@@ -139,19 +141,14 @@ def scheduler():
 def test_every_agent_of_the_track_stores_the_same_trials_anywhere(track, tmp_path, scheduler):
     first = start(track, tmp_path / "w1", "--workers", "1", PYTHONHASHSEED="0", OMP_NUM_THREADS="1",
                   OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
-    second = start(track, tmp_path / "w1-again", "--workers", "1", PYTHONHASHSEED="12345", OMP_NUM_THREADS="2",
+    second = start(track, tmp_path / "w2", "--workers", "2", PYTHONHASHSEED="12345", OMP_NUM_THREADS="2",
                    OPENBLAS_NUM_THREADS="2", MKL_NUM_THREADS="2")
     finish(first)
     finish(second)
     expected = stored(tmp_path / "w1")
     assert expected["trials"] and all(status == "done" for status, *_ in expected["units"].values())
-    compare(stored(tmp_path / "w1-again"), expected, "another process")
-
-    runs = [("2 local workers", start(track, tmp_path / "w2", "--workers", "2"), tmp_path / "w2")]
-    if scheduler is not None:
-        runs.append(("Dask", start(track, tmp_path / "dask", "--scheduler", scheduler), tmp_path / "dask"))
-    for label, proc, out in runs:
-        finish(proc)
-        compare(stored(out), expected, label)
+    compare(stored(tmp_path / "w2"), expected, "2 local workers, another hash seed and thread count")
     if scheduler is None:
         pytest.skip("Dask distributed is not installed: the local back-ends agree, the Dask one was not run")
+    finish(start(track, tmp_path / "dask", "--scheduler", scheduler))
+    compare(stored(tmp_path / "dask"), expected, "Dask")

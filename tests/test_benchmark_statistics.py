@@ -115,3 +115,17 @@ def test_accepts_arrays_and_pandas_series():
     pd = pytest.importorskip("pandas")
     x = np.array([0.1, 0.4, 0.2, 0.9, 0.5])
     assert bootstrap_ci(pd.Series(x)) == bootstrap_ci(x) == bootstrap_ci(list(x))
+
+
+@pytest.mark.parametrize("statistic", ["mean", "median", "share"])
+def test_the_interval_does_not_depend_on_the_order_of_the_observations(statistic):
+    rng = np.random.default_rng(3)
+    x = (rng.random(23) < 0.4).astype(float) if statistic == "share" else rng.lognormal(size=23)
+    keyed = {(f"task{i % 5}", i // 5): v for i, v in enumerate(x)}
+    shuffled = {k: keyed[k] for k in sorted(keyed, key=lambda k: rng.random())}
+    a, b = bootstrap_ci(keyed, statistic), bootstrap_ci(shuffled, statistic)
+    assert (a.low, a.high, a.estimate) == (b.low, b.high, b.estimate) and (a.n_seeds, a.n_tasks) == (5, 5)
+    assert bootstrap_ci(x[::-1], statistic).high == bootstrap_ci(x, statistic).high
+    base = {k: 0.5 * v for k, v in keyed.items()}
+    d1, d2 = paired_comparison(keyed, base), paired_comparison(shuffled, base)
+    assert (d1.difference.low, d1.difference.high, d1.p_value) == (d2.difference.low, d2.difference.high, d2.p_value)

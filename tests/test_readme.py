@@ -21,8 +21,9 @@ from tests.test_docs import FIGURE, numbers_source, prose
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text(encoding="utf-8")
 MAX_LINES = 200
-#: A figure the README quotes: its value, then ``<!-- number: KEY -->`` naming its key in docs/_numbers.json.
-MARKED = re.compile(r"([-+]?\d(?:[\d.:eE-]*\d)?)<!-- number: (\w+) -->")
+#: A figure the README quotes: its value (a number, or a name in backticks), then ``<!-- number: KEY -->``
+#: naming its key in docs/_numbers.json or the reference results' findings (the pattern `readme` rewrites).
+MARKED = numbers_source().MARKED
 
 
 def quickstart(text: str) -> list[str]:
@@ -56,8 +57,8 @@ def test_quickstart_is_the_docs_install():
 
 
 def test_marker_takes_the_figure_before_it():
-    assert MARKED.findall("(2026-12-21<!-- number: date -->, took 1038<!-- number: t --> s") == [
-        ("2026-12-21", "date"), ("1038", "t")]
+    assert MARKED.findall("(2026-12-21<!-- number: date -->, took 1038<!-- number: t --> s, `cbo`<!-- number: m -->)") == [
+        ("2026-12-21", "date"), ("1038", "t"), ("`cbo`", "m")]
 
 
 def test_quoted_figures_match_their_source():
@@ -67,7 +68,7 @@ def test_quoted_figures_match_their_source():
     for value, key in marked:
         assert key in measured, (f"README.md quotes {key!r}, which no command has recorded in docs/_numbers.json "
                                  "and no shipped reference file gives")
-        assert value == str(measured[key]), (
+        assert value.strip("`") == str(measured[key]), (
             f"README.md says {value} for {key}, its source says {measured[key]}: run "
             "`python docs/numbers_source.py readme`")
     unmarked = FIGURE.findall(prose(MARKED.sub("", README)))

@@ -300,9 +300,10 @@ def test_a_hil_run_is_placed_in_its_own_units(tmp_path):
 # -- transfer -----------------------------------------------------------------------------------------
 
 
-def _transfer_store(path) -> dict:
+def _transfer_store(path, matrix: bool = False) -> dict:
     """Oracles on every toy-test task, the held-out walks of ``oneset-mean`` (one infeasible) and one
-    adaptation run, seeds 0 and 1; returns the optimum per (seed, task)."""
+    adaptation run, seeds 0 and 1 (``matrix``: and each task's optimum walked on every task, the one from
+    ``tasks[0]`` falling on the last task); returns the optimum per (seed, task)."""
     config = {"track": "transfer", "suite": "toy-test", "strategies": ["3"], "seeds": [0, 1], "budget": 4,
               "adapt_budget": 3, "context_agents": [], "criteria": ["mean"], "cvar_alpha": 0.5, "adapt_from": None,
               "adapt_agents": ["cmaes"], "agent_kwargs": {}, "env_kwargs": {}, "env_id": "toy", "preset": "quick"}
@@ -326,6 +327,10 @@ def _transfer_store(path) -> dict:
             walks = [(t, 0.15 + 0.01 * i, not (seed == 1 and t == held[0])) for i, t in enumerate(tasks)]
             unit(f"heldout|{seed}", "eval", "oneset-mean", seed, None, walks)
             unit(f"adapt|{seed}", "adapt", "cold", seed, held[0], [(held[0], optimum[(seed, held[0])], True)] * 3)
+            for k, a in enumerate(tasks if matrix else []):
+                unit(f"matrix|{seed}|{a}", "eval", "matrix", seed, a,
+                     [(b, 0.01 * (k + 1) + 0.001 * j + 0.0001 * seed, not (k == 0 and b == tasks[-1]))
+                      for j, b in enumerate(tasks)])
         _invocation(store, config, "transfer:quick", "exo-gym bench transfer --quick")
     return optimum
 
@@ -346,6 +351,39 @@ def test_a_transfer_reference_keeps_held_out_walks_regrets_and_oracles(tmp_path)
         assert z["regret"] == pytest.approx(100 * (optimum[(z["seed"], z["task"])] - z["reduction"]))
     assert ref["learning"] == [{"method": "oneset-mean", "strategy": "3", "seed": s, "trials": 4} for s in (0, 1)]
     assert [a["trials_to_target"] for a in ref["adapt"]] == [1, 1] and ref["adapt_target"] == 0.9
+
+
+def test_a_transfer_reference_keeps_the_nearest_training_tasks_optimum_as_the_report_has_it(tmp_path):
+    """``nearest``: the matrix walk of the nearest training task's optimum on each held-out task, as the transfer
+    report reads it from the same store (``TransferResults.walks("nearest")``)."""
+    from agents.benchmark.transfer_report import load_transfer
+
+    optimum = _transfer_store(tmp_path / "t", matrix=True)
+    ref = R.build_reference(tmp_path / "t")
+    near = {(z["task"], z["seed"]): (z["reduction"], z["feasible"]) for z in ref["zero_shot"] if z["method"] == "nearest"}
+    expected = load_transfer(tmp_path / "t").walks("nearest", "3")
+    assert near and near == expected
+    assert {z["method"] for z in ref["zero_shot"]} == {"oneset-mean", "nearest"}
+    for z in ref["zero_shot"]:
+        assert z["regret"] == pytest.approx(100 * (optimum[(z["seed"], z["task"])] - z["reduction"]))
+
+
+def test_the_docs_transfer_findings_are_the_reports_statistics(tmp_path):
+    """What the README may quote from a transfer reference (``numbers_source.transfer_numbers``) is what the
+    transfer report of the store it came from says: the same best method, intervals and verdict."""
+    from agents.benchmark.transfer_report import load_transfer, transfer_statistics
+    from agents.benchmark.transfer_stats import ORACLE
+    from tests.test_docs import numbers_source
+
+    _transfer_store(tmp_path / "t", matrix=True)
+    got = numbers_source().transfer_numbers(R.build_reference(tmp_path / "t"), "x")
+    (st,) = transfer_statistics(load_transfer(tmp_path / "t"))
+    one = st.headlines["oneset-mean"].regret
+    assert (got["x_oneset"], got["x_oneset_low"], got["x_oneset_high"]) == (
+        f"{one.estimate:.1f}", f"{one.low:.1f}", f"{one.high:.1f}")
+    assert got["x_oracle"] == f"{100 * st.headlines[ORACLE].reduction.estimate:.1f}"
+    assert got["x_best"] == "nearest" and got["x_best_verdict"] == st.comparison("nearest").verdict
+    assert got["x_pairs"] == str(one.n) and got["x_seeds"] == "2"
 
 
 def test_a_transfer_run_is_placed_over_tasks_and_seeds(tmp_path):

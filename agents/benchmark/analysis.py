@@ -201,8 +201,10 @@ class Design:
 
     def label(self) -> str:
         """E.g. ``12 runs (3 agents x 2 strategies x 2 seeds)``."""
-        text = (f"{self.n_runs} runs ({len(self.agents)} agents x {len(self.strategies)} strategies x "
-                f"{len(self.seeds)} seeds")
+        n = {"run": self.n_runs, "agent": len(self.agents), "seed": len(self.seeds)}
+        w = {k: f"{v} {k}{'s' * (v != 1)}" for k, v in n.items()}
+        strategies = f"{len(self.strategies)} strateg{'ies' if len(self.strategies) != 1 else 'y'}"
+        text = f"{w['run']} ({w['agent']} x {strategies} x {w['seed']}"
         return text + (")" if self.full else "; not every combination has a run)")
 
 

@@ -9,7 +9,8 @@ A **reference file** holds per-run summaries, never every trial:
 - ``hil``: per agent@time x strategy x seed, the recommendation's true and measured reduction after each of
   ``minutes`` of experiment, and the optimum r* per strategy (best true reduction in the store);
 - ``transfer``: per method x strategy x seed x held-out task, the zero-shot reduction (0 when infeasible:
-  exoskeleton off), feasibility and regret (points below the task's own optimum), the oracles (every task's
+  exoskeleton off), feasibility and regret (points below the task's own optimum), the nearest training task's
+  optimum walked there (method ``nearest``, from the transfer matrix), the oracles (every task's
   per-task optimum and its trials), each method's learning trials, and each adaptation run's final best and
   trials to 90 % of the optimum.
 
@@ -289,6 +290,9 @@ def _effective(row: Mapping[str, Any]) -> float:
 def _transfer(store: Store, units: list[dict[str, Any]], config: Mapping[str, Any]) -> dict[str, Any]:
     from exo_gym.tasks import suite
 
+    from .transfer_results import nearest_training
+    from .transfer_stats import NEAREST
+
     held = [t.name for t in suite(config["suite"], "held-out")]
     train = [t.name for t in suite(config["suite"], "train")]
     done = [u for u in units if u["status"] == "done"]
@@ -305,9 +309,17 @@ def _transfer(store: Store, units: list[dict[str, Any]], config: Mapping[str, An
         elif u["kind"] in ("oneset", "context"):
             learning.append({"method": u["method"], "strategy": u["strategy"], "seed": int(u["seed"]),
                              "trials": sum(r["walks"] for r in rows[u["unit_id"]])})
+    near = nearest_training(train, held)  # the matrix walk of the nearest training task's optimum: "nearest"
     for u in done:
         s, seed = u["strategy"], int(u["seed"])
-        if u["kind"] == "eval" and u["method"] != "matrix":
+        if u["kind"] == "eval" and u["method"] == "matrix":
+            for r in rows[u["unit_id"]]:
+                if r["task"] in held and near[r["task"]] == u["task"] and (s, seed, r["task"]) in optimum:
+                    red = _effective(r)
+                    zero_shot.append({"method": NEAREST, "strategy": s, "seed": seed, "task": r["task"],
+                                      "reduction": red, "feasible": bool(r["feasible"]),
+                                      "regret": 100.0 * (optimum[(s, seed, r["task"])] - red)})
+        elif u["kind"] == "eval":
             for r in rows[u["unit_id"]]:
                 if r["task"] in held and (s, seed, r["task"]) in optimum:
                     red = _effective(r)

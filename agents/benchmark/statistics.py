@@ -9,7 +9,9 @@ Every result carries what it rests on: ``n`` observations, and when the observat
   treated as exchangeable draws. The method is BCa for the mean and the share (bias-corrected and
   accelerated: second-order accurate, and regret and reduction distributions are skewed), the
   percentile method for the median (BCa's acceleration comes from the jackknife, which is unreliable
-  for a non-smooth statistic such as the median).
+  for a non-smooth statistic such as the median). The observations are sorted before resampling, so the
+  interval is a function of the observations alone: the same results listed in another order (a report
+  reading a store, a reference file sorted by task) give the same interval.
 - :func:`paired_comparison`: method A minus method B on the same ``(task, seed)`` pairs: the bootstrap
   interval of the mean difference (BCa over the pairs, i.e. a paired bootstrap) and the two-sided
   Wilcoxon signed-rank p-value (``scipy.stats.wilcoxon``, zero differences dropped, exact for small n).
@@ -156,6 +158,7 @@ def _interval(x: np.ndarray, statistic: str, confidence: float, n_resamples: int
     from scipy.stats import bootstrap
 
     fn = _statistic(statistic)
+    x = np.sort(x)  # the estimate, resamples and interval depend on the observations, not the order they came in
     estimate = float(fn(x))
     common = {"statistic": statistic, "estimate": estimate, "confidence": confidence, "n": int(x.size),
               "n_seeds": n_seeds, "n_tasks": n_tasks}

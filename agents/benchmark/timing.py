@@ -85,9 +85,9 @@ def idle_line(idle: IdleTime) -> str:
     """One line for the report's headline and its time section."""
     if idle.share is None:
         return "idle workers: not recorded (a store written before exo_gym recorded when each unit ran)"
-    extra = f"; {idle.n_unrecorded} invocations without a record left out" if idle.n_unrecorded else ""
+    extra = f"; {idle.n_unrecorded} invocation{'s' * (idle.n_unrecorded != 1)} without a record left out" if idle.n_unrecorded else ""
     return (f"idle workers: {100 * idle.share:.1f} % of the worker time ({idle.busy / 60:.1f} of "
-            f"{idle.available / 60:.1f} worker-min busy, {idle.n_invocations} invocations{extra})")
+            f"{idle.available / 60:.1f} worker-min busy, {idle.n_invocations} invocation{'s' * (idle.n_invocations != 1)}{extra})")
 
 
 def idle_text(idle: IdleTime) -> str:

@@ -253,12 +253,12 @@ def _guarded(call: Callable[[], Any]) -> Any:
 
 def _describe(config: Any, track: str) -> str:
     if track == "transfer":
-        return (f"suite {config.suite}, strategies {','.join(config.strategies)}, {len(config.seeds)} seeds, budget "
+        return (f"suite {config.suite}, strategies {','.join(config.strategies)}, {len(config.seeds)} seed{'s' * (len(config.seeds) != 1)}, budget "
                 f"{config.budget}, adaptation {config.adapt_budget}, contextual {','.join(config.context_agents) or '-'}"
                 f", adaptation by {','.join(config.adapt_agents)}")
     cells = config.cells()
-    what = (f"{len(cells)} runs ({', '.join(config.agents)} x strategies {','.join(config.strategies)} x "
-            f"{len(config.seeds)} seeds)")
+    what = (f"{len(cells)} run{'s' * (len(cells) != 1)} ({', '.join(config.agents)} x strategies "
+            f"{','.join(config.strategies)} x {len(config.seeds)} seed{'s' * (len(config.seeds) != 1)})")
     if track == "hil":
         return (f"{what}, {config.measurement} at {','.join(f'{t:g}' for t in config.evaluation_times)} s for "
                 f"{config.minutes:g} min, {sum(c.budget for c in cells)} trials")
