@@ -99,6 +99,28 @@ def test_compiled_integrator_matches_scipy_on_heel_phase(gait, biped):
     assert np.allclose(heel_end[[10, 11, 12, 13, 14, 15]], y_ref[6:], atol=1e-6)
 
 
+def test_the_integrators_tableau_is_scipys_rk45_bit_for_bit():
+    """The Dormand-Prince coefficients and the dense-output matrix, written as fractions in the kernel (so that
+    importing exo_gym does not import scipy.integrate), are scipy's RK45 ones exactly."""
+    from scipy.integrate import RK45
+
+    from exo_gym.kernels.integrator import N_STAGES, RK_AB, RK_E, RK_P
+
+    assert np.array_equal(RK_AB[:N_STAGES, :5], RK45.A) and np.array_equal(RK_AB[N_STAGES], RK45.B)
+    assert not RK_AB[:N_STAGES, 5].any()
+    assert np.array_equal(RK_E, RK45.E) and np.array_equal(RK_P, RK45.P)
+    assert RK45.order == 5 and N_STAGES == RK45.n_stages
+
+
+def test_importing_exo_gym_does_not_import_scipy_integrate():
+    import subprocess
+    import sys
+
+    code = "import sys, exo_gym, gymnasium as gym; gym.make('exo_gym/EnergyShaping-v0'); print('scipy.integrate' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=300)
+    assert out.stdout.strip() == "False", out.stderr
+
+
 def test_cost_integral_matches_record_quadrature(gait):
     r = simulate_step(gait.state, options=PRECISE)
     t = r.times

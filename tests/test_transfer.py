@@ -227,16 +227,6 @@ def test_report_writes_markdown_and_figures(quick_dir):
 
 
 @pytest.mark.slow
-def test_seeded_run_reproduces_its_numbers(quick_dir, tmp_path):
-    run_track(_config(), tmp_path / "again", workers=2, progress=False)
-    a, b = load_transfer(quick_dir), load_transfer(tmp_path / "again")
-    assert a.optimum == b.optimum and a.matrix == b.matrix
-    for m in ("oneset-mean", "oneset-worst", "oneset-cvar", "ppo"):
-        assert a.regret(m, "3") == b.regret(m, "3")
-    assert all(np.array_equal(a.adapt[k], b.adapt[k]) for k in a.adapt)
-
-
-@pytest.mark.slow
 def test_resume_replays_a_killed_job(quick_dir, tmp_path):
     import shutil
 

@@ -28,8 +28,9 @@ def _rows(out) -> dict[tuple[str, int], tuple]:
 
 
 @pytest.mark.slow
-def test_transfer_on_local_cluster_matches_local_workers_and_resumes(tmp_path):
-    local = run_track(CONFIG, tmp_path / "local", workers=2, progress=False)
+def test_transfer_on_local_cluster_matches_in_process_and_resumes(tmp_path):
+    """(The real env's transfer unit on Dask against local workers: tests/test_benchmark_determinism.py.)"""
+    local = run_track(CONFIG, tmp_path / "local", workers=1, progress=False)
     assert local.status == "done", local.failed
     distributed = pytest.importorskip("distributed")  # here, not at collection: it takes seconds to import
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
@@ -38,7 +39,7 @@ def test_transfer_on_local_cluster_matches_local_workers_and_resumes(tmp_path):
         summary = run_track(CONFIG, out, scheduler=client, progress=False)
         assert summary.status == "done", summary.failed
         assert summary.n_done == local.n_done and summary.n_new_trials == local.n_new_trials
-        # every trial came back through the queue once, and the seeded units found what the local run found
+        # every trial came back through the queue once, and the seeded units found what the in-process run found
         first = _rows(out)
         assert first == _rows(tmp_path / "local")
         n_oneset = sum(1 for key, _ in first if key == "oneset|s3|seed0|cvar")

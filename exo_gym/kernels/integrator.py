@@ -1,8 +1,10 @@
 """The compiled Dormand-Prince 5(4) integrator of one contact phase, with dense output and event location.
 
-The Butcher tableau, the embedded error weights and the quartic dense-output matrix are read from
-:class:`scipy.integrate.RK45` (the same method as ``solve_ivp(method="RK45")``), so the numbers are
-scipy's; only the loop is compiled here, because a Python-level step costs tens of microseconds and a
+The Butcher tableau, the embedded error weights and the quartic dense-output matrix are those of
+:class:`scipy.integrate.RK45` (the same method as ``solve_ivp(method="RK45")``: Dormand and Prince's
+coefficients and Shampine's dense output, written here as the exact fractions, so that importing exo_gym
+does not import scipy.integrate, about half a second of every process's start; ``tests/test_integrator.py``
+checks them bit for bit against scipy's), so the numbers are scipy's; only the loop is compiled here, because a Python-level step costs tens of microseconds and a
 walking step takes hundreds of them (see README, "Why a compiled integrator"). The step-size rule is
 scipy's too: RMS error norm over ``atol + rtol * max(|y|, |y_new|)``, safety 0.9, factors in [0.2, 10].
 """
@@ -11,7 +13,6 @@ from __future__ import annotations
 
 import numba as nb
 import numpy as np
-from scipy.integrate import RK45
 
 from . import JIT
 from .events import check, crossed, event_at, write_row
@@ -38,11 +39,25 @@ from .rhs import EXO_SHAPING, rhs_into
 from .shaping import shaped_inertia_is_pd
 
 # rows 1..5: the stages' A; row 6: the weights B (the first-same-as-last stage is y_new)
-RK_AB = np.zeros((7, 6))
-RK_AB[:6, :5] = RK45.A
-RK_AB[6, :6] = RK45.B
-RK_E = np.ascontiguousarray(RK45.E, dtype=np.float64)  # (7,)
-RK_P = np.ascontiguousarray(RK45.P, dtype=np.float64)  # (7, 4)
+RK_AB = np.array([
+    [0, 0, 0, 0, 0, 0],
+    [1 / 5, 0, 0, 0, 0, 0],
+    [3 / 40, 9 / 40, 0, 0, 0, 0],
+    [44 / 45, -56 / 15, 32 / 9, 0, 0, 0],
+    [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0, 0],
+    [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656, 0],
+    [35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84],
+], dtype=np.float64)
+RK_E = np.array([-71 / 57600, 0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40], dtype=np.float64)  # (7,)
+RK_P = np.array([  # (7, 4)
+    [1, -8048581381 / 2820520608, 8663915743 / 2820520608, -12715105075 / 11282082432],
+    [0, 0, 0, 0],
+    [0, 131558114200 / 32700410799, -68118460800 / 10900136933, 87487479700 / 32700410799],
+    [0, -1754552775 / 470086768, 14199869525 / 1410260304, -10690763975 / 1880347072],
+    [0, 127303824393 / 49829197408, -318862633887 / 49829197408, 701980252875 / 199316789632],
+    [0, -282668133 / 205662961, 2019193451 / 616988883, -1453857185 / 822651844],
+    [0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423],
+], dtype=np.float64)
 N_STAGES = 6
 ERROR_EXPONENT = -1.0 / 5.0
 SAFETY = 0.9
