@@ -80,7 +80,8 @@ def track_args(track: str) -> list[str]:
                 "--agent-kwargs", json.dumps({"cmaes": {"popsize": 4}, "adaptive-cmaes": {"popsize": 4},
                                               "bo": {"n_initial_points": 4, "acq_optimizer": "sampling"}})]
     names = _contextual()
-    return ["transfer", *env, "--suite", "today-slopes", "--budget", "3", "--adapt-budget", "2",
+    # --oracle-budget too: the default preset (full) keeps its own 80-trial oracles when only --budget is given
+    return ["transfer", *env, "--suite", "today-slopes", "--budget", "3", "--oracle-budget", "3", "--adapt-budget", "2",
             "--agents", ",".join(names), "--agent-kwargs", json.dumps({n: CONTEXT_KWARGS.get(n, {}) for n in names})]
 
 
