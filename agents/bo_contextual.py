@@ -39,7 +39,10 @@ class ContextualBO(Agent):
         trials have grown by this fraction since the last fit (at least one trial); in between the GP is
         conditioned on the new trials with the last fitted hyperparameters. 0: fitted at every step;
         0.2: about ``log(n / n0) / log 1.2`` fits over a run, every step early, rarely late. A context
-        range that grew always refits.
+        range that grew (a task told for the first time widens the scaled inputs) always refits too, but
+        the growth is counted from the last fit made for growth: a widening while the tasks are first seen
+        does not push the growth fits later, where each costs the cube of the trials told (version 2;
+        version 1 counted from any fit, so a widening at n trials moved a fit to 6 n at growth 5).
     :param fit_from_last: start each hyperparameter fit from the last fitted values (False: from
         gpytorch's defaults); L-BFGS then ends at about the same optimum in fewer iterations
     :param update_every: the GP takes in the told trials once at least this many are new (and the
@@ -50,7 +53,7 @@ class ContextualBO(Agent):
     """
 
     name = "cbo"
-    version = "1"
+    version = "2"
     library = "botorch"
     contextual = True
 
@@ -98,7 +101,7 @@ class ContextualBO(Agent):
         self._y: list[float] = []
         self._model: Any = None
         self._n_fitted = -1  # trials the model holds
-        self._n_hyper = -1  # trials when its hyperparameters were last fitted
+        self._n_hyper = -1  # trials at the last growth fit of its hyperparameters (see refit_growth)
         self.n_hyperparameter_fits = 0
 
     # -- the GP -------------------------------------------------------------------------------------
@@ -121,9 +124,9 @@ class ContextualBO(Agent):
         span = C.max(axis=0) - C.min(axis=0)
         cols = np.flatnonzero(span > 1e-9)
         lo, span = C.min(axis=0)[cols], span[cols]
-        refit = (self._model is None or len(self._y) >= self._n_hyper * (1.0 + self.refit_growth)
-                 or not (np.array_equal(cols, self._cols) and np.array_equal(lo, self._lo)
-                         and np.array_equal(span, self._span)))
+        grown = self._model is None or len(self._y) >= self._n_hyper * (1.0 + self.refit_growth)
+        refit = grown or not (np.array_equal(cols, self._cols) and np.array_equal(lo, self._lo)
+                              and np.array_equal(span, self._span))
         self._cols, self._lo, self._span = cols, lo, span
         low, high = self.action_space.low.astype(float), self.action_space.high.astype(float)
         X = (np.array(self._X) - low) / (high - low)
@@ -139,7 +142,8 @@ class ContextualBO(Agent):
                 getattr(gp, part).load_state_dict(getattr(self._model, part).state_dict())
         if refit:
             fit_gpytorch_mll(ExactMarginalLogLikelihood(gp.likelihood, gp))
-            self._n_hyper = len(self._y)
+            if grown:  # the growth schedule counts from growth fits only (see refit_growth)
+                self._n_hyper = len(self._y)
             self.n_hyperparameter_fits += 1
         else:
             gp.eval()

@@ -15,13 +15,15 @@ def _botorch():
     pytest.importorskip("botorch")
 
 
-def _run(refit_growth: float, budget: int = 24, **kwargs) -> tuple[agents.Agent, list[int]]:
-    """Toy contextual bandit: 2 tasks, optimum 0.3 + 0.2 task; the told count at each hyperparameter fit."""
+def _run(refit_growth: float, budget: int = 24, new_task_at: int | None = None,
+         **kwargs) -> tuple[agents.Agent, list[int]]:
+    """Toy contextual bandit: 2 tasks (a third, beyond their range, from trial ``new_task_at`` on), optimum
+    0.3 + 0.2 task; the told count at each hyperparameter fit."""
     agent = agents.make("cbo", seed=0, n_initial_points=6, refit_growth=refit_growth, **kwargs)
     agent.setup(gym.spaces.Box(-1, 1, (1,)), gym.spaces.Box(-1, 1, (2,)))
     fits = []
     for n in range(budget):
-        task = (-0.8, 0.8)[n % 2]
+        task = 0.95 if new_task_at is not None and n >= new_task_at and (n - new_task_at) % 3 == 0 else (-0.8, 0.8)[n % 2]
         before = agent.n_hyperparameter_fits
         a = agent.ask(1, np.array([[0.1, task]]))[0]
         if agent.n_hyperparameter_fits > before:
@@ -46,6 +48,14 @@ def test_refit_growth_zero_fits_at_every_step_and_growth_fits_geometrically():
     for agent in (every, sparse):
         lo, hi = agent.recommend(np.array([0.1, -0.8]))[0], agent.recommend(np.array([0.1, 0.8]))[0]
         assert hi - lo > 0.1
+
+
+@pytest.mark.slow
+def test_a_wider_context_range_refits_without_moving_the_growth_fits():
+    """A task first told at trial 16 widens the range (a refit at 17, when the GP takes it in); the growth fits
+    stay where they are without it (21 >= 14 x 1.5), not at 1.5 x 17 (version 1: [6, 9, 14, 17])."""
+    _, fits = _run(0.5, new_task_at=16)
+    assert fits == [6, 9, 14, 17, 21]
 
 
 @pytest.mark.slow

@@ -143,7 +143,11 @@ class TransferConfig(TrackConfig):
 
 #: ``full``'s cbo settings: the GP updated once per 64 trials (one batch of candidates per round, about one per
 #: training task), its hyperparameters refitted from their last values when the data grew sixfold (fits at 10,
-#: 74 and 458 told of 2560: a fit at 586 told took over 130 s of CPU, one at 2000 would take about 20 min). Measured
+#: 74 and 458 told of 2560: a fit at 586 told took over 130 s of CPU, one at 2000 would take about 20 min), and
+#: when a task told for the first time widens the range of the task features (early, while the 64 tasks are
+#: first drawn; from cbo version 2 on such a refit does not move the growth fits: in version 1 the range of seed
+#: 1 of the first run last widened at trial 274, the refit at 330 told moved its third growth fit to 1994 told,
+#: about 20 CPU-minutes). Measured
 #: (``python tools/transfer_calibrate.py cbo --suite slopes-quick --per-task 15 --seeds 0,1 --oracle-budget 40
 #: --variants batch,growth-last,default``; 60 trials, 4 held-out task x seed): cbo's own CPU 49 s per run by
 #: default (51 fits), 14 s with ``refit_growth=0.2, fit_from_last=True`` (10 fits), 14 s with ``update_every=4``
