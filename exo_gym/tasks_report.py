@@ -15,6 +15,7 @@ from .simulation import simulate_step, state_to_reduced
 from .strategies import TABLE_III, get_strategy
 from .tasks import KINDS, Task, failed_tasks, suite
 from .trial import evaluate
+from .validation import count
 
 __all__ = ["spread", "table"]
 
@@ -46,7 +47,7 @@ def table(suites: Sequence[str] | None = None) -> str:
     lines = []
     for kind in KINDS if suites is None else suites:
         tasks, held = suite(kind), {t.name for t in suite(kind, "held-out")}
-        lines += ["", f"suite {kind!r}: {len(tasks)} task{'s' * (len(tasks) != 1)} ({len(held)} held out)", head, units]
+        lines += ["", f"suite {kind!r}: {count(len(tasks), 'task')} ({len(held)} held out)", head, units]
         for t in tasks:
             cost, resid = _passive_step(t)
             lines.append(

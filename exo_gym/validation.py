@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 from .errors import ArgumentError, ArgumentTypeError
 
-__all__ = ["boolean", "integer", "mapping", "one_of", "positive", "real", "real_array", "real_pair", "show"]
+__all__ = ["boolean", "count", "integer", "mapping", "one_of", "positive", "real", "real_array", "real_pair", "show"]
 
 _KINDS = {
     "b": "booleans",
@@ -45,6 +45,11 @@ def show(value: Any) -> str:
         return reprlib.repr(value)
     except Exception:  # a hostile __repr__, or an int beyond Python's str-conversion limit
         return f"<{type(value).__name__}>"
+
+
+def count(n: int, noun: str, plural: str | None = None) -> str:
+    """``n`` and ``noun`` for a printed line: "1 task", "3 tasks" (``plural``: the plural when not noun + "s")."""
+    return f"{n} {noun if n == 1 else (plural or noun + 's')}"
 
 
 def _is_real(value: Any) -> bool:

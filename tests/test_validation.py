@@ -6,7 +6,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from exo_gym.validation import boolean, integer, one_of, positive, real, real_array, real_pair
+from exo_gym.validation import boolean, count, integer, one_of, positive, real, real_array, real_pair
 
 REALS = [3, 2.5, np.float16(0.5), np.float32(0.1), np.float64(0.2), np.int8(-3), np.uint64(7), np.array(0.25),
          Fraction(1, 4)]
@@ -180,3 +180,8 @@ def test_real_array_value_errors():
             deep = [deep]
         real_array("action", deep)
     assert np.isnan(real_array("x", [np.nan], finite=False)[0])
+
+
+def test_count_is_singular_for_one():
+    assert [count(n, "task") for n in (0, 1, 2)] == ["0 tasks", "1 task", "2 tasks"]
+    assert count(1, "strategy", "strategies") == "1 strategy" and count(3, "strategy", "strategies") == "3 strategies"

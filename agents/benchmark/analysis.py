@@ -46,6 +46,7 @@ from exo_gym.errors import ArgumentError
 from exo_gym.model import PHASES
 from exo_gym.stats import mean_sd
 from exo_gym.strategies import get_strategy
+from exo_gym.validation import count
 
 from .store import Store
 
@@ -201,10 +202,8 @@ class Design:
 
     def label(self) -> str:
         """E.g. ``12 runs (3 agents x 2 strategies x 2 seeds)``."""
-        n = {"run": self.n_runs, "agent": len(self.agents), "seed": len(self.seeds)}
-        w = {k: f"{v} {k}{'s' * (v != 1)}" for k, v in n.items()}
-        strategies = f"{len(self.strategies)} strateg{'ies' if len(self.strategies) != 1 else 'y'}"
-        text = f"{w['run']} ({w['agent']} x {strategies} x {w['seed']}"
+        text = (f"{count(self.n_runs, 'run')} ({count(len(self.agents), 'agent')} x "
+                f"{count(len(self.strategies), 'strategy', 'strategies')} x {count(len(self.seeds), 'seed')}")
         return text + (")" if self.full else "; not every combination has a run)")
 
 

@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from exo_gym.errors import ArgumentError, ExoGymError, ExoGymWarning
+from exo_gym.validation import count
 
 from .store import Store
 
@@ -565,10 +566,6 @@ def _strategies(reference: Mapping[str, Any], here: Mapping[str, Any] | None) ->
     return sorted((reference if here is None else here)["config"]["strategies"], key=_strategy_key)
 
 
-def _count(n: int, noun: str) -> str:
-    return f"{n} {noun}{'s' * (n != 1)}"
-
-
 def _paired_rows(new: Mapping[str, dict[tuple, float]], ref: Mapping[str, dict[tuple, float]], best: str,
                  label: str, strategy: str, scale: float = 100.0) -> list[str]:
     """Rows of the paired table: each new agent minus the best reference agent on their common keys."""
@@ -582,8 +579,8 @@ def _paired_rows(new: Mapping[str, dict[tuple, float]], ref: Mapping[str, dict[t
             continue
         pc = paired_comparison({k: values[k] for k in common}, {k: ref[best][k] for k in common},
                                confidence=_CONFIDENCE)
-        n_text = (f"{pc.n_pairs} ({_count(pc.n_seeds, 'seed')} x {_count(pc.n_tasks, 'task')})" if label == "tasks"
-                  else _count(pc.n_pairs, "seed"))
+        n_text = (f"{pc.n_pairs} ({count(pc.n_seeds, 'seed')} x {count(pc.n_tasks, 'task')})" if label == "tasks"
+                  else count(pc.n_pairs, "seed"))
         p = "n/a" if math.isnan(pc.p_value) else f"{pc.p_value:.3g}"
         out.append(f"| {strategy} | {agent} | {best} | {n_text} | {_ci_text(pc.difference, scale)} | "
                    f"{pc.wins}/{pc.losses}/{pc.ties} | {p} |")

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from exo_gym.errors import ArgumentError
+from exo_gym.validation import count
 
 __all__ = ["IdleTime", "idle_line", "idle_share", "idle_text", "store_idle"]
 
@@ -85,9 +86,9 @@ def idle_line(idle: IdleTime) -> str:
     """One line for the report's headline and its time section."""
     if idle.share is None:
         return "idle workers: not recorded (a store written before exo_gym recorded when each unit ran)"
-    extra = f"; {idle.n_unrecorded} invocation{'s' * (idle.n_unrecorded != 1)} without a record left out" if idle.n_unrecorded else ""
+    extra = f"; {count(idle.n_unrecorded, 'invocation')} without a record left out" if idle.n_unrecorded else ""
     return (f"idle workers: {100 * idle.share:.1f} % of the worker time ({idle.busy / 60:.1f} of "
-            f"{idle.available / 60:.1f} worker-min busy, {idle.n_invocations} invocation{'s' * (idle.n_invocations != 1)}{extra})")
+            f"{idle.available / 60:.1f} worker-min busy, {count(idle.n_invocations, 'invocation')}{extra})")
 
 
 def idle_text(idle: IdleTime) -> str:

@@ -252,13 +252,15 @@ def _guarded(call: Callable[[], Any]) -> Any:
 
 
 def _describe(config: Any, track: str) -> str:
+    from exo_gym.validation import count
+
     if track == "transfer":
-        return (f"suite {config.suite}, strategies {','.join(config.strategies)}, {len(config.seeds)} seed{'s' * (len(config.seeds) != 1)}, budget "
+        return (f"suite {config.suite}, strategies {','.join(config.strategies)}, {count(len(config.seeds), 'seed')}, budget "
                 f"{config.budget}, adaptation {config.adapt_budget}, contextual {','.join(config.context_agents) or '-'}"
                 f", adaptation by {','.join(config.adapt_agents)}")
     cells = config.cells()
-    what = (f"{len(cells)} run{'s' * (len(cells) != 1)} ({', '.join(config.agents)} x strategies "
-            f"{','.join(config.strategies)} x {len(config.seeds)} seed{'s' * (len(config.seeds) != 1)})")
+    what = (f"{count(len(cells), 'run')} ({', '.join(config.agents)} x strategies {','.join(config.strategies)} x "
+            f"{count(len(config.seeds), 'seed')})")
     if track == "hil":
         return (f"{what}, {config.measurement} at {','.join(f'{t:g}' for t in config.evaluation_times)} s for "
                 f"{config.minutes:g} min, {sum(c.budget for c in cells)} trials")

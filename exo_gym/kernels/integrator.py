@@ -3,9 +3,10 @@
 The Butcher tableau, the embedded error weights and the quartic dense-output matrix are those of
 :class:`scipy.integrate.RK45` (the same method as ``solve_ivp(method="RK45")``: Dormand and Prince's
 coefficients and Shampine's dense output, written here as the exact fractions, so that importing exo_gym
-does not import scipy.integrate, about half a second of every process's start; ``tests/test_integrator.py``
-checks them bit for bit against scipy's), so the numbers are scipy's; only the loop is compiled here, because a Python-level step costs tens of microseconds and a
-walking step takes hundreds of them (see README, "Why a compiled integrator"). The step-size rule is
+does not import scipy.integrate, about half a second of every process's start; ``tests/test_simulation.py``
+checks them bit for bit against scipy's), so the numbers are scipy's; only the loop is compiled here,
+because a Python-level step costs tens of microseconds and a walking step takes hundreds of them (the
+model guide's decisions, "A compiled integrator"). The step-size rule is
 scipy's too: RMS error norm over ``atol + rtol * max(|y|, |y_new|)``, safety 0.9, factors in [0.2, 10].
 """
 
