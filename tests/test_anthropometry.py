@@ -115,11 +115,12 @@ def test_population_reproducible_and_in_range() -> None:
     assert {s.sex for s in a} == set(SEXES)
     lo, hi = PROPORTION_LIMITS
     for s in a:
-        assert 1.50 <= s.height <= 1.95
+        assert (1.60 <= s.height <= 1.95) if s.sex == "male" else (1.50 <= s.height <= 1.80)  # clipped per sex
         assert 18.5 - 0.05 <= s.bmi <= 30.0 + 0.05  # mass rounded to 10 g
         assert set(s.proportions) == set(PROPORTION_KEYS)
         assert all(lo <= v <= hi for v in s.proportions.values())
         assert s.params().total_mass == pytest.approx(s.mass)
+    assert len({s.height for s in a}) > 30  # drawn, not the clip's bounds
     heights = {sex: np.mean([s.height for s in a if s.sex == sex]) for sex in SEXES}
     assert heights["male"] > heights["female"]
     with pytest.raises(ValueError, match="n must"):

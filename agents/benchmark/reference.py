@@ -310,22 +310,17 @@ def _transfer(store: Store, units: list[dict[str, Any]], config: Mapping[str, An
         elif u["kind"] in ("oneset", "context"):
             learning.append({"method": u["method"], "strategy": u["strategy"], "seed": int(u["seed"]),
                              "trials": sum(r["walks"] for r in rows[u["unit_id"]])})
-    near = nearest_training(train, held)  # the matrix walk of the nearest training task's optimum: "nearest"
+    near = nearest_training(train, held)
     for u in done:
         s, seed = u["strategy"], int(u["seed"])
-        if u["kind"] == "eval" and u["method"] == "matrix":
+        if u["kind"] == "eval":
+            matrix = u["method"] == "matrix"  # its walks from the held-out task's nearest training task: "nearest"
             for r in rows[u["unit_id"]]:
-                if r["task"] in held and near[r["task"]] == u["task"] and (s, seed, r["task"]) in optimum:
+                if (r["task"] in held and (s, seed, r["task"]) in optimum
+                        and (not matrix or near[r["task"]] == u["task"])):
                     red = _effective(r)
-                    zero_shot.append({"method": NEAREST, "strategy": s, "seed": seed, "task": r["task"],
-                                      "reduction": red, "feasible": bool(r["feasible"]),
-                                      "regret": 100.0 * (optimum[(s, seed, r["task"])] - red)})
-        elif u["kind"] == "eval":
-            for r in rows[u["unit_id"]]:
-                if r["task"] in held and (s, seed, r["task"]) in optimum:
-                    red = _effective(r)
-                    zero_shot.append({"method": u["method"], "strategy": s, "seed": seed, "task": r["task"],
-                                      "reduction": red, "feasible": bool(r["feasible"]),
+                    zero_shot.append({"method": NEAREST if matrix else u["method"], "strategy": s, "seed": seed,
+                                      "task": r["task"], "reduction": red, "feasible": bool(r["feasible"]),
                                       "regret": 100.0 * (optimum[(s, seed, r["task"])] - red)})
         elif u["kind"] == "adapt" and (s, seed, u["task"]) in optimum:
             curve = np.maximum.accumulate([0.0] + [_effective(r) for r in rows[u["unit_id"]]])[1:]
