@@ -104,7 +104,8 @@ def _points(x: float) -> str:
 def reference_numbers() -> dict[str, str]:
     """Findings computed from the shipped reference files, keyed ``<track>_<preset>_<what>``.
 
-    Human-in-the-loop (per file): ``runs``, ``seeds``, ``strategies`` (how many), ``minutes`` (experiment time per
+    Optimisers (per file): :func:`optimiser_numbers`. Transfer: :func:`transfer_numbers`. Human-in-the-loop
+    (per file): ``runs``, ``seeds``, ``strategies`` (how many), ``minutes`` (experiment time per
     run), and the winner's curse of each run's final choice (the feasible trial of best measured reduction):
     ``curse`` = mean of measured − true reduction [points] over the runs, ``curse_low`` / ``curse_high`` its 95 %
     bootstrap interval (:func:`agents.benchmark.statistics.bootstrap_ci`, BCa, seed 0).
@@ -127,7 +128,63 @@ def reference_numbers() -> dict[str, str]:
                         f"{key}_curse_high": _points(ci.high)})
         elif ref["track"] == "transfer":
             out.update(transfer_numbers(ref, key))
+        elif ref["track"] == "optimisers":
+            out.update(optimiser_numbers(ref, key))
     return out
+
+
+def _verdict(paired: Any) -> str:
+    """A paired comparison's verdict by the transfer report's rule (:mod:`agents.benchmark.transfer_stats`):
+    ``better`` (``worse``) when the interval of A - B lies above (below) 0 and Wilcoxon's p is below ``ALPHA``,
+    else ``indistinguishable``."""
+    from agents.benchmark.transfer_stats import ALPHA
+
+    iv = paired.difference
+    if not paired.p_value < ALPHA:  # (NaN: every pair tied)
+        return "indistinguishable"
+    return "better" if iv.low > 0 else "worse" if iv.high < 0 else "indistinguishable"
+
+
+#: A verdict of A against B as the words between A and B in a sentence (the ``_relation`` keys).
+RELATION = {"better": "better than", "worse": "worse than", "indistinguishable": "indistinguishable from"}
+
+
+def optimiser_numbers(ref: dict[str, Any], key: str) -> dict[str, str]:
+    """The optimiser track's findings of one reference file, keyed ``<key>_<what>``.
+
+    Each run's ``final``: the torque reduction of its best feasible trial [fraction; 0 when none was].
+    ``runs``, ``seeds``, ``strategies``, ``agents`` (counts), ``budget`` (trials per run); ``best_strategy`` and
+    ``best_agent``, the pair of highest mean final reduction, ``best`` that mean [%] with ``best_low`` /
+    ``best_high`` (95 % bootstrap interval over its seeds); ``top`` and ``second`` the agents of highest mean
+    over every strategy and seed, ``top_vs_second`` the paired mean difference of their final reductions
+    [points] over the (strategy, seed) pairs with its interval and ``top_vs_second_verdict`` (:func:`_verdict`;
+    ``_relation``: its words, :data:`RELATION`).
+    """
+    from agents.benchmark.statistics import bootstrap_ci, paired_comparison
+
+    runs = ref["runs"]
+    final: dict[str, dict[tuple[str, int], float]] = {}
+    for r in runs:
+        final.setdefault(r["agent"], {})[(r["strategy"], r["seed"])] = float(r["final"])
+    cells: dict[tuple[str, str], list[float]] = {}
+    for agent, values in final.items():
+        for (strategy, _), v in values.items():
+            cells.setdefault((strategy, agent), []).append(v)
+    (strategy, agent) = max(cells, key=lambda c: (sum(cells[c]) / len(cells[c]), c))
+    best = bootstrap_ci(cells[(strategy, agent)], "mean")
+    ranked = sorted(final, key=lambda a: (-sum(final[a].values()) / len(final[a]), a))
+    out = {"runs": str(len(runs)), "seeds": str(len({r["seed"] for r in runs})),
+           "strategies": str(len({r["strategy"] for r in runs})), "agents": str(len(final)),
+           "budget": str(ref["config"]["budget"]), "best_strategy": strategy, "best_agent": agent,
+           "best": f"{100 * best.estimate:.1f}", "best_low": f"{100 * best.low:.1f}",
+           "best_high": f"{100 * best.high:.1f}", "top": ranked[0]}
+    if len(ranked) > 1:
+        paired = paired_comparison(final[ranked[0]], final[ranked[1]])
+        diff, verdict = paired.difference, _verdict(paired)
+        out.update({"second": ranked[1], "top_vs_second": _points(diff.estimate),
+                    "top_vs_second_low": _points(diff.low), "top_vs_second_high": _points(diff.high),
+                    "top_vs_second_verdict": verdict, "top_vs_second_relation": RELATION[verdict]})
+    return {f"{key}_{k}": v for k, v in out.items()}
 
 
 def transfer_numbers(ref: dict[str, Any], key: str) -> dict[str, str]:
@@ -138,11 +195,16 @@ def transfer_numbers(ref: dict[str, Any], key: str) -> dict[str, str]:
     optimum), ``best`` (the method of lowest mean regret, not the optimum) and ``best_regret``, each with ``_low`` /
     ``_high`` (95 % bootstrap interval over the pairs); ``best_vs_oneset`` the paired difference of effective
     reduction [points] of ``best`` minus one set with its interval and ``best_verdict``
-    (:func:`agents.benchmark.transfer_stats.strategy_statistics`: better, worse or indistinguishable).
+    (:func:`agents.benchmark.transfer_stats.strategy_statistics`: better, worse or indistinguishable) and
+    ``best_relation`` its words (:data:`RELATION`); ``oneset_reduction`` the one set's own effective reduction
+    [%]; ``passive_verdict`` / ``_relation`` and ``oracle_verdict`` / ``_relation``: passive walking and the
+    per-task optimum against the one set; ``learned`` the contextual agent (of the config's ``context_agents``)
+    of lowest mean regret, with ``learned_regret``, ``learned_vs_oneset`` and ``learned_verdict`` / ``_relation``
+    as for ``best``, ``learned_n`` the contextual agents run and ``learned_better_n`` how many beat the one set.
     """
     from agents.benchmark.transfer_stats import ORACLE, PASSIVE, strategy_statistics
 
-    strategy = sorted({r["strategy"] for r in ref["oracles"]}, key=lambda s: (len(s), s))[0]
+    strategy = min({r["strategy"] for r in ref["oracles"]}, key=lambda s: (len(s), s))
     optimum = {(r["task"], r["seed"]): r["optimum"] for r in ref["oracles"]
                if r["held_out"] and r["strategy"] == strategy}
     walks: dict[str, dict[tuple[str, int], tuple[float, bool]]] = {
@@ -155,11 +217,24 @@ def transfer_numbers(ref: dict[str, Any], key: str) -> dict[str, str]:
     best = min((m for m in st.headlines if m not in (ORACLE, PASSIVE) and not m.startswith("oneset")),
                key=lambda m: (st.headlines[m].regret.estimate, m))
     diff = st.comparison(best)
+    passive, oracle = st.comparison(PASSIVE).verdict, st.comparison(ORACLE).verdict
     out = {"train": str(len(ref["train"])), "held_out": str(len(ref["held_out"])),
            "seeds": str(len({seed for _, seed in optimum})), "pairs": str(len(optimum)), "best": best,
-           "best_verdict": diff.verdict}
-    for name, iv, scale in (("oracle", st.headlines[ORACLE].reduction, 100), ("oneset", st.headlines["oneset-mean"].regret, 1),
-                            ("best_regret", st.headlines[best].regret, 1), ("best_vs_oneset", diff.paired.difference, 1)):
+           "best_verdict": diff.verdict, "best_relation": RELATION[diff.verdict],
+           "passive_verdict": passive, "passive_relation": RELATION[passive],
+           "oracle_verdict": oracle, "oracle_relation": RELATION[oracle]}
+    intervals = [("oracle", st.headlines[ORACLE].reduction, 100), ("oneset", st.headlines["oneset-mean"].regret, 1),
+                 ("oneset_reduction", st.headlines["oneset-mean"].reduction, 100),
+                 ("best_regret", st.headlines[best].regret, 1), ("best_vs_oneset", diff.paired.difference, 1)]
+    learned = [m for m in ref["config"].get("context_agents") or () if m in st.headlines]
+    if learned:
+        top = min(learned, key=lambda m: (st.headlines[m].regret.estimate, m))
+        vs = st.comparison(top)
+        out.update({"learned": top, "learned_verdict": vs.verdict, "learned_relation": RELATION[vs.verdict],
+                    "learned_n": str(len(learned)),
+                    "learned_better_n": str(sum(st.comparison(m).verdict == "better" for m in learned))})
+        intervals += [("learned_regret", st.headlines[top].regret, 1), ("learned_vs_oneset", vs.paired.difference, 1)]
+    for name, iv, scale in intervals:
         out.update({name: f"{scale * iv.estimate:.1f}", f"{name}_low": f"{scale * iv.low:.1f}",
                     f"{name}_high": f"{scale * iv.high:.1f}"})
     return {f"{key}_{k}": v for k, v in out.items()}
@@ -234,9 +309,11 @@ def _write(path: Path, text: str) -> None:
 
 NUMBER = re.compile(r"(?<![\w.])[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
 
-#: A figure the README quotes: its value (a number, or a name in backticks), then ``<!-- number: KEY -->``
-#: naming its key in :func:`quoted`.
-MARKED = re.compile(r"([-+]?\d(?:[\d.:eE-]*\d)?|`[\w-]+`)<!-- number: (\w+) -->")
+#: A figure the README quotes: its value (a number, a name in backticks, or a verdict's words in italics), then
+#: ``<!-- number: KEY -->`` naming its key in :func:`quoted`.
+MARKED = re.compile(r"([-+]?\d(?:[\d.:eE-]*\d)?|`[\w-]+`|\*[a-z][a-z ]*[a-z]\*)<!-- number: (\w+) -->")
+#: The quotes a marked value may wear (stripped before it is compared with its source, kept when rewritten).
+QUOTES = "`*"
 #: The README's block of the quick benchmark's output (the recorded ``quick_report``).
 OUTPUT_BLOCK = re.compile(r"(In the last CI run it printed:\n\n```text\n)(.*?)(```)", re.DOTALL)
 
@@ -249,7 +326,7 @@ def update_readme(path: Path) -> bool:
     def value(m: re.Match[str]) -> str:
         if m.group(2) not in numbers:
             return m.group(0)
-        quote = "`" if m.group(1).startswith("`") else ""
+        quote = m.group(1)[0] if m.group(1)[0] in QUOTES else ""
         return f"{quote}{numbers[m.group(2)]}{quote}<!-- number: {m.group(2)} -->"
 
     new = MARKED.sub(value, text)

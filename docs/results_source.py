@@ -23,8 +23,10 @@ def results_markdown(files: Sequence[Path] | None = None) -> str:
     refs = [(path, load_reference(path)) for path in (shipped() if files is None else files)]
     if not refs:
         return "No reference file ships with this release.\n"
-    parts = []
-    for path, ref in sorted(refs, key=lambda pr: (TRACKS.index(pr[1]["track"]), pr[1]["preset"])):
+    refs.sort(key=lambda pr: (TRACKS.index(pr[1]["track"]), pr[1]["preset"]))
+    parts = ["This release ships:\n", *(f"- `{path.name}`: {TITLES[ref['track']].lower()} track, preset {ref['preset']}"
+                                        for path, ref in refs), ""]
+    for path, ref in refs:
         parts += [f"## {TITLES[ref['track']]}, preset {ref['preset']}\n", source_line(ref, path.name) + "\n",
                   *reference_tables(ref)]
     return "\n".join(parts)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -24,6 +25,24 @@ def biped() -> Biped:
 @pytest.fixture(scope="session")
 def gait():
     return nominal_gait()
+
+
+#: The environment of the shared Dask cluster's workers: thread counts other than a test's ``--workers 1``
+#: bench (the determinism test compares the two; distributed's nanny sets the workers' hash seed itself).
+DASK_WORKER_ENV = {"OMP_NUM_THREADS": "2", "OPENBLAS_NUM_THREADS": "2", "MKL_NUM_THREADS": "2"}
+
+
+@pytest.fixture(scope="session")
+def dask_cluster():
+    """One Dask ``LocalCluster`` per test process (2 worker processes of one thread each, on loopback, with
+    :data:`DASK_WORKER_ENV`), shared by the tests that run a track on Dask: a cluster's start and its workers'
+    imports cost seconds. A test makes its own ``distributed.Client`` of it; skipped without distributed."""
+    distributed = pytest.importorskip("distributed", reason="Dask distributed is not installed")
+    with mock.patch.dict(os.environ, DASK_WORKER_ENV):  # the worker processes inherit it at their start
+        cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                           dashboard_address=None)
+    with cluster:
+        yield cluster
 
 
 @pytest.fixture()

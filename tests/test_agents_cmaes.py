@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib.util
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -9,7 +11,11 @@ import pytest
 import agents
 from tests.toy_env import TOY_ID, ToyEnv
 
-pytest.importorskip("cma")
+# installed, not imported: importing cma at collection would cost every test process its import
+pytestmark = pytest.mark.skipif(
+    importlib.util.find_spec("cma") is None,
+    reason="cma is not installed",
+)
 
 
 def test_actions_in_bounds_and_population_batches():

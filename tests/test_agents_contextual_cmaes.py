@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import warnings
 
 import gymnasium as gym
@@ -14,7 +15,11 @@ from exo_gym.errors import ArgumentError, ArgumentTypeError
 from exo_gym.tasks import register_suite
 from tests.toy_env import TOY_ID, ToyEnv, toy_task
 
-pytest.importorskip("cma")
+# installed, not imported: importing cma at collection would cost every test process its import
+pytestmark = pytest.mark.skipif(
+    importlib.util.find_spec("cma") is None,
+    reason="cma is not installed",
+)
 
 #: A toy contextual problem: task v in [-1, 1], observed as 4 features (two constant, two linear in v);
 #: the best action is b + A v, the reward -|a - (b + A v)|^2 (0 at the optimum).

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib.util
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -9,7 +11,11 @@ import pytest
 import agents
 from tests.toy_env import TOY_ID
 
-pytest.importorskip("stable_baselines3")
+# installed, not imported: importing stable_baselines3 at collection would cost every test process its import
+pytestmark = pytest.mark.skipif(
+    importlib.util.find_spec("stable_baselines3") is None,
+    reason="stable_baselines3 is not installed",
+)
 
 
 def test_ppo_updates_after_each_rollout_and_moves_the_policy():

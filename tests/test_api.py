@@ -2,7 +2,6 @@
 
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,6 +9,7 @@ import pytest
 from exo_gym.biped import Biped
 from exo_gym.gait import nominal_gait
 from exo_gym.model import BipedParams
+from tests.examples import EXAMPLES, run_examples
 
 
 def test_biped_api_shapes():
@@ -48,17 +48,18 @@ def test_demo_runs():
     assert "period" in out.stdout and "stable" in out.stdout
 
 
-EXAMPLES = sorted((Path(__file__).resolve().parents[1] / "examples").glob("[!_]*.py"))
 #: The agent examples' own flag for a shorter run: ten trials reach every agent's first model or generation
 #: (bo and bo-optuna start modelling after 8, cmaes's first generation has 8) at a fifth of their default budget.
 SHORT = ["--budget", "10"]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("script", EXAMPLES, ids=[p.name for p in EXAMPLES])
-def test_examples_run(script):
-    """Every example runs as a script (the docs build runs the plot_* gallery ones too, with their figures)."""
-    args = SHORT if script.name.startswith("agent_") else []
-    out = subprocess.run([sys.executable, str(script), *args], capture_output=True, text=True, timeout=600, check=False)
-    assert out.returncode == 0, (script.name, out.stderr)
-    assert "cost" in out.stdout
+def test_every_example_runs_as_a_script(tmp_path):
+    """Every example runs as a script, in one fresh process one after the other (each would pay the same
+    imports of torch and the kernels in a process of its own); the docs build runs the plot_* gallery ones
+    too, each with its figures."""
+    results = run_examples([(p, SHORT if p.name.startswith("agent_") else []) for p in EXAMPLES],
+                           tmp_path / "examples.json")
+    failed = {name: r["error"][-2000:] or r["stdout"][-500:] for name, r in results.items()
+              if r["rc"] != 0 or "cost" not in r["stdout"]}
+    assert not failed, failed

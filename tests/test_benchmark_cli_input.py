@@ -4,18 +4,13 @@ anything runs, a run with no trials replaceable, a shrunk budget refused, help t
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
 from agents.benchmark.store import DB_NAME, Store
 from agents.cli import main
 from exo_gym.errors import ArgumentError
-
-ROOT = Path(__file__).resolve().parents[1]
-EXAMPLES = sorted((ROOT / "examples").glob("[!_]*.py"))
+from tests.examples import EXAMPLES, run_examples
 
 
 @pytest.mark.parametrize(
@@ -103,8 +98,9 @@ def test_help_texts_have_no_stray_markup(sub, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("script", EXAMPLES, ids=[p.name for p in EXAMPLES])
-def test_every_example_accepts_help(script):
-    r = subprocess.run([sys.executable, str(script), "--help"], cwd=ROOT, capture_output=True, text=True, timeout=600,
-                       check=False)
-    assert r.returncode == 0 and r.stdout.startswith("usage: ") and "cost" not in r.stdout, r.stderr  # nothing ran
+def test_every_example_accepts_help(tmp_path):
+    """``python examples/X.py --help`` prints its usage and runs nothing (every example, in one process)."""
+    results = run_examples([(p, ["--help"]) for p in EXAMPLES], tmp_path / "help.json")
+    bad = {name: r for name, r in results.items()
+           if r["rc"] != 0 or not r["stdout"].startswith("usage: ") or "cost" in r["stdout"]}  # nothing ran
+    assert not bad, bad

@@ -14,11 +14,11 @@ FAST_ENV = {"trial": {"n_steps": 2, "stability": False}}
 
 
 @pytest.mark.slow
-def test_bench_on_local_cluster_writes_every_trial_once_and_resumes(tmp_path):
+def test_bench_on_local_cluster_writes_every_trial_once_and_resumes(tmp_path, dask_cluster):
     config = OptimiserConfig(agents=("random", "cmaes"), strategies=("3",), seeds=(0, 1), budget=10, env_kwargs=FAST_ENV)
-    distributed = pytest.importorskip("distributed")  # here, not at collection: it takes seconds to import
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+    import distributed  # here, not at collection: it takes seconds to import (the fixture skips without it)
+
+    with distributed.Client(dask_cluster) as client:
         outcomes = []
         summary = run_track(config, tmp_path, scheduler=client, progress=False, on_outcome=outcomes.append)
         assert summary.status == "done", summary.failed

@@ -1,19 +1,23 @@
 """Every track stores the same trials in any process, with any worker count, on any back-end (issue 24, item 1).
 
 A small unit of each track, on the real env (two steps per trial, no stability check), run by the command
-line (``exo-gym bench``) in fresh processes: with ``--workers 1`` (in the bench's own process) and, side by side
-with it, with ``--workers 2`` (two worker processes, another hash seed and other BLAS/OpenMP thread counts: three
-busy processes on a 2-core machine), then on a Dask ``LocalCluster`` (``--scheduler``). A difference of process,
-hash seed, thread count, worker count or load would show as a mismatch of the first two. Every stored trial's
-result columns (action, parameters, reward, cost, feasibility,
-metabolic figures, the whole info; not its timings) and every unit's status, result and provenance must be
-identical.
+line (``exo-gym bench``) twice in fresh processes, side by side: with ``--workers 1`` (in the bench's own
+process) and on another back-end with another hash seed and other BLAS/OpenMP thread counts (three busy
+processes on a 2-core machine). A difference of process, hash seed, thread count, worker count, back-end or
+load would show as a mismatch. Every stored trial's result columns (action, parameters, reward, cost,
+feasibility, metabolic figures, the whole info; not its timings) and every unit's status, result and
+provenance must be identical.
 
-* optimisers: every registered agent, with settings under which each learns at least once (a GP fit, a
-  CMA-ES generation, an SB3 ``train()``);
-* hil: ``cmaes``, ``bo`` and ``adaptive-cmaes`` against the noisy metabolic measurement, with the reference run;
-* transfer: the per-task optima, the three one-set criteria, every contextual agent (``ccmaes`` included),
-  the matrix, the held-out walks and the adaptation runs of both adaptation agents.
+* optimisers, against a Dask ``LocalCluster`` (``--scheduler``; 2 worker processes): every registered agent,
+  with settings under which each learns at least once (a GP fit, a CMA-ES generation, an SB3 ``train()``);
+* hil, against 2 local worker processes: ``cmaes``, ``bo`` and ``adaptive-cmaes`` against the noisy metabolic
+  measurement, with the reference run;
+* transfer, against 2 local worker processes: the per-task optima, the three one-set criteria, every
+  contextual agent (``ccmaes`` included), the matrix, the held-out walks and the adaptation runs of both
+  adaptation agents.
+
+Each back-end runs every agent of one track here; the executor is one for all tracks, and
+``test_benchmark_dask.py`` / ``test_transfer_dask.py`` run the other tracks on Dask against an in-process run.
 """
 
 from __future__ import annotations
@@ -28,6 +32,8 @@ from pathlib import Path
 import pytest
 
 import agents
+
+from .conftest import DASK_WORKER_ENV
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-c", "import sys; from agents.cli import main; sys.exit(main())"]
@@ -124,32 +130,32 @@ def compare(got: dict, expected: dict, label: str) -> None:
         assert got["trials"][key] == value, f"{label}: trial {key}"
 
 
-@pytest.fixture(scope="module")
-def scheduler():
-    """A Dask LocalCluster's address (2 worker processes, one thread each), or None without distributed."""
-    try:
-        import distributed
-    except ImportError:
-        yield None
-        return
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None) as cluster:
-        yield cluster.scheduler_address
+#: The second back-end of each track.
+SECOND = {"optimisers": "dask", "hil": "local", "transfer": "local"}
+#: The second run's process settings: another hash seed and other thread counts than the first's.
+OTHER_PROCESS = {"PYTHONHASHSEED": "12345", **DASK_WORKER_ENV}
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("track", ["optimisers", "hil", "transfer"])
-def test_every_agent_of_the_track_stores_the_same_trials_anywhere(track, tmp_path, scheduler):
+def test_every_agent_of_the_track_stores_the_same_trials_anywhere(track, tmp_path, request):
+    if SECOND[track] == "dask":
+        import distributed
+
+        cluster = request.getfixturevalue("dask_cluster")
+        with distributed.Client(cluster) as client:
+            seen = client.run(lambda: {k: os.environ.get(k) for k in OTHER_PROCESS})
+        # the thread counts are the fixture's; the hash seed is the nanny's own (distributed fixes it for its workers)
+        assert all({k: w[k] for k in DASK_WORKER_ENV} == DASK_WORKER_ENV and w["PYTHONHASHSEED"] != "0"
+                   for w in seen.values()), seen
+        backend, label = ("--scheduler", cluster.scheduler_address), "Dask, another hash seed and thread count"
+    else:
+        backend, label = ("--workers", "2"), "2 local workers, another hash seed and thread count"
     first = start(track, tmp_path / "w1", "--workers", "1", PYTHONHASHSEED="0", OMP_NUM_THREADS="1",
                   OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
-    second = start(track, tmp_path / "w2", "--workers", "2", PYTHONHASHSEED="12345", OMP_NUM_THREADS="2",
-                   OPENBLAS_NUM_THREADS="2", MKL_NUM_THREADS="2")
+    second = start(track, tmp_path / "other", *backend, **OTHER_PROCESS)
     finish(first)
     finish(second)
     expected = stored(tmp_path / "w1")
     assert expected["trials"] and all(status == "done" for status, *_ in expected["units"].values())
-    compare(stored(tmp_path / "w2"), expected, "2 local workers, another hash seed and thread count")
-    if scheduler is None:
-        pytest.skip("Dask distributed is not installed: the local back-ends agree, the Dask one was not run")
-    finish(start(track, tmp_path / "dask", "--scheduler", scheduler))
-    compare(stored(tmp_path / "dask"), expected, "Dask")
+    compare(stored(tmp_path / "other"), expected, label)

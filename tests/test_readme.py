@@ -59,6 +59,7 @@ def test_quickstart_is_the_docs_install():
 def test_marker_takes_the_figure_before_it():
     assert MARKED.findall("(2026-12-21<!-- number: date -->, took 1038<!-- number: t --> s, `cbo`<!-- number: m -->)") == [
         ("2026-12-21", "date"), ("1038", "t"), ("`cbo`", "m")]
+    assert MARKED.findall("A is *indistinguishable from*<!-- number: v --> B") == [("*indistinguishable from*", "v")]
 
 
 def test_quoted_figures_match_their_source():
@@ -68,7 +69,7 @@ def test_quoted_figures_match_their_source():
     for value, key in marked:
         assert key in measured, (f"README.md quotes {key!r}, which no command has recorded in docs/_numbers.json "
                                  "and no shipped reference file gives")
-        assert value.strip("`") == str(measured[key]), (
+        assert value.strip("`*") == str(measured[key]), (
             f"README.md says {value} for {key}, its source says {measured[key]}: run "
             "`python docs/numbers_source.py readme`")
     unmarked = FIGURE.findall(prose(MARKED.sub("", README)))
@@ -78,7 +79,7 @@ def test_quoted_figures_match_their_source():
 def test_the_quoted_winners_curse_is_what_its_interval_shows():
     """The README says the hil track's chosen settings measure better than they truly are: true only while the
     interval it quotes lies above zero."""
-    marked = dict((key, value) for value, key in MARKED.findall(README))
+    marked = {key: value for value, key in MARKED.findall(README)}
     if "hil_paper_curse_low" not in marked:
         pytest.skip("the README quotes no winner's curse")
     assert float(marked["hil_paper_curse_low"]) > 0, "the quoted interval includes 0: the README's claim is not shown"

@@ -1,4 +1,4 @@
-"""The shipped quick references reproduce: one small unit of each track is rerun in this process and checked
+"""The shipped references reproduce: one small unit of each track is rerun in this process and checked
 against its row of the shipped file (``agents/benchmark/reference_data/``).
 
 Exactly (``==`` on every stored float) when this process' :func:`~agents.benchmark.reference.machine_fingerprint`
@@ -92,13 +92,14 @@ def test_a_hil_cell_reproduces_its_reference_row(tmp_path, preset):
     _check(row, expected, ref)
 
 
-def test_a_transfer_oracle_reproduces_its_reference_row(tmp_path):
-    """The per-task CMA-ES optimum of the first task, strategy 3, seed 0 (the preset's budget of trials)."""
-    ref = _shipped("transfer")
+@pytest.mark.parametrize("preset", ["quick", pytest.param("full", marks=pytest.mark.slow)])
+def test_a_transfer_oracle_reproduces_its_reference_row(tmp_path, preset):
+    """The per-task CMA-ES optimum of the first task, strategy 3, seed 0 (the preset's oracle budget of trials)."""
+    ref = _shipped("transfer", preset)
     cfg = ref["config"]
     config = TransferConfig(suite=cfg["suite"], strategies=("3",), seeds=(0,), budget=cfg["budget"],
-                            adapt_budget=cfg["adapt_budget"], context_agents=(), env_kwargs=cfg["env_kwargs"],
-                            env_id=cfg["env_id"])
+                            adapt_budget=cfg["adapt_budget"], oracle_budget=cfg.get("oracle_budget"),
+                            context_agents=(), env_kwargs=cfg["env_kwargs"], env_id=cfg["env_id"])
     unit = next(u for u in phase1_units(config) if u.kind == "optimum")
     with Store(tmp_path) as store:
         uid = store.ensure_unit(track="transfer", key=unit.key, phase=1, kind=unit.kind, method=unit.method,

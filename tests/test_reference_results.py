@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import math
 import socket
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -421,3 +422,64 @@ def test_every_shipped_reference_loads_and_says_how_it_was_made():
         assert "+dirty" not in ref["git_commit"] and len(ref["git_commit"]) == 40
         assert ref["machine"] is not None and ref["wall_time"] > 0
         assert path.stat().st_size < 200_000  # compact: summaries, not trials
+
+
+def test_the_docs_optimiser_findings_are_recomputed_from_the_runs(opt_dir, opt_ref):
+    """What the README may quote from an optimiser reference (``numbers_source.optimiser_numbers``): the best
+    (strategy, agent) by mean final reduction with its bootstrap interval, and the two best agents' paired
+    comparison over (strategy, seed), brute-forced from the constructed trials."""
+    from tests.test_docs import numbers_source
+
+    data = opt_dir[1]
+    final = {k: _best_so_far(*v)[-1] for k, v in data.items()}
+    got = numbers_source().optimiser_numbers(opt_ref, "x")
+    cells = {(s, a): [final[(a, s, seed)] for seed in OPT_CONFIG["seeds"]]
+             for a in OPT_CONFIG["agents"] for s in OPT_CONFIG["strategies"]}
+    strategy, agent = max(cells, key=lambda c: np.mean(cells[c]))
+    ci = bootstrap_ci(cells[(strategy, agent)])
+    assert (got["x_best_strategy"], got["x_best_agent"]) == (strategy, agent)
+    assert (got["x_best"], got["x_best_low"], got["x_best_high"]) == tuple(
+        f"{100 * v:.1f}" for v in (ci.estimate, ci.low, ci.high))
+    mean = {a: np.mean([v for (b, _, _), v in final.items() if b == a]) for a in OPT_CONFIG["agents"]}
+    top, second = sorted(mean, key=mean.get, reverse=True)
+    pairs = [(s, seed) for s in OPT_CONFIG["strategies"] for seed in OPT_CONFIG["seeds"]]
+    paired = paired_comparison({p: final[(top, *p)] for p in pairs}, {p: final[(second, *p)] for p in pairs})
+    diff = paired.difference
+    assert (got["x_top"], got["x_second"]) == (top, second)
+    assert got["x_top_vs_second"] == f"{100 * diff.estimate:+.1f}"
+    shown = paired.p_value < 0.05 and (diff.low > 0 or diff.high < 0)
+    verdict = ("better" if diff.low > 0 else "worse") if shown else "indistinguishable"
+    assert got["x_top_vs_second_verdict"] == verdict
+    assert got["x_top_vs_second_relation"] == {"better": "better than", "worse": "worse than",
+                                               "indistinguishable": "indistinguishable from"}[verdict]
+    assert (got["x_runs"], got["x_seeds"], got["x_strategies"], got["x_agents"], got["x_budget"]) == (
+        str(len(data)), "3", "2", "2", str(BUDGET))
+
+
+@pytest.mark.parametrize("timed", [True, False])
+def test_a_killed_invocation_counts_up_to_its_last_trial_or_is_said_untimed(tmp_path, timed):
+    """Wall time: a finished invocation's span, plus a killed one's up to its last stored trial; a killed one
+    whose trials record no wall clock (an older store) is counted as untimed and the source line says so."""
+    path = tmp_path / "run"
+    _optimisers_store(path)
+    with Store(path) as store:
+        (done,) = store.invocations()
+        t0 = done["finished"] + 100.0
+        killed = store.start_invocation(command="exo-gym bench optimisers --quick", preset="quick", config=OPT_CONFIG,
+                                        versions={"exo_gym": "0.0.test"}, env_spec={"id": "toy"},
+                                        git_commit="0123abc", host=socket.gethostname(), python="3")
+        with store.transaction() as conn:
+            conn.execute("UPDATE invocations SET started = ? WHERE invocation_id = ?", (t0, killed))
+        cid = store.ensure_cell(agent="random", strategy="3", seed=9, budget=2, agent_kwargs={}, env_kwargs={},
+                                env_id="toy", invocation_id=killed)
+        for i in range(2):
+            store.add_trial(_row(cid, i, -0.9, True, agent="random", strategy="3", seed=9,
+                                 wall_clock=t0 + 30.0 * (i + 1) if timed else None))
+        store.set_cell(cid, status="done")
+    with mock.patch("socket.gethostname", return_value="another-host"), pytest.warns(R.ReferenceMachineWarning):
+        ref = R.build_reference(path)  # (another host: no fingerprint, no torch import)
+    span = done["finished"] - done["started"]
+    assert ref["wall_time"] == pytest.approx(span + (60.0 if timed else 0.0))
+    assert ref["untimed_invocations"] == (0 if timed else 1)
+    line = R.source_line(ref, "x.json")
+    assert ("1 invocation killed before it finished, whose time is not recorded" in line) is not timed

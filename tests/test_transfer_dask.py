@@ -28,13 +28,13 @@ def _rows(out) -> dict[tuple[str, int], tuple]:
 
 
 @pytest.mark.slow
-def test_transfer_on_local_cluster_matches_in_process_and_resumes(tmp_path):
+def test_transfer_on_local_cluster_matches_in_process_and_resumes(tmp_path, dask_cluster):
     """(The real env's transfer unit on Dask against local workers: tests/test_benchmark_determinism.py.)"""
     local = run_track(CONFIG, tmp_path / "local", workers=1, progress=False)
     assert local.status == "done", local.failed
-    distributed = pytest.importorskip("distributed")  # here, not at collection: it takes seconds to import
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+    import distributed  # here, not at collection: it takes seconds to import (the fixture skips without it)
+
+    with distributed.Client(dask_cluster) as client:
         out = tmp_path / "dask"
         summary = run_track(CONFIG, out, scheduler=client, progress=False)
         assert summary.status == "done", summary.failed

@@ -18,7 +18,8 @@ Its metadata say what makes a new run comparable and how the file was made: ``fo
 ``format_version`` (:data:`FORMAT_VERSION`), ``track``, ``preset``, the whole resolved ``config`` of the
 bench, the ``commands`` that ran it, ``exo_gym`` version and ``git_commit``, the package ``versions``, the
 env's registered ``env_spec``, the ``machine`` (:func:`machine_fingerprint`), the bench's ``workers``,
-``wall_time`` [s, summed over its invocations] and ``created`` (UTC). :func:`build_reference` makes the dict, :func:`write_reference` the file,
+``wall_time`` [s, summed over its invocations; one killed before it finished counts up to its last stored
+trial], ``untimed_invocations`` (killed ones with no timed trial: their time is missing) and ``created`` (UTC). :func:`build_reference` makes the dict, :func:`write_reference` the file,
 :func:`load_reference` reads one back (checking the format and its version), :func:`shipped` lists the
 files in ``agents/benchmark/reference_data/`` (one per track and preset, ``TRACK-PRESET.json``).
 
@@ -32,6 +33,7 @@ is a reference's rows alone (the documentation's results page).
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
@@ -359,6 +361,26 @@ def machine_fingerprint() -> dict[str, Any]:
     return out
 
 
+def _last_trials(store: Store, invocations: Sequence[Mapping[str, Any]]) -> list[float | None]:
+    """Per invocation, the wall clock of the last trial stored between its start and the next one's (None
+    when no trial of that window records its wall clock): the end of an invocation that was killed."""
+    starts = [float(r["started"]) for r in invocations] + [math.inf]
+    return [store.last_wall_clock(lo, hi) for lo, hi in itertools.pairwise(starts)]
+
+
+def _wall_time(invocations: Sequence[Mapping[str, Any]], last_trials: Sequence[float | None]) -> dict[str, Any]:
+    """``wall_time`` [s]: the invocations' spans summed, an unfinished one's up to its last stored trial;
+    ``untimed_invocations``: how many were killed before they finished and stored no timed trial."""
+    total, untimed = 0.0, 0
+    for r, last in zip(invocations, last_trials):
+        end = r["finished"] or last
+        if end is None:
+            untimed += 1
+        else:
+            total += float(end) - float(r["started"])
+    return {"wall_time": total, "untimed_invocations": untimed}
+
+
 def build_reference(directory: str | os.PathLike[str], track: str | None = None) -> dict[str, Any]:
     """The reference of a finished results folder: :func:`summarise` and its metadata (module docstring).
 
@@ -375,6 +397,7 @@ def build_reference(directory: str | os.PathLike[str], track: str | None = None)
                                  "units are not done; finish the bench (run the same command again) first")
     with Store(directory, create=False, read_only=True) as store:
         invocations = _invocations(store, body["track"])
+        ends = _last_trials(store, invocations)
     last = invocations[-1]
     hosts = {r["host"] for r in invocations}
     machine = None
@@ -389,7 +412,7 @@ def build_reference(directory: str | os.PathLike[str], track: str | None = None)
         "config": body.pop("config"), "commands": [r["command"] for r in invocations if r["command"]],
         "exo_gym": versions.get("exo_gym"), "git_commit": last["git_commit"], "versions": versions,
         "env_spec": last.get("env_spec"), "machine": machine, "workers": last.get("workers"),
-        "wall_time": sum(r["finished"] - r["started"] for r in invocations if r["finished"]),
+        **_wall_time(invocations, ends),
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
     return _jsonable({**meta, **body})
@@ -512,6 +535,8 @@ def source_line(reference: Mapping[str, Any], name: str) -> str:
             f"with exo_gym {reference.get('exo_gym')} at commit `{reference.get('git_commit')}` "
             f"({reference.get('created')}" + (f", {wall / 60:.0f} min of wall time on {reference.get('workers')} "
                                                "workers" if wall else "")
+            + (f" and {count(untimed, 'invocation')} killed before it finished, whose time is not recorded"
+               if (untimed := reference.get("untimed_invocations") or 0) else "")
             + f"); strategies {', '.join(cfg['strategies'])}, seeds {_seeds_text(cfg['seeds'])}{tasks}.")
 
 

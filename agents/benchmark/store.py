@@ -590,6 +590,12 @@ class Store:
         return dict(self.conn.execute(
             f"SELECT unit_id, COUNT(*) FROM trials WHERE unit_id IN ({marks}) GROUP BY unit_id", ids).fetchall())
 
+    def last_wall_clock(self, since: float, before: float = math.inf) -> float | None:
+        """The latest ``wall_clock`` [epoch s] of the trials stored in ``[since, before)``, or None."""
+        (t,) = self.conn.execute("SELECT MAX(wall_clock) FROM trials WHERE wall_clock >= ? AND wall_clock < ?",
+                                 (float(since), float(before))).fetchone()
+        return t
+
     def note_retry(self, invocation_id: int, unit: str, note: str) -> None:
         """Record that ``unit`` was rerun in invocation ``invocation_id`` because its worker was lost (``note``: how)."""
         with self.transaction():

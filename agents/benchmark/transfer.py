@@ -281,7 +281,7 @@ def _row(task: str, action: Any, reward: float, info: Mapping[str, Any], eval_ti
             "feasible": feasible,
             "reduction": float(red) if red is not None and math.isfinite(float(red)) else None,
             "reason": str(info.get("reason", "")), "walks": int(info.get("walks", 1)), "eval_time": eval_time,
-            "info": dict(info)}
+            "wall_clock": time.time(), "info": dict(info)}
 
 
 def run_unit(unit: TransferUnit, unit_id: int, prior: Sequence[Mapping[str, Any]],
