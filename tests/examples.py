@@ -38,8 +38,8 @@ with open(out, "w") as f:
 def run_examples(todo: Sequence[tuple[Path, Sequence[str]]], out: Path) -> dict[str, dict[str, Any]]:
     """``{script name: {"rc", "stdout", "error"}}`` of each ``(script, args)`` of ``todo``, run by :data:`RUNNER`
     in one fresh process; ``out`` is the JSON file it writes."""
-    jobs = json.dumps([[str(path), list(args)] for path, args in todo])
-    proc = subprocess.run([sys.executable, "-c", RUNNER, jobs, str(out)], capture_output=True, text=True,
+    scripts = json.dumps([[str(path), list(args)] for path, args in todo])
+    proc = subprocess.run([sys.executable, "-c", RUNNER, scripts, str(out)], capture_output=True, text=True,
                           timeout=1200, check=False)
     assert proc.returncode == 0, proc.stderr[-4000:]
     results = json.loads(out.read_text(encoding="utf-8"))

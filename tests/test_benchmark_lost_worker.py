@@ -35,13 +35,18 @@ def _trials(out: Path) -> int:
 
 
 def _kill_one_worker_after(out: Path, n: int, stop: threading.Event) -> threading.Thread:
-    """A thread that SIGKILLs one worker process once the store holds ``n`` trials (or gives up on ``stop``)."""
+    """A thread that SIGKILLs one worker process once the store holds ``n`` trials (or gives up on ``stop``).
+
+    Only a process started after this call is a worker of the bench under test: this test process may already
+    have others (a shared Dask cluster's processes are spawned children too)."""
+    here = psutil.Process()
+    before = {p.pid for p in here.children()}
 
     def work() -> None:
         while not stop.is_set():
             if _trials(out) >= n:
-                workers = [p for p in psutil.Process().children()
-                           if "spawn_main" in " ".join(p.cmdline()) and "resource_tracker" not in " ".join(p.cmdline())]
+                workers = [p for p in here.children() if p.pid not in before
+                           and "spawn_main" in " ".join(p.cmdline()) and "resource_tracker" not in " ".join(p.cmdline())]
                 if workers:
                     os.kill(workers[0].pid, signal.SIGKILL)
                     return
