@@ -36,6 +36,7 @@ def test_skopt_works_with_installed_numpy_sklearn_and_warns_nothing(acq_func):
     assert len(optimizer.Xi) == 6 and len(optimizer.models) == 3  # GP fitted from the 4th point on
 
 
+@pytest.mark.slow
 def test_skopt_lbfgs_acquisition_optimiser_and_batches():
     pytest.importorskip("skopt")
     agent = agents.make("bo", n_initial_points=3, batch_size=2, acq_func="EI", options=SMALL_LBFGS)
@@ -69,6 +70,7 @@ def test_skopt_bad_options():
         agents.make("bo", options={"base_estimator": "RF"})
 
 
+@pytest.mark.slow
 def test_optuna_constraint_and_batches():
     pytest.importorskip("optuna")
     pytest.importorskip("torch")

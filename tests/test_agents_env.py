@@ -38,6 +38,7 @@ def test_agent_improves_on_the_passive_gait(name):
     assert rec.shape == (4,) and np.all(np.abs(rec) <= 1.0)
 
 
+@pytest.mark.slow
 def test_cmaes_on_the_real_env_is_reproducible():
     def history():
         env = gym.make("exo_gym/EnergyShaping-S3-v0", trial=SHORT_TRIAL)

@@ -18,6 +18,7 @@ pytestmark = pytest.mark.skipif(
 )
 
 
+@pytest.mark.slow
 def test_ppo_updates_after_each_rollout_and_moves_the_policy():
     agent = agents.make("ppo", hyperparams={"n_steps": 8, "batch_size": 4, "n_epochs": 2})
     env = gym.make(TOY_ID)

@@ -196,6 +196,7 @@ def test_one_plus_one_rejects_a_bad_budget():
             one_plus_one(get_strategy(3), budget)
 
 
+@pytest.mark.slow
 def test_layers_exo_gym_never_imports_agents_and_nothing_imports_the_cli():
     offenders = []
     for path in python_files("exo_gym"):

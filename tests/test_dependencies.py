@@ -72,6 +72,7 @@ def _distributions() -> dict[str, list[str]]:
 OPTIONAL = {"exo_gym/speed.py": {"speed"}}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("folder, allowed", [("exo_gym", {"dependencies"}), ("agents", None), ("tests", None)])
 def test_every_import_is_declared(folder, allowed):
     """exo_gym needs only the dependencies (but :data:`OPTIONAL`); agents and tests may use the extras

@@ -45,6 +45,7 @@ def test_jacobian_predicts_perturbed_step(gait):
     assert np.linalg.norm(actual - predicted) < 0.01 * np.linalg.norm(predicted)
 
 
+@pytest.mark.slow
 def test_cached_across_calls_and_on_disk(tmp_path, monkeypatch, gait, count_calls):
     """Solved once and written; read back from disk (no solve) in a fresh memory; a corrupt file is
     solved again, not trusted (counted solves, not timings: a loaded machine is slow, not wrong)."""

@@ -205,6 +205,7 @@ def test_report_appends_the_section_or_says_why_not(opt_ref, tmp_path, capsys):
             in capsys.readouterr().out)
 
 
+@pytest.mark.slow
 def test_report_of_a_preset_nothing_ships_for_says_so(tmp_path, capsys):
     _optimisers_store(tmp_path / "o", {**OPT_CONFIG, "preset": "nothing-ships", "seeds": [0]})
     assert main(["report", str(tmp_path / "o")]) == 0

@@ -112,6 +112,7 @@ def test_the_integrators_tableau_is_scipys_rk45_bit_for_bit():
     assert RK45.order == 5 and N_STAGES == RK45.n_stages
 
 
+@pytest.mark.slow
 def test_importing_exo_gym_does_not_import_scipy_integrate():
     import subprocess
     import sys
