@@ -133,18 +133,6 @@ def reference_numbers() -> dict[str, str]:
     return out
 
 
-def _verdict(paired: Any) -> str:
-    """A paired comparison's verdict by the transfer report's rule (:mod:`agents.benchmark.transfer_stats`):
-    ``better`` (``worse``) when the interval of A - B lies above (below) 0 and Wilcoxon's p is below ``ALPHA``,
-    else ``indistinguishable``."""
-    from agents.benchmark.transfer_stats import ALPHA
-
-    iv = paired.difference
-    if not paired.p_value < ALPHA:  # (NaN: every pair tied)
-        return "indistinguishable"
-    return "better" if iv.low > 0 else "worse" if iv.high < 0 else "indistinguishable"
-
-
 #: A verdict of A against B as the words between A and B in a sentence (the ``_relation`` keys).
 RELATION = {"better": "better than", "worse": "worse than", "indistinguishable": "indistinguishable from"}
 
@@ -157,10 +145,12 @@ def optimiser_numbers(ref: dict[str, Any], key: str) -> dict[str, str]:
     ``best_agent``, the pair of highest mean final reduction, ``best`` that mean [%] with ``best_low`` /
     ``best_high`` (95 % bootstrap interval over its seeds); ``top`` and ``second`` the agents of highest mean
     over every strategy and seed, ``top_vs_second`` the paired mean difference of their final reductions
-    [points] over the (strategy, seed) pairs with its interval and ``top_vs_second_verdict`` (:func:`_verdict`;
-    ``_relation``: its words, :data:`RELATION`).
+    [points] over the (strategy, seed) pairs with its interval and ``top_vs_second_verdict`` (the transfer
+    report's rule, :func:`agents.benchmark.transfer_stats.verdict`, on Wilcoxon's p; ``_relation``: its words,
+    :data:`RELATION`).
     """
     from agents.benchmark.statistics import bootstrap_ci, paired_comparison
+    from agents.benchmark.transfer_stats import verdict as verdict_of
 
     runs = ref["runs"]
     final: dict[str, dict[tuple[str, int], float]] = {}
@@ -180,7 +170,7 @@ def optimiser_numbers(ref: dict[str, Any], key: str) -> dict[str, str]:
            "best_high": f"{100 * best.high:.1f}", "top": ranked[0]}
     if len(ranked) > 1:
         paired = paired_comparison(final[ranked[0]], final[ranked[1]])
-        diff, verdict = paired.difference, _verdict(paired)
+        diff, verdict = paired.difference, verdict_of(paired, paired.p_value)
         out.update({"second": ranked[1], "top_vs_second": _points(diff.estimate),
                     "top_vs_second_low": _points(diff.low), "top_vs_second_high": _points(diff.high),
                     "top_vs_second_verdict": verdict, "top_vs_second_relation": RELATION[verdict]})

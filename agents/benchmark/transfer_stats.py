@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from .statistics import Interval, PairedComparison, bootstrap_ci, paired_comparison
 
 __all__ = ["ALPHA", "MIN_PAIRS", "NEAREST", "ORACLE", "PASSIVE", "Comparison", "Headline", "StrategyStats",
-           "answer", "holm", "strategy_statistics"]
+           "answer", "holm", "strategy_statistics", "verdict"]
 
 #: The pseudo-methods: the per-task optimum, the nearest training task's optimum, the exoskeleton off.
 ORACLE, NEAREST, PASSIVE = "oracle", "nearest", "passive"
@@ -125,11 +125,13 @@ def _headline(method: str, walks: Walks, optimum: Mapping[Pair, float], trials: 
                     bootstrap_ci(feasible, "share"), walked, len(tasks), trials)
 
 
-def _verdict(paired: PairedComparison, p_holm: float) -> str:
+def verdict(paired: PairedComparison, p: float) -> str:
+    """"better" ("worse") when the interval of A - B lies above (below) 0 and ``p`` (Holm-adjusted where several
+    comparisons are made) is below :data:`ALPHA`; else "indistinguishable"."""
     d = paired.difference
-    if p_holm < ALPHA and d.low > 0:
+    if p < ALPHA and d.low > 0:
         return "better"
-    if p_holm < ALPHA and d.high < 0:
+    if p < ALPHA and d.high < 0:
         return "worse"
     return "indistinguishable"
 
@@ -162,7 +164,7 @@ def strategy_statistics(strategy: str, optimum: Mapping[Pair, float], walks: Map
         family = [i for i, (a, b, _) in enumerate(tests) if (b == reference and a in (ORACLE, PASSIVE)) == anchor]
         for i, q in zip(family, holm([tests[i][2].p_value for i in family])):
             adjusted[i] = q
-    done = [Comparison(a, b, p, q, _verdict(p, q)) for (a, b, p), q in zip(tests, adjusted)]
+    done = [Comparison(a, b, p, q, verdict(p, q)) for (a, b, p), q in zip(tests, adjusted)]
     comparisons = [c for c in done if c.reference == reference]
     runner_up = None
     if own:
@@ -170,7 +172,7 @@ def strategy_statistics(strategy: str, optimum: Mapping[Pair, float], walks: Map
     elif second is not None:  # one of the two is the reference: its comparison's p (the same |differences|)
         q = next(c.p_holm for c in comparisons if c.method in (best, second))
         p = _paired(walks[best], walks[second], optimum)
-        runner_up = Comparison(best, second, p, q, _verdict(p, q))
+        runner_up = Comparison(best, second, p, q, verdict(p, q))
     return StrategyStats(strategy, reference, heads, comparisons, best, runner_up)
 
 
