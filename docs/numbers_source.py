@@ -144,36 +144,48 @@ def optimiser_numbers(ref: dict[str, Any], key: str) -> dict[str, str]:
     ``runs``, ``seeds``, ``strategies``, ``agents`` (counts), ``budget`` (trials per run); ``best_strategy`` and
     ``best_agent``, the pair of highest mean final reduction, ``best`` that mean [%] with ``best_low`` /
     ``best_high`` (95 % bootstrap interval over its seeds); ``top`` and ``second`` the agents of highest mean
-    over every strategy and seed, ``top_vs_second`` the paired mean difference of their final reductions
-    [points] over the (strategy, seed) pairs with its interval and ``top_vs_second_verdict`` (the transfer
-    report's rule, :func:`agents.benchmark.transfer_stats.verdict`, on Wilcoxon's p; ``_relation``: its words,
-    :data:`RELATION`).
+    over every strategy and seed.
+
+    Two paired comparisons of final reductions, each keyed ``<name>`` (A − B, mean difference [points]),
+    ``<name>_low`` / ``_high`` (its interval), ``_p`` (Wilcoxon's p), ``_wins`` (pairs where A is higher),
+    ``_pairs`` (how many), ``_verdict`` (the transfer report's rule, :func:`agents.benchmark.transfer_stats.verdict`)
+    and ``_relation`` (its words, :data:`RELATION`): ``top_vs_second`` over the (strategy, seed) pairs, and
+    ``best_vs_next``, ``best_agent`` against ``best_next`` (the next agent on ``best_strategy``) over its seeds.
     """
     from agents.benchmark.statistics import bootstrap_ci, paired_comparison
     from agents.benchmark.transfer_stats import verdict as verdict_of
+
+    def compare(name: str, a: dict[Any, float], b: dict[Any, float]) -> dict[str, str]:
+        paired = paired_comparison(a, b)
+        diff, verdict = paired.difference, verdict_of(paired, paired.p_value)
+        return {name: _points(diff.estimate), f"{name}_low": _points(diff.low), f"{name}_high": _points(diff.high),
+                f"{name}_p": f"{paired.p_value:.2g}", f"{name}_wins": str(paired.wins),
+                f"{name}_pairs": str(paired.n_pairs), f"{name}_verdict": verdict, f"{name}_relation": RELATION[verdict]}
 
     runs = ref["runs"]
     final: dict[str, dict[tuple[str, int], float]] = {}
     for r in runs:
         final.setdefault(r["agent"], {})[(r["strategy"], r["seed"])] = float(r["final"])
-    cells: dict[tuple[str, str], list[float]] = {}
-    for agent, values in final.items():
-        for (strategy, _), v in values.items():
-            cells.setdefault((strategy, agent), []).append(v)
-    (strategy, agent) = max(cells, key=lambda c: (sum(cells[c]) / len(cells[c]), c))
-    best = bootstrap_ci(cells[(strategy, agent)], "mean")
-    ranked = sorted(final, key=lambda a: (-sum(final[a].values()) / len(final[a]), a))
+
+    def mean(agent: str, strategy: str | None = None) -> float:
+        values = [v for (s, _), v in final[agent].items() if strategy in (None, s)]
+        return sum(values) / len(values)
+
+    (strategy, agent) = max(((s, a) for a in final for s in {s for s, _ in final[a]}),
+                            key=lambda c: (mean(c[1], c[0]), c))
+    best = bootstrap_ci([v for (s, _), v in final[agent].items() if s == strategy], "mean")
+    ranked = sorted(final, key=lambda a: (-mean(a), a))
     out = {"runs": str(len(runs)), "seeds": str(len({r["seed"] for r in runs})),
            "strategies": str(len({r["strategy"] for r in runs})), "agents": str(len(final)),
            "budget": str(ref["config"]["budget"]), "best_strategy": strategy, "best_agent": agent,
            "best": f"{100 * best.estimate:.1f}", "best_low": f"{100 * best.low:.1f}",
            "best_high": f"{100 * best.high:.1f}", "top": ranked[0]}
     if len(ranked) > 1:
-        paired = paired_comparison(final[ranked[0]], final[ranked[1]])
-        diff, verdict = paired.difference, verdict_of(paired, paired.p_value)
-        out.update({"second": ranked[1], "top_vs_second": _points(diff.estimate),
-                    "top_vs_second_low": _points(diff.low), "top_vs_second_high": _points(diff.high),
-                    "top_vs_second_verdict": verdict, "top_vs_second_relation": RELATION[verdict]})
+        out.update({"second": ranked[1], **compare("top_vs_second", final[ranked[0]], final[ranked[1]])})
+        others = [a for a in final if a != agent and any(s == strategy for s, _ in final[a])]
+        nxt = max(others, key=lambda a: (mean(a, strategy), a))
+        on = {k: v for k, v in final[agent].items() if k[0] == strategy}
+        out.update({"best_next": nxt, **compare("best_vs_next", on, {k: final[nxt][k] for k in on})})
     return {f"{key}_{k}": v for k, v in out.items()}
 
 

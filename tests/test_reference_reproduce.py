@@ -59,9 +59,10 @@ def _check(row: dict, expected: dict, reference: dict) -> None:
     assert not differ, f"{'exactly' if exact else f'within {TOLERANCE}'}: rerun vs reference {differ}"
 
 
-def test_an_optimiser_cell_reproduces_its_reference_row(tmp_path):
-    """random search, strategy 3, seed 0, the preset's 40 trials."""
-    ref = _shipped("optimisers")
+@pytest.mark.parametrize("preset", ["quick", "paper"])
+def test_an_optimiser_cell_reproduces_its_reference_row(tmp_path, preset):
+    """random search, strategy 3, seed 0, the preset's budget of trials (quick: 40, paper: 150)."""
+    ref = _shipped("optimisers", preset)
     cfg = ref["config"]
     config = OptimiserConfig(agents=("random",), strategies=("3",), seeds=(0,), budget=cfg["budget"],
                              agent_kwargs={k: v for k, v in cfg["agent_kwargs"].items() if k == "random"},
@@ -71,7 +72,7 @@ def test_an_optimiser_cell_reproduces_its_reference_row(tmp_path):
     (expected,) = [r for r in ref["runs"] if (r["agent"], r["strategy"], r["seed"]) == ("random", "3", 0)]
     _check(row, expected, ref)
     # and the rerun is comparable with the shipped reference: placed beside it, paired on its one seed
-    md = "\n".join(R.placement_section(tmp_path, ref, name="optimisers-quick.json"))
+    md = "\n".join(R.placement_section(tmp_path, ref, name=f"optimisers-{preset}.json"))
     assert "Not comparable" not in md and "| 3 | random | this run | 0 |" in md
     assert re.search(r"^\| 3 \| random \| [\w-]+ \| 1 seed \|", md, re.MULTILINE), md
 

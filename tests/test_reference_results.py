@@ -444,15 +444,29 @@ def test_the_docs_optimiser_findings_are_recomputed_from_the_runs(opt_dir, opt_r
     mean = {a: np.mean([v for (b, _, _), v in final.items() if b == a]) for a in OPT_CONFIG["agents"]}
     top, second = sorted(mean, key=mean.get, reverse=True)
     pairs = [(s, seed) for s in OPT_CONFIG["strategies"] for seed in OPT_CONFIG["seeds"]]
-    paired = paired_comparison({p: final[(top, *p)] for p in pairs}, {p: final[(second, *p)] for p in pairs})
-    diff = paired.difference
     assert (got["x_top"], got["x_second"]) == (top, second)
-    assert got["x_top_vs_second"] == f"{100 * diff.estimate:+.1f}"
-    shown = paired.p_value < 0.05 and (diff.low > 0 or diff.high < 0)
-    verdict = ("better" if diff.low > 0 else "worse") if shown else "indistinguishable"
-    assert got["x_top_vs_second_verdict"] == verdict
-    assert got["x_top_vs_second_relation"] == {"better": "better than", "worse": "worse than",
-                                               "indistinguishable": "indistinguishable from"}[verdict]
+
+    def check(name, a, b):
+        paired = paired_comparison(a, b)
+        diff = paired.difference
+        assert [got[f"x_{name}{s}"] for s in ("", "_low", "_high")] == [
+            f"{100 * v:+.1f}" for v in (diff.estimate, diff.low, diff.high)]
+        assert got[f"x_{name}_p"] == f"{paired.p_value:.2g}"
+        assert got[f"x_{name}_wins"] == str(sum(a[k] > b[k] for k in a))
+        assert got[f"x_{name}_pairs"] == str(len(a))
+        shown = paired.p_value < 0.05 and (diff.low > 0 or diff.high < 0)
+        verdict = ("better" if diff.low > 0 else "worse") if shown else "indistinguishable"
+        assert got[f"x_{name}_verdict"] == verdict
+        assert got[f"x_{name}_relation"] == {"better": "better than", "worse": "worse than",
+                                             "indistinguishable": "indistinguishable from"}[verdict]
+
+    check("top_vs_second", {p: final[(top, *p)] for p in pairs}, {p: final[(second, *p)] for p in pairs})
+    # on the best strategy, its best agent against the next agent there, over the seeds
+    nxt = max((a for a in OPT_CONFIG["agents"] if a != agent), key=lambda a: np.mean(cells[(strategy, a)]))
+    assert got["x_best_next"] == nxt
+    seeds = OPT_CONFIG["seeds"]
+    check("best_vs_next", {(strategy, s): final[(agent, strategy, s)] for s in seeds},
+          {(strategy, s): final[(nxt, strategy, s)] for s in seeds})
     assert (got["x_runs"], got["x_seeds"], got["x_strategies"], got["x_agents"], got["x_budget"]) == (
         str(len(data)), "3", "2", "2", str(BUDGET))
 
