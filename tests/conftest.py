@@ -30,6 +30,9 @@ def gait():
 #: The environment of the shared Dask cluster's workers: thread counts other than a test's ``--workers 1``
 #: bench (the determinism test compares the two; distributed's nanny sets the workers' hash seed itself).
 DASK_WORKER_ENV = {"OMP_NUM_THREADS": "2", "OPENBLAS_NUM_THREADS": "2", "MKL_NUM_THREADS": "2"}
+#: A test cluster's scheduler serves its HTTP routes (health, metrics) on a free port, not on 8787: the
+#: pytest-xdist workers' clusters would collide there (distributed then warns and takes another port).
+NO_FIXED_PORT = {"dashboard_address": ":0"}
 
 
 @pytest.fixture(scope="session")
@@ -40,7 +43,7 @@ def dask_cluster():
     distributed = pytest.importorskip("distributed", reason="Dask distributed is not installed")
     with mock.patch.dict(os.environ, DASK_WORKER_ENV):  # the worker processes inherit it at their start
         cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                           dashboard_address=None)
+                                           dashboard_address=None, scheduler_kwargs=NO_FIXED_PORT)
     with cluster:
         yield cluster
 
