@@ -169,8 +169,8 @@ def test_dask_workers_without_the_compiled_simulator_say_they_compile_it(cached,
 
     monkeypatch.setattr(progress, "compiled", lambda: cached)  # the workers are threads of this process here
     statuses = []
-    with (distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                                   dashboard_address=None, scheduler_kwargs=NO_FIXED_PORT) as cluster, distributed.Client(cluster) as client,
-          DaskExecutor(client) as executor):
+    with (distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None,
+                                   scheduler_kwargs=NO_FIXED_PORT) as cluster,
+          distributed.Client(cluster) as client, DaskExecutor(client) as executor):
         executor.run([], str, None, "", on_done=None, on_crash=None, on_status=statuses.append)
     assert statuses == ([] if cached else [WORKERS_COMPILE_NOTICE, STARTING])
