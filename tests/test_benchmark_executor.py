@@ -1,4 +1,4 @@
-"""Which back-end runs a bench: ``--workers 1`` in the bench's own process, more in local processes."""
+"""Which back-end runs an invocation: ``--workers 1`` in its own process, more in local worker processes."""
 
 from __future__ import annotations
 
@@ -20,11 +20,11 @@ def test_one_worker_is_in_process_and_more_are_local_processes():
     assert E.make_executor(None).workers == (os.cpu_count() or 1)
 
 
-def test_a_one_worker_bench_starts_no_process(tmp_path, monkeypatch):
-    """Every unit of a ``workers=1`` bench runs in this process: starting a process would raise here."""
+def test_a_one_worker_invocation_starts_no_process(tmp_path, monkeypatch):
+    """Every unit of a ``workers=1`` invocation runs in this process: starting a process would raise here."""
 
     def no_process(*args, **kwargs):
-        raise AssertionError("a workers=1 bench started a process")
+        raise AssertionError("a workers=1 invocation started a process")
 
     monkeypatch.setattr(multiprocessing, "get_context", no_process)
     monkeypatch.setattr(multiprocessing.Process, "start", no_process)
